@@ -1,1 +1,16 @@
-//! experiment
+//! The run configuration of PROTOCOL.md (every key, its default and allowed range), run ids, and
+//! sweep files. Shared by `trainer` (which trains a run) and `analysis` (which must know which runs
+//! a sweep expects), so neither owns the other's vocabulary.
+
+mod config;
+mod error;
+mod run_id;
+mod sweep;
+
+pub use config::{
+    apply_override, key_names, load_table, parse_table, HoldForceSampling, LossNormalization,
+    ModelKind, RunConfig, Truncation, DEFAULT_DELAY_STEPS,
+};
+pub use error::ConfigError;
+pub use run_id::fnv1a_64;
+pub use sweep::{SweepRun, SweepSpec};

@@ -1,0 +1,69 @@
+//! Run ids: a readable name derived from the resolved config, plus a hash of all of it.
+//!
+//! `bilateral_cc-d5-lam0.001-k0.1-seed0-3f2a9c01b7de` — model, delay (channel models only), λ, k and
+//! seed for humans, then 48 bits of the FNV-1a hash of [`RunConfig::to_toml_string`], so two configs
+//! that differ in any key (batch size, truncation, …) never share a directory.
+
+use crate::config::RunConfig;
+
+const FNV_OFFSET_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
+const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
+
+/// The 64-bit FNV-1a hash of `bytes`: small, stable across platforms and Rust versions (unlike
+/// `std`'s `DefaultHasher`), which is what a name on disk needs.
+pub fn fnv1a_64(bytes: &[u8]) -> u64 {
+    bytes.iter().fold(FNV_OFFSET_BASIS, |hash, &byte| {
+        (hash ^ u64::from(byte)).wrapping_mul(FNV_PRIME)
+    })
+}
+
+impl RunConfig {
+    /// The run's id, derived from the resolved config only (see the module docs).
+    pub fn run_id(&self) -> String {
+        let delay = self
+            .delay_steps
+            .map(|d| format!("-d{d}"))
+            .unwrap_or_default();
+        let hash = fnv1a_64(self.to_toml_string().as_bytes()) >> 16;
+        format!(
+            "{}{delay}-lam{}-k{}-seed{}-{hash:012x}",
+            self.model, self.energy_lambda, self.noise_k, self.seed
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::ModelKind;
+
+    #[test]
+    fn fnv1a_matches_the_published_test_vectors() {
+        // Test vectors of the FNV reference (Fowler, Noll, Vo): "" and "a", "foobar".
+        assert_eq!(fnv1a_64(b""), 0xcbf2_9ce4_8422_2325);
+        assert_eq!(fnv1a_64(b"a"), 0xaf63_dc4c_8601_ec8c);
+        assert_eq!(fnv1a_64(b"foobar"), 0x8594_4171_f739_67e8);
+    }
+
+    #[test]
+    fn run_ids_are_readable_and_distinct() {
+        let base = RunConfig::default();
+        let id = base.run_id();
+        assert!(
+            id.starts_with("bilateral_cc-d5-lam0.001-k0.1-seed0-"),
+            "{id}"
+        );
+        assert_eq!(id, RunConfig::default().run_id());
+        let other_batch = RunConfig {
+            batch_size: 64,
+            ..RunConfig::default()
+        };
+        assert_ne!(other_batch.run_id(), id);
+        let mono = RunConfig {
+            model: ModelKind::Monolithic,
+            delay_steps: None,
+            ..RunConfig::default()
+        };
+        assert!(mono.run_id().starts_with("monolithic-lam0.001-k0.1-seed0-"));
+    }
+}
