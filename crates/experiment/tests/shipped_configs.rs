@@ -1,0 +1,58 @@
+//! The configs shipped in `configs/` parse, hold what their names promise, and the paper sweep is the
+//! study's 960 distinct runs (PROTOCOL.md §4).
+
+use std::collections::BTreeSet;
+use std::path::PathBuf;
+
+use experiment::{ModelKind, RunConfig, SweepSpec};
+
+fn configs_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+#[test]
+fn model_configs_are_the_single_run_defaults() {
+    for (file, model, delay) in [
+        ("monolithic.toml", ModelKind::Monolithic, None),
+        ("bilateral.toml", ModelKind::Bilateral, None),
+        ("bilateral_cc.toml", ModelKind::BilateralCc, Some(5)),
+    ] {
+        let path = configs_dir().join(file);
+        let text = std::fs::read_to_string(&path).unwrap();
+        assert!(
+            text.lines().any(|l| l == format!("model = \"{model}\"")),
+            "{file} lacks a top-level model line"
+        );
+        let config = RunConfig::load(&path).unwrap();
+        let expected = RunConfig {
+            model,
+            delay_steps: delay,
+            ..RunConfig::default()
+        };
+        assert_eq!(config, expected, "{file}");
+    }
+    let smoke = RunConfig::load(&configs_dir().join("smoke.toml")).unwrap();
+    assert_eq!(smoke.model, ModelKind::BilateralCc);
+    assert!(smoke.validate_every < smoke.max_updates);
+}
+
+#[test]
+fn paper_sweep_is_960_distinct_runs() {
+    let spec = SweepSpec::load(&configs_dir().join("sweeps/paper.toml")).unwrap();
+    let runs = spec.runs().unwrap();
+    assert_eq!(runs.len(), 960);
+    let ids: BTreeSet<&str> = runs.iter().map(|r| r.run_id.as_str()).collect();
+    assert_eq!(ids.len(), 960);
+    let per_variant: BTreeSet<(String, Option<usize>)> = runs
+        .iter()
+        .map(|r| (r.config.model.to_string(), r.config.delay_steps))
+        .collect();
+    assert_eq!(per_variant.len(), 6);
+    assert!(runs.iter().all(|r| r.config.max_updates == 5000));
+}
+
+#[test]
+fn smoke_sweep_expands() {
+    let spec = SweepSpec::load(&configs_dir().join("sweeps/smoke.toml")).unwrap();
+    assert_eq!(spec.runs().unwrap().len(), 8);
+}
