@@ -4,6 +4,7 @@
 
 mod config;
 mod error;
+mod rng;
 mod run_id;
 mod sweep;
 
@@ -12,5 +13,6 @@ pub use config::{
     ModelKind, RunConfig, Truncation, DEFAULT_DELAY_STEPS,
 };
 pub use error::ConfigError;
+pub use rng::{generator, RngState, RngStream};
 pub use run_id::fnv1a_64;
 pub use sweep::{SweepRun, SweepSpec};
