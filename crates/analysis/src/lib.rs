@@ -1,1 +1,20 @@
-//! analysis
+//! Evaluation metrics, the metrics / curves / trajectories Parquet schemas, statistics and the
+//! study's tables (PROTOCOL.md §5–§6).
+//!
+//! The evaluation rollouts themselves (running a controller on the plant) are not in this crate
+//! yet; they fill [`RolloutRecord`]s, from which [`assemble_rows`] builds a run's
+//! [`MetricsRow`]s.
+//!
+//! - [`record`]: the plain-data record of one evaluation rollout.
+//! - [`metric`]: one function per metric of §5.
+//! - [`schema`]: `metrics.parquet`, `curves.parquet`, `trajectories.parquet`; row assembly.
+//! - [`statistic`]: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
+//! - [`table`]: Table 1, the per-δ table and the CI/DDI table, as Markdown and Parquet.
+
+pub mod error;
+pub mod metric;
+pub mod record;
+
+pub use error::{MetricError, RecordError};
+pub use metric::PerSide;
+pub use record::{RolloutRecord, StepInput, Taps, Task, TrialLayout};

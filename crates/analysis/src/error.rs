@@ -1,0 +1,152 @@
+//! Error types of the crate, one enum per concern.
+
+use std::path::PathBuf;
+
+use crate::record::Task;
+
+/// A rollout record whose vectors do not have the documented shapes.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum RecordError {
+    /// A per-trial vector of the layout does not have B entries.
+    #[error("record layout: `{field}` has {actual} entries, expected {expected} (one per trial)")]
+    Layout {
+        field: &'static str,
+        expected: usize,
+        actual: usize,
+    },
+    /// A slice handed to `push_step` is not (B, width).
+    #[error("push_step: `{field}` has {len} values, expected (B = {trials}) x {width}")]
+    StepShape {
+        field: &'static str,
+        trials: usize,
+        width: usize,
+        len: usize,
+    },
+    /// Taps given to a record without taps, or missing from a record with taps.
+    #[error("push_step at step {step}: taps {}", if *record_has_taps { "missing from a record made with taps" } else { "given to a record made without taps" })]
+    Taps { record_has_taps: bool, step: usize },
+    /// A per-step vector does not have T·B entries.
+    #[error("record: `{field}` has {actual} entries, expected T*B = {expected}")]
+    Length {
+        field: &'static str,
+        expected: usize,
+        actual: usize,
+    },
+    /// No step recorded.
+    #[error("record has no steps (T = 0)")]
+    Empty,
+}
+
+/// A metric applied to a record it is not defined for.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum MetricError {
+    /// The record is malformed.
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    /// The metric needs a record of another task.
+    #[error("{metric}: needs a {} rollout, got a {} rollout", expected.as_str(), actual.as_str())]
+    WrongTask {
+        metric: &'static str,
+        expected: Task,
+        actual: Task,
+    },
+    /// The metric needs the contribution taps, which the record lacks.
+    #[error("{metric}: the record has no contribution taps")]
+    MissingTaps { metric: &'static str },
+    /// A reach trial whose target coincides with its start: the line is undefined.
+    #[error("trajectory_error_m: trial {trial} has its target at its start ({start_m:?} m)")]
+    DegenerateLine { trial: usize, start_m: [f64; 2] },
+    /// Two records passed together have different trial counts or sides.
+    #[error("{metric}: records disagree: {detail}")]
+    Mismatch {
+        metric: &'static str,
+        detail: String,
+    },
+}
+
+/// Reading or writing a Parquet file, or building its rows.
+#[derive(Debug, thiserror::Error)]
+pub enum SchemaError {
+    /// File-system error on `path`.
+    #[error("{op} {path}: {source}")]
+    Io {
+        op: &'static str,
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// Parquet encoder or decoder error on `path`.
+    #[error("parquet {op} {path}: {source}")]
+    Parquet {
+        op: &'static str,
+        path: PathBuf,
+        source: parquet::errors::ParquetError,
+    },
+    /// Arrow error building or reading a batch.
+    #[error("arrow {op}: {source}")]
+    Arrow {
+        op: &'static str,
+        source: arrow_schema::ArrowError,
+    },
+    /// The file's schema is not the expected one.
+    #[error("{path}: schema mismatch: {detail}")]
+    SchemaMismatch { path: PathBuf, detail: String },
+    /// A value that must not be null is null, or a string column holds an unknown value.
+    #[error("{path}: column `{column}` row {row}: {detail}")]
+    BadValue {
+        path: PathBuf,
+        column: &'static str,
+        row: usize,
+        detail: String,
+    },
+}
+
+/// Building a run's metrics rows from its rollout records.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum AssemblyError {
+    /// A metric failed on a rollout.
+    #[error("row ({condition}, {lesion}): {source}")]
+    Metric {
+        condition: &'static str,
+        lesion: &'static str,
+        source: MetricError,
+    },
+    /// A rollout §5 needs for some row is not in the set.
+    #[error("missing {task} rollout for ({condition}, {lesion})", task = task.as_str())]
+    MissingRollout {
+        condition: &'static str,
+        lesion: &'static str,
+        task: Task,
+    },
+    /// A rollout no row uses (e.g. a hold rollout under `reach16`, or a lesion of a monolithic run).
+    #[error("unexpected {task} rollout for ({condition}, {lesion}) of a {model} run", task = task.as_str())]
+    UnexpectedRollout {
+        condition: &'static str,
+        lesion: &'static str,
+        task: Task,
+        model: &'static str,
+    },
+    /// `delay_steps` must be set exactly for `bilateral_cc`.
+    #[error(
+        "run {run_id}: model {model} with delay_steps {delay_steps:?} (set for bilateral_cc only)"
+    )]
+    DelaySteps {
+        run_id: String,
+        model: &'static str,
+        delay_steps: Option<u32>,
+    },
+}
+
+/// A statistic applied to inputs it is not defined for.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum StatError {
+    /// Paired samples of different lengths.
+    #[error("{op}: paired samples have lengths {x} and {y}")]
+    Unpaired {
+        op: &'static str,
+        x: usize,
+        y: usize,
+    },
+    /// A non-finite value in the input.
+    #[error("{op}: non-finite value at index {index}")]
+    NonFinite { op: &'static str, index: usize },
+}
