@@ -1,9 +1,10 @@
-//! The run configuration of PROTOCOL.md (every key, its default and allowed range), run ids, and
-//! sweep files. Shared by `trainer` (which trains a run) and `analysis` (which must know which runs
+//! The run configuration of PROTOCOL.md (every key, its default and allowed range), run ids,
+//! sweep files, the run's seeded generators, and a run's directory layout with atomic writes. Shared by `trainer` (which trains a run) and `analysis` (which must know which runs
 //! a sweep expects), so neither owns the other's vocabulary.
 
 mod config;
 mod error;
+mod layout;
 mod rng;
 mod run_id;
 mod sweep;
@@ -13,6 +14,7 @@ pub use config::{
     ModelKind, RunConfig, Truncation, DEFAULT_DELAY_STEPS,
 };
 pub use error::ConfigError;
+pub use layout::{atomic_write, atomic_write_with, temporary_path, RunPaths, RunStatus};
 pub use rng::{generator, RngState, RngStream};
 pub use run_id::fnv1a_64;
 pub use sweep::{SweepRun, SweepSpec};
