@@ -14,6 +14,7 @@
 pub mod error;
 pub mod metric;
 pub mod record;
+pub mod statistic;
 
 pub use error::{MetricError, RecordError};
 pub use metric::PerSide;
