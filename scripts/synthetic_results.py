@@ -64,6 +64,8 @@ VARIANTS = (
 )
 CONDITIONS = ("id", "reach16", "hold1.5", "hold2", "hold4")
 VALIDATE_EVERY = 50  # updates between validations [choice, §3]
+# Runs marked diverged, so the figures' diverged-run counts are exercised: (model, delta, lambda, k, seed).
+DIVERGED_RUNS = {("monolithic", None, 0.0, 0.1, 2), ("bilateral_cc", 10, 1e-3, 0.05, 1)}
 TRAJECTORY_SETTING = (1e-3, 0.1, 0)  # (lambda, k, seed) of the runs whose trajectories are written
 
 # Latent per-model success levels of the made-up data: (reach, hold) success probabilities at id.
@@ -196,12 +198,9 @@ def _metric_rows(rng: np.random.Generator) -> list[dict]:
             for k in NOISE_KS:
                 for seed in SEEDS:
                     rid = run_id(model, delay, lam, k, seed)
-                    status_draw = rng.random()
-                    status = (
-                        "diverged"
-                        if status_draw < 0.03
-                        else "done" if status_draw < 0.2 else "early_stopped"
-                    )
+                    status = "done" if rng.random() < 0.2 else "early_stopped"
+                    if (model, delay, lam, k, seed) in DIVERGED_RUNS:
+                        status = "diverged"
                     base_reach, base_hold = _BASE_RATES[(model, delay)]
                     # Monolithic degrades with noise more than the bilateral models (study §7).
                     noise_penalty = (3.0 if model == "monolithic" else 1.0) * k

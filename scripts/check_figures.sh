@@ -1,0 +1,275 @@
+#!/usr/bin/env bash
+# Check the figures pipeline end to end on a synthetic results set (issue 6, the `.ci/run` proof):
+#   1. create the venv .venv-figures if missing or stale (pip install -r scripts/requirements.txt);
+#   2. generate a seeded synthetic results set (scripts/synthetic_results.py) into a temp dir;
+#   3. run scripts/figures.py on it and check that every file its manifest promises exists and is a
+#      non-empty, valid PNG (signature, and Pillow decodes it) or SVG (parses as XML, root <svg>),
+#      that nothing else was written and that nothing was skipped on the complete set;
+#   4. the same on a degraded set (no trajectories, no monolithic runs, one partial d>0 setting):
+#      no crash, the dependent figures skipped with a note, the rest still promised and written;
+#   5. hand-computed cases of the aggregation (the d>0 average, partial flags, cell means, sd),
+#      the generator's schema rules and determinism, a schema error, and the notebook (valid nbformat 4
+#      JSON without outputs, whose code cells run headless against the synthetic set).
+# Prints one line per check and "N passed, N failed"; exits non-zero if any check failed.
+# Usage: bash scripts/check_figures.sh   (from anywhere; env FIGURES_VENV overrides the venv path)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+VENV="${FIGURES_VENV:-.venv-figures}"
+STAMP="$VENV/.requirements.txt"
+if [ ! -x "$VENV/bin/python" ] || ! cmp -s scripts/requirements.txt "$STAMP"; then
+    echo "check_figures: installing $VENV from scripts/requirements.txt" >&2
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt
+    cp scripts/requirements.txt "$STAMP"
+fi
+
+TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
+
+"$VENV/bin/python" - "$TMP" <<'PY'
+import contextlib
+import io
+import json
+import os
+import shutil
+import subprocess
+import sys
+import traceback
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+from PIL import Image
+
+sys.path.insert(0, "scripts")
+import figures  # noqa: E402
+import synthetic_results  # noqa: E402
+
+TMP = Path(sys.argv[1])
+PYTHON = sys.executable
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+SVG_ROOT = "{http://www.w3.org/2000/svg}svg"
+results_log = []
+
+
+def check(name):
+    def wrap(fn):
+        try:
+            fn()
+            results_log.append((name, None))
+            print(f"ok   {name}")
+        except Exception as error:  # one failing check must not hide the others
+            results_log.append((name, error))
+            print(f"FAIL {name}: {error!r}")
+            traceback.print_exc()
+        return fn
+    return wrap
+
+
+def run_figures(results_dir, out_dir):
+    proc = subprocess.run([PYTHON, "scripts/figures.py", "--results", str(results_dir), "--out", str(out_dir)],
+                          capture_output=True, text=True)
+    return proc.returncode, [Path(line) for line in proc.stdout.splitlines() if line.strip()], proc.stderr
+
+
+def validate_image(path):
+    """Raise unless ``path`` is a non-empty valid PNG or SVG."""
+    data = path.read_bytes()
+    assert data, f"{path} is empty"
+    if path.suffix == ".png":
+        assert data.startswith(PNG_SIGNATURE), f"{path} lacks the PNG signature"
+        with Image.open(path) as image:
+            image.verify()
+        with Image.open(path) as image:
+            image.load()
+            assert image.width > 100 and image.height > 100, f"{path} is {image.size}"
+    elif path.suffix == ".svg":
+        root = ET.fromstring(data)
+        assert root.tag == SVG_ROOT, f"{path}: root element {root.tag}"
+        assert len(list(root.iter())) > 50, f"{path} has almost no elements"
+    else:
+        raise AssertionError(f"unexpected file {path}")
+
+
+def check_output(results_dir, out_dir, expected_names):
+    code, written, stderr = run_figures(results_dir, out_dir)
+    assert code == 0, f"figures.py exited {code}: {stderr[-2000:]}"
+    promised = figures.manifest(results_dir, out_dir)
+    assert written == promised, f"written {len(written)} != promised {len(promised)}"
+    names = sorted({p.stem for p in promised})
+    assert names == sorted(expected_names), f"promised {names}, expected {sorted(expected_names)}"
+    for path in promised:
+        validate_image(path)
+    on_disk = sorted(out_dir.iterdir())
+    assert on_disk == sorted(promised), f"extra files: {set(on_disk) - set(promised)}"
+    return stderr
+
+
+ALL_NAMES = [spec.name for spec in figures.catalogue()]
+FULL = TMP / "synthetic"
+synthetic_results.write_synthetic(FULL, seed=0)
+
+
+@check("catalogue: 24 figures, the 14 of issue 6 and PROTOCOL §6 plus 10 per-delta variants")
+def _():
+    required = {"task_layout", "hand_paths", "sr_box", "sr_heatmap_id", "sr_heatmap_hold1.5", "sr_heatmap_hold4",
+                "bars_by_k", "bars_by_lambda", "ood_bars", "mono_reach_hold_by_k", "mono_energy_vs_hold_variance",
+                "mono_sr_maps", "ci_ddi_delta0", "learning_curves"}
+    per_delta = {"hand_paths", "sr_box", "sr_heatmap_id", "sr_heatmap_hold1.5", "sr_heatmap_hold4", "bars_by_k",
+                 "bars_by_lambda", "ood_bars", "learning_curves"}
+    expected = required | {f"{n}_per_delta" for n in per_delta} | {"ci_ddi_per_delta"}
+    assert set(ALL_NAMES) == expected, set(ALL_NAMES) ^ expected
+    assert len(ALL_NAMES) == len(set(ALL_NAMES)) == 24
+
+
+@check("synthetic set: deterministic for a seed, different for another")
+def _():
+    again, other = TMP / "again", TMP / "other"
+    synthetic_results.write_synthetic(again, seed=0)
+    synthetic_results.write_synthetic(other, seed=1)
+    for name in ("metrics", "curves", "trajectories"):
+        a = pq.read_table(FULL / f"{name}.parquet")
+        assert a.equals(pq.read_table(again / f"{name}.parquet")), f"{name} differs between two runs"
+    assert not pq.read_table(FULL / "metrics.parquet").equals(pq.read_table(other / "metrics.parquet"))
+
+
+@check("synthetic set: the schemas and the protocol's null rules")
+def _():
+    m = pd.read_parquet(FULL / "metrics.parquet")
+    c = pd.read_parquet(FULL / "curves.parquet")
+    t = pd.read_parquet(FULL / "trajectories.parquet")
+    assert list(m.columns) == figures.METRICS_COLUMNS
+    assert list(c.columns) == figures.CURVES_COLUMNS
+    assert list(t.columns) == figures.TRAJECTORIES_COLUMNS
+    # 3 seeds x 2 lambda x 2 k = 12 settings; monolithic 5 conditions x 1 lesion, 5 bilateral variants x 15.
+    assert len(m) == 12 * 5 + 5 * 12 * 15 == 960, len(m)
+    assert m["run_id"].nunique() == 72
+    assert (m["delay_steps"].isna() == (m["model"] != "bilateral_cc")).all()
+    assert set(m.loc[m["model"] == "monolithic", "lesion"]) == {"none"}
+    assert set(m["condition"]) == {"id", "reach16", "hold1.5", "hold2", "hold4"}
+    on_ci_row = (m["condition"] == "id") & (m["lesion"] == "none") & (m["model"] != "monolithic")
+    assert (m["ci"].notna() == on_ci_row).all() and (m["ddi"].notna() == on_ci_row).all()
+    # SR = 1/2 (p_reach^L p_hold^R + p_reach^R p_hold^L), PROTOCOL §5, recomputed on every row.
+    sr = 0.5 * (m.p_reach_left * m.p_hold_right + m.p_reach_right * m.p_hold_left)
+    assert (sr - m.success_rate).abs().max() < 1e-12
+    # reach16 rows take their hold rates from id; hold rows their reach rates from id.
+    key = ["run_id", "lesion"]
+    ident = m[m.condition == "id"].set_index(key)
+    r16 = m[m.condition == "reach16"].set_index(key).loc[ident.index]
+    h4 = m[m.condition == "hold4"].set_index(key).loc[ident.index]
+    assert (r16.p_hold_left == ident.p_hold_left).all() and (h4.p_reach_right == ident.p_reach_right).all()
+    assert set(m.drop_duplicates("run_id").status) == {"done", "early_stopped", "diverged"}
+    # trajectories: step 0 is the start posture; right hand at (0.1830, 0.4540) m (PROTOCOL §1.5)
+    start = t[(t.step == 0) & (t.hand == "right")]
+    assert (start.hand_x_m - 0.1830).abs().max() < 5e-5 and (start.hand_y_m - 0.4540).abs().max() < 5e-5
+    reach = t[(t.task == "reach") & (t.step == 0) & (t.hand == "left") & t.left_active]
+    distance = ((reach.target_x_m - reach.hand_x_m) ** 2 + (reach.target_y_m - reach.hand_y_m) ** 2) ** 0.5
+    assert (distance - 0.08).abs().max() < 1e-12 and set(reach.target_index) == set(range(8))
+    assert t.loc[t.task == "hold", "target_index"].isna().all()
+    # arm segment lengths stay L1 = 0.309 m and L2 = 0.333 m on every row
+    upper = ((t.elbow_x_m - t.shoulder_x_m) ** 2 + (t.elbow_y_m - t.shoulder_y_m) ** 2) ** 0.5
+    fore = ((t.hand_x_m - t.elbow_x_m) ** 2 + (t.hand_y_m - t.elbow_y_m) ** 2) ** 0.5
+    assert (upper - 0.309).abs().max() < 1e-9 and (fore - 0.333).abs().max() < 1e-9
+
+
+@check("aggregation: d>0 average, partial flag, condition/lesion filter, cell means, sd (hand-computed)")
+def _():
+    def row(model, delay, lam, k, seed, sr, condition="id", lesion="none"):
+        return {"run_id": f"{model}{delay}-{lam}-{k}-{seed}", "model": model, "delay_steps": delay,
+                "energy_lambda": lam, "noise_k": k, "seed": seed, "condition": condition, "lesion": lesion,
+                "status": "done", "success_rate": sr}
+    m = pd.DataFrame([
+        row("bilateral_cc", 5, 0.0, 0.1, 0, 0.5), row("bilateral_cc", 10, 0.0, 0.1, 0, 0.7),  # no d=20
+        row("bilateral_cc", 0, 0.0, 0.1, 0, 0.2),
+        row("bilateral_cc", 5, 0.0, 0.1, 1, 0.9), row("bilateral_cc", 10, 0.0, 0.1, 1, 0.8),
+        row("bilateral_cc", 20, 0.0, 0.1, 1, 1.0),
+        row("bilateral_cc", 5, 0.0, 0.1, 0, 0.0, condition="hold4"),
+        row("bilateral_cc", 5, 0.0, 0.1, 0, 0.1, lesion="left"),
+        row("bilateral_cc", 5, 1e-3, 0.1, 0, None), row("bilateral_cc", 10, 1e-3, 0.1, 0, 0.4),
+        row("monolithic", None, 0.0, 0.1, 0, 0.3),
+    ])
+    v = figures.column_values(m, figures.CC_DPOS)
+    got = {(r.energy_lambda, r.seed): (round(r.success_rate, 12), r.n_delta, bool(r.partial)) for r in v.itertuples()}
+    assert got == {(0.0, 0): (0.6, 2, True), (0.0, 1): (0.9, 3, False), (1e-3, 0): (0.4, 2, True)}, got
+    d0 = figures.column_values(m, figures.CC_D0)
+    assert d0.success_rate.tolist() == [0.2] and not d0.partial.any()
+    assert figures.column_values(m, figures.CC_DPOS, "hold4").success_rate.tolist() == [0.0]
+    assert figures.column_values(m, figures.CC_DPOS, lesion="left").success_rate.tolist() == [0.1]
+    assert figures.column_values(m, figures.BILATERAL).empty
+    cells = figures.cell_means(v)
+    assert abs(cells.loc[0.0, 0.1] - 0.75) < 1e-12 and abs(cells.loc[1e-3, 0.1] - 0.4) < 1e-12
+    mean, sd = figures.mean_sd(pd.Series([0.6, 0.9, None]))
+    assert abs(mean - 0.75) < 1e-12 and abs(sd - 0.21213203435596426) < 1e-12
+    assert [figures.format_number(x) for x in (0.0, 1e-4, 1e-3, 0.05, 0.1)] == ["0", "1e-4", "1e-3", "0.05", "0.1"]
+    assert figures.status_counts(m, figures.MONOLITHIC) == {"done": 1}
+
+
+@check("figures.py on the complete synthetic set: all 48 promised files written and valid, none skipped")
+def _():
+    stderr = check_output(FULL, FULL / "figures", ALL_NAMES)
+    assert "skipping" not in stderr, stderr
+
+
+@check("figures.py --manifest prints exactly the promised files")
+def _():
+    out = subprocess.run([PYTHON, "scripts/figures.py", "--results", str(FULL), "--manifest"],
+                         capture_output=True, text=True, check=True).stdout.split()
+    assert [Path(p) for p in out] == figures.manifest(FULL, FULL / "figures")
+
+
+@check("figures.py on a degraded set (no trajectories, no monolithic, a partial cell): skips, no crash")
+def _():
+    degraded = TMP / "degraded"
+    degraded.mkdir()
+    m = pd.read_parquet(FULL / "metrics.parquet")
+    m = m[m.model != "monolithic"]
+    m = m[~((m.delay_steps == 20) & (m.seed == 0) & (m.energy_lambda == 0.0) & (m.noise_k == 0.05))]
+    m.to_parquet(degraded / "metrics.parquet")
+    shutil.copy(FULL / "curves.parquet", degraded / "curves.parquet")
+    skipped = {"task_layout", "hand_paths", "hand_paths_per_delta", "mono_reach_hold_by_k",
+               "mono_energy_vs_hold_variance", "mono_sr_maps"}
+    stderr = check_output(degraded, degraded / "figures", [n for n in ALL_NAMES if n not in skipped])
+    for name in skipped:
+        assert f"skipping {name}:" in stderr, f"no note for {name}"
+    assert "no " + str(degraded / "trajectories.parquet") in stderr
+    values = figures.column_values(pd.read_parquet(degraded / "metrics.parquet"), figures.CC_DPOS)
+    assert int(values.partial.sum()) == 1
+
+
+@check("figures.py on metrics lacking a column: exit 2 naming the column")
+def _():
+    broken = TMP / "broken"
+    broken.mkdir()
+    pd.read_parquet(FULL / "metrics.parquet").drop(columns=["success_rate"]).to_parquet(broken / "metrics.parquet")
+    code, written, stderr = run_figures(broken, broken / "figures")
+    assert code == 2 and "success_rate" in stderr and not written, (code, stderr)
+
+
+@check("notebook: nbformat 4 JSON, no outputs, its code cells run headless on the synthetic set")
+def _():
+    nb = json.loads(Path("notebooks/figures.ipynb").read_text())
+    assert nb["nbformat"] == 4 and nb["nbformat_minor"] >= 4
+    code_cells = [c for c in nb["cells"] if c["cell_type"] == "code"]
+    assert code_cells and all(c["outputs"] == [] and c["execution_count"] is None for c in code_cells)
+    assert all(set(c) >= {"cell_type", "metadata", "source", "id"} for c in nb["cells"])
+    os.environ["FIGURES_RESULTS"] = str(FULL)
+    namespace = {"__name__": "__main__"}
+    drawn = []
+    for i, cell in enumerate(code_cells):
+        source = "".join(cell["source"])
+        with contextlib.redirect_stdout(io.StringIO()):  # the cells' printed tables are not the check's
+            exec(compile(source, f"figures.ipynb cell {i}", "exec"), namespace)
+        if i == 0:  # the setup cell defines draw(name): record every figure the notebook draws
+            original = namespace["draw"]
+            namespace["draw"] = lambda name, original=original: (drawn.append(name), original(name))[1]
+    assert namespace["results"].metrics is not None
+    assert set(drawn) == set(ALL_NAMES), set(ALL_NAMES) ^ set(drawn)
+
+
+passed = sum(1 for _, e in results_log if e is None)
+failed = len(results_log) - passed
+print(f"check_figures: {passed} passed, {failed} failed")
+sys.exit(1 if failed else 0)
+PY
