@@ -17,10 +17,15 @@ pub enum RngStream {
     Init = 0,
     /// Training trials (targets, forces), motor and sensory noise during training.
     Training = 1,
-    /// The fixed validation set and its noise (rebuilt identically at every validation).
-    Validation = 2,
-    /// The evaluation rollouts of PROTOCOL §5 and their noise.
-    Evaluation = 3,
+    /// The fixed validation reach set's noise (rebuilt identically at every validation).
+    ValidationReach = 2,
+    /// The fixed validation hold set's forces and noise.
+    ValidationHold = 3,
+    /// The evaluation reach rollouts' noise (PROTOCOL §5), shared by every condition and lesion.
+    EvaluationReach = 4,
+    /// The evaluation hold rollouts' forces (standard normal, scaled by each condition's σ) and
+    /// noise, shared by every condition and lesion.
+    EvaluationHold = 5,
 }
 
 /// The generator of `stream` for a run seeded with `seed`, at its start.
@@ -88,9 +93,9 @@ mod tests {
 
     #[test]
     fn streams_differ_and_depend_only_on_the_seed() {
-        let a = generator(1, RngStream::Validation).next_u64();
-        assert_eq!(a, generator(1, RngStream::Validation).next_u64());
-        assert_ne!(a, generator(1, RngStream::Evaluation).next_u64());
-        assert_ne!(a, generator(2, RngStream::Validation).next_u64());
+        let a = generator(1, RngStream::ValidationReach).next_u64();
+        assert_eq!(a, generator(1, RngStream::ValidationReach).next_u64());
+        assert_ne!(a, generator(1, RngStream::EvaluationReach).next_u64());
+        assert_ne!(a, generator(2, RngStream::ValidationReach).next_u64());
     }
 }
