@@ -1,0 +1,213 @@
+//! The bilateral controllers (PROTOCOL.md §2): two GRUs of 64 units (left L, right R), both fed
+//! x(t), and the shared readout u = σ(W_L h_L + W_R h_R + b). With the channel
+//! ([`ModelSpec::BilateralCc`]) each GRU's input is [x(t); c(t)], with
+//! c_L(t) = W_{R→L} h_R(t − ℓ) and c_R(t) = W_{L→R} h_L(t − ℓ), ℓ = max(δ, 1)
+//! (see [`crate::channel`]); without it ([`ModelSpec::Bilateral`]) the input is x(t) alone.
+//!
+//! Lesions ([`Lesion`]) zero the lesioned hemisphere's motor contribution and outgoing message;
+//! the taps report the contributions as they entered u (so the lesioned side's tap is zero).
+
+use candle_core::{DType, Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+
+use crate::channel::{Channel, DelayLine};
+use crate::error::{Error, Result};
+use crate::gru::{check_2d, GruCell};
+use crate::lesion::Lesion;
+use crate::parameters::Parameters;
+use crate::readout::{ReadoutBias, ReadoutWeight};
+use crate::spec::{check_dtype, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
+use crate::state::RecurrentState;
+use crate::{Controller, StepOutput, Taps};
+
+/// Two hemispheres with an optional delayed channel. Parameters, in order:
+/// `gru_left.{weight_ih, weight_hh, bias_ih, bias_hh}`, the same for `gru_right`
+/// (weight_ih (192, in) with in = 34, or 98 with the channel; weight_hh (192, 64); biases
+/// (192)), `readout_left.weight` (12, 64), `readout_right.weight` (12, 64), `readout.bias` (12),
+/// and with the channel `channel_right_to_left.weight` (64, 64),
+/// `channel_left_to_right.weight` (64, 64).
+#[derive(Debug, Clone)]
+pub struct Bilateral {
+    spec: ModelSpec,
+    inputs: usize,
+    gru_left: GruCell,
+    gru_right: GruCell,
+    readout_left: ReadoutWeight,
+    readout_right: ReadoutWeight,
+    bias: ReadoutBias,
+    channel: Option<Channel>,
+    params: Parameters,
+    device: Device,
+    dtype: DType,
+}
+
+impl Bilateral {
+    /// Builds and initialises the model; `delay_steps` = `Some(δ)` adds the channel with lag
+    /// max(δ, 1). Draw order: gru_left W_ih, W_hh; gru_right W_ih, W_hh; readout_left;
+    /// readout_right; W_{R→L}; W_{L→R}.
+    ///
+    /// # Errors
+    /// [`Error::UnsupportedDType`], [`Error::OutOfRange`] for `inputs == 0`, candle errors.
+    pub fn new(
+        delay_steps: Option<usize>,
+        inputs: usize,
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+        dtype: DType,
+    ) -> Result<Self> {
+        check_dtype("Bilateral::new", dtype)?;
+        let spec = match delay_steps {
+            Some(delay_steps) => ModelSpec::BilateralCc { delay_steps },
+            None => ModelSpec::Bilateral,
+        };
+        let h = HEMISPHERE_HIDDEN;
+        let gru_input = if delay_steps.is_some() {
+            inputs + h
+        } else {
+            inputs
+        };
+        let mut params = Parameters::new();
+        let gru_left = GruCell::init(&mut params, "gru_left", gru_input, h, rng, device, dtype)?;
+        let gru_right = GruCell::init(&mut params, "gru_right", gru_input, h, rng, device, dtype)?;
+        let readout_left =
+            ReadoutWeight::init(&mut params, "readout_left.weight", h, rng, device, dtype)?;
+        let readout_right =
+            ReadoutWeight::init(&mut params, "readout_right.weight", h, rng, device, dtype)?;
+        let bias = ReadoutBias::init(&mut params, device, dtype)?;
+        let channel = match delay_steps {
+            Some(d) => Some(Channel::init(&mut params, h, d, rng, device, dtype)?),
+            None => None,
+        };
+        Ok(Self {
+            spec,
+            inputs,
+            gru_left,
+            gru_right,
+            readout_left,
+            readout_right,
+            bias,
+            channel,
+            params,
+            device: device.clone(),
+            dtype,
+        })
+    }
+
+    /// The delay lines' length: ℓ = max(δ, 1) with the channel, 1 without.
+    pub fn lag(&self) -> usize {
+        self.channel.as_ref().map_or(1, Channel::lag)
+    }
+
+    /// The left hemisphere's GRU.
+    pub fn gru_left(&self) -> &GruCell {
+        &self.gru_left
+    }
+
+    /// The right hemisphere's GRU.
+    pub fn gru_right(&self) -> &GruCell {
+        &self.gru_right
+    }
+}
+
+impl Controller for Bilateral {
+    fn spec(&self) -> ModelSpec {
+        self.spec
+    }
+
+    fn input_size(&self) -> usize {
+        self.inputs
+    }
+
+    fn device(&self) -> &Device {
+        &self.device
+    }
+
+    fn dtype(&self) -> DType {
+        self.dtype
+    }
+
+    fn zero_state(&self, batch: usize) -> Result<RecurrentState> {
+        let line = DelayLine::zeros(
+            self.lag(),
+            batch,
+            HEMISPHERE_HIDDEN,
+            &self.device,
+            self.dtype,
+        )?;
+        Ok(RecurrentState::Bilateral {
+            left: line.clone(),
+            right: line,
+        })
+    }
+
+    fn step(&self, x: &Tensor, state: &RecurrentState, lesion: Lesion) -> Result<StepOutput> {
+        let (left, right) = match state {
+            RecurrentState::Bilateral { left, right }
+                if left.lag() == self.lag() && right.lag() == self.lag() =>
+            {
+                (left, right)
+            }
+            other => {
+                return Err(Error::StateMismatch {
+                    spec: self.spec,
+                    state: other.describe(),
+                })
+            }
+        };
+        let batch = check_2d("Bilateral::step input x", x, self.inputs)?;
+        if state.batch_size() != batch {
+            return Err(Error::Shape {
+                op: "Bilateral::step recurrent state",
+                expected: format!("({batch}, {HEMISPHERE_HIDDEN})"),
+                got: left.newest().dims().to_vec(),
+            });
+        }
+        let (h_left, h_right) = match &self.channel {
+            None => (
+                self.gru_left.step(x, left.newest())?,
+                self.gru_right.step(x, right.newest())?,
+            ),
+            Some(channel) => {
+                let (to_left, to_right) = channel.messages(left, right, lesion)?;
+                let x_left = Tensor::cat(&[x, &to_left], 1)?;
+                let x_right = Tensor::cat(&[x, &to_right], 1)?;
+                (
+                    self.gru_left.step(&x_left, left.newest())?,
+                    self.gru_right.step(&x_right, right.newest())?,
+                )
+            }
+        };
+        let zero = || Tensor::zeros((batch, COMMANDS), self.dtype, &self.device);
+        let v_left = if lesion.left_active() {
+            self.readout_left.contribution(&h_left)?
+        } else {
+            zero()?
+        };
+        let v_right = if lesion.right_active() {
+            self.readout_right.contribution(&h_right)?
+        } else {
+            zero()?
+        };
+        let v = match lesion {
+            Lesion::None => (&v_left + &v_right)?,
+            Lesion::Left => v_right.clone(),
+            Lesion::Right => v_left.clone(),
+        };
+        let command = self.bias.command(&v)?;
+        Ok(StepOutput {
+            command,
+            state: RecurrentState::Bilateral {
+                left: left.pushed(h_left),
+                right: right.pushed(h_right),
+            },
+            taps: Some(Taps {
+                left: v_left,
+                right: v_right,
+            }),
+        })
+    }
+
+    fn parameters(&self) -> &Parameters {
+        &self.params
+    }
+}

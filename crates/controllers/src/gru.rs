@@ -1,0 +1,417 @@
+//! A GRU cell with PyTorch's `GRUCell` equations, gate order and parameter layout.
+//!
+//! With x (B, in), h (B, H), stacked weights W_ih (3H, in), W_hh (3H, H) and biases b_ih, b_hh
+//! (3H), gates in the order (r, z, n):
+//!
+//! ```text
+//! r  = σ(W_ir x + b_ir + W_hr h + b_hr)
+//! z  = σ(W_iz x + b_iz + W_hz h + b_hz)
+//! n  = tanh(W_in x + b_in + r ⊙ (W_hn h + b_hn))
+//! h' = (1 − z) ⊙ n + z ⊙ h
+//! ```
+//!
+//! [`GruCell::step`] is the fast path used by the models: one fused (B, in)·(in, 3H) and one
+//! (B, H)·(H, 3H) matmul per step, biases added as a (B, 1)·(1, 3H) outer product with a ones
+//! column (its backward is a matmul instead of candle's slow broadcast sum), tanh computed as
+//! 2σ(2x) − 1 (candle's tanh is ~5× slower than its sigmoid, CANDLE_NOTES.md) and
+//! h' = n + z ⊙ (h − n). [`GruCell::step_reference`] is the readable per-gate version; a test
+//! asserts that both agree in values and gradients.
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::ops::sigmoid;
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
+use crate::parameters::Parameters;
+
+/// tanh(x) = 2σ(2x) − 1, same shape as `x`.
+pub(crate) fn tanh_via_sigmoid(x: &Tensor) -> Result<Tensor> {
+    Ok(sigmoid(&x.affine(2.0, 0.0)?)?.affine(2.0, -1.0)?)
+}
+
+/// `ones (B, 1) · bias (1, N)`: the bias broadcast to (B, N) through a matmul, whose backward
+/// (onesᵀ · grad) is much cheaper than that of `broadcast_add` in candle 0.11.
+pub(crate) fn bias_rows(ones: &Tensor, bias: &Tensor) -> Result<Tensor> {
+    Ok(ones.matmul(&bias.unsqueeze(0)?)?)
+}
+
+/// A (B, 1) column of ones in `like`'s dtype and device.
+pub(crate) fn ones_column(batch: usize, like: &Tensor) -> Result<Tensor> {
+    Ok(Tensor::ones((batch, 1), like.dtype(), like.device())?)
+}
+
+/// Checks that `t` is (batch, `cols`); returns the batch size.
+pub(crate) fn check_2d(op: &'static str, t: &Tensor, cols: usize) -> Result<usize> {
+    match t.dims() {
+        &[b, c] if c == cols => Ok(b),
+        other => Err(Error::Shape {
+            op,
+            expected: format!("(batch, {cols})"),
+            got: other.to_vec(),
+        }),
+    }
+}
+
+/// One GRU cell (PyTorch `GRUCell` layout). Parameters, registered under `prefix`:
+/// `weight_ih` (3H, in), `weight_hh` (3H, H), `bias_ih` (3H), `bias_hh` (3H).
+#[derive(Debug, Clone)]
+pub struct GruCell {
+    weight_ih: Var,
+    weight_hh: Var,
+    bias_ih: Var,
+    bias_hh: Var,
+    input_size: usize,
+    hidden_size: usize,
+}
+
+impl GruCell {
+    /// Creates the cell's four parameters in `params` (in the order `weight_ih`, `weight_hh`,
+    /// `bias_ih`, `bias_hh`) with MotorNet's GRU-policy init: W_ih Xavier-uniform on the stacked
+    /// (3H, in) tensor, W_hh orthogonal on the stacked (3H, H) tensor (so W_hhᵀ W_hh = I_H),
+    /// biases zero. Draws W_ih then W_hh from `rng`, row-major.
+    ///
+    /// # Errors
+    /// [`Error::OutOfRange`] for a zero size; candle errors.
+    pub(crate) fn init(
+        params: &mut Parameters,
+        prefix: &str,
+        input_size: usize,
+        hidden_size: usize,
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+        dtype: DType,
+    ) -> Result<Self> {
+        let g = 3 * hidden_size;
+        let w_ih = xavier_uniform(g, input_size, rng)?;
+        let w_hh = orthogonal(g, hidden_size, rng)?;
+        let weight_ih = params.push(
+            &format!("{prefix}.weight_ih"),
+            tensor_from_f64(w_ih, &[g, input_size], device, dtype)?,
+        )?;
+        let weight_hh = params.push(
+            &format!("{prefix}.weight_hh"),
+            tensor_from_f64(w_hh, &[g, hidden_size], device, dtype)?,
+        )?;
+        let bias_ih = params.push(
+            &format!("{prefix}.bias_ih"),
+            Tensor::zeros(g, dtype, device)?,
+        )?;
+        let bias_hh = params.push(
+            &format!("{prefix}.bias_hh"),
+            Tensor::zeros(g, dtype, device)?,
+        )?;
+        Ok(Self {
+            weight_ih,
+            weight_hh,
+            bias_ih,
+            bias_hh,
+            input_size,
+            hidden_size,
+        })
+    }
+
+    /// Input width `in`.
+    pub fn input_size(&self) -> usize {
+        self.input_size
+    }
+
+    /// Hidden width H.
+    pub fn hidden_size(&self) -> usize {
+        self.hidden_size
+    }
+
+    /// The stacked input weight W_ih (3H, in).
+    pub fn weight_ih(&self) -> &Var {
+        &self.weight_ih
+    }
+
+    /// The stacked recurrent weight W_hh (3H, H).
+    pub fn weight_hh(&self) -> &Var {
+        &self.weight_hh
+    }
+
+    fn check(&self, x: &Tensor, h: &Tensor) -> Result<usize> {
+        let b = check_2d("GruCell::step input x", x, self.input_size)?;
+        let bh = check_2d("GruCell::step hidden h", h, self.hidden_size)?;
+        if b != bh {
+            return Err(Error::Shape {
+                op: "GruCell::step hidden h",
+                expected: format!("({b}, {})", self.hidden_size),
+                got: h.dims().to_vec(),
+            });
+        }
+        Ok(b)
+    }
+
+    /// One step, fast path: x (B, in), h (B, H) → h' (B, H).
+    ///
+    /// # Errors
+    /// [`Error::Shape`] for mismatched inputs; candle errors.
+    pub fn step(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
+        let b = self.check(x, h)?;
+        let hs = self.hidden_size;
+        let ones = ones_column(b, x)?;
+        // (B, 3H) input and recurrent projections, biases included.
+        let gi = (x.matmul(&self.weight_ih.t()?)? + bias_rows(&ones, &self.bias_ih)?)?;
+        let gh = (h.matmul(&self.weight_hh.t()?)? + bias_rows(&ones, &self.bias_hh)?)?;
+        let rz = sigmoid(&(gi.narrow(1, 0, 2 * hs)? + gh.narrow(1, 0, 2 * hs)?)?)?;
+        let r = rz.narrow(1, 0, hs)?;
+        let z = rz.narrow(1, hs, hs)?;
+        let n = tanh_via_sigmoid(&(gi.narrow(1, 2 * hs, hs)? + (r * gh.narrow(1, 2 * hs, hs)?)?)?)?;
+        Ok((&n + (z * (h - &n)?)?)?)
+    }
+
+    /// One step, readable reference: the equations of the module docs gate by gate, with
+    /// `broadcast_add` biases and candle's `tanh`. Same shapes and result as [`GruCell::step`].
+    ///
+    /// # Errors
+    /// [`Error::Shape`] for mismatched inputs; candle errors.
+    pub fn step_reference(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
+        self.check(x, h)?;
+        let hs = self.hidden_size;
+        let w_ih = self.weight_ih.as_tensor();
+        let w_hh = self.weight_hh.as_tensor();
+        let b_ih = self.bias_ih.as_tensor();
+        let b_hh = self.bias_hh.as_tensor();
+        let gate = |k: usize, w: &Tensor, b: &Tensor, v: &Tensor| -> Result<Tensor> {
+            let wk = w.narrow(0, k * hs, hs)?;
+            let bk = b.narrow(0, k * hs, hs)?;
+            Ok(v.matmul(&wk.t()?)?.broadcast_add(&bk)?)
+        };
+        let r = sigmoid(&(gate(0, w_ih, b_ih, x)? + gate(0, w_hh, b_hh, h)?)?)?;
+        let z = sigmoid(&(gate(1, w_ih, b_ih, x)? + gate(1, w_hh, b_hh, h)?)?)?;
+        let n = (gate(2, w_ih, b_ih, x)? + (&r * gate(2, w_hh, b_hh, h)?)?)?.tanh()?;
+        let one_minus_z = z.affine(-1.0, 1.0)?;
+        Ok(((one_minus_z * n)? + (z * h)?)?)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    fn sig(v: f64) -> f64 {
+        1.0 / (1.0 + (-v).exp())
+    }
+
+    /// A cell with 2 inputs and 3 hidden units and the given weights (row-major, PyTorch layout).
+    fn small_cell(
+        dtype: DType,
+        w_ih: &[f64; 18],
+        w_hh: &[f64; 27],
+        b_ih: &[f64; 9],
+        b_hh: &[f64; 9],
+    ) -> GruCell {
+        let mut params = Parameters::new();
+        let mut rng = ChaCha8Rng::seed_from_u64(0);
+        let cell = GruCell::init(&mut params, "gru", 2, 3, &mut rng, &Device::Cpu, dtype).unwrap();
+        let t = |v: &[f64], s: &[usize]| Tensor::from_vec(v.to_vec(), s, &Device::Cpu).unwrap();
+        params.set("gru.weight_ih", &t(w_ih, &[9, 2])).unwrap();
+        params.set("gru.weight_hh", &t(w_hh, &[9, 3])).unwrap();
+        params.set("gru.bias_ih", &t(b_ih, &[9])).unwrap();
+        params.set("gru.bias_hh", &t(b_hh, &[9])).unwrap();
+        cell
+    }
+
+    /// The hand-computed case: PyTorch's equations written out element by element in f64,
+    /// independent of the candle code.
+    #[test]
+    fn step_matches_a_hand_computed_case() {
+        let w_ih: [f64; 18] = [
+            0.1, -0.2, 0.3, 0.4, -0.5, 0.6, // r rows
+            0.7, -0.8, 0.9, 0.05, -0.15, 0.25, // z rows
+            0.35, -0.45, 0.55, 0.65, -0.75, 0.85, // n rows
+        ];
+        let w_hh: [f64; 27] = [
+            0.2, 0.1, -0.1, -0.3, 0.2, 0.4, 0.5, -0.6, 0.1, // r rows
+            0.3, -0.2, 0.2, 0.1, 0.1, -0.4, -0.2, 0.3, 0.6, // z rows
+            -0.5, 0.4, 0.3, 0.2, -0.1, 0.7, 0.6, 0.2, -0.3, // n rows
+        ];
+        let b_ih: [f64; 9] = [0.01, -0.02, 0.03, 0.04, -0.05, 0.06, 0.07, -0.08, 0.09];
+        let b_hh: [f64; 9] = [-0.03, 0.02, 0.05, -0.01, 0.04, -0.06, 0.02, 0.03, -0.04];
+        let xs = [[0.5, -1.0], [2.0, 0.25]];
+        let hs = [[0.1, -0.2, 0.3], [-0.7, 0.4, 0.0]];
+
+        let mut expected = Vec::new();
+        for (x, h) in xs.iter().zip(&hs) {
+            let ix = |row: usize| b_ih[row] + w_ih[2 * row] * x[0] + w_ih[2 * row + 1] * x[1];
+            let hh = |row: usize| b_hh[row] + (0..3).map(|c| w_hh[3 * row + c] * h[c]).sum::<f64>();
+            for (j, h_j) in h.iter().enumerate() {
+                let r = sig(ix(j) + hh(j));
+                let z = sig(ix(3 + j) + hh(3 + j));
+                let n = (ix(6 + j) + r * hh(6 + j)).tanh();
+                expected.push((1.0 - z) * n + z * h_j);
+            }
+        }
+
+        for (dtype, tol) in [(DType::F64, 1e-12), (DType::F32, 2e-6)] {
+            let cell = small_cell(dtype, &w_ih, &w_hh, &b_ih, &b_hh);
+            let x = Tensor::new(&xs, &Device::Cpu)
+                .unwrap()
+                .to_dtype(dtype)
+                .unwrap();
+            let h = Tensor::new(&hs, &Device::Cpu)
+                .unwrap()
+                .to_dtype(dtype)
+                .unwrap();
+            for out in [
+                cell.step(&x, &h).unwrap(),
+                cell.step_reference(&x, &h).unwrap(),
+            ] {
+                let got: Vec<f64> = out
+                    .to_dtype(DType::F64)
+                    .unwrap()
+                    .flatten_all()
+                    .unwrap()
+                    .to_vec1()
+                    .unwrap();
+                for (g, e) in got.iter().zip(&expected) {
+                    assert!((g - e).abs() < tol, "{dtype:?}: got {g}, expected {e}");
+                }
+            }
+        }
+    }
+
+    fn random_tensor(rng: &mut ChaCha8Rng, shape: &[usize]) -> Tensor {
+        let n = shape.iter().product();
+        let v = xavier_uniform(n, 1, rng).unwrap();
+        Tensor::from_vec(v, shape, &Device::Cpu)
+            .unwrap()
+            .affine(3.0, 0.0)
+            .unwrap()
+    }
+
+    fn random_cell(rng: &mut ChaCha8Rng, input: usize, hidden: usize) -> (GruCell, Parameters) {
+        let mut params = Parameters::new();
+        let cell = GruCell::init(
+            &mut params,
+            "gru",
+            input,
+            hidden,
+            rng,
+            &Device::Cpu,
+            DType::F64,
+        )
+        .unwrap();
+        // Non-zero biases so that their gradients are exercised too.
+        params
+            .set("gru.bias_ih", &random_tensor(rng, &[3 * hidden]))
+            .unwrap();
+        params
+            .set("gru.bias_hh", &random_tensor(rng, &[3 * hidden]))
+            .unwrap();
+        (cell, params)
+    }
+
+    /// Loss = Σ c ⊙ h₂ after two steps, so gradients go through the recurrence.
+    fn two_step_loss(cell: &GruCell, fast: bool, x: &Tensor, h0: &Tensor, c: &Tensor) -> Tensor {
+        let f = |x: &Tensor, h: &Tensor| {
+            if fast {
+                cell.step(x, h).unwrap()
+            } else {
+                cell.step_reference(x, h).unwrap()
+            }
+        };
+        let h1 = f(x, h0);
+        let h2 = f(&x.affine(-0.5, 0.1).unwrap(), &h1);
+        (h2 * c).unwrap().sum_all().unwrap()
+    }
+
+    #[test]
+    fn fast_and_reference_paths_agree_in_values_and_gradients() {
+        let mut rng = ChaCha8Rng::seed_from_u64(42);
+        let (cell, params) = random_cell(&mut rng, 5, 4);
+        let x = Var::from_tensor(&random_tensor(&mut rng, &[3, 5])).unwrap();
+        let h0 = Var::from_tensor(&random_tensor(&mut rng, &[3, 4])).unwrap();
+        let c = random_tensor(&mut rng, &[3, 4]);
+        let lf = two_step_loss(&cell, true, &x, &h0, &c);
+        let lr = two_step_loss(&cell, false, &x, &h0, &c);
+        let (lf_v, lr_v) = (
+            lf.to_scalar::<f64>().unwrap(),
+            lr.to_scalar::<f64>().unwrap(),
+        );
+        assert!((lf_v - lr_v).abs() < 1e-12, "{lf_v} vs {lr_v}");
+        let gf = lf.backward().unwrap();
+        let gr = lr.backward().unwrap();
+        let mut wrt: Vec<(String, Var)> = params
+            .iter()
+            .map(|(n, v)| (n.to_string(), v.clone()))
+            .collect();
+        wrt.push(("x".into(), x.clone()));
+        wrt.push(("h0".into(), h0.clone()));
+        for (name, v) in &wrt {
+            let a = gf.get(v).unwrap();
+            let b = gr.get(v).unwrap();
+            let diff = (a - b)
+                .unwrap()
+                .abs()
+                .unwrap()
+                .max_all()
+                .unwrap()
+                .to_scalar::<f64>()
+                .unwrap();
+            assert!(diff < 1e-12, "{name}: max gradient difference {diff}");
+        }
+    }
+
+    /// The fast path's gradients against central finite differences, for every parameter entry
+    /// (f64, step 1e-6).
+    #[test]
+    fn fast_path_gradients_match_finite_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let (cell, params) = random_cell(&mut rng, 3, 2);
+        let x = random_tensor(&mut rng, &[2, 3]);
+        let h0 = random_tensor(&mut rng, &[2, 2]);
+        let c = random_tensor(&mut rng, &[2, 2]);
+        let grads = two_step_loss(&cell, true, &x, &h0, &c).backward().unwrap();
+        let eps = 1e-6;
+        for (name, var) in params.iter() {
+            let analytic: Vec<f64> = grads
+                .get(var)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1()
+                .unwrap();
+            let base: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
+            for i in 0..base.len() {
+                let eval = |delta: f64| {
+                    let mut v = base.clone();
+                    v[i] += delta;
+                    params
+                        .set(
+                            name,
+                            &Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap(),
+                        )
+                        .unwrap();
+                    two_step_loss(&cell, true, &x, &h0, &c)
+                        .to_scalar::<f64>()
+                        .unwrap()
+                };
+                let numeric = (eval(eps) - eval(-eps)) / (2.0 * eps);
+                eval(0.0);
+                let err = (numeric - analytic[i]).abs();
+                assert!(
+                    err < 1e-7 * (1.0 + numeric.abs()),
+                    "{name}[{i}]: analytic {} vs numeric {numeric}",
+                    analytic[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn mismatched_shapes_are_rejected() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (cell, _) = random_cell(&mut rng, 3, 2);
+        let x = Tensor::zeros((4, 3), DType::F64, &Device::Cpu).unwrap();
+        let bad_x = Tensor::zeros((4, 5), DType::F64, &Device::Cpu).unwrap();
+        let h = Tensor::zeros((4, 2), DType::F64, &Device::Cpu).unwrap();
+        let bad_h = Tensor::zeros((3, 2), DType::F64, &Device::Cpu).unwrap();
+        assert!(matches!(cell.step(&bad_x, &h), Err(Error::Shape { .. })));
+        assert!(matches!(cell.step(&x, &bad_h), Err(Error::Shape { .. })));
+        assert!(cell.step(&x, &h).is_ok());
+    }
+}

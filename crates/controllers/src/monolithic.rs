@@ -1,0 +1,115 @@
+//! The monolithic controller (PROTOCOL.md §2): one GRU of 128 units fed x(t), readout
+//! u = σ(W h + b). It has no hemispheres, so lesions other than `none` and contribution taps
+//! are rejected with typed errors.
+
+use candle_core::{DType, Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+
+use crate::error::{Error, Result};
+use crate::gru::GruCell;
+use crate::lesion::Lesion;
+use crate::parameters::Parameters;
+use crate::readout::{ReadoutBias, ReadoutWeight};
+use crate::spec::{check_dtype, ModelSpec, MONOLITHIC_HIDDEN};
+use crate::state::RecurrentState;
+use crate::{Controller, StepOutput};
+
+/// One GRU (128) and a readout. Parameters, in order: `gru.weight_ih` (384, in),
+/// `gru.weight_hh` (384, 128), `gru.bias_ih` (384), `gru.bias_hh` (384), `readout.weight`
+/// (12, 128), `readout.bias` (12).
+#[derive(Debug, Clone)]
+pub struct Monolithic {
+    gru: GruCell,
+    readout: ReadoutWeight,
+    bias: ReadoutBias,
+    params: Parameters,
+    device: Device,
+    dtype: DType,
+}
+
+impl Monolithic {
+    /// Builds and initialises the model (draw order: W_ih, W_hh, readout weight).
+    ///
+    /// # Errors
+    /// [`Error::UnsupportedDType`], [`Error::OutOfRange`] for `inputs == 0`, candle errors.
+    pub fn new(inputs: usize, rng: &mut ChaCha8Rng, device: &Device, dtype: DType) -> Result<Self> {
+        check_dtype("Monolithic::new", dtype)?;
+        let mut params = Parameters::new();
+        let gru = GruCell::init(
+            &mut params,
+            "gru",
+            inputs,
+            MONOLITHIC_HIDDEN,
+            rng,
+            device,
+            dtype,
+        )?;
+        let readout = ReadoutWeight::init(
+            &mut params,
+            "readout.weight",
+            MONOLITHIC_HIDDEN,
+            rng,
+            device,
+            dtype,
+        )?;
+        let bias = ReadoutBias::init(&mut params, device, dtype)?;
+        Ok(Self {
+            gru,
+            readout,
+            bias,
+            params,
+            device: device.clone(),
+            dtype,
+        })
+    }
+}
+
+impl Controller for Monolithic {
+    fn spec(&self) -> ModelSpec {
+        ModelSpec::Monolithic
+    }
+
+    fn input_size(&self) -> usize {
+        self.gru.input_size()
+    }
+
+    fn device(&self) -> &Device {
+        &self.device
+    }
+
+    fn dtype(&self) -> DType {
+        self.dtype
+    }
+
+    fn zero_state(&self, batch: usize) -> Result<RecurrentState> {
+        Ok(RecurrentState::Monolithic {
+            hidden: Tensor::zeros((batch, MONOLITHIC_HIDDEN), self.dtype, &self.device)?,
+        })
+    }
+
+    fn step(&self, x: &Tensor, state: &RecurrentState, lesion: Lesion) -> Result<StepOutput> {
+        if lesion != Lesion::None {
+            return Err(Error::LesionUnsupported {
+                spec: self.spec(),
+                lesion,
+            });
+        }
+        let RecurrentState::Monolithic { hidden } = state else {
+            return Err(Error::StateMismatch {
+                spec: self.spec(),
+                state: state.describe(),
+            });
+        };
+        let h = self.gru.step(x, hidden)?;
+        let command = self.bias.command(&self.readout.contribution(&h)?)?;
+        Ok(StepOutput {
+            command,
+            state: RecurrentState::Monolithic { hidden: h },
+            taps: None,
+        })
+    }
+
+    fn parameters(&self) -> &Parameters {
+        &self.params
+    }
+}
