@@ -1,1 +1,25 @@
-//! plant
+//! The bimanual musculoskeletal plant of PROTOCOL.md §1 as differentiable candle operations.
+//!
+//! Two MotorNet `RigidTendonArm26` arms (two-link skeleton, six rigid-tendon Hill muscles,
+//! explicit Euler at dt = 0.01 s), simulated as one batch of 2B rows so every operation of a
+//! step runs once for both arms; the delayed sensory input of §1.6; and the reach and hold trials
+//! of §3 and §5 shared by training and evaluation.
+//!
+//! Layering (as in MotorNet): [`skeleton`] and [`muscle`] never see each other; [`geometry`]
+//! maps joints to muscle paths; [`arm`] composes them and owns the integrator; [`bimanual`]
+//! places two mirrored arms in the world; [`sensory`] owns the delays and the observation;
+//! [`task`] defines the trials. [`params`] names every published constant once.
+
+pub mod arm;
+mod checks;
+pub mod error;
+pub mod geometry;
+pub mod muscle;
+pub mod params;
+pub mod skeleton;
+
+pub use arm::{ArmConstants, ArmState};
+pub use error::{PlantError, Result};
+pub use geometry::Geometry;
+pub use muscle::MuscleState;
+pub use skeleton::JointState;

@@ -1,0 +1,85 @@
+//! Small private helpers: constant tensors and input validation.
+
+use candle_core::{DType, Device, Tensor};
+
+use crate::error::{PlantError, Result};
+
+/// A constant tensor of shape `dims` built from f64 values, converted to `dtype` on `device`.
+pub(crate) fn constant(
+    values: &[f64],
+    dims: &[usize],
+    device: &Device,
+    dtype: DType,
+) -> Result<Tensor> {
+    Ok(Tensor::from_slice(values, dims, device)?.to_dtype(dtype)?)
+}
+
+/// Fails with [`PlantError::Shape`] unless `t` has exactly the dimensions `expected`.
+pub(crate) fn shape(
+    op: &'static str,
+    input: &'static str,
+    t: &Tensor,
+    expected: &[usize],
+) -> Result<()> {
+    if t.dims() != expected {
+        return Err(PlantError::Shape {
+            op,
+            input,
+            expected: expected.to_vec(),
+            got: t.dims().to_vec(),
+        });
+    }
+    Ok(())
+}
+
+/// Fails with [`PlantError::DType`] unless `t` has dtype `expected`.
+pub(crate) fn dtype(
+    op: &'static str,
+    input: &'static str,
+    t: &Tensor,
+    expected: DType,
+) -> Result<()> {
+    if t.dtype() != expected {
+        return Err(PlantError::DType {
+            op,
+            input,
+            expected,
+            got: t.dtype(),
+        });
+    }
+    Ok(())
+}
+
+/// Fails with [`PlantError::NonFinite`] if `t` holds a NaN or an infinity.
+///
+/// One reduction (a sum of the detached tensor, read back as f64): NaN and ±inf propagate into
+/// the sum (inf − inf is NaN). A finite input whose sum overflows (|values| near 1e38 in f32)
+/// is also reported, which no physical command or load comes near.
+pub(crate) fn finite(op: &'static str, input: &'static str, t: &Tensor) -> Result<()> {
+    let sum = t
+        .detach()
+        .sum_all()?
+        .to_dtype(DType::F64)?
+        .to_scalar::<f64>()?;
+    if !sum.is_finite() {
+        return Err(PlantError::NonFinite {
+            op,
+            input,
+            shape: t.dims().to_vec(),
+        });
+    }
+    Ok(())
+}
+
+/// Shape, dtype and finiteness of one input, in that order.
+pub(crate) fn input(
+    op: &'static str,
+    name: &'static str,
+    t: &Tensor,
+    dims: &[usize],
+    dt: DType,
+) -> Result<()> {
+    shape(op, name, t, dims)?;
+    dtype(op, name, t, dt)?;
+    finite(op, name, t)
+}
