@@ -44,8 +44,8 @@ import pyarrow.parquet as pq
 from PIL import Image
 
 sys.path.insert(0, "scripts")
-import figures  # noqa: E402
-import synthetic_results  # noqa: E402
+import figures
+import synthetic_results
 
 TMP = Path(sys.argv[1])
 PYTHON = sys.executable

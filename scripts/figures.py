@@ -33,16 +33,16 @@ import argparse
 import math
 import sys
 import traceback
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional, Sequence
 
 import matplotlib
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure  # figures are built without pyplot: no backend, no global state
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Rectangle
+from matplotlib.patches import Circle, Patch
 
 # ---- published constants used by the drawings --------------------------------------------------
 TARGET_RADIUS_M = 0.08  # reach targets 0.08 m from the start [paper, PROTOCOL §3]
@@ -144,7 +144,7 @@ class Column:
 
     label: str
     model: str
-    deltas: Optional[tuple[int, ...]]
+    deltas: tuple[int, ...] | None
     color: str
 
     @property
@@ -181,8 +181,7 @@ STUDY_COLUMNS = (CC_DPOS, CC_D0, BILATERAL, MONOLITHIC)
 
 _DELTA_COLORS = {0: "#ff7f0e", 5: "#2ca02c", 10: "#17becf", 20: "#9467bd"}
 PER_DELTA_COLUMNS = tuple(
-    Column(f"Bi w/ CC, δ={d} ({d * STEP_MS} ms)", "bilateral_cc", (d,), _DELTA_COLORS[d])
-    for d in ALL_DELTAS
+    Column(f"Bi w/ CC, δ={d} ({d * STEP_MS} ms)", "bilateral_cc", (d,), _DELTA_COLORS[d]) for d in ALL_DELTAS
 ) + (BILATERAL, MONOLITHIC)
 """One column per delay beside the two channel-less models ("every figure per individual δ")."""
 
@@ -194,9 +193,9 @@ COLUMN_SETS = {"study": STUDY_COLUMNS, "per_delta": PER_DELTA_COLUMNS}
 class Results:
     """The merged results; a table is None when its file is absent."""
 
-    metrics: Optional[pd.DataFrame]
-    curves: Optional[pd.DataFrame]
-    trajectories: Optional[pd.DataFrame]
+    metrics: pd.DataFrame | None
+    curves: pd.DataFrame | None
+    trajectories: pd.DataFrame | None
     notes: list[str]
 
 
@@ -214,7 +213,7 @@ def load_results(directory: str | Path) -> Results:
 
     Raises :class:`SchemaError` when a present file lacks a needed column."""
     directory = Path(directory)
-    tables: dict[str, Optional[pd.DataFrame]] = {}
+    tables: dict[str, pd.DataFrame | None] = {}
     notes: list[str] = []
     for name in SCHEMAS:
         path = directory / f"{name}.parquet"
@@ -309,7 +308,7 @@ def _new_figure(width: float, height: float) -> Figure:
 # ---- figures: geometry -------------------------------------------------------------------------
 def _start_rows(trajectories: pd.DataFrame) -> pd.DataFrame:
     """Step-0 rows (state after reset) of the first trial of the first run: one row per hand."""
-    first_run = sorted(trajectories["run_id"].unique())[0]
+    first_run = min(trajectories["run_id"].unique())
     rows = trajectories[(trajectories["run_id"] == first_run) & (trajectories["step"] == 0)]
     first_trial = rows["trial"].min()
     return rows[rows["trial"] == first_trial].sort_values("hand")
@@ -340,7 +339,9 @@ def fig_task_layout(trajectories: pd.DataFrame) -> Figure:
         ax.add_patch(Circle((cx, cy), REACH_TOLERANCE_M, fill=False, ec="k", lw=0.8, ls=":"))
     ax.plot([], [], "o", color="k", label="shoulder, elbow joints")
     ax.plot([], [], "+", color="k", label=f"{N_TARGETS} targets at {TARGET_RADIUS_M} m")
-    ax.add_patch(Circle((math.nan, math.nan), 0.01, fc="0.7", alpha=0.4, label=f"tolerance r = {REACH_TOLERANCE_M} m"))
+    ax.add_patch(
+        Circle((math.nan, math.nan), 0.01, fc="0.7", alpha=0.4, label=f"tolerance r = {REACH_TOLERANCE_M} m")
+    )
     ax.plot([], [], "--", color="0.6", lw=0.8, label=f"reach16 ring ({OOD_TARGET_RADIUS_M} m)")
     ax.set_aspect("equal")
     ax.set_xlim(-0.65, 0.65)
@@ -353,7 +354,7 @@ def fig_task_layout(trajectories: pd.DataFrame) -> Figure:
     return fig
 
 
-def _pick_run(trajectories: pd.DataFrame, column: Column) -> Optional[str]:
+def _pick_run(trajectories: pd.DataFrame, column: Column) -> str | None:
     rows = column.select(trajectories)
     if rows.empty:
         return None
@@ -401,8 +402,9 @@ def fig_hand_paths(trajectories: pd.DataFrame, columns: Sequence[Column] = STUDY
                     continue
                 color = cmap(int(trial_rows["target_index"].iloc[0]) / N_TARGETS)
                 ax.plot(trial_rows["hand_x_m"], trial_rows["hand_y_m"], "-", color=color, lw=1.2)
-                ax.plot(trial_rows["hand_x_m"].iloc[-1], trial_rows["hand_y_m"].iloc[-1], "o", color=color,
-                        ms=3)
+                ax.plot(
+                    trial_rows["hand_x_m"].iloc[-1], trial_rows["hand_y_m"].iloc[-1], "o", color=color, ms=3
+                )
                 target = (trial_rows["target_x_m"].iloc[0], trial_rows["target_y_m"].iloc[0])
                 ax.add_patch(Circle(target, REACH_TOLERANCE_M, fill=False, ec=color, lw=0.8))
             ax.set_xlim(start["hand_x_m"] - half_width, start["hand_x_m"] + half_width)
@@ -423,8 +425,10 @@ def fig_hand_paths(trajectories: pd.DataFrame, columns: Sequence[Column] = STUDY
     handles = [Line2D([], [], color=cmap(i / N_TARGETS), label=f"target {i}") for i in range(N_TARGETS)]
     handles.append(Line2D([], [], color="0.5", lw=0.6, label="same hand at rest"))
     fig.legend(handles=handles, loc="outside lower center", ncol=9, fontsize=7)
-    fig.suptitle(f"Hand paths of a trained run per target (reach; circles: {REACH_TOLERANCE_M} m "
-                 "tolerance; dots: final position)")
+    fig.suptitle(
+        f"Hand paths of a trained run per target (reach; circles: {REACH_TOLERANCE_M} m "
+        "tolerance; dots: final position)"
+    )
     return fig
 
 
@@ -440,9 +444,15 @@ def fig_sr_box(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS)
     for i, column in enumerate(present):
         values = column_values(metrics, column)
         sr = values["success_rate"].dropna().to_numpy()
-        ax.boxplot([sr], positions=[i], widths=0.5, showfliers=False, patch_artist=True,
-                   boxprops={"facecolor": column.color, "alpha": 0.35},
-                   medianprops={"color": "k"})
+        ax.boxplot(
+            [sr],
+            positions=[i],
+            widths=0.5,
+            showfliers=False,
+            patch_artist=True,
+            boxprops={"facecolor": column.color, "alpha": 0.35},
+            medianprops={"color": "k"},
+        )
         ax.plot(i + jitter.uniform(-0.15, 0.15, sr.size), sr, ".", color=column.color, ms=4, alpha=0.8)
         mean, sd = mean_sd(values["success_rate"])
         ax.plot(i, mean, "D", color="k", ms=5)
@@ -456,10 +466,17 @@ def fig_sr_box(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS)
     return fig
 
 
-def _heatmap(ax, table: pd.DataFrame, title: str, vmin: float = 0.0, vmax: float = 1.0,
-             flags: Optional[pd.DataFrame] = None):
-    image = ax.imshow(table.to_numpy(dtype=float), origin="lower", cmap="viridis", vmin=vmin, vmax=vmax,
-                      aspect="auto")
+def _heatmap(
+    ax,
+    table: pd.DataFrame,
+    title: str,
+    vmin: float = 0.0,
+    vmax: float = 1.0,
+    flags: pd.DataFrame | None = None,
+):
+    image = ax.imshow(
+        table.to_numpy(dtype=float), origin="lower", cmap="viridis", vmin=vmin, vmax=vmax, aspect="auto"
+    )
     ax.set_xticks(range(table.shape[1]), [format_number(v) for v in table.columns])
     ax.set_yticks(range(table.shape[0]), [format_number(v) for v in table.index])
     for r in range(table.shape[0]):
@@ -493,8 +510,9 @@ def _panel_grid(fig: Figure, n: int) -> list:
     return axes[:n]
 
 
-def fig_sr_heatmaps(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS,
-                    condition: str = "id") -> Figure:
+def fig_sr_heatmaps(
+    metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS, condition: str = "id"
+) -> Figure:
     """λ×k heat maps, one per column: the mean SR over seeds per cell at ``condition``, lesion none,
     annotated; † marks a cell with a partial δ average."""
     present = _present(metrics, columns, condition)
@@ -506,16 +524,18 @@ def fig_sr_heatmaps(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COL
     for ax, column in zip(axes, present):
         values = column_values(metrics, column, condition)
         table = cell_means(values)
-        flags = values.pivot_table(index="energy_lambda", columns="noise_k", values="partial",
-                                   aggfunc="max").reindex(index=table.index, columns=table.columns)
+        flags = values.pivot_table(
+            index="energy_lambda", columns="noise_k", values="partial", aggfunc="max"
+        ).reindex(index=table.index, columns=table.columns)
         image = _heatmap(ax, table, column.label, flags=flags.fillna(False).astype(bool))
     fig.colorbar(image, ax=axes, label=f"mean {LABELS['success_rate']}", shrink=0.9)
     fig.suptitle(f"Mean success rate per (λ, k) cell, condition {condition}, no lesion (over seeds)")
     return fig
 
 
-def fig_metric_bars(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS,
-                    factor: str = "noise_k") -> Figure:
+def fig_metric_bars(
+    metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS, factor: str = "noise_k"
+) -> Figure:
     """Energy, CCI and SR (rows) per value of ``factor`` (noise_k or energy_lambda), one bar per
     column: mean ± sample sd over the matched settings sharing that value; (id, none) rows."""
     names = ("energy", "cci", "success_rate")
@@ -530,21 +550,35 @@ def fig_metric_bars(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COL
             values = per_column[column.label]
             stats = [mean_sd(values.loc[values[factor] == level, name]) for level in levels]
             x = np.arange(len(levels)) + (j - (len(present) - 1) / 2) * width
-            ax.bar(x, [s[0] for s in stats], width, yerr=[0 if math.isnan(s[1]) else s[1] for s in stats],
-                   color=column.color, capsize=2, label=column.label)
+            ax.bar(
+                x,
+                [s[0] for s in stats],
+                width,
+                yerr=[0 if math.isnan(s[1]) else s[1] for s in stats],
+                color=column.color,
+                capsize=2,
+                label=column.label,
+            )
         ax.set_ylabel(LABELS[name])
         ax.grid(axis="y", alpha=0.3)
     axes[-1].set_xticks(range(len(levels)), [format_number(v) for v in levels])
     axes[-1].set_xlabel(LABELS[factor])
-    fig.legend(*axes[0].get_legend_handles_labels(), loc="outside lower center", fontsize=8,
-               ncol=min(6, len(present)))
+    fig.legend(
+        *axes[0].get_legend_handles_labels(),
+        loc="outside lower center",
+        fontsize=8,
+        ncol=min(6, len(present)),
+    )
     other = "λ and seed" if factor == "noise_k" else "k and seed"
-    fig.suptitle(f"Energy, CCI and SR per {'k' if factor == 'noise_k' else 'λ'} "
-                 f"(mean ± sd over {other}; condition id, no lesion)")
+    fig.suptitle(
+        f"Energy, CCI and SR per {'k' if factor == 'noise_k' else 'λ'} "
+        f"(mean ± sd over {other}; condition id, no lesion)"
+    )
     return fig
 
 
 OOD_CONDITIONS = ("id", "reach16", "hold2")
+_OOD_STYLE = {"id": (1.0, ""), "reach16": (0.65, "//"), "hold2": (0.35, "..")}  # (alpha, hatch)
 
 
 def fig_ood_bars(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS) -> Figure:
@@ -554,22 +588,39 @@ def fig_ood_bars(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMN
     fig = _new_figure(2.0 + 1.6 * len(present), 4.6)
     ax = fig.add_subplot()
     width = 0.8 / len(OOD_CONDITIONS)
-    shades = {"id": 1.0, "reach16": 0.65, "hold2": 0.35}
     for j, condition in enumerate(OOD_CONDITIONS):
         stats = [mean_sd(column_values(metrics, c, condition)["success_rate"]) for c in present]
         x = np.arange(len(present)) + (j - 1) * width
-        bars = ax.bar(x, [s[0] for s in stats], width, yerr=[0 if math.isnan(s[1]) else s[1] for s in stats],
-                      capsize=2, label=condition, color=[c.color for c in present], alpha=shades[condition],
-                      edgecolor="k", hatch=["", "//", ".."][j])
+        bars = ax.bar(
+            x,
+            [s[0] for s in stats],
+            width,
+            yerr=[0 if math.isnan(s[1]) else s[1] for s in stats],
+            capsize=2,
+            color=[c.color for c in present],
+            alpha=_OOD_STYLE[condition][0],
+            edgecolor="k",
+            hatch=_OOD_STYLE[condition][1],
+        )
         for bar, (mean, sd) in zip(bars, stats):
             if not math.isnan(mean):
                 top = mean + (0.0 if math.isnan(sd) else sd) + 0.01
-                ax.text(bar.get_x() + bar.get_width() / 2, top, f"{mean:.2f}", ha="center", va="bottom",
-                        fontsize=7)
+                ax.text(
+                    bar.get_x() + bar.get_width() / 2,
+                    top,
+                    f"{mean:.2f}",
+                    ha="center",
+                    va="bottom",
+                    fontsize=7,
+                )
     ax.set_xticks(range(len(present)), [c.wrapped for c in present], fontsize=8)
     ax.set_ylabel(LABELS["success_rate"])
     ax.set_ylim(0, 1.1)
-    ax.legend(title="condition", fontsize=8)
+    handles = [
+        Patch(facecolor="0.45", alpha=_OOD_STYLE[c][0], edgecolor="k", hatch=_OOD_STYLE[c][1], label=c)
+        for c in OOD_CONDITIONS
+    ]
+    ax.legend(handles=handles, title="condition", fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     ax.set_title("Out-of-distribution SR: reach16 (0.16 m targets) and hold2 (σ = 2 N) vs id")
     return fig
@@ -579,29 +630,43 @@ def fig_ood_bars(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMN
 def fig_mono_reach_hold_by_k(metrics: pd.DataFrame) -> Figure:
     """Monolithic: reach success (mean of p_reach_left/right), hold success (mean of p_hold) and SR
     per k, mean ± sd over λ and seed, (id, none) rows: which task fails as noise grows."""
-    values = column_values(metrics, MONOLITHIC, metric_names=(
-        "p_reach_left", "p_reach_right", "p_hold_left", "p_hold_right", "success_rate"))
+    values = column_values(
+        metrics,
+        MONOLITHIC,
+        metric_names=("p_reach_left", "p_reach_right", "p_hold_left", "p_hold_right", "success_rate"),
+    )
     values["p_reach"] = 0.5 * (values["p_reach_left"] + values["p_reach_right"])
     values["p_hold"] = 0.5 * (values["p_hold_left"] + values["p_hold_right"])
     levels = sorted(values["noise_k"].unique())
-    fig = _new_figure(2.5 + 1.4 * len(levels), 4.4)
+    fig = _new_figure(max(6.4, 2.5 + 1.4 * len(levels)), 4.6)
     ax = fig.add_subplot()
-    parts = (("p_reach", "reach success (active hand)", "#1f77b4"),
-             ("p_hold", "hold success (active hand)", "#d62728"),
-             ("success_rate", "SR", "#7f7f7f"))
+    parts = (
+        ("p_reach", "reach success (active hand)", "#1f77b4"),
+        ("p_hold", "hold success (active hand)", "#d62728"),
+        ("success_rate", "SR", "#7f7f7f"),
+    )
     width = 0.8 / len(parts)
     for j, (name, label, color) in enumerate(parts):
         stats = [mean_sd(values.loc[values["noise_k"] == k, name]) for k in levels]
         x = np.arange(len(levels)) + (j - 1) * width
-        ax.bar(x, [s[0] for s in stats], width, yerr=[0 if math.isnan(s[1]) else s[1] for s in stats],
-               color=color, capsize=2, label=label)
+        ax.bar(
+            x,
+            [s[0] for s in stats],
+            width,
+            yerr=[0 if math.isnan(s[1]) else s[1] for s in stats],
+            color=color,
+            capsize=2,
+            label=label,
+        )
     ax.set_xticks(range(len(levels)), [format_number(k) for k in levels])
     ax.set_xlabel(LABELS["noise_k"])
     ax.set_ylabel("success (fraction of trials)")
     ax.set_ylim(0, 1.1)
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
-    ax.set_title("Monolithic: reach vs hold success per k (mean ± sd over λ, seed; id)")
+    ax.set_title(
+        "Monolithic: reach vs hold success per k\n(mean ± sd over λ and seed; condition id, no lesion)"
+    )
     return fig
 
 
@@ -615,21 +680,37 @@ def fig_mono_energy_vs_hold_variance(metrics: pd.DataFrame) -> Figure:
     lams = sorted(values["energy_lambda"].unique())
     cmap = matplotlib.colormaps["plasma"]
     markers = "osD^vP*X"
-    for a, lam in enumerate(lams):
-        for b, k in enumerate(ks):
+    k_colors = {k: cmap(0.1 + 0.8 * b / max(1, len(ks) - 1)) for b, k in enumerate(ks)}
+    lam_markers = {lam: markers[a % len(markers)] for a, lam in enumerate(lams)}
+    for lam in lams:
+        for k in ks:
             sel = values[(values["energy_lambda"] == lam) & (values["noise_k"] == k)]
-            ax.scatter(sel["energy"], sel["hold_variance_m2"], marker=markers[a % len(markers)],
-                       color=cmap(0.1 + 0.8 * b / max(1, len(ks) - 1)), s=28, edgecolor="k", lw=0.4)
-    for b, k in enumerate(ks):
-        ax.add_patch(Rectangle((math.nan, math.nan), 0, 0, color=cmap(0.1 + 0.8 * b / max(1, len(ks) - 1)),
-                               label=f"k = {format_number(k)}"))
-    for a, lam in enumerate(lams):
-        ax.scatter([], [], marker=markers[a % len(markers)], color="w", edgecolor="k", label=f"λ = {format_number(lam)}")
-    ax.axhline(HOLD_VARIANCE_THRESHOLD_M2, ls="--", color="k", lw=0.8, label="hold threshold 2.5e-5 m²")
+            ax.scatter(
+                sel["energy"],
+                sel["hold_variance_m2"],
+                marker=lam_markers[lam],
+                color=k_colors[k],
+                s=28,
+                edgecolor="k",
+                lw=0.4,
+            )
+    threshold = ax.axhline(
+        HOLD_VARIANCE_THRESHOLD_M2,
+        ls="--",
+        color="k",
+        lw=0.8,
+        label=f"hold threshold {HOLD_VARIANCE_THRESHOLD_M2:g} m²",
+    )
+    handles = [Patch(color=k_colors[k], label=f"k = {format_number(k)}") for k in ks]
+    handles += [
+        Line2D([], [], ls="", marker=lam_markers[lam], mfc="w", mec="k", label=f"λ = {format_number(lam)}")
+        for lam in lams
+    ]
+    handles.append(threshold)
     ax.set_yscale("log")
     ax.set_xlabel(LABELS["energy"])
     ax.set_ylabel(LABELS["hold_variance_m2"])
-    ax.legend(fontsize=7, ncol=2)
+    ax.legend(handles=handles, fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     ax.set_title("Monolithic: energy vs hold variance\n(one point per run; condition id, no lesion)")
     return fig
@@ -645,7 +726,9 @@ def fig_mono_sr_maps(metrics: pd.DataFrame) -> Figure:
     axes = fig.subplots(1, len(conditions), squeeze=False)[0]
     image = None
     for ax, condition in zip(axes, conditions):
-        image = _heatmap(ax, cell_means(column_values(metrics, MONOLITHIC, condition)), f"condition {condition}")
+        image = _heatmap(
+            ax, cell_means(column_values(metrics, MONOLITHIC, condition)), f"condition {condition}"
+        )
     fig.colorbar(image, ax=list(axes), label=f"mean {LABELS['success_rate']}", shrink=0.9)
     fig.suptitle("Monolithic: mean SR per (λ, k) cell under growing hold perturbations")
     return fig
@@ -655,7 +738,12 @@ def fig_mono_sr_maps(metrics: pd.DataFrame) -> Figure:
 def fig_ci_ddi(metrics: pd.DataFrame, columns: Sequence[Column] = (CC_D0, BILATERAL)) -> Figure:
     """CI and DDI per column (default: δ = 0 w/ CC vs w/o CC, PROTOCOL §6), from the (id, none)
     rows: box plot, one dot per matched setting, mean ± sd in the label."""
-    present = [c for c in columns if c.model != "monolithic" and not column_values(metrics, c).empty]
+    present = [
+        c
+        for c in columns
+        if c.model != "monolithic"
+        and not column_values(metrics, c, metric_names=("ci", "ddi"))[["ci", "ddi"]].isna().all(axis=None)
+    ]
     fig = _new_figure(2.0 + 2.2 * len(present), 4.4)
     axes = fig.subplots(1, 2)
     jitter = np.random.default_rng(1)
@@ -664,8 +752,15 @@ def fig_ci_ddi(metrics: pd.DataFrame, columns: Sequence[Column] = (CC_D0, BILATE
         for i, column in enumerate(present):
             values = column_values(metrics, column, metric_names=(name,))
             v = values[name].dropna().to_numpy()
-            ax.boxplot([v], positions=[i], widths=0.5, showfliers=False, patch_artist=True,
-                       boxprops={"facecolor": column.color, "alpha": 0.35}, medianprops={"color": "k"})
+            ax.boxplot(
+                [v],
+                positions=[i],
+                widths=0.5,
+                showfliers=False,
+                patch_artist=True,
+                boxprops={"facecolor": column.color, "alpha": 0.35},
+                medianprops={"color": "k"},
+            )
             ax.plot(i + jitter.uniform(-0.15, 0.15, v.size), v, ".", color=column.color, ms=4)
             mean, sd = mean_sd(values[name])
             ticks.append(f"{column.wrapped}\n{mean:.3f} ± {sd:.3f}\n(n={v.size})")
@@ -684,12 +779,14 @@ def curve_summary(curves: pd.DataFrame, column: Column, name: str) -> pd.DataFra
     at that update (runs that stopped earlier drop out; ``n`` counts the runs left)."""
     rows = column.select(curves)
     grouped = rows.groupby("update")[name]
-    return pd.DataFrame({
-        "mean": grouped.mean(),
-        "q25": grouped.quantile(0.25),
-        "q75": grouped.quantile(0.75),
-        "n": grouped.count(),
-    }).reset_index()
+    return pd.DataFrame(
+        {
+            "mean": grouped.mean(),
+            "q25": grouped.quantile(0.25),
+            "q75": grouped.quantile(0.75),
+            "n": grouped.count(),
+        }
+    ).reset_index()
 
 
 def fig_learning_curves(curves: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS) -> Figure:
@@ -702,8 +799,16 @@ def fig_learning_curves(curves: pd.DataFrame, columns: Sequence[Column] = STUDY_
         for column in present:
             summary = curve_summary(curves, column, name)
             n_runs = column.select(curves)["run_id"].nunique()
-            ax.plot(summary["update"], summary["mean"], "-", color=column.color, label=f"{column.label} ({n_runs} runs)")
-            ax.fill_between(summary["update"], summary["q25"], summary["q75"], color=column.color, alpha=0.2, lw=0)
+            ax.plot(
+                summary["update"],
+                summary["mean"],
+                "-",
+                color=column.color,
+                label=f"{column.label} ({n_runs} runs)",
+            )
+            ax.fill_between(
+                summary["update"], summary["q25"], summary["q75"], color=column.color, alpha=0.2, lw=0
+            )
         ax.set_ylabel(LABELS[name])
         ax.grid(alpha=0.3)
     axes[1].set_yscale("log")
@@ -720,63 +825,69 @@ class FigureSpec:
     it is skipped) and the call that draws it."""
 
     name: str
-    needs: Callable[[Results], Optional[str]]
+    needs: Callable[[Results], str | None]
     draw: Callable[[Results], Figure]
 
 
 def _need_metrics_columns(columns: Sequence[Column], condition: str = "id"):
-    def needs(r: Results) -> Optional[str]:
+    def needs(r: Results) -> str | None:
         if r.metrics is None:
             return "no metrics.parquet"
         if not _present(r.metrics, columns, condition):
             return f"no rows at ({condition}, none) for any of {[c.label for c in columns]}"
         return None
+
     return needs
 
 
 def _need_model(column: Column, conditions: Sequence[str] = ("id",)):
-    def needs(r: Results) -> Optional[str]:
+    def needs(r: Results) -> str | None:
         if r.metrics is None:
             return "no metrics.parquet"
         for condition in conditions:
             if column_values(r.metrics, column, condition).empty:
                 return f"no {column.label} rows at ({condition}, none)"
         return None
+
     return needs
 
 
 def _need_ci_ddi(columns: Sequence[Column], all_required: bool):
-    def needs(r: Results) -> Optional[str]:
+    def needs(r: Results) -> str | None:
         if r.metrics is None:
             return "no metrics.parquet"
-        have = [c for c in columns
-                if not column_values(r.metrics, c, metric_names=("ci",))["ci"].dropna().empty]
+        have = [
+            c for c in columns if not column_values(r.metrics, c, metric_names=("ci",))["ci"].dropna().empty
+        ]
         if all_required and len(have) < len(columns):
             missing = [c.label for c in columns if c not in have]
             return f"no CI values for {missing}"
         if not have:
             return "no CI values for any bilateral column"
         return None
+
     return needs
 
 
-def _need_trajectories(columns: Optional[Sequence[Column]] = None):
-    def needs(r: Results) -> Optional[str]:
+def _need_trajectories(columns: Sequence[Column] | None = None):
+    def needs(r: Results) -> str | None:
         if r.trajectories is None or r.trajectories.empty:
             return "no trajectories.parquet"
         if columns is not None and not hand_path_runs(r.trajectories, columns):
             return "no trajectories of any column"
         return None
+
     return needs
 
 
 def _need_curves(columns: Sequence[Column]):
-    def needs(r: Results) -> Optional[str]:
+    def needs(r: Results) -> str | None:
         if r.curves is None or r.curves.empty:
             return "no curves.parquet"
         if all(c.select(r.curves).empty for c in columns):
             return "no curves of any column"
         return None
+
     return needs
 
 
@@ -786,39 +897,72 @@ def catalogue() -> list[FigureSpec]:
     bilateral_per_delta = [c for c in PER_DELTA_COLUMNS if c.model != "monolithic"]
     for suffix, cols in (("", STUDY_COLUMNS), ("_per_delta", PER_DELTA_COLUMNS)):
         specs += [
-            FigureSpec(f"hand_paths{suffix}", _need_trajectories(cols),
-                       lambda r, cols=cols: fig_hand_paths(r.trajectories, cols)),
-            FigureSpec(f"sr_box{suffix}", _need_metrics_columns(cols),
-                       lambda r, cols=cols: fig_sr_box(r.metrics, cols)),
+            FigureSpec(
+                f"hand_paths{suffix}",
+                _need_trajectories(cols),
+                lambda r, cols=cols: fig_hand_paths(r.trajectories, cols),
+            ),
+            FigureSpec(
+                f"sr_box{suffix}",
+                _need_metrics_columns(cols),
+                lambda r, cols=cols: fig_sr_box(r.metrics, cols),
+            ),
         ]
         for condition in ("id", "hold1.5", "hold4"):
-            specs.append(FigureSpec(
-                f"sr_heatmap_{condition}{suffix}", _need_metrics_columns(cols, condition),
-                lambda r, cols=cols, condition=condition: fig_sr_heatmaps(r.metrics, cols, condition)))
+            specs.append(
+                FigureSpec(
+                    f"sr_heatmap_{condition}{suffix}",
+                    _need_metrics_columns(cols, condition),
+                    lambda r, cols=cols, condition=condition: fig_sr_heatmaps(r.metrics, cols, condition),
+                )
+            )
         specs += [
-            FigureSpec(f"bars_by_k{suffix}", _need_metrics_columns(cols),
-                       lambda r, cols=cols: fig_metric_bars(r.metrics, cols, "noise_k")),
-            FigureSpec(f"bars_by_lambda{suffix}", _need_metrics_columns(cols),
-                       lambda r, cols=cols: fig_metric_bars(r.metrics, cols, "energy_lambda")),
-            FigureSpec(f"ood_bars{suffix}", _need_metrics_columns(cols),
-                       lambda r, cols=cols: fig_ood_bars(r.metrics, cols)),
-            FigureSpec(f"learning_curves{suffix}", _need_curves(cols),
-                       lambda r, cols=cols: fig_learning_curves(r.curves, cols)),
+            FigureSpec(
+                f"bars_by_k{suffix}",
+                _need_metrics_columns(cols),
+                lambda r, cols=cols: fig_metric_bars(r.metrics, cols, "noise_k"),
+            ),
+            FigureSpec(
+                f"bars_by_lambda{suffix}",
+                _need_metrics_columns(cols),
+                lambda r, cols=cols: fig_metric_bars(r.metrics, cols, "energy_lambda"),
+            ),
+            FigureSpec(
+                f"ood_bars{suffix}",
+                _need_metrics_columns(cols),
+                lambda r, cols=cols: fig_ood_bars(r.metrics, cols),
+            ),
+            FigureSpec(
+                f"learning_curves{suffix}",
+                _need_curves(cols),
+                lambda r, cols=cols: fig_learning_curves(r.curves, cols),
+            ),
         ]
     specs += [
-        FigureSpec("ci_ddi_delta0", _need_ci_ddi((CC_D0, BILATERAL), all_required=True),
-                   lambda r: fig_ci_ddi(r.metrics, (CC_D0, BILATERAL))),
-        FigureSpec("ci_ddi_per_delta", _need_ci_ddi(bilateral_per_delta, all_required=False),
-                   lambda r: fig_ci_ddi(r.metrics, bilateral_per_delta)),
-        FigureSpec("mono_reach_hold_by_k", _need_model(MONOLITHIC), lambda r: fig_mono_reach_hold_by_k(r.metrics)),
-        FigureSpec("mono_energy_vs_hold_variance", _need_model(MONOLITHIC),
-                   lambda r: fig_mono_energy_vs_hold_variance(r.metrics)),
+        FigureSpec(
+            "ci_ddi_delta0",
+            _need_ci_ddi((CC_D0, BILATERAL), all_required=True),
+            lambda r: fig_ci_ddi(r.metrics, (CC_D0, BILATERAL)),
+        ),
+        FigureSpec(
+            "ci_ddi_per_delta",
+            _need_ci_ddi(bilateral_per_delta, all_required=False),
+            lambda r: fig_ci_ddi(r.metrics, bilateral_per_delta),
+        ),
+        FigureSpec(
+            "mono_reach_hold_by_k", _need_model(MONOLITHIC), lambda r: fig_mono_reach_hold_by_k(r.metrics)
+        ),
+        FigureSpec(
+            "mono_energy_vs_hold_variance",
+            _need_model(MONOLITHIC),
+            lambda r: fig_mono_energy_vs_hold_variance(r.metrics),
+        ),
         FigureSpec("mono_sr_maps", _need_model(MONOLITHIC), lambda r: fig_mono_sr_maps(r.metrics)),
     ]
     return specs
 
 
-def plan(results: Results) -> list[tuple[FigureSpec, Optional[str]]]:
+def plan(results: Results) -> list[tuple[FigureSpec, str | None]]:
     """Every catalogue entry with the reason it is skipped for these results (None: drawn)."""
     return [(spec, spec.needs(results)) for spec in catalogue()]
 
@@ -829,8 +973,12 @@ def manifest(results: Results | str | Path, out: str | Path) -> list[Path]:
     if not isinstance(results, Results):
         results = load_results(results)
     out = Path(out)
-    return [out / f"{spec.name}.{fmt}" for spec, reason in plan(results) if reason is None
-            for fmt in FIGURE_FORMATS]
+    return [
+        out / f"{spec.name}.{fmt}"
+        for spec, reason in plan(results)
+        if reason is None
+        for fmt in FIGURE_FORMATS
+    ]
 
 
 def save(fig: Figure, out: Path, name: str) -> list[Path]:
@@ -863,19 +1011,26 @@ def make_figures(results: Results, out: str | Path, log=print) -> tuple[list[Pat
         try:
             fig = spec.draw(results)
             written += save(fig, out, spec.name)
-        except Exception as error:  # report every failing figure, then fail the run
+        except Exception as error:  # noqa: BLE001  (report every failing figure, then fail the run)
             errors.append(f"{spec.name}: {error!r}")
             log(traceback.format_exc())
     return written, errors
 
 
-def main(argv: Optional[list[str]] = None) -> int:
+def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description="Draw the study's figures from merged results.")
-    parser.add_argument("--results", type=Path, default=Path("results"),
-                        help="directory with metrics/curves/trajectories.parquet (default results/)")
+    parser.add_argument(
+        "--results",
+        type=Path,
+        default=Path("results"),
+        help="directory with metrics/curves/trajectories.parquet (default results/)",
+    )
     parser.add_argument("--out", type=Path, default=None, help="output directory (default RESULTS/figures)")
-    parser.add_argument("--manifest", action="store_true",
-                        help="print the files that would be written, one per line, and draw nothing")
+    parser.add_argument(
+        "--manifest",
+        action="store_true",
+        help="print the files that would be written, one per line, and draw nothing",
+    )
     args = parser.parse_args(argv)
     out = args.out if args.out is not None else args.results / "figures"
     try:

@@ -254,10 +254,12 @@ def _metric_rows(rng: np.random.Generator) -> list[dict]:
                                 "p_hold_right": hr,
                                 "success_rate": sr_formula(rl, rr, hl, hr),
                                 "endpoint_error_m": 0.004 + 0.05 * (1.0 - p_reach) ** 1.5,
-                                "trajectory_error_m": 0.003 + 0.01 * (1.0 - p_reach)
+                                "trajectory_error_m": 0.003
+                                + 0.01 * (1.0 - p_reach)
                                 + abs(rng.normal(0.0, 0.0005)),
                                 "movement_variance": 0.002 + 0.01 * k + abs(rng.normal(0.0, 5e-4)),
-                                "hold_variance_m2": 2.5e-5 * math.exp(1.8 * (0.6 - p_hold))
+                                "hold_variance_m2": 2.5e-5
+                                * math.exp(1.8 * (0.6 - p_hold))
                                 * math.exp(rng.normal(0.0, 0.1)),
                                 "energy": max(energy_base, 0.003) * (1.0 + 0.05 * (lesion != "none")),
                                 "cci": min(max(cci_base, 0.05), 0.95),
@@ -276,16 +278,10 @@ def _metric_rows(rng: np.random.Generator) -> list[dict]:
 
 
 def _curve_rows(rng: np.random.Generator, metric_rows: list[dict]) -> list[dict]:
-    final_sr = {
-        r["run_id"]: r
-        for r in metric_rows
-        if r["condition"] == "id" and r["lesion"] == "none"
-    }
+    final_sr = {r["run_id"]: r for r in metric_rows if r["condition"] == "id" and r["lesion"] == "none"}
     rows: list[dict] = []
     for rid, m in final_sr.items():
-        n_validations = {"done": 21, "early_stopped": int(rng.integers(10, 20)), "diverged": 6}[
-            m["status"]
-        ]
+        n_validations = {"done": 21, "early_stopped": int(rng.integers(10, 20)), "diverged": 6}[m["status"]]
         midpoint = rng.uniform(300.0, 600.0)
         seconds_per_update = rng.uniform(1.8, 2.4)
         for v in range(n_validations):
@@ -348,15 +344,15 @@ def _trajectory_rows(rng: np.random.Generator) -> list[dict]:
     movement_steps = 60.0
     tau = np.clip(steps / movement_steps, 0.0, 1.0)
     min_jerk = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
-    start = {side: _forward_kinematics(*map(np.array, START_THETA_RAD), side)[2:] for side in ("left", "right")}
+    start = {
+        side: _forward_kinematics(*map(np.array, START_THETA_RAD), side)[2:] for side in ("left", "right")
+    }
     rows: list[dict] = []
     for model, delay in VARIANTS:
         rid = run_id(model, delay, lam, k, seed)
         skill = {"monolithic": 0.6, "bilateral": 0.3}.get(model, 0.3 if delay else 0.45)
         trials: list[tuple[str, bool, int | None]] = [
-            ("reach", left_active, target)
-            for left_active in (True, False)
-            for target in range(N_TARGETS)
+            ("reach", left_active, target) for left_active in (True, False) for target in range(N_TARGETS)
         ] + [("hold", True, None), ("hold", False, None)]
         for trial, (task, left_active, target) in enumerate(trials):
             for side in ("left", "right"):
