@@ -11,15 +11,21 @@
 //! [`task`] defines the trials. [`params`] names every published constant once.
 
 pub mod arm;
+pub mod bimanual;
 mod checks;
 pub mod error;
 pub mod geometry;
 pub mod muscle;
 pub mod params;
+pub mod sensory;
 pub mod skeleton;
+pub mod task;
 
 pub use arm::{ArmConstants, ArmState};
+pub use bimanual::{start_hand_world_m, Bimanual, BimanualState, Side};
 pub use error::{PlantError, Result};
 pub use geometry::Geometry;
 pub use muscle::MuscleState;
+pub use sensory::{Sensory, SensorySettings};
 pub use skeleton::JointState;
+pub use task::{ForceSampling, TaskKind, TrialBatch};
