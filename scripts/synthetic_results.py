@@ -81,92 +81,87 @@ _BASE_RATES = {
 _HOLD_DEGRADATION = {"hold1.5": (0.55, 0.80), "hold2": (0.35, 0.65), "hold4": (0.05, 0.25)}
 _REACH16_DEGRADATION = (0.30, 0.45)  # multiplier of the reach success rate at 0.16 m
 
-METRICS_SCHEMA = pa.schema(
-    [
-        ("run_id", pa.string()),
-        ("model", pa.string()),
-        ("delay_steps", pa.int64()),
-        ("energy_lambda", pa.float64()),
-        ("noise_k", pa.float64()),
-        ("seed", pa.int64()),
-        ("condition", pa.string()),
-        ("lesion", pa.string()),
-        ("status", pa.string()),
-    ]
-    + [
-        (name, pa.float64())
-        for name in (
-            "p_reach_left",
-            "p_reach_right",
-            "p_hold_left",
-            "p_hold_right",
-            "success_rate",
-            "endpoint_error_m",
-            "trajectory_error_m",
-            "movement_variance",
-            "hold_variance_m2",
-            "energy",
-            "cci",
-            "e_arm_left",
-            "e_arm_right",
-            "ci",
-            "ddi",
-            "rest_drift_reach_m",
-            "rest_drift_hold_m",
-        )
-    ]
-)
+
+# The Arrow schemas, field for field as the analysis crate writes them (crates/analysis/src/schema/:
+# strings UTF-8, integers Int64 except seed UInt64, measured values nullable Float64), so a Rust
+# reader that checks types and nullability accepts these files too.
+def _required(name: str, kind: pa.DataType) -> pa.Field:
+    return pa.field(name, kind, nullable=False)
+
+
+def _nullable(name: str, kind: pa.DataType) -> pa.Field:
+    return pa.field(name, kind, nullable=True)
+
 
 RUN_KEY_FIELDS = [
-    ("run_id", pa.string()),
-    ("model", pa.string()),
-    ("delay_steps", pa.int64()),
-    ("energy_lambda", pa.float64()),
-    ("noise_k", pa.float64()),
-    ("seed", pa.int64()),
+    _required("run_id", pa.string()),
+    _required("model", pa.string()),
+    _nullable("delay_steps", pa.int64()),
+    _required("energy_lambda", pa.float64()),
+    _required("noise_k", pa.float64()),
+    _required("seed", pa.uint64()),
 ]
-
-CURVES_SCHEMA = pa.schema(
-    RUN_KEY_FIELDS
-    + [("update", pa.int64())]
-    + [
-        (name, pa.float64())
-        for name in (
-            "train_reach_loss",
-            "train_hold_loss",
-            "val_reach_loss",
-            "val_hold_loss",
-            "val_loss",
-            "val_success_rate",
-            "energy",
-            "wall_seconds",
-        )
-    ]
+METRIC_VALUE_COLUMNS = (
+    "p_reach_left",
+    "p_reach_right",
+    "p_hold_left",
+    "p_hold_right",
+    "success_rate",
+    "endpoint_error_m",
+    "trajectory_error_m",
+    "movement_variance",
+    "hold_variance_m2",
+    "energy",
+    "cci",
+    "e_arm_left",
+    "e_arm_right",
+    "ci",
+    "ddi",
+    "rest_drift_reach_m",
+    "rest_drift_hold_m",
+)
+CURVE_VALUE_COLUMNS = (
+    "train_reach_loss",
+    "train_hold_loss",
+    "val_reach_loss",
+    "val_hold_loss",
+    "val_loss",
+    "val_success_rate",
+    "energy",
+)
+POSITION_COLUMNS = (
+    "shoulder_x_m",
+    "shoulder_y_m",
+    "elbow_x_m",
+    "elbow_y_m",
+    "hand_x_m",
+    "hand_y_m",
+    "target_x_m",
+    "target_y_m",
 )
 
+METRICS_SCHEMA = pa.schema(
+    RUN_KEY_FIELDS
+    + [_required(name, pa.string()) for name in ("condition", "lesion", "status")]
+    + [_nullable(name, pa.float64()) for name in METRIC_VALUE_COLUMNS]
+)
+CURVES_SCHEMA = pa.schema(
+    RUN_KEY_FIELDS
+    + [_required("update", pa.int64())]
+    + [_nullable(name, pa.float64()) for name in CURVE_VALUE_COLUMNS]
+    + [_required("wall_seconds", pa.float64())]
+)
 TRAJECTORIES_SCHEMA = pa.schema(
     RUN_KEY_FIELDS
     + [
-        ("task", pa.string()),
-        ("trial", pa.int64()),
-        ("left_active", pa.bool_()),
-        ("target_index", pa.int64()),
-        ("step", pa.int64()),
-        ("hand", pa.string()),
+        _required("task", pa.string()),
+        _required("trial", pa.int64()),
+        _required("left_active", pa.bool_()),
+        _nullable("target_index", pa.int64()),
+        _required("step", pa.int64()),
+        _required("hand", pa.string()),
     ]
-    + [
-        (name, pa.float64())
-        for name in (
-            "shoulder_x_m",
-            "shoulder_y_m",
-            "elbow_x_m",
-            "elbow_y_m",
-            "hand_x_m",
-            "hand_y_m",
-            "target_x_m",
-            "target_y_m",
-        )
-    ]
+    + [_required(name, pa.float64()) for name in POSITION_COLUMNS]
 )
 
 
