@@ -132,7 +132,7 @@ pub enum AssemblyError {
     DelaySteps {
         run_id: String,
         model: &'static str,
-        delay_steps: Option<u32>,
+        delay_steps: Option<usize>,
     },
 }
 

@@ -14,8 +14,14 @@
 pub mod error;
 pub mod metric;
 pub mod record;
+pub mod schema;
 pub mod statistic;
 
-pub use error::{MetricError, RecordError};
+pub use error::{AssemblyError, MetricError, RecordError, SchemaError, StatError};
 pub use metric::PerSide;
 pub use record::{RolloutRecord, StepInput, Taps, Task, TrialLayout};
+pub use schema::{
+    assemble_rows, read_parquet, read_parquet_under, required_rollouts, write_parquet, Condition,
+    CurveRow, EvaluationRecords, Lesion, MetricsRow, ModelKind, RunInfo, RunKey, RunStatus,
+    TrajectoryRow,
+};

@@ -1,0 +1,196 @@
+//! Column helpers shared by the three schemas: field constructors, the run-identity columns,
+//! and typed column extraction from a record batch.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{
+    Array, ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
+};
+use arrow_schema::{DataType, Field};
+
+use super::{ModelKind, RunKey};
+use crate::error::SchemaError;
+
+/// A non-nullable or nullable UTF-8 field.
+pub(crate) fn utf8(name: &str, nullable: bool) -> Field {
+    Field::new(name, DataType::Utf8, nullable)
+}
+
+/// A Float64 field.
+pub(crate) fn float64(name: &str, nullable: bool) -> Field {
+    Field::new(name, DataType::Float64, nullable)
+}
+
+/// An Int64 field.
+pub(crate) fn int64(name: &str, nullable: bool) -> Field {
+    Field::new(name, DataType::Int64, nullable)
+}
+
+/// The six identity fields `run_id, model, delay_steps, energy_lambda, noise_k, seed`.
+pub(crate) fn run_key_fields() -> Vec<Field> {
+    vec![
+        utf8("run_id", false),
+        utf8("model", false),
+        int64("delay_steps", true),
+        float64("energy_lambda", false),
+        float64("noise_k", false),
+        Field::new("seed", DataType::UInt64, false),
+    ]
+}
+
+/// The six identity columns of `keys`, in [`run_key_fields`] order.
+pub(crate) fn run_key_arrays<'a>(keys: impl Iterator<Item = &'a RunKey> + Clone) -> Vec<ArrayRef> {
+    vec![
+        Arc::new(StringArray::from_iter_values(
+            keys.clone().map(|k| k.run_id.as_str()),
+        )),
+        Arc::new(StringArray::from_iter_values(
+            keys.clone().map(|k| k.model.as_str()),
+        )),
+        Arc::new(Int64Array::from_iter(
+            keys.clone().map(|k| k.delay_steps.map(|d| d as i64)),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            keys.clone().map(|k| k.energy_lambda),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            keys.clone().map(|k| k.noise_k),
+        )),
+        Arc::new(UInt64Array::from_iter_values(keys.map(|k| k.seed))),
+    ]
+}
+
+/// An Arrow array of optional f64, mapping non-finite values to null (never NaN in a file).
+pub(crate) fn opt_f64_array(values: impl Iterator<Item = Option<f64>>) -> ArrayRef {
+    Arc::new(Float64Array::from_iter(
+        values.map(|v| v.filter(|x| x.is_finite())),
+    ))
+}
+
+/// Typed access to the columns of one batch read from `path` (whose schema was checked).
+pub(crate) struct Columns<'a> {
+    pub batch: &'a RecordBatch,
+    pub path: &'a Path,
+}
+
+impl<'a> Columns<'a> {
+    fn column<T: Array + 'static>(&self, name: &'static str) -> Result<&'a T, SchemaError> {
+        self.batch
+            .column_by_name(name)
+            .and_then(|c| c.as_any().downcast_ref::<T>())
+            .ok_or_else(|| SchemaError::SchemaMismatch {
+                path: self.path.to_path_buf(),
+                detail: format!("column `{name}` missing or of the wrong type"),
+            })
+    }
+
+    fn bad(&self, column: &'static str, row: usize, detail: impl Into<String>) -> SchemaError {
+        SchemaError::BadValue {
+            path: self.path.to_path_buf(),
+            column,
+            row,
+            detail: detail.into(),
+        }
+    }
+
+    /// Optional f64 values of column `name`.
+    pub fn opt_f64(&self, name: &'static str) -> Result<Vec<Option<f64>>, SchemaError> {
+        let a = self.column::<Float64Array>(name)?;
+        Ok(a.iter().collect())
+    }
+
+    /// Required f64 values of column `name`.
+    pub fn f64(&self, name: &'static str) -> Result<Vec<f64>, SchemaError> {
+        self.required(name, self.opt_f64(name)?)
+    }
+
+    /// Optional i64 values of column `name`.
+    pub fn opt_i64(&self, name: &'static str) -> Result<Vec<Option<i64>>, SchemaError> {
+        Ok(self.column::<Int64Array>(name)?.iter().collect())
+    }
+
+    /// Required i64 values of column `name`.
+    pub fn i64(&self, name: &'static str) -> Result<Vec<i64>, SchemaError> {
+        self.required(name, self.opt_i64(name)?)
+    }
+
+    /// Required u64 values of column `name`.
+    pub fn u64(&self, name: &'static str) -> Result<Vec<u64>, SchemaError> {
+        let v = self.column::<UInt64Array>(name)?.iter().collect();
+        self.required(name, v)
+    }
+
+    /// Required bool values of column `name`.
+    pub fn bool(&self, name: &'static str) -> Result<Vec<bool>, SchemaError> {
+        let v = self.column::<BooleanArray>(name)?.iter().collect();
+        self.required(name, v)
+    }
+
+    /// Required string values of column `name`.
+    pub fn str(&self, name: &'static str) -> Result<Vec<&'a str>, SchemaError> {
+        let v = self.column::<StringArray>(name)?.iter().collect();
+        self.required(name, v)
+    }
+
+    /// Required string values of column `name` parsed by `parse`.
+    pub fn parsed<T>(
+        &self,
+        name: &'static str,
+        parse: impl Fn(&str) -> Option<T>,
+    ) -> Result<Vec<T>, SchemaError> {
+        self.str(name)?
+            .into_iter()
+            .enumerate()
+            .map(|(row, s)| {
+                parse(s).ok_or_else(|| self.bad(name, row, format!("unknown value {s:?}")))
+            })
+            .collect()
+    }
+
+    /// Required small non-negative integer values (Int64 column) as `u32`.
+    pub fn u32(&self, name: &'static str) -> Result<Vec<u32>, SchemaError> {
+        self.i64(name)?
+            .into_iter()
+            .enumerate()
+            .map(|(row, v)| {
+                u32::try_from(v).map_err(|_| self.bad(name, row, format!("{v} out of range")))
+            })
+            .collect()
+    }
+
+    fn required<T>(&self, name: &'static str, v: Vec<Option<T>>) -> Result<Vec<T>, SchemaError> {
+        v.into_iter()
+            .enumerate()
+            .map(|(row, x)| x.ok_or_else(|| self.bad(name, row, "null in a required column")))
+            .collect()
+    }
+
+    /// The six identity columns as [`RunKey`]s.
+    pub fn run_keys(&self) -> Result<Vec<RunKey>, SchemaError> {
+        let run_id = self.str("run_id")?;
+        let model = self.parsed("model", |s| s.parse::<ModelKind>().ok())?;
+        let delay = self.opt_i64("delay_steps")?;
+        let lambda = self.f64("energy_lambda")?;
+        let k = self.f64("noise_k")?;
+        let seed = self.u64("seed")?;
+        (0..self.batch.num_rows())
+            .map(|i| {
+                let delay_steps = delay[i]
+                    .map(|d| {
+                        usize::try_from(d)
+                            .map_err(|_| self.bad("delay_steps", i, format!("{d} out of range")))
+                    })
+                    .transpose()?;
+                Ok(RunKey {
+                    run_id: run_id[i].to_string(),
+                    model: model[i],
+                    delay_steps,
+                    energy_lambda: lambda[i],
+                    noise_k: k[i],
+                    seed: seed[i],
+                })
+            })
+            .collect()
+    }
+}

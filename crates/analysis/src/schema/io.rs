@@ -1,0 +1,169 @@
+//! Deterministic, atomic Parquet writes and schema-checked reads of any [`ParquetTable`].
+
+use std::fs::File;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use arrow_array::RecordBatch;
+use arrow_schema::SchemaRef;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+
+use crate::error::SchemaError;
+
+/// A row type with a fixed Arrow schema, stored as one Parquet file.
+pub trait ParquetTable: Sized {
+    /// The conventional file name (`metrics.parquet`, …).
+    const FILE_NAME: &'static str;
+    /// The Arrow schema, columns in file order.
+    fn schema() -> SchemaRef;
+    /// The rows as one record batch of [`ParquetTable::schema`].
+    ///
+    /// # Errors
+    /// [`SchemaError::Arrow`] if arrow rejects the columns.
+    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError>;
+    /// Rows from a batch whose schema equals [`ParquetTable::schema`], read from `path`.
+    ///
+    /// # Errors
+    /// [`SchemaError::BadValue`] for a null in a required column or an unknown enum string.
+    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError>;
+}
+
+fn io_err<'a>(op: &'static str, path: &'a Path) -> impl FnOnce(std::io::Error) -> SchemaError + 'a {
+    move |source| SchemaError::Io {
+        op,
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+fn pq_err<'a>(
+    op: &'static str,
+    path: &'a Path,
+) -> impl FnOnce(parquet::errors::ParquetError) -> SchemaError + 'a {
+    move |source| SchemaError::Parquet {
+        op,
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Writes `rows` to `path` atomically: to `<path>.tmp` in the same directory, flushed and synced,
+/// then renamed over `path`. UNCOMPRESSED, the writer's default encodings, no timestamp: the same
+/// rows give the same bytes. Creates the parent directory if needed.
+///
+/// # Errors
+/// [`SchemaError::Io`], [`SchemaError::Parquet`] or [`SchemaError::Arrow`] naming the operation.
+pub fn write_parquet<T: ParquetTable>(path: &Path, rows: &[T]) -> Result<(), SchemaError> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(io_err("create_dir_all", dir))?;
+    }
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    let tmp = PathBuf::from(tmp);
+    let batch = T::to_batch(rows)?;
+    let props = WriterProperties::builder()
+        .set_compression(Compression::UNCOMPRESSED)
+        .build();
+    let file = File::create(&tmp).map_err(io_err("create", &tmp))?;
+    let mut writer = ArrowWriter::try_new(file, T::schema(), Some(props))
+        .map_err(pq_err("open writer", &tmp))?;
+    writer.write(&batch).map_err(pq_err("write", &tmp))?;
+    let mut file = writer.into_inner().map_err(pq_err("close", &tmp))?;
+    file.flush().map_err(io_err("flush", &tmp))?;
+    file.sync_all().map_err(io_err("sync", &tmp))?;
+    drop(file);
+    std::fs::rename(&tmp, path).map_err(io_err("rename into place", path))?;
+    Ok(())
+}
+
+/// Reads every row of one file, checking that its schema is `T`'s (names, types, nullability).
+///
+/// # Errors
+/// [`SchemaError::SchemaMismatch`] naming the first differing column; I/O and decoder errors.
+pub fn read_parquet<T: ParquetTable>(path: &Path) -> Result<Vec<T>, SchemaError> {
+    let file = File::open(path).map_err(io_err("open", path))?;
+    let builder =
+        ParquetRecordBatchReaderBuilder::try_new(file).map_err(pq_err("open reader", path))?;
+    check_schema(builder.schema(), &T::schema(), path)?;
+    let reader = builder.build().map_err(pq_err("build reader", path))?;
+    let mut rows = Vec::new();
+    for batch in reader {
+        let batch = batch.map_err(|source| SchemaError::Arrow {
+            op: "read batch",
+            source,
+        })?;
+        rows.extend(T::from_batch(&batch, path)?);
+    }
+    Ok(rows)
+}
+
+fn check_schema(found: &SchemaRef, want: &SchemaRef, path: &Path) -> Result<(), SchemaError> {
+    let mismatch = |detail: String| SchemaError::SchemaMismatch {
+        path: path.to_path_buf(),
+        detail,
+    };
+    if found.fields().len() != want.fields().len() {
+        return Err(mismatch(format!(
+            "{} columns, expected {}",
+            found.fields().len(),
+            want.fields().len()
+        )));
+    }
+    for (i, (f, w)) in found.fields().iter().zip(want.fields()).enumerate() {
+        if f.name() != w.name()
+            || f.data_type() != w.data_type()
+            || f.is_nullable() != w.is_nullable()
+        {
+            return Err(mismatch(format!(
+                "column {i} is `{}` {:?} (nullable {}), expected `{}` {:?} (nullable {})",
+                f.name(),
+                f.data_type(),
+                f.is_nullable(),
+                w.name(),
+                w.data_type(),
+                w.is_nullable()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// Every file named `file_name` under `dir` (recursively, following no symlinked directories),
+/// sorted by path so that reading them is deterministic.
+///
+/// # Errors
+/// [`SchemaError::Io`] if a directory cannot be listed.
+pub fn find_files(dir: &Path, file_name: &str) -> Result<Vec<PathBuf>, SchemaError> {
+    let mut out = Vec::new();
+    let mut stack = vec![dir.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        for entry in std::fs::read_dir(&d).map_err(io_err("read_dir", &d))? {
+            let entry = entry.map_err(io_err("read_dir entry", &d))?;
+            let kind = entry.file_type().map_err(io_err("file_type", &d))?;
+            let p = entry.path();
+            if kind.is_dir() {
+                stack.push(p);
+            } else if p.file_name().is_some_and(|n| n == file_name) {
+                out.push(p);
+            }
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// The rows of every `T::FILE_NAME` under `dir` ([`find_files`] order), with the file of each.
+///
+/// # Errors
+/// As [`find_files`] and [`read_parquet`].
+pub fn read_parquet_under<T: ParquetTable>(
+    dir: &Path,
+) -> Result<Vec<(PathBuf, Vec<T>)>, SchemaError> {
+    find_files(dir, T::FILE_NAME)?
+        .into_iter()
+        .map(|p| read_parquet::<T>(&p).map(|rows| (p, rows)))
+        .collect()
+}

@@ -1,0 +1,175 @@
+//! The Parquet outputs and their schemas: `metrics.parquet` (one row per run × condition ×
+//! lesion, PROTOCOL §5), `curves.parquet` (the trainer's learning curves) and
+//! `trajectories.parquet` (hand paths for figures), with deterministic atomic writes and reads,
+//! and the assembly of a run's metrics rows from its rollout records.
+//!
+//! Every file is written UNCOMPRESSED (the `parquet` crate is built without codecs) by
+//! [`write_parquet`]: to a temporary file beside the target, then renamed over it. The bytes depend
+//! only on the rows (no timestamps; `created_by` is the fixed `parquet-rs version 60.2.0`), so two
+//! writes of the same rows give identical files. Strings are UTF-8, integers Int64 (seed UInt64),
+//! reals Float64; a nullable column holds null where a value is undefined, never NaN.
+
+mod assembly;
+mod column;
+mod curves;
+mod io;
+mod metrics;
+mod trajectories;
+
+pub use assembly::{assemble_rows, required_rollouts, EvaluationRecords, RunInfo};
+pub use curves::CurveRow;
+pub use io::{find_files, read_parquet, read_parquet_under, write_parquet, ParquetTable};
+pub use metrics::{MetricsRow, METRICS_COLUMNS};
+
+pub use trajectories::{Hand, TrajectoryRow};
+
+/// Reach target radius of the in-distribution conditions (m) [paper, PROTOCOL §3].
+pub const REACH_RADIUS_M: f64 = 0.08;
+/// Reach target radius of the `reach16` condition (m) [PROTOCOL §5].
+pub const REACH16_RADIUS_M: f64 = 0.16;
+/// Hold endpoint-force std of the in-distribution conditions (N) [paper, PROTOCOL §3].
+pub const HOLD_FORCE_STD_N: f64 = 0.5;
+/// Hold endpoint-force std of `hold1.5`, `hold2`, `hold4` (N) [PROTOCOL §5].
+pub const HOLD_OOD_FORCE_STD_N: [f64; 3] = [1.5, 2.0, 4.0];
+
+pub use controllers::Lesion;
+pub use experiment::{ModelKind, RunStatus};
+
+/// Whether `model` has two hemispheres (lesions, taps, CI and DDI apply).
+pub fn is_bilateral(model: ModelKind) -> bool {
+    model != ModelKind::Monolithic
+}
+
+/// The lesions evaluated for `model`, in row order: all three for bilateral models, `none` only
+/// for the monolithic one.
+pub fn lesions_for(model: ModelKind) -> &'static [Lesion] {
+    if is_bilateral(model) {
+        &Lesion::ALL
+    } else {
+        &Lesion::ALL[..1]
+    }
+}
+
+/// Position of `lesion` in [`Lesion::ALL`] (row order).
+pub(crate) fn lesion_index(lesion: Lesion) -> usize {
+    Lesion::ALL
+        .iter()
+        .position(|&l| l == lesion)
+        .expect("Lesion::ALL lists every lesion")
+}
+
+/// Evaluation condition, column `condition` (PROTOCOL §5).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Condition {
+    /// In distribution: reach radius 0.08 m, hold σ 0.5 N; both rollouts. `"id"`.
+    Id,
+    /// Reach radius 0.16 m (threshold still 0.02 m); reach rollout only. `"reach16"`.
+    Reach16,
+    /// Hold σ = 1.5 N; hold rollout only. `"hold1.5"`.
+    Hold1_5,
+    /// Hold σ = 2 N; hold rollout only. `"hold2"`.
+    Hold2,
+    /// Hold σ = 4 N; hold rollout only. `"hold4"`.
+    Hold4,
+}
+
+impl Condition {
+    /// All conditions, in row order.
+    pub const ALL: [Condition; 5] = [
+        Condition::Id,
+        Condition::Reach16,
+        Condition::Hold1_5,
+        Condition::Hold2,
+        Condition::Hold4,
+    ];
+
+    /// The column value.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Condition::Id => "id",
+            Condition::Reach16 => "reach16",
+            Condition::Hold1_5 => "hold1.5",
+            Condition::Hold2 => "hold2",
+            Condition::Hold4 => "hold4",
+        }
+    }
+
+    /// Parses a column value.
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|c| c.as_str() == s)
+    }
+
+    /// The condition whose rollout of `task` feeds this condition's row: itself if it has that
+    /// rollout, else `id` (§5: `reach16` rows use `id`'s hold, hold rows use `id`'s reach).
+    pub fn source_of(self, task: crate::record::Task) -> Condition {
+        if self.has_rollout(task) {
+            self
+        } else {
+            Condition::Id
+        }
+    }
+
+    /// Whether this condition has its own rollout of `task`.
+    pub fn has_rollout(self, task: crate::record::Task) -> bool {
+        use crate::record::Task;
+        match self {
+            Condition::Id => true,
+            Condition::Reach16 => task == Task::Reach,
+            Condition::Hold1_5 | Condition::Hold2 | Condition::Hold4 => task == Task::Hold,
+        }
+    }
+
+    /// Reach target radius of this condition's reach rollout (m), `None` if it has none.
+    pub fn reach_radius_m(self) -> Option<f64> {
+        match self {
+            Condition::Id => Some(REACH_RADIUS_M),
+            Condition::Reach16 => Some(REACH16_RADIUS_M),
+            _ => None,
+        }
+    }
+
+    /// Endpoint-force std of this condition's hold rollout (N), `None` if it has none.
+    pub fn hold_force_std_n(self) -> Option<f64> {
+        match self {
+            Condition::Id => Some(HOLD_FORCE_STD_N),
+            Condition::Reach16 => None,
+            Condition::Hold1_5 => Some(HOLD_OOD_FORCE_STD_N[0]),
+            Condition::Hold2 => Some(HOLD_OOD_FORCE_STD_N[1]),
+            Condition::Hold4 => Some(HOLD_OOD_FORCE_STD_N[2]),
+        }
+    }
+}
+
+/// The identity columns shared by all three files (the first six columns of each).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunKey {
+    /// The run's id (from its config).
+    pub run_id: String,
+    /// Controller family.
+    pub model: ModelKind,
+    /// Channel delay δ in steps (10 ms each) for `bilateral_cc`, `None` (null) otherwise.
+    pub delay_steps: Option<usize>,
+    /// Energy cost weight λ (dimensionless).
+    pub energy_lambda: f64,
+    /// Motor-noise gain k (dimensionless).
+    pub noise_k: f64,
+    /// The run's seed.
+    pub seed: u64,
+}
+
+#[cfg(test)]
+mod tests;
+
+impl RunKey {
+    /// The identity columns of a resolved run config.
+    pub fn from_config(config: &experiment::RunConfig) -> Self {
+        Self {
+            run_id: config.run_id(),
+            model: config.model,
+            delay_steps: config.delay_steps,
+            energy_lambda: config.energy_lambda,
+            noise_k: config.noise_k,
+            seed: config.seed,
+        }
+    }
+}
