@@ -130,16 +130,17 @@ def _():
     synthetic_results.write_synthetic(again, seed=0)
     synthetic_results.write_synthetic(other, seed=1)
     for name in ("metrics", "curves", "trajectories"):
-        a = pq.read_table(FULL / f"{name}.parquet")
-        assert a.equals(pq.read_table(again / f"{name}.parquet")), f"{name} differs between two runs"
-    assert not pq.read_table(FULL / "metrics.parquet").equals(pq.read_table(other / "metrics.parquet"))
+        a = pq.read_table(str(FULL / f"{name}.parquet"), use_threads=False)
+        assert a.equals(pq.read_table(str(again / f"{name}.parquet"), use_threads=False)), f"{name} differs between two runs"
+    metrics = [pq.read_table(str(d / "metrics.parquet"), use_threads=False) for d in (FULL, other)]
+    assert not metrics[0].equals(metrics[1])
 
 
 @check("synthetic set: the schemas and the protocol's null rules")
 def _():
-    m = pd.read_parquet(FULL / "metrics.parquet")
-    c = pd.read_parquet(FULL / "curves.parquet")
-    t = pd.read_parquet(FULL / "trajectories.parquet")
+    m = figures.read_parquet(FULL / "metrics.parquet")
+    c = figures.read_parquet(FULL / "curves.parquet")
+    t = figures.read_parquet(FULL / "trajectories.parquet")
     assert list(m.columns) == figures.METRICS_COLUMNS
     assert list(c.columns) == figures.CURVES_COLUMNS
     assert list(t.columns) == figures.TRAJECTORIES_COLUMNS
@@ -223,7 +224,7 @@ def _():
 def _():
     degraded = TMP / "degraded"
     degraded.mkdir()
-    m = pd.read_parquet(FULL / "metrics.parquet")
+    m = figures.read_parquet(FULL / "metrics.parquet")
     m = m[m.model != "monolithic"]
     m = m[~((m.delay_steps == 20) & (m.seed == 0) & (m.energy_lambda == 0.0) & (m.noise_k == 0.05))]
     m.to_parquet(degraded / "metrics.parquet")
@@ -234,7 +235,7 @@ def _():
     for name in skipped:
         assert f"skipping {name}:" in stderr, f"no note for {name}"
     assert "no " + str(degraded / "trajectories.parquet") in stderr
-    values = figures.column_values(pd.read_parquet(degraded / "metrics.parquet"), figures.CC_DPOS)
+    values = figures.column_values(figures.read_parquet(degraded / "metrics.parquet"), figures.CC_DPOS)
     assert int(values.partial.sum()) == 1
 
 
@@ -242,7 +243,7 @@ def _():
 def _():
     broken = TMP / "broken"
     broken.mkdir()
-    pd.read_parquet(FULL / "metrics.parquet").drop(columns=["success_rate"]).to_parquet(broken / "metrics.parquet")
+    figures.read_parquet(FULL / "metrics.parquet").drop(columns=["success_rate"]).to_parquet(broken / "metrics.parquet")
     code, written, stderr = run_figures(broken, broken / "figures")
     assert code == 2 and "success_rate" in stderr and not written, (code, stderr)
 

@@ -40,6 +40,7 @@ from pathlib import Path
 import matplotlib
 import numpy as np
 import pandas as pd
+import pyarrow.parquet as pq
 from matplotlib.figure import Figure  # figures are built without pyplot: no backend, no global state
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
@@ -206,6 +207,15 @@ def check_schema(name: str, frame: pd.DataFrame) -> None:
         raise SchemaError(f"{name}.parquet lacks columns {missing}; has {list(frame.columns)}")
 
 
+def read_parquet(path: str | Path) -> pd.DataFrame:
+    """One Parquet file as a data frame, read and converted on the calling thread only.
+
+    pyarrow's thread pools can abort the interpreter at exit ("terminate called without an active
+    exception", apache/arrow#34314; seen here once in seven runs with ``pandas.read_parquet``); the
+    results are small, so no threads are used."""
+    return pq.read_table(str(path), use_threads=False).to_pandas(use_threads=False)
+
+
 def load_results(directory: str | Path) -> Results:
     """Read the three Parquet files of a results directory (absent files become None + a note).
 
@@ -221,7 +231,7 @@ def load_results(directory: str | Path) -> Results:
             tables[name] = None
             notes.append(f"no {path}: the figures that need {name} are skipped")
             continue
-        frame = pd.read_parquet(path)
+        frame = read_parquet(path)
         check_schema(name, frame)
         tables[name] = frame
     return Results(tables["metrics"], tables["curves"], tables["trajectories"], notes)
