@@ -1,6 +1,8 @@
 //! Sensory input: the delays are exact on a moving arm, the 34 values sit in the protocol's
 //! order, and noise is drawn only when asked, on the sensory columns only, redrawn every read.
 
+#![allow(clippy::needless_range_loop)] // index loops over trials read clearer in these checks
+
 use candle_core::{DType, Device, Tensor};
 use plant::params::{L_CE_OPT_M, MUSCLES, V_MAX_PER_L_CE_PER_S};
 use plant::{Bimanual, BimanualState, PlantError, Sensory, SensorySettings};
@@ -15,7 +17,13 @@ fn rows(t: &Tensor) -> Vec<Vec<f32>> {
 
 fn command(t: usize) -> Tensor {
     let v: Vec<f32> = (0..B * 12)
-        .map(|i| if (i + t / 4) % 3 == 0 { 0.9 } else { 0.05 })
+        .map(|i| {
+            if (i + t / 4).is_multiple_of(3) {
+                0.9
+            } else {
+                0.05
+            }
+        })
         .collect();
     Tensor::from_vec(v, (B, 12), &Device::Cpu).unwrap()
 }

@@ -1,6 +1,8 @@
 //! Trial generators: layout (left-active half first, goals, context, loads), the evaluation
 //! set's deterministic order, and the documented number and order of random draws.
 
+#![allow(clippy::needless_range_loop)] // index loops over trials read clearer in these checks
+
 use candle_core::{DType, Device, Tensor};
 use plant::task::{hold, reach_evaluation, reach_training, target_world_m};
 use plant::{start_hand_world_m, ForceSampling, PlantError, Side, TaskKind, TrialBatch};
