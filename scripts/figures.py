@@ -149,18 +149,6 @@ class Column:
     color: str
 
     @property
-    def slug(self) -> str:
-        return (
-            self.label.replace("Bi w/ CC, ", "cc_")
-            .replace("Bi w/o CC", "bilateral")
-            .replace(">", "gt")
-            .replace("=", "")
-            .replace(" ", "_")
-            .replace("δ", "d")
-            .lower()
-        )
-
-    @property
     def wrapped(self) -> str:
         """The label on two lines, for crowded tick labels."""
         return self.label.replace(", ", ",\n")
@@ -531,15 +519,20 @@ def fig_sr_heatmaps(
     fig = _new_figure(3.2 * per_row + 1.0, 3.3 * math.ceil(n / per_row) + 0.4)
     axes = _panel_grid(fig, n)
     image = None
+    any_partial = False
     for ax, column in zip(axes, present):
         values = column_values(metrics, column, condition)
+        any_partial |= bool(values["partial"].any())
         table = cell_means(values)
         flags = values.pivot_table(
             index="energy_lambda", columns="noise_k", values="partial", aggfunc="max"
         ).reindex(index=table.index, columns=table.columns)
         image = _heatmap(ax, table, column.label, flags=flags.fillna(False).astype(bool))
     fig.colorbar(image, ax=axes, label=f"mean {LABELS['success_rate']}", shrink=0.9)
-    fig.suptitle(f"Mean success rate per (λ, k) cell, condition {condition}, no lesion (over seeds)")
+    footnote = "; † a setting lacks some δ of the average" if any_partial else ""
+    fig.suptitle(
+        f"Mean success rate per (λ, k) cell, condition {condition}, no lesion (over seeds){footnote}"
+    )
     return fig
 
 
