@@ -83,3 +83,27 @@ pub(crate) fn input(
     dtype(op, name, t, dt)?;
     finite(op, name, t)
 }
+
+/// A view of the scalar `value` with the shape, dtype and device of `like` (no allocation of
+/// the full shape: a broadcast of one element).
+pub(crate) fn full_like(value: f64, like: &Tensor) -> Result<Tensor> {
+    Ok(Tensor::new(value, like.device())?
+        .to_dtype(like.dtype())?
+        .broadcast_as(like.shape())?)
+}
+
+/// max(x, lo) elementwise, with the gradient of x where x ≥ lo and none elsewhere.
+///
+/// Written with `where_cond` instead of `Tensor::maximum`: candle's backward of `maximum`
+/// builds equality masks for both operands (about a dozen kernels, and half the gradient at
+/// ties), `where_cond`'s is two selects.
+pub(crate) fn floor_at(x: &Tensor, lo: f64) -> Result<Tensor> {
+    Ok(x.lt(lo)?.where_cond(&full_like(lo, x)?, x)?)
+}
+
+/// min(max(x, lo), hi) elementwise, with the gradient of x where lo ≤ x ≤ hi and none
+/// elsewhere (see [`floor_at`] for why not `Tensor::clamp`).
+pub(crate) fn clip(x: &Tensor, lo: f64, hi: f64) -> Result<Tensor> {
+    let floored = floor_at(x, lo)?;
+    Ok(x.gt(hi)?.where_cond(&full_like(hi, x)?, &floored)?)
+}

@@ -92,13 +92,6 @@ impl MuscleConstants {
     }
 }
 
-/// A (N, 6)-shaped view of the scalar `value` in the dtype and on the device of `like`.
-fn full_like(value: f64, like: &Tensor) -> Result<Tensor> {
-    Ok(Tensor::new(value, like.device())?
-        .to_dtype(like.dtype())?
-        .broadcast_as(like.shape())?)
-}
-
 /// Activation rate ȧ = (e − a) / τ (1/s), from `activation` and `excitation` (N, 6):
 /// e = clip(excitation, a_min, 1), a = clip(activation, a_min, 1), s = 0.5 + 1.5 a,
 /// τ = τ_act s if e > a else τ_deact / s.
@@ -106,8 +99,8 @@ fn full_like(value: f64, like: &Tensor) -> Result<Tensor> {
 /// # Errors
 /// Candle errors on mismatched shapes.
 pub fn activation_rate(activation: &Tensor, excitation: &Tensor) -> Result<Tensor> {
-    let e = excitation.clamp(A_MIN, 1.0)?;
-    let a = activation.clamp(A_MIN, 1.0)?;
+    let e = checks::clip(excitation, A_MIN, 1.0)?;
+    let a = checks::clip(activation, A_MIN, 1.0)?;
     let s = a.affine(TAU_SCALE_SLOPE, TAU_SCALE_OFFSET)?;
     let tau = e.gt(&a)?.where_cond(
         &s.affine(TAU_ACT_S, 0.0)?,
@@ -121,7 +114,7 @@ pub fn activation_rate(activation: &Tensor, excitation: &Tensor) -> Result<Tenso
 /// # Errors
 /// Candle errors on mismatched shapes.
 pub fn next_activation(activation: &Tensor, rate: &Tensor) -> Result<Tensor> {
-    Ok((activation + rate.affine(DT_S, 0.0)?)?.clamp(A_MIN, 1.0)?)
+    checks::clip(&(activation + rate.affine(DT_S, 0.0)?)?, A_MIN, 1.0)
 }
 
 /// The muscle state for activation `activation` at musculotendon length `mt_length_m` (m) and
@@ -154,15 +147,18 @@ pub fn contraction(
         .relu()?
         .broadcast_div(&c.l_ce_m)?;
     let f_pe = strain.sqr()?.affine(PE_STIFFNESS, 0.0)?;
-    let f_ce = len_n
-        .affine(1.0, -1.0)?
-        .sqr()?
-        .affine(-1.0 / (FL_WIDTH * FL_WIDTH), 1.0)?
-        .maximum(FL_MIN)?;
+    let f_ce = checks::floor_at(
+        &len_n
+            .affine(1.0, -1.0)?
+            .sqr()?
+            .affine(-1.0 / (FL_WIDTH * FL_WIDTH), 1.0)?,
+        FL_MIN,
+    )?;
     // Hill constants of the concentric branch.
-    let a_rel = len_n
-        .gt(1.0)?
-        .where_cond(&f_ce.affine(FV_A_REL, 0.0)?, &full_like(FV_A_REL, &f_ce)?)?;
+    let a_rel = len_n.gt(1.0)?.where_cond(
+        &f_ce.affine(FV_A_REL, 0.0)?,
+        &checks::full_like(FV_A_REL, &f_ce)?,
+    )?;
     // b_rel = 5.2 (1 − 0.9 (a − 0.3) / (0.005 − 0.3))² below q_crit = 0.3, else 5.2.
     let b_slope = FV_B_REL_REDUCTION / (FV_Q_LOW - FV_Q_CRIT);
     let b_low = a
@@ -171,7 +167,7 @@ pub fn contraction(
         .affine(FV_B_REL, 0.0)?;
     let b_rel = a
         .lt(FV_Q_CRIT)?
-        .where_cond(&b_low, &full_like(FV_B_REL, &b_low)?)?;
+        .where_cond(&b_low, &checks::full_like(FV_B_REL, &b_low)?)?;
     // Eccentric branch parameters (MotorNet's p1, p2, p3).
     let f_iso = (&f_ce * a)?;
     let slope_inv = ((&f_ce + &a_rel)? * a)?.div(&b_rel)?; // d0

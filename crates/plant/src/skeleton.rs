@@ -243,16 +243,19 @@ pub fn integrate(
         JOINT_MIN_RAD == [0.0, 0.0],
         "lower limits are applied as the scalar 0"
     );
-    let velocity = (&joint.velocity_rad_s + acceleration_rad_s2.affine(DT_S, 0.0)?)?
-        .clamp(-JOINT_VELOCITY_LIMIT_RAD_S, JOINT_VELOCITY_LIMIT_RAD_S)?;
+    let velocity = checks::clip(
+        &(&joint.velocity_rad_s + acceleration_rad_s2.affine(DT_S, 0.0)?)?,
+        -JOINT_VELOCITY_LIMIT_RAD_S,
+        JOINT_VELOCITY_LIMIT_RAD_S,
+    )?;
     let angle = (&joint.angle_rad + joint.velocity_rad_s.affine(DT_S, 0.0)?)?;
-    let at_lower = (velocity.lt(0.0)? * angle.le(JOINT_MIN_RAD[0])?)?;
-    let at_upper = (velocity.gt(0.0)? * angle.broadcast_ge(&c.angle_max)?)?;
-    let blocked = (at_lower + at_upper)?;
-    let velocity = blocked.where_cond(&velocity.zeros_like()?, &velocity)?;
-    let angle = angle
-        .maximum(JOINT_MIN_RAD[0])?
-        .broadcast_minimum(&c.angle_max)?;
+    let below = angle.le(JOINT_MIN_RAD[0])?;
+    let above = angle.broadcast_ge(&c.angle_max)?;
+    let blocked = ((velocity.lt(0.0)? * &below)? + (velocity.gt(0.0)? * &above)?)?;
+    let velocity = blocked.where_cond(&checks::full_like(0.0, &velocity)?, &velocity)?;
+    // Clip θ' with selects rather than maximum/minimum: cheaper backward (see `checks::clip`).
+    let angle = below.where_cond(&checks::full_like(JOINT_MIN_RAD[0], &angle)?, &angle)?;
+    let angle = above.where_cond(&c.angle_max.broadcast_as(angle.shape())?, &angle)?;
     Ok(JointState {
         angle_rad: angle,
         velocity_rad_s: velocity,
