@@ -10,18 +10,24 @@
 //! h' = (1 − z) ⊙ n + z ⊙ h
 //! ```
 //!
-//! [`GruCell::step`] is the fast path used by the models: one fused (B, in)·(in, 3H) and one
-//! (B, H)·(H, 3H) matmul per step, biases added as a (B, 1)·(1, 3H) outer product with a ones
-//! column (its backward is a matmul instead of candle's slow broadcast sum), tanh computed as
-//! 2σ(2x) − 1 (candle's tanh is ~5× slower than its sigmoid, CANDLE_NOTES.md) and
-//! h' = n + z ⊙ (h − n). [`GruCell::step_reference`] is the readable per-gate version; a test
-//! asserts that both agree in values and gradients.
+//! Three implementations of one step, which the tests assert agree in values and gradients:
+//! - [`GruCell::step`], the fast path used by the models: one fused (B, in)·(in, 3H) and one
+//!   (B, H)·(H, 3H) matmul per step, each bias added as a (B, 1)·(1, 3H) outer product with a
+//!   ones column (its backward is a matmul instead of candle's slow broadcast sum), and the
+//!   element-wise gate arithmetic in one fused CPU kernel with a hand-written backward
+//!   (`gru_kernel.rs`). On a non-CPU device it falls back to the composed path.
+//! - [`GruCell::step_composed`]: the same matmuls with the gate arithmetic as candle ops, tanh
+//!   computed as 2σ(2x) − 1 (candle's tanh is ~5× slower than its sigmoid, CANDLE_NOTES.md) and
+//!   h' = n + z ⊙ (h − n).
+//! - [`GruCell::step_reference`]: the readable per-gate equations above, with `broadcast_add`
+//!   biases and candle's `tanh`.
 
 use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::ops::sigmoid;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
+use crate::gru_kernel::GruGates;
 use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
 use crate::parameters::Parameters;
 
@@ -144,17 +150,40 @@ impl GruCell {
         Ok(b)
     }
 
-    /// One step, fast path: x (B, in), h (B, H) → h' (B, H).
+    /// The (B, 3H) input and recurrent projections gi = x W_ihᵀ + b_ih, gh = h W_hhᵀ + b_hh.
+    fn projections(&self, x: &Tensor, h: &Tensor, batch: usize) -> Result<(Tensor, Tensor)> {
+        let ones = ones_column(batch, x)?;
+        let gi = (x.matmul(&self.weight_ih.t()?)? + bias_rows(&ones, &self.bias_ih)?)?;
+        let gh = (h.matmul(&self.weight_hh.t()?)? + bias_rows(&ones, &self.bias_hh)?)?;
+        Ok((gi, gh))
+    }
+
+    /// One step, fast path: x (B, in), h (B, H) → h' (B, H) (fused gate kernel on the CPU).
     ///
     /// # Errors
     /// [`Error::Shape`] for mismatched inputs; candle errors.
     pub fn step(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
+        if !x.device().is_cpu() {
+            return self.step_composed(x, h);
+        }
+        let b = self.check(x, h)?;
+        let (gi, gh) = self.projections(x, h, b)?;
+        let h = h.contiguous()?;
+        let op = GruGates {
+            hidden: self.hidden_size,
+        };
+        Ok(gi.apply_op3(&gh, &h, op)?)
+    }
+
+    /// One step with the gate arithmetic as composed candle ops: x (B, in), h (B, H) → h'
+    /// (B, H).
+    ///
+    /// # Errors
+    /// [`Error::Shape`] for mismatched inputs; candle errors.
+    pub fn step_composed(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
         let b = self.check(x, h)?;
         let hs = self.hidden_size;
-        let ones = ones_column(b, x)?;
-        // (B, 3H) input and recurrent projections, biases included.
-        let gi = (x.matmul(&self.weight_ih.t()?)? + bias_rows(&ones, &self.bias_ih)?)?;
-        let gh = (h.matmul(&self.weight_hh.t()?)? + bias_rows(&ones, &self.bias_hh)?)?;
+        let (gi, gh) = self.projections(x, h, b)?;
         let rz = sigmoid(&(gi.narrow(1, 0, 2 * hs)? + gh.narrow(1, 0, 2 * hs)?)?)?;
         let r = rz.narrow(1, 0, hs)?;
         let z = rz.narrow(1, hs, hs)?;
@@ -305,14 +334,19 @@ mod tests {
         (cell, params)
     }
 
+    #[derive(Debug, Clone, Copy)]
+    enum Path {
+        Fused,
+        Composed,
+        Reference,
+    }
+
     /// Loss = Σ c ⊙ h₂ after two steps, so gradients go through the recurrence.
-    fn two_step_loss(cell: &GruCell, fast: bool, x: &Tensor, h0: &Tensor, c: &Tensor) -> Tensor {
-        let f = |x: &Tensor, h: &Tensor| {
-            if fast {
-                cell.step(x, h).unwrap()
-            } else {
-                cell.step_reference(x, h).unwrap()
-            }
+    fn two_step_loss(cell: &GruCell, path: Path, x: &Tensor, h0: &Tensor, c: &Tensor) -> Tensor {
+        let f = |x: &Tensor, h: &Tensor| match path {
+            Path::Fused => cell.step(x, h).unwrap(),
+            Path::Composed => cell.step_composed(x, h).unwrap(),
+            Path::Reference => cell.step_reference(x, h).unwrap(),
         };
         let h1 = f(x, h0);
         let h2 = f(&x.affine(-0.5, 0.1).unwrap(), &h1);
@@ -320,39 +354,74 @@ mod tests {
     }
 
     #[test]
-    fn fast_and_reference_paths_agree_in_values_and_gradients() {
+    fn fused_composed_and_reference_paths_agree_in_values_and_gradients() {
         let mut rng = ChaCha8Rng::seed_from_u64(42);
         let (cell, params) = random_cell(&mut rng, 5, 4);
         let x = Var::from_tensor(&random_tensor(&mut rng, &[3, 5])).unwrap();
         let h0 = Var::from_tensor(&random_tensor(&mut rng, &[3, 4])).unwrap();
         let c = random_tensor(&mut rng, &[3, 4]);
-        let lf = two_step_loss(&cell, true, &x, &h0, &c);
-        let lr = two_step_loss(&cell, false, &x, &h0, &c);
-        let (lf_v, lr_v) = (
-            lf.to_scalar::<f64>().unwrap(),
-            lr.to_scalar::<f64>().unwrap(),
-        );
-        assert!((lf_v - lr_v).abs() < 1e-12, "{lf_v} vs {lr_v}");
-        let gf = lf.backward().unwrap();
+        let lr = two_step_loss(&cell, Path::Reference, &x, &h0, &c);
         let gr = lr.backward().unwrap();
+        let lr_v = lr.to_scalar::<f64>().unwrap();
         let mut wrt: Vec<(String, Var)> = params
             .iter()
             .map(|(n, v)| (n.to_string(), v.clone()))
             .collect();
         wrt.push(("x".into(), x.clone()));
         wrt.push(("h0".into(), h0.clone()));
-        for (name, v) in &wrt {
-            let a = gf.get(v).unwrap();
-            let b = gr.get(v).unwrap();
-            let diff = (a - b)
+        for path in [Path::Fused, Path::Composed] {
+            let lf = two_step_loss(&cell, path, &x, &h0, &c);
+            let lf_v = lf.to_scalar::<f64>().unwrap();
+            assert!((lf_v - lr_v).abs() < 1e-12, "{path:?}: {lf_v} vs {lr_v}");
+            let gf = lf.backward().unwrap();
+            for (name, v) in &wrt {
+                let a = gf.get(v).unwrap();
+                let b = gr.get(v).unwrap();
+                let diff = (a - b)
+                    .unwrap()
+                    .abs()
+                    .unwrap()
+                    .max_all()
+                    .unwrap()
+                    .to_scalar::<f64>()
+                    .unwrap();
+                assert!(
+                    diff < 1e-12,
+                    "{path:?} {name}: max gradient difference {diff}"
+                );
+            }
+        }
+    }
+
+    /// The fused path agrees with the reference in f32 too (values and gradients, 1e-5).
+    #[test]
+    fn fused_path_agrees_in_f32() {
+        let mut rng = ChaCha8Rng::seed_from_u64(43);
+        let mut params = Parameters::new();
+        let cell =
+            GruCell::init(&mut params, "gru", 6, 5, &mut rng, &Device::Cpu, DType::F32).unwrap();
+        let f32t = |t: Tensor| t.to_dtype(DType::F32).unwrap();
+        params
+            .set("gru.bias_hh", &random_tensor(&mut rng, &[15]))
+            .unwrap();
+        let x = f32t(random_tensor(&mut rng, &[4, 6]));
+        let h0 = Var::from_tensor(&f32t(random_tensor(&mut rng, &[4, 5]))).unwrap();
+        let c = f32t(random_tensor(&mut rng, &[4, 5]));
+        let lf = two_step_loss(&cell, Path::Fused, &x, &h0, &c);
+        let lr = two_step_loss(&cell, Path::Reference, &x, &h0, &c);
+        let d = (lf.to_scalar::<f32>().unwrap() - lr.to_scalar::<f32>().unwrap()).abs();
+        assert!(d < 1e-5, "{d}");
+        let (gf, gr) = (lf.backward().unwrap(), lr.backward().unwrap());
+        for v in params.vars().iter().chain([&h0]) {
+            let diff = (gf.get(v).unwrap() - gr.get(v).unwrap())
                 .unwrap()
                 .abs()
                 .unwrap()
                 .max_all()
                 .unwrap()
-                .to_scalar::<f64>()
+                .to_scalar::<f32>()
                 .unwrap();
-            assert!(diff < 1e-12, "{name}: max gradient difference {diff}");
+            assert!(diff < 1e-5, "{diff}");
         }
     }
 
@@ -365,7 +434,9 @@ mod tests {
         let x = random_tensor(&mut rng, &[2, 3]);
         let h0 = random_tensor(&mut rng, &[2, 2]);
         let c = random_tensor(&mut rng, &[2, 2]);
-        let grads = two_step_loss(&cell, true, &x, &h0, &c).backward().unwrap();
+        let grads = two_step_loss(&cell, Path::Fused, &x, &h0, &c)
+            .backward()
+            .unwrap();
         let eps = 1e-6;
         for (name, var) in params.iter() {
             let analytic: Vec<f64> = grads
@@ -386,7 +457,7 @@ mod tests {
                             &Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap(),
                         )
                         .unwrap();
-                    two_step_loss(&cell, true, &x, &h0, &c)
+                    two_step_loss(&cell, Path::Fused, &x, &h0, &c)
                         .to_scalar::<f64>()
                         .unwrap()
                 };

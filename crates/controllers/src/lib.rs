@@ -18,6 +18,7 @@ pub mod bilateral;
 pub mod channel;
 pub mod error;
 pub mod gru;
+mod gru_kernel;
 pub mod init;
 pub mod lesion;
 pub mod monolithic;
