@@ -150,3 +150,32 @@ pub enum StatError {
     #[error("{op}: non-finite value at index {index}")]
     NonFinite { op: &'static str, index: usize },
 }
+
+/// Building a table from metrics rows.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum TableError {
+    /// Two rows with the same (run_id, condition, lesion).
+    #[error("duplicate metrics row for run {run_id} ({condition}, {lesion})")]
+    DuplicateRow {
+        run_id: String,
+        condition: &'static str,
+        lesion: &'static str,
+    },
+    /// Rows of one run disagree on an identity column or the status.
+    #[error("run {run_id}: rows disagree on {column}")]
+    InconsistentRun {
+        run_id: String,
+        column: &'static str,
+    },
+    /// Two runs fall in the same cell (same column, setting and δ).
+    #[error("column {column}, {setting}: two runs in one cell ({first}, {second})")]
+    DuplicateCell {
+        column: String,
+        setting: String,
+        first: String,
+        second: String,
+    },
+    /// The paired test failed.
+    #[error(transparent)]
+    Stat(#[from] StatError),
+}

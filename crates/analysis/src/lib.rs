@@ -12,12 +12,15 @@
 //! - [`table`]: Table 1, the per-δ table and the CI/DDI table, as Markdown and Parquet.
 
 pub mod error;
+pub mod evaluate;
 pub mod metric;
 pub mod record;
+pub mod rollout;
 pub mod schema;
 pub mod statistic;
+pub mod table;
 
-pub use error::{AssemblyError, MetricError, RecordError, SchemaError, StatError};
+pub use error::{AssemblyError, MetricError, RecordError, SchemaError, StatError, TableError};
 pub use metric::PerSide;
 pub use record::{RolloutRecord, StepInput, Taps, Task, TrialLayout};
 pub use schema::{

@@ -121,9 +121,14 @@ impl<'a> Columns<'a> {
         self.required(name, v)
     }
 
+    /// Optional bool values of column `name`.
+    pub fn opt_bool(&self, name: &'static str) -> Result<Vec<Option<bool>>, SchemaError> {
+        Ok(self.column::<BooleanArray>(name)?.iter().collect())
+    }
+
     /// Required bool values of column `name`.
     pub fn bool(&self, name: &'static str) -> Result<Vec<bool>, SchemaError> {
-        let v = self.column::<BooleanArray>(name)?.iter().collect();
+        let v = self.opt_bool(name)?;
         self.required(name, v)
     }
 

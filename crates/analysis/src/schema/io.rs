@@ -1,7 +1,7 @@
 //! Deterministic, atomic Parquet writes and schema-checked reads of any [`ParquetTable`].
 
 use std::fs::File;
-use std::io::Write;
+use std::marker::PhantomData;
 use std::path::{Path, PathBuf};
 
 use arrow_array::RecordBatch;
@@ -50,33 +50,83 @@ fn pq_err<'a>(
     }
 }
 
-/// Writes `rows` to `path` atomically: to `<path>.tmp` in the same directory, flushed and synced,
-/// then renamed over `path`. UNCOMPRESSED, the writer's default encodings, no timestamp: the same
-/// rows give the same bytes. Creates the parent directory if needed.
+/// A streaming writer of one Parquet file of `T` rows, made atomic: rows go to a temporary file
+/// beside the target ([`experiment::temporary_path`]), which [`ParquetSink::finish`] syncs and
+/// renames over the target. Dropped unfinished, it removes the temporary file. UNCOMPRESSED, the
+/// writer's default encodings, no timestamp: the same sequence of rows gives the same bytes.
+pub struct ParquetSink<T: ParquetTable> {
+    path: PathBuf,
+    tmp: PathBuf,
+    writer: Option<ArrowWriter<File>>,
+    rows: PhantomData<T>,
+}
+
+impl<T: ParquetTable> ParquetSink<T> {
+    /// Opens the temporary file for `path`, creating the parent directory if needed.
+    ///
+    /// # Errors
+    /// [`SchemaError::Io`] or [`SchemaError::Parquet`] naming the operation.
+    pub fn create(path: &Path) -> Result<Self, SchemaError> {
+        if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+            std::fs::create_dir_all(dir).map_err(io_err("create_dir_all", dir))?;
+        }
+        let tmp = experiment::temporary_path(path);
+        let props = WriterProperties::builder()
+            .set_compression(Compression::UNCOMPRESSED)
+            .build();
+        let file = File::create(&tmp).map_err(io_err("create", &tmp))?;
+        let writer = ArrowWriter::try_new(file, T::schema(), Some(props))
+            .map_err(pq_err("open writer", &tmp))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            tmp,
+            writer: Some(writer),
+            rows: PhantomData,
+        })
+    }
+
+    /// Appends `rows`.
+    ///
+    /// # Errors
+    /// [`SchemaError::Arrow`] or [`SchemaError::Parquet`].
+    pub fn write(&mut self, rows: &[T]) -> Result<(), SchemaError> {
+        if rows.is_empty() {
+            return Ok(());
+        }
+        let batch = T::to_batch(rows)?;
+        let writer = self.writer.as_mut().expect("writer present until finish");
+        writer.write(&batch).map_err(pq_err("write", &self.tmp))
+    }
+
+    /// Closes the file, syncs it and renames it over the target.
+    ///
+    /// # Errors
+    /// [`SchemaError::Parquet`] or [`SchemaError::Io`].
+    pub fn finish(mut self) -> Result<(), SchemaError> {
+        let writer = self.writer.take().expect("writer present until finish");
+        let file = writer.into_inner().map_err(pq_err("close", &self.tmp))?;
+        file.sync_all().map_err(io_err("sync", &self.tmp))?;
+        drop(file);
+        std::fs::rename(&self.tmp, &self.path).map_err(io_err("rename into place", &self.path))
+    }
+}
+
+impl<T: ParquetTable> Drop for ParquetSink<T> {
+    fn drop(&mut self) {
+        if self.writer.take().is_some() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
+/// Writes `rows` to `path` atomically through a [`ParquetSink`]; the same rows give the same bytes.
 ///
 /// # Errors
 /// [`SchemaError::Io`], [`SchemaError::Parquet`] or [`SchemaError::Arrow`] naming the operation.
 pub fn write_parquet<T: ParquetTable>(path: &Path, rows: &[T]) -> Result<(), SchemaError> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(io_err("create_dir_all", dir))?;
-    }
-    let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    let tmp = PathBuf::from(tmp);
-    let batch = T::to_batch(rows)?;
-    let props = WriterProperties::builder()
-        .set_compression(Compression::UNCOMPRESSED)
-        .build();
-    let file = File::create(&tmp).map_err(io_err("create", &tmp))?;
-    let mut writer = ArrowWriter::try_new(file, T::schema(), Some(props))
-        .map_err(pq_err("open writer", &tmp))?;
-    writer.write(&batch).map_err(pq_err("write", &tmp))?;
-    let mut file = writer.into_inner().map_err(pq_err("close", &tmp))?;
-    file.flush().map_err(io_err("flush", &tmp))?;
-    file.sync_all().map_err(io_err("sync", &tmp))?;
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(io_err("rename into place", path))?;
-    Ok(())
+    let mut sink = ParquetSink::<T>::create(path)?;
+    sink.write(rows)?;
+    sink.finish()
 }
 
 /// Reads every row of one file, checking that its schema is `T`'s (names, types, nullability).

@@ -4,13 +4,25 @@
 //! and the assembly of a run's metrics rows from its rollout records.
 //!
 //! Every file is written UNCOMPRESSED (the `parquet` crate is built without codecs) by
-//! [`write_parquet`]: to a temporary file beside the target, then renamed over it. The bytes depend
+//! [`write_parquet`] or a streaming [`ParquetSink`]: to a temporary file beside the target, then
+//! renamed over it. The bytes depend
 //! only on the rows (no timestamps; `created_by` is the fixed `parquet-rs version 60.2.0`), so two
 //! writes of the same rows give identical files. Strings are UTF-8, integers Int64 (seed UInt64),
 //! reals Float64; a nullable column holds null where a value is undefined, never NaN.
 
 mod assembly;
 mod column;
+
+pub(crate) use column::Columns;
+
+/// Typed access to a checked batch's columns (for [`ParquetTable::from_batch`] implementations).
+pub(crate) fn column_access<'a>(
+    batch: &'a arrow_array::RecordBatch,
+    path: &'a std::path::Path,
+) -> Columns<'a> {
+    Columns { batch, path }
+}
+
 mod curves;
 mod io;
 mod metrics;
@@ -18,7 +30,9 @@ mod trajectories;
 
 pub use assembly::{assemble_rows, required_rollouts, EvaluationRecords, RunInfo};
 pub use curves::CurveRow;
-pub use io::{find_files, read_parquet, read_parquet_under, write_parquet, ParquetTable};
+pub use io::{
+    find_files, read_parquet, read_parquet_under, write_parquet, ParquetSink, ParquetTable,
+};
 pub use metrics::{MetricsRow, METRICS_COLUMNS};
 
 pub use trajectories::{Hand, TrajectoryRow};

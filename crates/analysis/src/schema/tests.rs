@@ -121,7 +121,7 @@ fn metrics_round_trip_nan_to_null_and_identical_bytes() {
     write_parquet(&b, &rows).unwrap();
     // Rewriting the same path replaces it atomically and leaves no temporary file.
     write_parquet(&a, &rows).unwrap();
-    assert!(!dir.join("a/metrics.parquet.tmp").exists());
+    assert!(!experiment::temporary_path(&a).exists());
     let bytes_a = std::fs::read(&a).unwrap();
     assert_eq!(bytes_a, std::fs::read(&b).unwrap());
     assert!(!bytes_a.is_empty());

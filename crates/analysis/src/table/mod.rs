@@ -1,0 +1,432 @@
+//! The study's tables from many runs' `metrics.parquet` rows (PROTOCOL.md §6).
+//!
+//! - [`table1`]: columns Bi w/ CC d>0 (per matched setting (λ, k, seed) the mean over the
+//!   δ ∈ {5, 10, 20} present; a setting with fewer is a flagged partial cell), Bi w/ CC d=0,
+//!   Bi w/o CC, Monolithic; each tested against d>0, Bonferroni ×3.
+//! - [`table_delta`]: each δ ∈ {0, 5, 10, 20} its own column, tested against Bi w/o CC,
+//!   Bonferroni ×4.
+//! - [`table_ci_ddi`]: CI and DDI at δ = 0, Bi w/ CC against Bi w/o CC (one comparison).
+//!
+//! Every table uses the runs' (`id`, `none`) rows. A cell is mean ± sample sd over the matched
+//! settings with a value; the test of a column is the paired two-sided Wilcoxon signed-rank test
+//! over the settings where both it and the reference have a value; a setting missing from either
+//! is excluded from that test and named in the table's notes. `*` marks Bonferroni-adjusted
+//! p < 0.05; bold marks the best mean (highest `success_rate`, lowest otherwise). The header
+//! counts runs, diverged runs and (given the sweep's run ids) missing runs.
+
+mod render;
+mod runs;
+
+#[cfg(test)]
+mod tests;
+
+pub use render::{TableCellRow, TABLE_CELL_COLUMNS};
+pub use runs::{RunSet, Setting};
+
+use crate::error::TableError;
+use crate::schema::MetricsRow;
+use crate::statistic::{bonferroni, mean, sample_sd, wilcoxon_signed_rank};
+use runs::Cell;
+
+/// Significance level on the Bonferroni-adjusted p-value (PROTOCOL §6).
+pub const SIGNIFICANCE_LEVEL: f64 = 0.05;
+/// The channel delays averaged into "Bi w/ CC, d>0" (steps) [paper, PROTOCOL §6].
+pub const POSITIVE_DELAYS: [usize; 3] = [5, 10, 20];
+/// All channel delays of the sweep (steps) [paper, PROTOCOL §2].
+pub const ALL_DELAYS: [usize; 4] = [0, 5, 10, 20];
+
+/// A metric of the tables: its column name and how it is read from a row.
+#[derive(Clone, Copy)]
+pub struct MetricSpec {
+    /// The `metrics.parquet` column.
+    pub name: &'static str,
+    /// Reads the value from a row.
+    pub get: fn(&MetricsRow) -> Option<f64>,
+    /// Whether the highest mean is the best (else the lowest).
+    pub higher_is_better: bool,
+}
+
+impl std::fmt::Debug for MetricSpec {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name)
+    }
+}
+
+macro_rules! spec {
+    ($name:ident, $higher:expr) => {
+        MetricSpec {
+            name: stringify!($name),
+            get: |r| r.$name,
+            higher_is_better: $higher,
+        }
+    };
+}
+
+/// The metrics of Table 1 and the per-δ table, in row order.
+pub const TABLE_METRICS: [MetricSpec; 9] = [
+    spec!(success_rate, true),
+    spec!(endpoint_error_m, false),
+    spec!(trajectory_error_m, false),
+    spec!(movement_variance, false),
+    spec!(hold_variance_m2, false),
+    spec!(energy, false),
+    spec!(cci, false),
+    spec!(rest_drift_reach_m, false),
+    spec!(rest_drift_hold_m, false),
+];
+
+/// The metrics of the CI/DDI table (no best mean is marked: neither sign is better).
+pub const CI_DDI_METRICS: [MetricSpec; 2] = [spec!(ci, true), spec!(ddi, true)];
+
+/// Which runs a table column holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ColumnKind {
+    /// `bilateral_cc` with δ ∈ [`POSITIVE_DELAYS`], averaged per matched setting.
+    CcPositiveDelay,
+    /// `bilateral_cc` with this δ.
+    CcDelay(usize),
+    /// `bilateral` (no channel).
+    Bilateral,
+    /// `monolithic`.
+    Monolithic,
+}
+
+impl ColumnKind {
+    /// The column's label.
+    pub fn label(self) -> String {
+        match self {
+            ColumnKind::CcPositiveDelay => "Bi w/ CC, d>0".to_string(),
+            ColumnKind::CcDelay(d) => format!("Bi w/ CC, d={d}"),
+            ColumnKind::Bilateral => "Bi w/o CC".to_string(),
+            ColumnKind::Monolithic => "Monolithic".to_string(),
+        }
+    }
+}
+
+/// The paired test of one column against the table's reference column, for one metric.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PairedTest {
+    /// Matched settings with a value in both columns.
+    pub n_paired: usize,
+    /// Settings with a value in only one of the two columns (excluded from the test).
+    pub excluded: Vec<Setting>,
+    /// Wilcoxon statistic min(R+, R−); `None` without pairs.
+    pub statistic: Option<f64>,
+    /// Two-sided p-value; `None` without pairs.
+    pub p_value: Option<f64>,
+    /// min(1, p · comparisons).
+    pub p_adjusted: Option<f64>,
+    /// `p_adjusted < 0.05`.
+    pub significant: bool,
+}
+
+/// One cell: a metric's summary in one column.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CellStats {
+    /// Matched settings with a value.
+    pub n: usize,
+    /// Mean over those settings.
+    pub mean: Option<f64>,
+    /// Sample sd (n − 1) over those settings.
+    pub sd: Option<f64>,
+    /// The test against the reference column (`None` for the reference itself).
+    pub test: Option<PairedTest>,
+    /// Whether this column has the best mean of the row.
+    pub best: bool,
+}
+
+/// A finished table: cells per metric and column, plus the notes its header prints.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Table {
+    /// File stem (`table1`, `table_delta`, `table_ci_ddi`).
+    pub name: &'static str,
+    /// Title line.
+    pub title: String,
+    /// Column labels.
+    pub columns: Vec<String>,
+    /// Matched settings with at least one run, per column.
+    pub column_settings: Vec<usize>,
+    /// Runs feeding each column.
+    pub column_runs: Vec<usize>,
+    /// Diverged runs feeding each column.
+    pub column_diverged: Vec<usize>,
+    /// Partial cells (fewer than all of [`POSITIVE_DELAYS`]) per column.
+    pub column_partial: Vec<usize>,
+    /// Index of the reference column.
+    pub reference: usize,
+    /// Bonferroni factor.
+    pub comparisons: usize,
+    /// Metric names, one row each.
+    pub metrics: Vec<&'static str>,
+    /// `cells[metric][column]`.
+    pub cells: Vec<Vec<CellStats>>,
+    /// Whether the best mean of a row is marked.
+    pub mark_best: bool,
+    /// Header lines: run census, partial cells, exclusions.
+    pub notes: Vec<String>,
+}
+
+impl Table {
+    /// Every note that names a setting excluded from a test (for printing).
+    pub fn exclusion_notes(&self) -> impl Iterator<Item = &String> {
+        self.notes.iter().filter(|n| n.starts_with("excluded"))
+    }
+}
+
+/// What a table holds: `columns[reference]` is the reference; every other column is tested
+/// against it with Bonferroni factor `comparisons`.
+struct TableSpec<'a> {
+    name: &'static str,
+    title: &'static str,
+    columns: &'a [ColumnKind],
+    reference: usize,
+    comparisons: usize,
+    metrics: &'a [MetricSpec],
+    mark_best: bool,
+}
+
+/// Builds the table `spec` describes from the run set.
+fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
+    let TableSpec {
+        name,
+        title,
+        columns,
+        reference,
+        comparisons,
+        metrics,
+        mark_best,
+    } = spec;
+    let cells_by_column: Vec<std::collections::BTreeMap<Setting, Cell>> = columns
+        .iter()
+        .map(|&c| runs.column_cells(c, metrics))
+        .collect::<Result<_, _>>()?;
+    let labels: Vec<String> = columns.iter().map(|c| c.label()).collect();
+    let mut notes = runs.census_notes();
+    for (j, col) in cells_by_column.iter().enumerate() {
+        let partial: Vec<String> = col
+            .iter()
+            .filter(|(_, c)| c.partial)
+            .map(|(s, c)| format!("{s} (δ {})", join(&c.delays)))
+            .collect();
+        if !partial.is_empty() {
+            notes.push(format!(
+                "partial cells in {}: {} matched setting(s) averaged over fewer than δ {}: {}",
+                labels[j],
+                partial.len(),
+                join(&POSITIVE_DELAYS),
+                partial.join("; ")
+            ));
+        }
+    }
+
+    let mut cells = Vec::with_capacity(metrics.len());
+    for (mi, metric) in metrics.iter().enumerate() {
+        let values: Vec<std::collections::BTreeMap<Setting, f64>> = cells_by_column
+            .iter()
+            .map(|col| {
+                col.iter()
+                    .filter_map(|(s, c)| c.values[mi].map(|v| (*s, v)))
+                    .collect()
+            })
+            .collect();
+        let mut row = Vec::with_capacity(columns.len());
+        for (j, vals) in values.iter().enumerate() {
+            let v: Vec<f64> = vals.values().copied().collect();
+            let test = if j == reference {
+                None
+            } else {
+                Some(paired_test(vals, &values[reference], comparisons)?)
+            };
+            if let Some(t) = &test {
+                if !t.excluded.is_empty() {
+                    let missing = |s: &Setting| {
+                        if vals.contains_key(s) {
+                            labels[reference].as_str()
+                        } else {
+                            labels[j].as_str()
+                        }
+                    };
+                    let list: Vec<String> = t
+                        .excluded
+                        .iter()
+                        .map(|s| format!("{s} (no {})", missing(s)))
+                        .collect();
+                    notes.push(format!(
+                        "excluded from the test of `{}`, {} vs {}: {} matched setting(s): {}",
+                        metric.name,
+                        labels[j],
+                        labels[reference],
+                        t.excluded.len(),
+                        list.join("; ")
+                    ));
+                }
+            }
+            row.push(CellStats {
+                n: v.len(),
+                mean: mean(&v),
+                sd: sample_sd(&v),
+                test,
+                best: false,
+            });
+        }
+        if mark_best {
+            mark_best_mean(&mut row, metric.higher_is_better);
+        }
+        cells.push(row);
+    }
+    Ok(Table {
+        name,
+        title: title.to_string(),
+        columns: labels,
+        column_settings: cells_by_column.iter().map(|c| c.len()).collect(),
+        column_runs: cells_by_column
+            .iter()
+            .map(|c| c.values().map(|x| x.runs).sum())
+            .collect(),
+        column_diverged: cells_by_column
+            .iter()
+            .map(|c| c.values().map(|x| x.diverged).sum())
+            .collect(),
+        column_partial: cells_by_column
+            .iter()
+            .map(|c| c.values().filter(|x| x.partial).count())
+            .collect(),
+        reference,
+        comparisons,
+        metrics: metrics.iter().map(|m| m.name).collect(),
+        cells,
+        mark_best,
+        notes,
+    })
+}
+
+fn join(v: &[usize]) -> String {
+    v.iter()
+        .map(|d| d.to_string())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The paired test of `column` against `reference` over their common settings.
+fn paired_test(
+    column: &std::collections::BTreeMap<Setting, f64>,
+    reference: &std::collections::BTreeMap<Setting, f64>,
+    comparisons: usize,
+) -> Result<PairedTest, TableError> {
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    let mut excluded = Vec::new();
+    let all: std::collections::BTreeSet<&Setting> = column.keys().chain(reference.keys()).collect();
+    for s in all {
+        match (column.get(s), reference.get(s)) {
+            (Some(a), Some(b)) => {
+                x.push(*a);
+                y.push(*b);
+            }
+            _ => excluded.push(*s),
+        }
+    }
+    if x.is_empty() {
+        return Ok(PairedTest {
+            n_paired: 0,
+            excluded,
+            statistic: None,
+            p_value: None,
+            p_adjusted: None,
+            significant: false,
+        });
+    }
+    let w = wilcoxon_signed_rank(&x, &y)?;
+    let p_adjusted = bonferroni(w.p_value, comparisons);
+    Ok(PairedTest {
+        n_paired: x.len(),
+        excluded,
+        statistic: Some(w.statistic),
+        p_value: Some(w.p_value),
+        p_adjusted: Some(p_adjusted),
+        significant: p_adjusted < SIGNIFICANCE_LEVEL,
+    })
+}
+
+/// Marks the column(s) with the best mean (all of them on an exact tie).
+fn mark_best_mean(row: &mut [CellStats], higher_is_better: bool) {
+    let best = row.iter().filter_map(|c| c.mean).reduce(|a, b| {
+        if higher_is_better {
+            a.max(b)
+        } else {
+            a.min(b)
+        }
+    });
+    if let Some(best) = best {
+        for c in row.iter_mut() {
+            c.best = c.mean == Some(best);
+        }
+    }
+}
+
+/// Table 1 (PROTOCOL §6): Bi w/ CC d>0 (reference), Bi w/ CC d=0, Bi w/o CC, Monolithic;
+/// Bonferroni ×3.
+///
+/// # Errors
+/// [`TableError`] on duplicate runs in a cell or a failing test.
+pub fn table1(runs: &RunSet) -> Result<Table, TableError> {
+    let columns = [
+        ColumnKind::CcPositiveDelay,
+        ColumnKind::CcDelay(0),
+        ColumnKind::Bilateral,
+        ColumnKind::Monolithic,
+    ];
+    build(
+        runs,
+        TableSpec {
+            name: "table1",
+            title: "Table 1: matched-setting means ± sd, (id, none) rows; paired Wilcoxon vs Bi w/ CC, d>0, Bonferroni ×3",
+            columns: &columns,
+            reference: 0,
+            comparisons: 3,
+            metrics: &TABLE_METRICS,
+            mark_best: true,
+        },
+    )
+}
+
+/// The per-δ table: Bi w/ CC at each δ ∈ {0, 5, 10, 20}, each tested against Bi w/o CC
+/// (the last column, the reference), Bonferroni ×4.
+///
+/// # Errors
+/// As [`table1`].
+pub fn table_delta(runs: &RunSet) -> Result<Table, TableError> {
+    let mut columns: Vec<ColumnKind> = ALL_DELAYS.iter().map(|&d| ColumnKind::CcDelay(d)).collect();
+    columns.push(ColumnKind::Bilateral);
+    build(
+        runs,
+        TableSpec {
+            name: "table_delta",
+            title: "Per-δ table: matched-setting means ± sd, (id, none) rows; paired Wilcoxon vs Bi w/o CC, Bonferroni ×4",
+            columns: &columns,
+            reference: ALL_DELAYS.len(),
+            comparisons: ALL_DELAYS.len(),
+            metrics: &TABLE_METRICS,
+            mark_best: true,
+        },
+    )
+}
+
+/// The CI/DDI table at δ = 0: Bi w/ CC d=0 against Bi w/o CC (reference), one comparison.
+///
+/// # Errors
+/// As [`table1`].
+pub fn table_ci_ddi(runs: &RunSet) -> Result<Table, TableError> {
+    build(
+        runs,
+        TableSpec {
+            name: "table_ci_ddi",
+            title: "CI and DDI at δ = 0: matched-setting means ± sd, (id, none) rows; paired Wilcoxon, Bi w/ CC vs Bi w/o CC",
+            columns: &[ColumnKind::CcDelay(0), ColumnKind::Bilateral],
+            reference: 1,
+            comparisons: 1,
+            metrics: &CI_DDI_METRICS,
+            mark_best: false,
+        },
+    )
+}

@@ -1,0 +1,308 @@
+//! A [`Table`] as Markdown and as Parquet rows; both depend only on the table (no timestamps).
+
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+
+use super::{Table, SIGNIFICANCE_LEVEL};
+use crate::error::SchemaError;
+use crate::schema::ParquetTable;
+
+/// Significant digits of the Markdown numbers.
+const DIGITS: usize = 4;
+
+/// `x` with [`DIGITS`] significant digits: fixed for 1e−3 ≤ |x| < 1e4, else scientific.
+pub fn format_number(x: f64) -> String {
+    if x == 0.0 {
+        return "0".to_string();
+    }
+    let a = x.abs();
+    if (1e-3..1e4).contains(&a) {
+        let decimals = (DIGITS as i32 - 1 - a.log10().floor() as i32).max(0) as usize;
+        format!("{x:.decimals$}")
+    } else {
+        format!("{x:.prec$e}", prec = DIGITS - 1)
+    }
+}
+
+fn opt(x: Option<f64>) -> String {
+    x.map_or_else(|| "–".to_string(), format_number)
+}
+
+impl Table {
+    /// The Markdown text: title, header notes, the table (mean ± sd, `\*` where significant,
+    /// bold best mean), the legend and the tests' details.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "# {}\n", self.title);
+        for note in &self.notes {
+            let _ = writeln!(s, "- {note}");
+        }
+        for (j, label) in self.columns.iter().enumerate() {
+            let _ = writeln!(
+                s,
+                "- column {label}: {} matched setting(s), {} run(s), {} diverged, {} partial cell(s)",
+                self.column_settings[j], self.column_runs[j], self.column_diverged[j], self.column_partial[j]
+            );
+        }
+        s.push('\n');
+        let _ = write!(s, "| metric |");
+        for label in &self.columns {
+            let _ = write!(s, " {label} |");
+        }
+        let _ = write!(s, "\n|:---|");
+        for _ in &self.columns {
+            s.push_str("---:|");
+        }
+        s.push('\n');
+        for (mi, metric) in self.metrics.iter().enumerate() {
+            let _ = write!(s, "| {metric} |");
+            for cell in &self.cells[mi] {
+                let body = match (cell.mean, cell.sd) {
+                    (Some(m), Some(sd)) => format!("{} ± {}", format_number(m), format_number(sd)),
+                    (Some(m), None) => format_number(m),
+                    _ => "–".to_string(),
+                };
+                let body = if cell.best {
+                    format!("**{body}**")
+                } else {
+                    body
+                };
+                let star = if cell.test.as_ref().is_some_and(|t| t.significant) {
+                    "\\*"
+                } else {
+                    ""
+                };
+                let _ = write!(s, " {body}{star} |");
+            }
+            s.push('\n');
+        }
+        let reference = &self.columns[self.reference];
+        let _ = write!(
+            s,
+            "\n\\* two-sided paired Wilcoxon signed-rank test against {reference} over matched settings, \
+             Bonferroni ×{}, adjusted p < {SIGNIFICANCE_LEVEL}.",
+            self.comparisons
+        );
+        if self.mark_best {
+            s.push_str(" **Bold**: best mean (highest success_rate, lowest otherwise).");
+        }
+        s.push_str(" Mean ± sample sd (n − 1) over matched settings (λ, k, seed).\n\n");
+        let _ = writeln!(
+            s,
+            "| metric | column | n | n paired | excluded | statistic | p | p ×{} |\n|:---|:---|---:|---:|---:|---:|---:|---:|",
+            self.comparisons
+        );
+        for (mi, metric) in self.metrics.iter().enumerate() {
+            for (j, cell) in self.cells[mi].iter().enumerate() {
+                let Some(t) = &cell.test else { continue };
+                let _ = writeln!(
+                    s,
+                    "| {metric} | {} | {} | {} | {} | {} | {} | {} |",
+                    self.columns[j],
+                    cell.n,
+                    t.n_paired,
+                    t.excluded.len(),
+                    opt(t.statistic),
+                    opt(t.p_value),
+                    opt(t.p_adjusted)
+                );
+            }
+        }
+        s
+    }
+
+    /// One [`TableCellRow`] per (metric, column), metric-major.
+    pub fn to_rows(&self) -> Vec<TableCellRow> {
+        let mut rows = Vec::new();
+        for (mi, metric) in self.metrics.iter().enumerate() {
+            for (j, cell) in self.cells[mi].iter().enumerate() {
+                let t = cell.test.as_ref();
+                rows.push(TableCellRow {
+                    table: self.name.to_string(),
+                    metric: metric.to_string(),
+                    column: self.columns[j].clone(),
+                    reference: self.columns[self.reference].clone(),
+                    n: cell.n as i64,
+                    mean: cell.mean,
+                    sd: cell.sd,
+                    n_paired: t.map(|t| t.n_paired as i64),
+                    n_excluded: t.map(|t| t.excluded.len() as i64),
+                    statistic: t.and_then(|t| t.statistic),
+                    p_value: t.and_then(|t| t.p_value),
+                    p_adjusted: t.and_then(|t| t.p_adjusted),
+                    significant: t.map(|t| t.significant),
+                    best: cell.best,
+                    comparisons: self.comparisons as i64,
+                    partial_cells: self.column_partial[j] as i64,
+                });
+            }
+        }
+        rows
+    }
+}
+
+/// One cell of a table as stored in `table1.parquet`, `table_delta.parquet`,
+/// `table_ci_ddi.parquet`. Test columns are null for the reference column.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TableCellRow {
+    /// `table1`, `table_delta` or `table_ci_ddi`.
+    pub table: String,
+    /// The metric (a `metrics.parquet` column).
+    pub metric: String,
+    /// The column label (e.g. `Bi w/ CC, d>0`).
+    pub column: String,
+    /// The reference column's label.
+    pub reference: String,
+    /// Matched settings with a value.
+    pub n: i64,
+    /// Mean over them.
+    pub mean: Option<f64>,
+    /// Sample sd over them.
+    pub sd: Option<f64>,
+    /// Settings in the paired test.
+    pub n_paired: Option<i64>,
+    /// Settings excluded from the paired test (present in only one of the two columns).
+    pub n_excluded: Option<i64>,
+    /// Wilcoxon statistic min(R+, R−).
+    pub statistic: Option<f64>,
+    /// Two-sided p-value.
+    pub p_value: Option<f64>,
+    /// Bonferroni-adjusted p-value.
+    pub p_adjusted: Option<f64>,
+    /// Adjusted p < 0.05.
+    pub significant: Option<bool>,
+    /// Best mean of its row.
+    pub best: bool,
+    /// Bonferroni factor.
+    pub comparisons: i64,
+    /// Partial cells of the column (d>0 settings with fewer than three δ).
+    pub partial_cells: i64,
+}
+
+/// The columns of a table's Parquet file, in order.
+pub const TABLE_CELL_COLUMNS: [&str; 16] = [
+    "table",
+    "metric",
+    "column",
+    "reference",
+    "n",
+    "mean",
+    "sd",
+    "n_paired",
+    "n_excluded",
+    "statistic",
+    "p_value",
+    "p_adjusted",
+    "significant",
+    "best",
+    "comparisons",
+    "partial_cells",
+];
+
+impl ParquetTable for TableCellRow {
+    const FILE_NAME: &'static str = "table1.parquet";
+
+    fn schema() -> SchemaRef {
+        let f =
+            |i: usize, t: DataType, nullable: bool| Field::new(TABLE_CELL_COLUMNS[i], t, nullable);
+        Arc::new(Schema::new(vec![
+            f(0, DataType::Utf8, false),
+            f(1, DataType::Utf8, false),
+            f(2, DataType::Utf8, false),
+            f(3, DataType::Utf8, false),
+            f(4, DataType::Int64, false),
+            f(5, DataType::Float64, true),
+            f(6, DataType::Float64, true),
+            f(7, DataType::Int64, true),
+            f(8, DataType::Int64, true),
+            f(9, DataType::Float64, true),
+            f(10, DataType::Float64, true),
+            f(11, DataType::Float64, true),
+            f(12, DataType::Boolean, true),
+            f(13, DataType::Boolean, false),
+            f(14, DataType::Int64, false),
+            f(15, DataType::Int64, false),
+        ]))
+    }
+
+    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
+        let s = |g: fn(&TableCellRow) -> &str| -> ArrayRef {
+            Arc::new(StringArray::from_iter_values(rows.iter().map(g)))
+        };
+        let i = |g: fn(&TableCellRow) -> Option<i64>| -> ArrayRef {
+            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
+        };
+        let x = |g: fn(&TableCellRow) -> Option<f64>| -> ArrayRef {
+            Arc::new(Float64Array::from_iter(rows.iter().map(g)))
+        };
+        let b = |g: fn(&TableCellRow) -> Option<bool>| -> ArrayRef {
+            Arc::new(BooleanArray::from_iter(rows.iter().map(g)))
+        };
+        let cols = vec![
+            s(|r| &r.table),
+            s(|r| &r.metric),
+            s(|r| &r.column),
+            s(|r| &r.reference),
+            i(|r| Some(r.n)),
+            x(|r| r.mean),
+            x(|r| r.sd),
+            i(|r| r.n_paired),
+            i(|r| r.n_excluded),
+            x(|r| r.statistic),
+            x(|r| r.p_value),
+            x(|r| r.p_adjusted),
+            b(|r| r.significant),
+            b(|r| Some(r.best)),
+            i(|r| Some(r.comparisons)),
+            i(|r| Some(r.partial_cells)),
+        ];
+        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
+            op: "table batch",
+            source,
+        })
+    }
+
+    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
+        let c = crate::schema::column_access(batch, path);
+        let table = c.str("table")?;
+        let metric = c.str("metric")?;
+        let column = c.str("column")?;
+        let reference = c.str("reference")?;
+        let n = c.i64("n")?;
+        let mean = c.opt_f64("mean")?;
+        let sd = c.opt_f64("sd")?;
+        let n_paired = c.opt_i64("n_paired")?;
+        let n_excluded = c.opt_i64("n_excluded")?;
+        let statistic = c.opt_f64("statistic")?;
+        let p_value = c.opt_f64("p_value")?;
+        let p_adjusted = c.opt_f64("p_adjusted")?;
+        let significant = c.opt_bool("significant")?;
+        let best = c.bool("best")?;
+        let comparisons = c.i64("comparisons")?;
+        let partial_cells = c.i64("partial_cells")?;
+        Ok((0..batch.num_rows())
+            .map(|k| TableCellRow {
+                table: table[k].to_string(),
+                metric: metric[k].to_string(),
+                column: column[k].to_string(),
+                reference: reference[k].to_string(),
+                n: n[k],
+                mean: mean[k],
+                sd: sd[k],
+                n_paired: n_paired[k],
+                n_excluded: n_excluded[k],
+                statistic: statistic[k],
+                p_value: p_value[k],
+                p_adjusted: p_adjusted[k],
+                significant: significant[k],
+                best: best[k],
+                comparisons: comparisons[k],
+                partial_cells: partial_cells[k],
+            })
+            .collect())
+    }
+}

@@ -1,0 +1,333 @@
+//! Tables on a synthetic set of runs whose columns differ by construction.
+
+use super::render::format_number;
+use super::*;
+use crate::schema::{read_parquet, write_parquet, Condition, Lesion, ModelKind, RunStatus};
+
+const N_SETTINGS: usize = 20;
+
+fn setting(i: usize) -> (f64, f64, u64) {
+    let lambda = [0.0, 1e-3][i / 10];
+    let k = [0.05, 0.1][(i / 5) % 2];
+    (lambda, k, (i % 5) as u64)
+}
+
+fn alt(i: usize) -> f64 {
+    if i.is_multiple_of(2) {
+        1.0
+    } else {
+        -1.0
+    }
+}
+
+/// The (id, none) row of run (model, δ) at setting i, with metrics built so that:
+/// success_rate: d>0 columns average to base; d=0 differs from it by ±(i+1)·1e-4 alternating
+///   (not significant); Bi w/o CC is higher at every setting and Monolithic lower (significant).
+/// endpoint_error_m: every δ>0 equals base_e; d=0 is higher everywhere (significant), Bi w/o CC
+///   alternates (not significant), Monolithic is lower everywhere (significant).
+/// trajectory_error_m: the same value everywhere (all differences zero, p = 1).
+/// ci: d=0 above Bi w/o CC everywhere; ddi: equal (p = 1). Other metrics null.
+fn headline(model: ModelKind, delay: Option<usize>, i: usize) -> MetricsRow {
+    let (energy_lambda, noise_k, seed) = setting(i);
+    let fi = i as f64;
+    let base = 0.5 + 0.01 * fi;
+    let base_e = 0.01 + 0.001 * fi;
+    let (sr, ep) = match (model, delay) {
+        (ModelKind::BilateralCc, Some(0)) => (
+            base + alt(i) * (fi + 1.0) * 1e-4,
+            base_e + 0.002 + fi * 1e-5,
+        ),
+        (ModelKind::BilateralCc, Some(5)) => (base - 0.003, base_e),
+        (ModelKind::BilateralCc, Some(10)) => (base, base_e),
+        (ModelKind::BilateralCc, Some(20)) => (base + 0.003, base_e),
+        (ModelKind::Bilateral, None) => {
+            (base + 0.02 + fi * 1e-4, base_e + alt(i) * (fi + 1.0) * 1e-5)
+        }
+        (ModelKind::Monolithic, None) => (base - 0.1 - fi * 1e-4, base_e - 0.0005 - fi * 1e-6),
+        other => panic!("no such column {other:?}"),
+    };
+    let bilateral = model != ModelKind::Monolithic;
+    let ci = match (model, delay) {
+        (ModelKind::BilateralCc, Some(0)) => Some(0.02 + fi * 1e-3),
+        (ModelKind::Bilateral, _) => Some(alt(i) * fi * 1e-4),
+        (ModelKind::BilateralCc, _) => Some(0.0),
+        _ => None,
+    };
+    MetricsRow {
+        run_id: format!("{}-d{delay:?}-s{i}", model.as_str()),
+        model,
+        delay_steps: delay,
+        energy_lambda,
+        noise_k,
+        seed,
+        condition: Condition::Id,
+        lesion: Lesion::None,
+        status: RunStatus::EarlyStopped,
+        p_reach_left: None,
+        p_reach_right: None,
+        p_hold_left: None,
+        p_hold_right: None,
+        success_rate: Some(sr),
+        endpoint_error_m: Some(ep),
+        trajectory_error_m: Some(0.005),
+        movement_variance: None,
+        hold_variance_m2: None,
+        energy: None,
+        cci: None,
+        e_arm_left: None,
+        e_arm_right: None,
+        ci,
+        ddi: bilateral.then_some(0.1),
+        rest_drift_reach_m: None,
+        rest_drift_hold_m: None,
+    }
+}
+
+const COLUMNS: [(ModelKind, Option<usize>); 6] = [
+    (ModelKind::BilateralCc, Some(0)),
+    (ModelKind::BilateralCc, Some(5)),
+    (ModelKind::BilateralCc, Some(10)),
+    (ModelKind::BilateralCc, Some(20)),
+    (ModelKind::Bilateral, None),
+    (ModelKind::Monolithic, None),
+];
+
+/// All runs, minus δ = 10 at setting 3 (a partial d>0 cell) and Monolithic at setting 7 (excluded
+/// from its tests); Bi w/o CC at setting 0 diverged; one lesioned row per run that the tables
+/// must ignore. Returns the rows and every run id the "sweep" expects (plus one never run).
+fn synthetic() -> (Vec<MetricsRow>, Vec<String>) {
+    let mut rows = Vec::new();
+    let mut expected = Vec::new();
+    for i in 0..N_SETTINGS {
+        for (model, delay) in COLUMNS {
+            let mut r = headline(model, delay, i);
+            expected.push(r.run_id.clone());
+            if (delay == Some(10) && i == 3) || (model == ModelKind::Monolithic && i == 7) {
+                continue;
+            }
+            if model == ModelKind::Bilateral && i == 0 {
+                r.status = RunStatus::Diverged;
+            }
+            rows.push(MetricsRow {
+                condition: Condition::Hold4,
+                success_rate: Some(0.0),
+                endpoint_error_m: Some(9.0),
+                ..r.clone()
+            });
+            rows.push(r);
+        }
+    }
+    expected.push("never-ran".to_string());
+    (rows, expected)
+}
+
+fn star_columns(table: &Table, metric: &str) -> Vec<String> {
+    let mi = table.metrics.iter().position(|m| *m == metric).unwrap();
+    table.cells[mi]
+        .iter()
+        .zip(&table.columns)
+        .filter(|(c, _)| c.test.as_ref().is_some_and(|t| t.significant))
+        .map(|(_, l)| l.clone())
+        .collect()
+}
+
+/// The labels of the cells of `metric`'s Markdown row that end with an escaped asterisk.
+fn markdown_stars(md: &str, columns: &[String], metric: &str) -> Vec<String> {
+    let line = md
+        .lines()
+        .find(|l| l.starts_with(&format!("| {metric} |")))
+        .unwrap();
+    let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+    // cells[0] is empty, cells[1] the metric name, then one per column.
+    columns
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| cells[j + 2].ends_with("\\*"))
+        .map(|(_, l)| l.clone())
+        .collect()
+}
+
+#[test]
+fn table1_asterisks_exactly_where_constructed() {
+    let (rows, expected) = synthetic();
+    let runs = RunSet::from_rows(rows, Some(&expected)).unwrap();
+    let t = table1(&runs).unwrap();
+    assert_eq!(
+        t.columns,
+        ["Bi w/ CC, d>0", "Bi w/ CC, d=0", "Bi w/o CC", "Monolithic"]
+    );
+    assert_eq!(
+        star_columns(&t, "success_rate"),
+        ["Bi w/o CC", "Monolithic"]
+    );
+    assert_eq!(
+        star_columns(&t, "endpoint_error_m"),
+        ["Bi w/ CC, d=0", "Monolithic"]
+    );
+    assert!(star_columns(&t, "trajectory_error_m").is_empty());
+    assert!(star_columns(&t, "energy").is_empty());
+    let md = t.to_markdown();
+    for metric in TABLE_METRICS.iter().map(|m| m.name) {
+        assert_eq!(
+            markdown_stars(&md, &t.columns, metric),
+            star_columns(&t, metric),
+            "{metric}"
+        );
+    }
+
+    // p-values by hand: all 20 differences of Bi w/o CC positive, exact test: p = 2/2^20,
+    // Bonferroni ×3. Monolithic has 19 pairs (setting 7 missing): p = 2/2^19.
+    let sr = &t.cells[0];
+    let bil = sr[2].test.as_ref().unwrap();
+    assert_eq!(bil.n_paired, 20);
+    assert_eq!(bil.p_value, Some(2.0 / 2f64.powi(20)));
+    assert_eq!(bil.p_adjusted, Some(3.0 * 2.0 / 2f64.powi(20)));
+    let mono = sr[3].test.as_ref().unwrap();
+    assert_eq!(mono.n_paired, 19);
+    assert_eq!(mono.p_value, Some(2.0 / 2f64.powi(19)));
+    assert_eq!(mono.excluded.len(), 1);
+    assert_eq!(mono.excluded[0].seed, 2);
+    assert_eq!(mono.excluded[0].noise_k, 0.1);
+    // d = 0 vs d>0: signs alternate with ranks 1..20 -> R+ = 1+3+…+19 = 100, R− = 110.
+    let d0 = sr[1].test.as_ref().unwrap();
+    assert_eq!(d0.statistic, Some(100.0));
+    assert!(d0.p_value.unwrap() > 0.5);
+    // All-equal trajectory error: p = 1.
+    assert_eq!(t.cells[2][1].test.as_ref().unwrap().p_value, Some(1.0));
+
+    // Means: d>0 averages δ ∈ {5, 10, 20} (−0.003, 0, +0.003 around base) -> mean of base over
+    // the 20 settings = 0.5 + 0.01 · 9.5 = 0.595; sd of base = 0.01 · sd(0..19) = 0.01 · √35.
+    assert!((sr[0].mean.unwrap() - 0.595).abs() < 1e-12);
+    assert!((sr[0].sd.unwrap() - 0.01 * 35f64.sqrt()).abs() < 1e-12);
+    assert_eq!(sr[3].n, 19);
+    // Bold: highest success rate is Bi w/o CC; lowest endpoint error is Monolithic.
+    assert_eq!(
+        sr.iter().map(|c| c.best).collect::<Vec<_>>(),
+        [false, false, true, false]
+    );
+    let ep = &t.cells[1];
+    assert_eq!(
+        ep.iter().map(|c| c.best).collect::<Vec<_>>(),
+        [false, false, false, true]
+    );
+    assert!(md.contains(&format!("**{} ± ", format_number(sr[2].mean.unwrap()))));
+
+    // Header: runs, diverged, missing, partial cell, exclusion.
+    // 6 columns × 20 settings − 2 removed = 118; bilateral_cc 4·20 − 1 = 79; monolithic 20 − 1 = 19.
+    assert!(
+        t.notes
+            .iter()
+            .any(|n| n == "runs: 118 (bilateral_cc 79, bilateral 20, monolithic 19)"),
+        "{:#?}",
+        t.notes
+    );
+    assert!(t
+        .notes
+        .iter()
+        .any(|n| n.starts_with("diverged runs") && n.contains(": 1: bilateral-dNone-s0")));
+    assert!(t.notes.iter().any(
+        |n| n.starts_with("missing runs (of 121 the sweep expects): 3: ")
+            && n.contains("bilateral_cc-dSome(10)-s3")
+            && n.contains("monolithic-dNone-s7")
+            && n.contains("never-ran")
+    ));
+    assert!(t
+        .notes
+        .iter()
+        .any(|n| n.starts_with("partial cells in Bi w/ CC, d>0: 1 ")
+            && n.contains("λ=0, k=0.05, seed=3 (δ 5, 20)")));
+    assert_eq!(t.column_partial, [1, 0, 0, 0]);
+    assert_eq!(t.column_runs, [59, 20, 20, 19]);
+    assert_eq!(t.column_diverged, [0, 0, 1, 0]);
+    let excl: Vec<&String> = t.exclusion_notes().collect();
+    assert!(excl.iter().any(|n| n.contains("`success_rate`, Monolithic vs Bi w/ CC, d>0: 1 matched setting(s): λ=0, k=0.1, seed=2 (no Monolithic)")), "{excl:#?}");
+    // Null metrics produce no tests and hence no exclusions.
+    assert!(!excl.iter().any(|n| n.contains("`energy`")));
+}
+
+#[test]
+fn per_delta_and_ci_ddi_tables() {
+    let (rows, expected) = synthetic();
+    let runs = RunSet::from_rows(rows, Some(&expected)).unwrap();
+    let t = table_delta(&runs).unwrap();
+    assert_eq!(
+        t.columns,
+        [
+            "Bi w/ CC, d=0",
+            "Bi w/ CC, d=5",
+            "Bi w/ CC, d=10",
+            "Bi w/ CC, d=20",
+            "Bi w/o CC"
+        ]
+    );
+    assert_eq!(t.comparisons, 4);
+    // Success: every δ is below Bi w/o CC at every setting.
+    assert_eq!(
+        star_columns(&t, "success_rate"),
+        [
+            "Bi w/ CC, d=0",
+            "Bi w/ CC, d=5",
+            "Bi w/ CC, d=10",
+            "Bi w/ CC, d=20"
+        ]
+    );
+    // Endpoint: δ > 0 equal base_e, Bi w/o CC alternates around it; d = 0 above everywhere.
+    assert_eq!(star_columns(&t, "endpoint_error_m"), ["Bi w/ CC, d=0"]);
+    let d10 = t.cells[0][2].test.as_ref().unwrap();
+    assert_eq!(d10.n_paired, 19);
+    assert_eq!(d10.p_adjusted, Some((4.0 * 2.0 / 2f64.powi(19)).min(1.0)));
+
+    let c = table_ci_ddi(&runs).unwrap();
+    assert_eq!(c.columns, ["Bi w/ CC, d=0", "Bi w/o CC"]);
+    assert_eq!(c.metrics, ["ci", "ddi"]);
+    assert_eq!(star_columns(&c, "ci"), ["Bi w/ CC, d=0"]);
+    assert!(star_columns(&c, "ddi").is_empty());
+    assert_eq!(
+        c.cells[0][0].test.as_ref().unwrap().p_adjusted,
+        Some(2.0 / 2f64.powi(20))
+    );
+    assert!(c.cells.iter().flatten().all(|cell| !cell.best));
+}
+
+#[test]
+fn outputs_are_reproducible_byte_for_byte() {
+    let (rows, expected) = synthetic();
+    let mut shuffled = rows.clone();
+    shuffled.reverse();
+    let a = table1(&RunSet::from_rows(rows, Some(&expected)).unwrap()).unwrap();
+    let b = table1(&RunSet::from_rows(shuffled, Some(&expected)).unwrap()).unwrap();
+    assert_eq!(a.to_markdown(), b.to_markdown());
+    let dir = std::env::temp_dir().join(format!("analysis-table-{}", std::process::id()));
+    let (pa, pb) = (dir.join("a/table1.parquet"), dir.join("b/table1.parquet"));
+    write_parquet(&pa, &a.to_rows()).unwrap();
+    write_parquet(&pb, &b.to_rows()).unwrap();
+    assert_eq!(std::fs::read(&pa).unwrap(), std::fs::read(&pb).unwrap());
+    let back: Vec<TableCellRow> = read_parquet(&pa).unwrap();
+    assert_eq!(back, a.to_rows());
+    assert_eq!(back.len(), 9 * 4);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn duplicates_are_errors() {
+    let r = headline(ModelKind::Bilateral, None, 0);
+    let err = RunSet::from_rows(vec![r.clone(), r.clone()], None).unwrap_err();
+    assert!(matches!(err, crate::error::TableError::DuplicateRow { .. }));
+    let mut other = r.clone();
+    other.run_id = "other".into();
+    let runs = RunSet::from_rows(vec![r, other], None).unwrap();
+    assert!(matches!(
+        table1(&runs),
+        Err(crate::error::TableError::DuplicateCell { .. })
+    ));
+}
+
+#[test]
+fn number_format() {
+    assert_eq!(format_number(0.888_12), "0.8881");
+    assert_eq!(format_number(12.5), "12.50");
+    assert_eq!(format_number(1234.56), "1235");
+    assert_eq!(format_number(2.5e-5), "2.500e-5");
+    assert_eq!(format_number(-0.0123456), "-0.01235");
+    assert_eq!(format_number(0.0), "0");
+}
