@@ -12,6 +12,10 @@
 //! - Parameters have PyTorch-style names and layouts ([`Parameters`]) and are saved and loaded
 //!   as safetensors.
 //!
+//! Speed: each GRU step is two fused-gate matmuls plus one fused element-wise kernel with a
+//! hand-written backward (`gru.rs`, `gru_kernel.rs`); `examples/controller_timing.rs` times
+//! 100 steps forward + backward at B = 128.
+//!
 //! This crate does not depend on the plant; the trainer and the analysis join the two.
 
 pub mod bilateral;

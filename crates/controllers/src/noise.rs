@@ -134,6 +134,7 @@ mod tests {
         let n = ratios.len() as f64;
         let mean = ratios.iter().sum::<f64>() / n;
         let sd = (ratios.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt();
+        println!("k = {k}: std of ũ/u − 1 over {n} draws = {sd:.5} (mean {mean:.2e})");
         assert!((sd / k - 1.0).abs() < 0.05, "sd {sd} vs k {k}");
         assert!(mean.abs() < 0.01 * k, "mean {mean}");
     }
