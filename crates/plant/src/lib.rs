@@ -16,6 +16,7 @@ mod checks;
 pub mod error;
 pub mod geometry;
 pub mod muscle;
+mod muscle_fused;
 pub mod params;
 pub mod sensory;
 pub mod skeleton;

@@ -11,6 +11,7 @@ use candle_core::{DType, Device, Tensor};
 
 use crate::checks;
 use crate::error::Result;
+use crate::muscle_fused::{self, HillMuscle};
 use crate::params::{
     A_MIN, DT_S, FL_MIN, FL_WIDTH, FV_A_REL, FV_B_REL, FV_B_REL_REDUCTION, FV_ECCENTRIC_ASYMPTOTE,
     FV_Q_CRIT, FV_Q_LOW, FV_SLOPE_AS, F_MAX_N, L_CE_OPT_M, L_SE_M, MUSCLES, PE_SLACK_RATIO,
@@ -118,7 +119,49 @@ pub fn next_activation(activation: &Tensor, rate: &Tensor) -> Result<Tensor> {
 }
 
 /// The muscle state for activation `activation` at musculotendon length `mt_length_m` (m) and
-/// velocity `mt_velocity_m_s` (m/s), all (N, 6), per PROTOCOL §1.3:
+/// velocity `mt_velocity_m_s` (m/s), all (N, 6), per PROTOCOL §1.3 (formulas at
+/// [`contraction_reference`]).
+///
+/// On the CPU in f32 or f64 this runs the fused kernel of `muscle_fused` (one custom op forward
+/// and one backward: forward + backward about 2× faster than the composed operations, 124 vs
+/// 231 µs at 256 rows, f32, one thread); elsewhere it
+/// runs [`contraction_reference`]. Tests assert both agree in values and gradients.
+///
+/// # Errors
+/// Candle errors on mismatched shapes.
+pub fn contraction(
+    c: &MuscleConstants,
+    activation: &Tensor,
+    mt_length_m: &Tensor,
+    mt_velocity_m_s: &Tensor,
+) -> Result<MuscleState> {
+    let fused = activation.device().is_cpu()
+        && matches!(activation.dtype(), DType::F32 | DType::F64)
+        && activation.dims().len() == 2
+        && activation.dims()[1] == MUSCLES;
+    if !fused {
+        return contraction_reference(c, activation, mt_length_m, mt_velocity_m_s);
+    }
+    let packed = activation.contiguous()?.apply_op3(
+        &mt_length_m.contiguous()?,
+        &mt_velocity_m_s.contiguous()?,
+        HillMuscle,
+    )?;
+    let block = |k: usize| -> Result<Tensor> { Ok(packed.narrow(0, k, 1)?.squeeze(0)?) };
+    Ok(MuscleState {
+        activation: activation.clone(),
+        length_m: block(muscle_fused::LENGTH)?,
+        velocity_m_s: mt_velocity_m_s.clone(),
+        f_pe: block(muscle_fused::F_PE)?,
+        f_ce: block(muscle_fused::F_CE)?,
+        active: block(muscle_fused::ACTIVE)?,
+        force_n: block(muscle_fused::FORCE)?,
+    })
+}
+
+/// The muscle state for activation `activation` at musculotendon length `mt_length_m` (m) and
+/// velocity `mt_velocity_m_s` (m/s), all (N, 6), per PROTOCOL §1.3, as composed tensor
+/// operations (the readable reference of the fused kernel, used off the CPU):
 ///
 /// len = max(ℓ − l_se, 0), len_n = len / l_ce, vel_n = v / v_max,
 /// f_pe = k_pe max((len − l_pe) / l_ce, 0)², f_ce = max(1 − (len_n − 1)² / 0.66², 0.01),
@@ -132,7 +175,7 @@ pub fn next_activation(activation: &Tensor, rate: &Tensor) -> Result<Tensor> {
 ///
 /// # Errors
 /// Candle errors on mismatched shapes.
-pub fn contraction(
+pub fn contraction_reference(
     c: &MuscleConstants,
     activation: &Tensor,
     mt_length_m: &Tensor,
@@ -302,6 +345,112 @@ mod tests {
         // Isometric: both branches give a f_ce.
         let m = contraction(&c, &row([a; MUSCLES]), &mt_length_at(1.0), &row([0.0; 6])).unwrap();
         assert!(vec(&m.active).iter().all(|f| (f - a).abs() < 1e-12));
+    }
+
+    /// Inputs spanning every branch: a below and above q_crit, lengths from slack tendon
+    /// (len = 0) through the f_ce floor and the optimum to passive stretch, shortening and
+    /// lengthening up to ±v_max (where f_v is clipped at 0).
+    fn branch_inputs(rows: usize, dtype: DType) -> (Tensor, Tensor, Tensor) {
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(17);
+        let mut a = vec![];
+        let mut l = vec![];
+        let mut v = vec![];
+        for _ in 0..rows {
+            for m in 0..MUSCLES {
+                a.push(rng.random_range(A_MIN..1.0));
+                l.push(L_SE_M[m] + rng.random_range(-0.1..1.9) * L_CE_OPT_M[m]);
+                v.push(rng.random_range(-1.2..1.2) * V_MAX_PER_L_CE_PER_S * L_CE_OPT_M[m]);
+            }
+        }
+        let t = |x: Vec<f64>| {
+            Tensor::from_vec(x, (rows, MUSCLES), &dev())
+                .unwrap()
+                .to_dtype(dtype)
+                .unwrap()
+        };
+        (t(a), t(l), t(v))
+    }
+
+    fn fields(m: &MuscleState) -> [Tensor; 5] {
+        [
+            m.force_n.clone(),
+            m.f_pe.clone(),
+            m.f_ce.clone(),
+            m.active.clone(),
+            m.length_m.clone(),
+        ]
+    }
+
+    #[test]
+    fn fused_kernel_matches_reference_values_and_gradients() {
+        use candle_core::Var;
+        let c = MuscleConstants::new(&dev(), DType::F64).unwrap();
+        let rows = 200;
+        let (a, l, v) = branch_inputs(rows, DType::F64);
+        let (va, vl, vv) = (
+            Var::from_tensor(&a).unwrap(),
+            Var::from_tensor(&l).unwrap(),
+            Var::from_tensor(&v).unwrap(),
+        );
+        let fused = contraction(&c, va.as_tensor(), vl.as_tensor(), vv.as_tensor()).unwrap();
+        let reference =
+            contraction_reference(&c, va.as_tensor(), vl.as_tensor(), vv.as_tensor()).unwrap();
+        // Every branch is visited.
+        let active = vec(&reference.active);
+        assert!(active.contains(&0.0), "f_v clipped somewhere");
+        assert!(
+            vec(&reference.f_pe).iter().any(|&x| x > 0.0),
+            "passive stretch somewhere"
+        );
+        assert!(
+            vec(&reference.f_ce).contains(&FL_MIN),
+            "f_ce floor somewhere"
+        );
+        assert!(vec(&reference.length_m).contains(&0.0), "slack somewhere");
+        for (f, r) in fields(&fused).iter().zip(fields(&reference).iter()) {
+            for (x, y) in vec(f).iter().zip(vec(r)) {
+                assert!((x - y).abs() <= 1e-12 * y.abs().max(1.0), "{x} vs {y}");
+            }
+        }
+        // Gradients of a random weighting of all five outputs.
+        let weights: Vec<Tensor> = (0..5)
+            .map(|k| {
+                let w: Vec<f64> = (0..rows * MUSCLES)
+                    .map(|i| ((i * 7 + k * 13) % 17) as f64 / 17.0 - 0.4)
+                    .collect();
+                Tensor::from_vec(w, (rows, MUSCLES), &dev()).unwrap()
+            })
+            .collect();
+        let loss = |m: &MuscleState| {
+            let mut total = Tensor::zeros((), DType::F64, &dev()).unwrap();
+            for (f, w) in fields(m).iter().zip(&weights) {
+                total = (total + (f * w).unwrap().sum_all().unwrap()).unwrap();
+            }
+            total
+        };
+        let gf = loss(&fused).backward().unwrap();
+        let gr = loss(&reference).backward().unwrap();
+        for var in [&va, &vl, &vv] {
+            let x = vec(gf.get(var.as_tensor()).unwrap());
+            let y = vec(gr.get(var.as_tensor()).unwrap());
+            let scale = y.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            for (i, (x, y)) in x.iter().zip(&y).enumerate() {
+                assert!((x - y).abs() <= 1e-10 * scale, "gradient {i}: {x} vs {y}");
+            }
+        }
+        // f32: the fused kernel (f64 inside) and the f32 reference agree to f32 precision.
+        let c32 = MuscleConstants::new(&dev(), DType::F32).unwrap();
+        let (a, l, v) = branch_inputs(rows, DType::F32);
+        let f = contraction(&c32, &a, &l, &v).unwrap();
+        let r = contraction_reference(&c32, &a, &l, &v).unwrap();
+        let to64 = |t: &Tensor| vec(&t.to_dtype(DType::F64).unwrap());
+        for (x, y) in to64(&f.force_n).iter().zip(to64(&r.force_n)) {
+            assert!(
+                (x - y).abs() <= 1e-4 * y.abs().max(1.0),
+                "f32 force {x} vs {y}"
+            );
+        }
     }
 
     #[test]

@@ -1,0 +1,247 @@
+//! Fused CPU kernel of [`crate::muscle::contraction_reference`]: the Hill muscle's forward pass
+//! and its analytic backward as one candle custom op.
+//!
+//! The composed version builds ~50 tensor operations per call, and candle's backward of each
+//! allocates and walks again; this kernel does one pass over the (N, 6) elements forward and one
+//! backward, in f64 internally for f32 and f64 tensors. The formulas, the branch conditions and the
+//! gradient conventions at the kinks (gradient on the `≥` side of every `relu`, through `x` where
+//! `floor_at(x, lo)` keeps `x`) are those of the reference; `tests` assert that both agree in
+//! values and gradients on every branch.
+//!
+//! Output: one (5, N, 6) tensor, blocks [force (N), f_pe, f_ce, active, length (m)].
+
+use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor};
+
+use crate::params::{
+    FL_MIN, FL_WIDTH, FV_A_REL, FV_B_REL, FV_B_REL_REDUCTION, FV_ECCENTRIC_ASYMPTOTE, FV_Q_CRIT,
+    FV_Q_LOW, FV_SLOPE_AS, F_MAX_N, L_CE_OPT_M, L_SE_M, MUSCLES, PE_SLACK_RATIO, PE_STIFFNESS,
+    V_MAX_PER_L_CE_PER_S,
+};
+
+/// Number of output blocks.
+pub(crate) const BLOCKS: usize = 5;
+/// Block index of the force.
+pub(crate) const FORCE: usize = 0;
+/// Block index of f_pe.
+pub(crate) const F_PE: usize = 1;
+/// Block index of f_ce.
+pub(crate) const F_CE: usize = 2;
+/// Block index of the active force.
+pub(crate) const ACTIVE: usize = 3;
+/// Block index of the contractile length.
+pub(crate) const LENGTH: usize = 4;
+
+/// Outputs of one element and their partial derivatives with respect to
+/// (activation, musculotendon length, musculotendon velocity).
+struct Element {
+    out: [f64; BLOCKS],
+    /// `d[k] = [∂out_k/∂a, ∂out_k/∂ℓ, ∂out_k/∂v]`.
+    d: [[f64; 3]; BLOCKS],
+}
+
+/// The Hill model of PROTOCOL §1.3 for muscle `m` at activation `a`, musculotendon length `l`
+/// (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand).
+fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
+    let (l_se, l_ce, f_max) = (L_SE_M[m], L_CE_OPT_M[m], F_MAX_N[m]);
+    let (l_pe, v_max) = (PE_SLACK_RATIO * l_ce, V_MAX_PER_L_CE_PER_S * l_ce);
+    // Derivatives are carried as [∂/∂a, ∂/∂ℓ, ∂/∂v].
+    let stretch = l - l_se;
+    let (len, d_len) = if stretch >= 0.0 {
+        (stretch, 1.0)
+    } else {
+        (0.0, 0.0)
+    };
+    let len_n = len / l_ce;
+    let d_len_n = d_len / l_ce;
+    let vel_n = v / v_max;
+    let d_vel_n = 1.0 / v_max;
+    let over = len - l_pe;
+    let (strain, d_strain) = if over >= 0.0 {
+        (over / l_ce, d_len / l_ce)
+    } else {
+        (0.0, 0.0)
+    };
+    let f_pe = PE_STIFFNESS * strain * strain;
+    let d_f_pe = 2.0 * PE_STIFFNESS * strain * d_strain;
+    let x = 1.0 - (len_n - 1.0) * (len_n - 1.0) / (FL_WIDTH * FL_WIDTH);
+    let (f_ce, d_f_ce) = if x < FL_MIN {
+        (FL_MIN, 0.0)
+    } else {
+        (x, -2.0 * (len_n - 1.0) / (FL_WIDTH * FL_WIDTH) * d_len_n)
+    };
+    let (a_rel, d_a_rel) = if len_n > 1.0 {
+        (FV_A_REL * f_ce, FV_A_REL * d_f_ce)
+    } else {
+        (FV_A_REL, 0.0)
+    };
+    let b_slope = -FV_B_REL_REDUCTION / (FV_Q_LOW - FV_Q_CRIT);
+    let (b_rel, d_b_rel) = if a < FV_Q_CRIT {
+        let u = 1.0 + b_slope * (a - FV_Q_CRIT);
+        (FV_B_REL * u * u, 2.0 * FV_B_REL * u * b_slope)
+    } else {
+        (FV_B_REL, 0.0)
+    };
+    // ∂/∂a and ∂/∂ℓ of the intermediate quantities (none depends on v).
+    let f_iso = f_ce * a;
+    let df_iso = [f_ce, d_f_ce * a];
+    let d0 = a * (f_ce + a_rel) / b_rel;
+    let dd0 = [
+        (f_ce + a_rel) / b_rel - d0 * d_b_rel / b_rel,
+        a * (d_f_ce + d_a_rel) / b_rel,
+    ];
+    let pn = 0.5 * f_iso;
+    let pd = FV_SLOPE_AS - 2.0 * d0;
+    let p1 = -pn / pd;
+    let p2 = pn * pn / pd;
+    let p3 = -FV_ECCENTRIC_ASYMPTOTE * f_iso;
+    let mut dp1 = [0.0; 2];
+    let mut dp2 = [0.0; 2];
+    let mut dp3 = [0.0; 2];
+    for k in 0..2 {
+        let (dpn, dpd) = (0.5 * df_iso[k], -2.0 * dd0[k]);
+        dp1[k] = -(dpn * pd - pn * dpd) / (pd * pd);
+        dp2[k] = (2.0 * pn * dpn * pd - pn * pn * dpd) / (pd * pd);
+        dp3[k] = -FV_ECCENTRIC_ASYMPTOTE * df_iso[k];
+    }
+    let d_b = [d_b_rel, 0.0];
+    let d_a_rel2 = [0.0, d_a_rel];
+    // num, den and their derivatives [∂/∂a, ∂/∂ℓ, ∂/∂vel_n].
+    let (num, den, dnum, dden) = if vel_n < 0.0 {
+        let num = vel_n * a * a_rel + f_iso * b_rel;
+        let den = b_rel - vel_n;
+        let dnum_a = vel_n * a_rel + vel_n * a * d_a_rel2[0] + df_iso[0] * b_rel + f_iso * d_b[0];
+        let dnum_l = vel_n * a * d_a_rel2[1] + df_iso[1] * b_rel + f_iso * d_b[1];
+        (
+            num,
+            den,
+            [dnum_a, dnum_l, a * a_rel],
+            [d_b[0], d_b[1], -1.0],
+        )
+    } else {
+        let s = FV_SLOPE_AS;
+        let num = -p1 * p3 + s * p1 * vel_n + p2 - p3 * vel_n + s * vel_n * vel_n;
+        let den = p1 + vel_n;
+        let dn =
+            |k: usize| -dp1[k] * p3 - p1 * dp3[k] + s * dp1[k] * vel_n + dp2[k] - dp3[k] * vel_n;
+        (
+            num,
+            den,
+            [dn(0), dn(1), s * p1 - p3 + 2.0 * s * vel_n],
+            [dp1[0], dp1[1], 1.0],
+        )
+    };
+    let f_v = num / den;
+    let df_v: [f64; 3] = std::array::from_fn(|k| (dnum[k] * den - num * dden[k]) / (den * den));
+    let (active, d_active) = if f_v >= 0.0 {
+        (f_v, [df_v[0], df_v[1], df_v[2] * d_vel_n])
+    } else {
+        (0.0, [0.0; 3])
+    };
+    let force = (active + f_pe) * f_max;
+    let d_force = [
+        d_active[0] * f_max,
+        (d_active[1] + d_f_pe) * f_max,
+        d_active[2] * f_max,
+    ];
+    let mut d = [[0.0; 3]; BLOCKS];
+    d[FORCE] = d_force;
+    d[F_PE] = [0.0, d_f_pe, 0.0];
+    d[F_CE] = [0.0, d_f_ce, 0.0];
+    d[ACTIVE] = d_active;
+    d[LENGTH] = [0.0, d_len, 0.0];
+    let mut out = [0.0; BLOCKS];
+    out[FORCE] = force;
+    out[F_PE] = f_pe;
+    out[F_CE] = f_ce;
+    out[ACTIVE] = active;
+    out[LENGTH] = len;
+    Element { out, d }
+}
+
+/// The elements of a contiguous f32/f64 storage as f64.
+fn values(s: &CpuStorage, l: &Layout) -> candle_core::Result<Vec<f64>> {
+    let (start, end) = l.contiguous_offsets().ok_or_else(|| {
+        candle_core::Error::Msg("hill muscle kernel: non-contiguous input".into())
+    })?;
+    match s {
+        CpuStorage::F32(v) => Ok(v[start..end].iter().map(|&x| x as f64).collect()),
+        CpuStorage::F64(v) => Ok(v[start..end].to_vec()),
+        _ => Err(candle_core::Error::Msg(
+            "hill muscle kernel: only f32 and f64".into(),
+        )),
+    }
+}
+
+/// The custom op: (activation, mt_length, mt_velocity), each contiguous (N, 6) → (5, N, 6).
+pub(crate) struct HillMuscle;
+
+impl CustomOp3 for HillMuscle {
+    fn name(&self) -> &'static str {
+        "hill-muscle"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (a, l, v) = (values(s1, l1)?, values(s2, l2)?, values(s3, l3)?);
+        let n = a.len();
+        if l.len() != n || v.len() != n || n % MUSCLES != 0 {
+            return Err(candle_core::Error::Msg(format!(
+                "hill muscle kernel: shapes {:?}, {:?}, {:?}",
+                l1.dims(),
+                l2.dims(),
+                l3.dims()
+            )));
+        }
+        let mut out = vec![0.0f64; BLOCKS * n];
+        for i in 0..n {
+            let e = element(i % MUSCLES, a[i], l[i], v[i]);
+            for k in 0..BLOCKS {
+                out[k * n + i] = e.out[k];
+            }
+        }
+        let shape = Shape::from((BLOCKS, n / MUSCLES, MUSCLES));
+        let storage = match s1 {
+            CpuStorage::F32(_) => CpuStorage::F32(out.iter().map(|&x| x as f32).collect()),
+            _ => CpuStorage::F64(out),
+        };
+        Ok((storage, shape))
+    }
+
+    fn bwd(
+        &self,
+        a: &Tensor,
+        l: &Tensor,
+        v: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let host = |t: &Tensor| t.to_dtype(DType::F64)?.flatten_all()?.to_vec1::<f64>();
+        let (av, lv, vv, g) = (host(a)?, host(l)?, host(v)?, host(grad)?);
+        let n = av.len();
+        let mut ga = vec![0.0; n];
+        let mut gl = vec![0.0; n];
+        let mut gv = vec![0.0; n];
+        for i in 0..n {
+            let e = element(i % MUSCLES, av[i], lv[i], vv[i]);
+            for k in 0..BLOCKS {
+                let gk = g[k * n + i];
+                if gk != 0.0 {
+                    ga[i] += gk * e.d[k][0];
+                    gl[i] += gk * e.d[k][1];
+                    gv[i] += gk * e.d[k][2];
+                }
+            }
+        }
+        let back = |x: Vec<f64>, like: &Tensor| {
+            Tensor::from_vec(x, like.shape(), like.device())?.to_dtype(like.dtype())
+        };
+        Ok((Some(back(ga, a)?), Some(back(gl, l)?), Some(back(gv, v)?)))
+    }
+}
