@@ -1,6 +1,18 @@
 //! Training of one run (PROTOCOL.md §3): losses, truncated BPTT, Adam with clipping, early
-//! stopping, checkpoints and resume. The binary (`main.rs`) joins this with `analysis`.
+//! stopping, checkpoints and resume. The binary (`main.rs`) is the thin entry point that joins
+//! this with `analysis` and writes each run's results.
 
+pub mod checkpoint;
+pub mod early_stopping;
+pub mod error;
 pub mod lock;
 pub mod loss;
 pub mod optim;
+pub mod output;
+pub mod run;
+pub mod sweep;
+pub mod train;
+
+pub use error::TrainError;
+pub use run::{run, ProgressMode, RunOptions, RunOutcome};
+pub use train::Trainer;

@@ -98,7 +98,10 @@ mod tests {
     fn held_locks_refuse_and_stale_locks_are_taken_over() {
         let dir = std::env::temp_dir().join(format!("trainer-lock-{}", std::process::id()));
         let lock = RunLock::acquire(&dir).unwrap();
-        assert!(matches!(RunLock::acquire(&dir), Err(LockError::Held { .. })));
+        assert!(matches!(
+            RunLock::acquire(&dir),
+            Err(LockError::Held { .. })
+        ));
         drop(lock);
         assert!(!dir.join("lock").exists());
         // A pid that cannot be alive (above the kernel's pid_max of 2^22).

@@ -81,18 +81,23 @@ pub fn chunked_variance_m2(active: &Tensor, chunk_steps: usize) -> Result<Tensor
     let full_chunks = steps / chunk_steps;
     let mut per_chunk = Vec::with_capacity(full_chunks + 1);
     if full_chunks > 0 {
-        let whole = active
-            .narrow(0, 0, full_chunks * chunk_steps)?
-            .reshape((full_chunks, chunk_steps, trials, 2))?;
+        let whole = active.narrow(0, 0, full_chunks * chunk_steps)?.reshape((
+            full_chunks,
+            chunk_steps,
+            trials,
+            2,
+        ))?;
         let centred = whole.broadcast_sub(&whole.mean_keepdim(1)?)?;
         // (chunks, B): variance per chunk and trial; summed over chunks here, divided below.
         per_chunk.push(centred.sqr()?.mean(1)?.sum(D::Minus1)?.sum(0)?);
     }
     let tail = steps - full_chunks * chunk_steps;
     if tail > 0 {
-        per_chunk.push(positional_variance_m2(
-            &active.narrow(0, full_chunks * chunk_steps, tail)?,
-        )?);
+        per_chunk.push(positional_variance_m2(&active.narrow(
+            0,
+            full_chunks * chunk_steps,
+            tail,
+        )?)?);
     }
     let chunks = full_chunks + usize::from(tail > 0);
     let summed = match per_chunk.len() {
@@ -214,10 +219,26 @@ mod tests {
             energy_lambda: 0.1,
             rest_hand_weight: 1.0,
         };
-        let hold = task_loss(LossKind::Hold, weights, &active, &zero, &rest, &zero, &commands)
-            .unwrap();
-        let reach = task_loss(LossKind::Reach, weights, &active, &zero, &rest, &zero, &commands)
-            .unwrap();
+        let hold = task_loss(
+            LossKind::Hold,
+            weights,
+            &active,
+            &zero,
+            &rest,
+            &zero,
+            &commands,
+        )
+        .unwrap();
+        let reach = task_loss(
+            LossKind::Reach,
+            weights,
+            &active,
+            &zero,
+            &rest,
+            &zero,
+            &commands,
+        )
+        .unwrap();
         let variance = 1e-6 * 8.25;
         let positional: f64 = (0..10)
             .map(|t| ((0.001 * t as f64).powi(2) + 1e-12).sqrt() + 1e-6)

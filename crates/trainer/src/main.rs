@@ -1,1 +1,230 @@
-fn main() {}
+//! `trainer`: train and evaluate one configuration, or the runs of a sweep.
+//!
+//! ```text
+//! trainer [--config FILE] [--out DIR] [--seed N] [--set KEY=VALUE]... [--dry-run] [--force] [--threads T]
+//! trainer sweep --config FILE (--list | --index N | --jobs J | --shard I/N) [--out DIR] [--force]
+//! ```
+//! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in).
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{bail, Context, Result};
+use clap::{Args, Parser, Subcommand};
+use experiment::{apply_override, load_table, parse_table, RunConfig, SweepSpec};
+use trainer::run::{run, ProgressMode, RunOptions, RunOutcome};
+use trainer::sweep::{self, Shard};
+
+/// The embedded default config, run when `--config` is not given.
+const EMBEDDED_CONFIG: &str = include_str!("../../../configs/smoke.toml");
+const EMBEDDED_ORIGIN: &str = "the embedded default config (configs/smoke.toml)";
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "trainer",
+    version,
+    about = "Train and evaluate bilateral and monolithic motor controllers (PROTOCOL.md).",
+    args_conflicts_with_subcommands = true
+)]
+struct Cli {
+    #[command(flatten)]
+    run: RunArgs,
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Args, Debug)]
+struct RunArgs {
+    /// The run's TOML config (default: the embedded smoke config).
+    #[arg(long, value_name = "FILE")]
+    config: Option<PathBuf>,
+    /// Directory holding the run directories.
+    #[arg(long, value_name = "DIR", default_value = "results/runs")]
+    out: PathBuf,
+    /// Override the config's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Override a config key (repeatable), e.g. `--set noise_k=0.2 --set truncate=all`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Validate and print the resolved config and the parameter count; write nothing.
+    #[arg(long)]
+    dry_run: bool,
+    /// Start the run over even if it exists (finished or not).
+    #[arg(long)]
+    force: bool,
+    /// CPU threads for tensor ops (results are bit-identical for a given count).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run or list the runs of a sweep file (configs/sweeps/*.toml).
+    Sweep(SweepArgs),
+}
+
+#[derive(Args, Debug)]
+#[command(group(clap::ArgGroup::new("mode").required(true).args(["list", "index", "jobs", "shard"])))]
+struct SweepArgs {
+    /// The sweep file.
+    #[arg(long, value_name = "FILE")]
+    config: PathBuf,
+    /// Print one line per run (index, run id, overrides) on stdout.
+    #[arg(long)]
+    list: bool,
+    /// Run the N-th run (0-based, as SLURM_ARRAY_TASK_ID).
+    #[arg(long, value_name = "N")]
+    index: Option<usize>,
+    /// Run every unfinished run on J local single-threaded worker processes.
+    #[arg(long, value_name = "J", value_parser = clap::value_parser!(u16).range(1..))]
+    jobs: Option<u16>,
+    /// Run the runs whose index is I modulo N, one after another in this process.
+    #[arg(long, value_name = "I/N")]
+    shard: Option<Shard>,
+    /// Directory holding the run directories.
+    #[arg(long, value_name = "DIR", default_value = "results/runs")]
+    out: PathBuf,
+    /// Start runs over even if they exist.
+    #[arg(long)]
+    force: bool,
+    /// CPU threads per run.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
+}
+
+/// Sets the tensor thread count before candle's thread pool starts.
+fn set_threads(threads: u16) {
+    // SAFETY: called first thing in `main`, before any other thread exists.
+    unsafe { std::env::set_var("RAYON_NUM_THREADS", threads.to_string()) };
+}
+
+fn resolve_config(args: &RunArgs) -> Result<RunConfig> {
+    let (mut table, origin) = match &args.config {
+        Some(path) => (load_table(path)?, path.display().to_string()),
+        None => (
+            parse_table(EMBEDDED_CONFIG, EMBEDDED_ORIGIN)?,
+            EMBEDDED_ORIGIN.to_string(),
+        ),
+    };
+    for text in &args.set {
+        apply_override(&mut table, text)?;
+    }
+    if let Some(seed) = args.seed {
+        apply_override(&mut table, &format!("seed={seed}"))?;
+    }
+    Ok(RunConfig::from_table(&table, &origin)?)
+}
+
+fn main_run(args: RunArgs) -> Result<ExitCode> {
+    let config = resolve_config(&args)?;
+    if args.dry_run {
+        print!("{}", config.to_toml_string());
+        println!("run_id = \"{}\"", config.run_id());
+        println!(
+            "parameters = {}",
+            trainer::train::model_spec(&config).parameter_count(controllers::SENSORY_INPUTS)
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let options = RunOptions {
+        out: args.out.clone(),
+        force: args.force,
+        progress: ProgressMode::Auto,
+    };
+    let dir = args.out.join(config.run_id());
+    match run(&config, &options)? {
+        RunOutcome::AlreadyFinished(status) => {
+            eprintln!(
+                "{} is already finished ({status}); use --force to run it again",
+                dir.display()
+            )
+        }
+        RunOutcome::Finished(status) => eprintln!("{}: {status}", dir.display()),
+    }
+    println!("{}", dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
+    let spec = SweepSpec::load(&args.config)?;
+    let runs = spec.runs()?;
+    if args.list {
+        for r in &runs {
+            println!("{}", sweep::list_line(r));
+        }
+        eprintln!("{}: {} runs", args.config.display(), runs.len());
+        return Ok(ExitCode::SUCCESS);
+    }
+    let options = RunOptions {
+        out: args.out.clone(),
+        force: args.force,
+        progress: ProgressMode::Lines,
+    };
+    if let Some(index) = args.index {
+        sweep::exit_with_parent();
+        let chosen = sweep::run_at(&spec, index)?;
+        let failed = sweep::run_sequentially(std::slice::from_ref(&chosen), &options);
+        return Ok(if failed == 0 {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
+    if let Some(shard) = args.shard {
+        let mine: Vec<_> = runs
+            .into_iter()
+            .filter(|r| r.index % shard.count == shard.index)
+            .collect();
+        eprintln!("shard {}/{}: {} runs", shard.index, shard.count, mine.len());
+        let failed = sweep::run_sequentially(&mine, &options);
+        return Ok(if failed == 0 {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
+    let Some(jobs) = args.jobs else {
+        bail!("one of --list, --index, --jobs, --shard is required");
+    };
+    let summary = sweep::run_local(&args.config, &spec, &args.out, jobs.into(), args.force)
+        .with_context(|| format!("sweep {}", args.config.display()))?;
+    let counts = sweep::status_counts(&args.out, &runs);
+    let described: Vec<String> = counts
+        .iter()
+        .filter(|(_, n)| *n > 0)
+        .map(|(k, n)| format!("{k} {n}"))
+        .collect();
+    eprintln!(
+        "sweep finished: {} run now, {} already finished, {} failed; statuses: {}",
+        summary.finished,
+        summary.skipped,
+        summary.failed.len(),
+        described.join(", ")
+    );
+    if !summary.failed.is_empty() {
+        eprintln!("failed run indices: {:?}", summary.failed);
+        return Ok(ExitCode::FAILURE);
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let threads = match &cli.command {
+        Some(Command::Sweep(args)) => args.threads,
+        None => cli.run.threads,
+    };
+    set_threads(threads);
+    let result = match cli.command {
+        Some(Command::Sweep(args)) => main_sweep(args),
+        None => main_run(cli.run),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -4,7 +4,6 @@
 //! moment estimates, which candle keeps private. With the same gradients it computes what
 //! `AdamW { weight_decay: 0 }` computes.
 
-use candle_core::backprop::GradStore;
 use candle_core::{Result, Tensor, Var};
 
 /// Learning rate of Adam (PROTOCOL §3, **[paper]**).
@@ -79,30 +78,42 @@ impl Adam {
         Ok(())
     }
 
-    /// One Adam step with the gradients in `grads` (a parameter without a gradient keeps its value
-    /// and its moments, as PyTorch skips parameters whose `.grad` is `None`).
+    /// One Adam step with `grads`, one entry per parameter in order (a parameter without a
+    /// gradient keeps its value and its moments, as PyTorch skips parameters whose `.grad` is
+    /// `None`).
     ///
     /// # Errors
-    /// Tensor op failures.
-    pub fn step(&mut self, grads: &GradStore) -> Result<()> {
+    /// Tensor op failures, a gradient list of another length.
+    pub fn step(&mut self, grads: &[Option<Tensor>]) -> Result<()> {
+        if grads.len() != self.params.len() {
+            candle_core::bail!(
+                "Adam step: {} gradients for {} parameters",
+                grads.len(),
+                self.params.len()
+            );
+        }
         self.steps_taken += 1;
         let (beta1, beta2) = BETAS;
         let t = self.steps_taken as i32;
         let correction1 = 1.0 - beta1.powi(t);
         let correction2 = 1.0 - beta2.powi(t);
-        for ((param, m), v) in self
+        for (((param, m), v), g) in self
             .params
             .iter()
             .zip(&mut self.first_moment)
             .zip(&mut self.second_moment)
+            .zip(grads)
         {
-            let Some(g) = grads.get(param.as_tensor()) else {
+            let Some(g) = g else {
                 continue;
             };
             *m = ((m.affine(beta1, 0.0)? + g.affine(1.0 - beta1, 0.0)?)?).detach();
             *v = ((v.affine(beta2, 0.0)? + g.sqr()?.affine(1.0 - beta2, 0.0)?)?).detach();
             let m_hat = m.affine(1.0 / correction1, 0.0)?;
-            let denom = v.affine(1.0 / correction2, 0.0)?.sqrt()?.affine(1.0, EPSILON)?;
+            let denom = v
+                .affine(1.0 / correction2, 0.0)?
+                .sqrt()?
+                .affine(1.0, EPSILON)?;
             let update = (m_hat / denom)?.affine(LEARNING_RATE, 0.0)?;
             param.set(&(param.as_tensor() - update)?.detach())?;
         }
@@ -110,14 +121,40 @@ impl Adam {
     }
 }
 
-/// The global L2 norm of the gradients of `params` (those without a gradient count as zero).
+/// The parameters' gradients from one backward pass, in parameter order (`None` where a parameter
+/// did not take part); the rest of the store (every intermediate's gradient) is dropped.
+pub fn parameter_gradients(
+    params: &[Var],
+    grads: &candle_core::backprop::GradStore,
+) -> Vec<Option<Tensor>> {
+    params
+        .iter()
+        .map(|p| grads.get(p.as_tensor()).cloned())
+        .collect()
+}
+
+/// Adds `more` into `total`, entry by entry (gradient accumulation over task batches).
+///
+/// # Errors
+/// Shape mismatches.
+pub fn accumulate(total: &mut [Option<Tensor>], more: Vec<Option<Tensor>>) -> Result<()> {
+    for (slot, g) in total.iter_mut().zip(more) {
+        *slot = match (slot.take(), g) {
+            (Some(a), Some(b)) => Some((a + b)?),
+            (a, b) => a.or(b),
+        };
+    }
+    Ok(())
+}
+
+/// The global L2 norm of `grads` (missing gradients count as zero), accumulated in f64.
 ///
 /// # Errors
 /// Tensor op failures.
-pub fn global_grad_norm(params: &[Var], grads: &GradStore) -> Result<f64> {
+pub fn global_grad_norm(grads: &[Option<Tensor>]) -> Result<f64> {
     let mut sum_sq = 0.0f64;
-    for p in params {
-        if let Some(g) = grads.get(p.as_tensor()) {
+    for g in grads.iter().flatten() {
+        {
             sum_sq += g
                 .to_dtype(candle_core::DType::F64)?
                 .sqr()?
@@ -133,14 +170,12 @@ pub fn global_grad_norm(params: &[Var], grads: &GradStore) -> Result<f64> {
 ///
 /// # Errors
 /// Tensor op failures.
-pub fn clip_grad_norm(params: &[Var], grads: &mut GradStore, max_norm: f64) -> Result<f64> {
-    let norm = global_grad_norm(params, grads)?;
+pub fn clip_grad_norm(grads: &mut [Option<Tensor>], max_norm: f64) -> Result<f64> {
+    let norm = global_grad_norm(grads)?;
     if norm > max_norm {
         let scale = max_norm / (norm + CLIP_NORM_EPSILON);
-        for p in params {
-            if let Some(g) = grads.remove(p.as_tensor()) {
-                grads.insert(p.as_tensor(), g.affine(scale, 0.0)?);
-            }
+        for g in grads.iter_mut().flatten() {
+            *g = g.affine(scale, 0.0)?;
         }
     }
     Ok(norm)
@@ -163,7 +198,8 @@ mod tests {
         let (mut m, mut v, mut expected) = ([0.0; 3], [0.0; 3], start);
         for t in 1..=2 {
             let loss = (p.as_tensor().sqr()? * &c)?.sum_all()?;
-            adam.step(&loss.backward()?)?;
+            let grads = parameter_gradients(std::slice::from_ref(&p), &loss.backward()?);
+            adam.step(&grads)?;
             for i in 0..3 {
                 let g = 2.0 * coefficient[i] * expected[i];
                 m[i] = 0.9 * m[i] + 0.1 * g;
@@ -190,16 +226,19 @@ mod tests {
         // loss = Σ a·g_a + Σ b·g_b has gradients (3, 0) and (4): norm 5.
         let loss = ((a.as_tensor() * Tensor::new(&[3.0f32, 0.0], &device)?)?.sum_all()?
             + (b.as_tensor() * Tensor::new(&[4.0f32], &device)?)?.sum_all()?)?;
-        let mut grads = loss.backward()?;
-        let norm = clip_grad_norm(&params, &mut grads, 10.0)?;
+        let mut grads = parameter_gradients(&params, &loss.backward()?);
+        let norm = clip_grad_norm(&mut grads, 10.0)?;
         assert!((norm - 5.0).abs() < 1e-6);
-        assert_eq!(grads.get(b.as_tensor()).unwrap().to_vec1::<f32>()?, [4.0]);
-        let norm = clip_grad_norm(&params, &mut grads, 1.0)?;
+        assert_eq!(grads[1].as_ref().unwrap().to_vec1::<f32>()?, [4.0]);
+        let norm = clip_grad_norm(&mut grads, 1.0)?;
         assert!((norm - 5.0).abs() < 1e-6);
         let scale = 1.0 / (5.0 + 1e-6);
-        let gb = grads.get(b.as_tensor()).unwrap().to_vec1::<f32>()?[0] as f64;
+        let gb = grads[1].as_ref().unwrap().to_vec1::<f32>()?[0] as f64;
         assert!((gb - 4.0 * scale).abs() < 1e-6);
-        assert!((global_grad_norm(&params, &grads)? - 5.0 * scale).abs() < 1e-6);
+        assert!((global_grad_norm(&grads)? - 5.0 * scale).abs() < 1e-6);
+        let mut total = grads.clone();
+        accumulate(&mut total, grads)?;
+        assert!((global_grad_norm(&total)? - 10.0 * scale).abs() < 1e-5);
         Ok(())
     }
 }

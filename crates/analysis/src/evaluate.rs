@@ -1,0 +1,301 @@
+//! The evaluation of a trained controller (PROTOCOL.md §5): every rollout [`required_rollouts`]
+//! lists, run without gradients on the fixed evaluation sets, turned into [`RolloutRecord`]s, and
+//! a few trials kept as [`TrajectoryRow`]s for figures.
+//!
+//! Common random numbers: every reach rollout (each condition, each lesion) starts from the same
+//! state of the run's `EvaluationReach` stream, and every hold rollout from the same state of its
+//! `EvaluationHold` stream, whose first draws are the standard-normal forces (scaled by each
+//! condition's σ) and the rest the noise. Batch and length are the same in each task, so all
+//! rollouts of a task see identical draws, and the draws depend only on the run's `seed`.
+
+use candle_core::{DType, Device, Tensor};
+use controllers::{Controller, Lesion};
+use experiment::{generator, RngStream};
+use plant::bimanual::Side;
+use plant::params::L1_M;
+use plant::{task, ForceSampling, SensorySettings, TrialBatch};
+
+use crate::record::{RolloutRecord, StepInput, Task, TrialLayout};
+use crate::rollout::{self, Gradients, LoopSettings, RolloutError, Trajectory};
+use crate::schema::{required_rollouts, Condition, EvaluationRecords, Hand, RunKey, TrajectoryRow};
+
+/// Repetitions of every target × side in the reach evaluation set (8 × 2 × 16 = 256 trials).
+pub const REACH_REPETITIONS: usize = 16;
+/// Trials of the hold evaluation set (128 per side).
+pub const HOLD_TRIALS: usize = 256;
+
+/// Why an evaluation failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EvaluationError {
+    /// A rollout failed.
+    #[error(transparent)]
+    Rollout(#[from] RolloutError),
+    /// A trial set could not be made.
+    #[error(transparent)]
+    Plant(#[from] plant::PlantError),
+    /// A record was malformed.
+    #[error(transparent)]
+    Record(#[from] crate::error::RecordError),
+    /// A tensor operation failed.
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+}
+
+/// The run settings evaluation needs.
+#[derive(Clone, Copy, Debug)]
+pub struct EvaluationSettings {
+    /// Motor noise gain k (the run's).
+    pub noise_k: f64,
+    /// Sensory delays and noise (the run's).
+    pub sensory: SensorySettings,
+    /// Steps of a reach trial.
+    pub reach_steps: usize,
+    /// Steps of a hold trial.
+    pub hold_steps: usize,
+    /// How hold forces are drawn (the run's).
+    pub force_sampling: ForceSampling,
+    /// The run's seed (the only source of the evaluation draws).
+    pub seed: u64,
+}
+
+/// A run's evaluation: the records of every required rollout and the trajectory rows.
+pub struct Evaluation {
+    /// Records keyed by (condition, lesion, task).
+    pub records: EvaluationRecords,
+    /// A few `id`/`none` trials of each task, every step, both hands.
+    pub trajectories: Vec<TrajectoryRow>,
+}
+
+/// The evaluation trial set of `task` under `condition`, and the generator positioned after the
+/// set's own draws (its noise continues from there).
+///
+/// # Errors
+/// Plant parameter errors.
+pub fn evaluation_trials(
+    task: Task,
+    condition: Condition,
+    settings: &EvaluationSettings,
+    device: &Device,
+    dtype: DType,
+) -> Result<(TrialBatch, rand_chacha::ChaCha8Rng), EvaluationError> {
+    Ok(match task {
+        Task::Reach => {
+            let radius = condition
+                .reach_radius_m()
+                .expect("conditions with a reach rollout have a radius");
+            let trials = task::reach_evaluation(
+                settings.reach_steps,
+                radius,
+                REACH_REPETITIONS,
+                device,
+                dtype,
+            )?;
+            (trials, generator(settings.seed, RngStream::EvaluationReach))
+        }
+        Task::Hold => {
+            let sigma = condition
+                .hold_force_std_n()
+                .expect("conditions with a hold rollout have a force std");
+            let mut rng = generator(settings.seed, RngStream::EvaluationHold);
+            let trials = task::hold(
+                &mut rng,
+                HOLD_TRIALS,
+                settings.hold_steps,
+                sigma,
+                settings.force_sampling,
+                device,
+                dtype,
+            )?;
+            (trials, rng)
+        }
+    })
+}
+
+/// Runs every rollout [`required_rollouts`] lists for `key.model` (see the module docs).
+///
+/// # Errors
+/// Rollout, plant and record failures.
+pub fn evaluate_run(
+    controller: &dyn Controller,
+    key: &RunKey,
+    settings: &EvaluationSettings,
+) -> Result<Evaluation, EvaluationError> {
+    let device = controller.device().clone();
+    let dtype = controller.dtype();
+    let mut records = EvaluationRecords::new();
+    let mut trajectories = Vec::new();
+    for (condition, lesion, task) in required_rollouts(key.model) {
+        let (trials, mut rng) = evaluation_trials(task, condition, settings, &device, dtype)?;
+        let loop_settings = LoopSettings {
+            noise_k: settings.noise_k,
+            sensory: settings.sensory,
+            lesion,
+            gradients: Gradients::None,
+            record_details: true,
+        };
+        let trajectory = rollout::run(controller, &trials, &loop_settings, &mut rng)?;
+        if condition == Condition::Id && lesion == Lesion::None {
+            trajectories.extend(trajectory_rows(key, task, &trials, &trajectory)?);
+        }
+        records.insert(condition, lesion, record_of(task, &trials, &trajectory)?);
+    }
+    Ok(Evaluation {
+        records,
+        trajectories,
+    })
+}
+
+fn host_pairs(t: &Tensor) -> candle_core::Result<Vec<f64>> {
+    t.to_dtype(DType::F64)?.flatten_all()?.to_vec1::<f64>()
+}
+
+/// The host record of one rollout (the trajectory must have been recorded with details).
+///
+/// # Errors
+/// Tensor and record failures.
+pub fn record_of(
+    task: Task,
+    trials: &TrialBatch,
+    trajectory: &Trajectory,
+) -> Result<RolloutRecord, EvaluationError> {
+    let batch = trials.batch;
+    let details = trajectory
+        .details
+        .as_ref()
+        .expect("evaluation rollouts record details");
+    let (start_left, start_right) = (
+        host_pairs(&trajectory.start_m.0)?,
+        host_pairs(&trajectory.start_m.1)?,
+    );
+    let pair = |v: &[f64], b: usize| [v[2 * b], v[2 * b + 1]];
+    let mut layout = TrialLayout {
+        left_active: trials.left_active.clone(),
+        target_index: trials.target_index.clone(),
+        active_start_m: Vec::with_capacity(batch),
+        active_target_m: Vec::with_capacity(batch),
+        rest_start_m: Vec::with_capacity(batch),
+    };
+    for b in 0..batch {
+        let (active_start, rest_start) = if trials.left_active[b] {
+            (pair(&start_left, b), pair(&start_right, b))
+        } else {
+            (pair(&start_right, b), pair(&start_left, b))
+        };
+        layout.active_start_m.push(active_start);
+        layout.active_target_m.push(trials.active_goal_m(b));
+        layout.rest_start_m.push(rest_start);
+    }
+    let taps = details.taps.is_some();
+    let mut record = RolloutRecord::new(task, layout, trials.steps, taps)?;
+    let left = host_pairs(&trajectory.hand_left_m)?;
+    let right = host_pairs(&trajectory.hand_right_m)?;
+    let left_v = host_pairs(&details.hand_velocities_m_s.0)?;
+    let right_v = host_pairs(&details.hand_velocities_m_s.1)?;
+    let commands = host_pairs(&trajectory.commands)?;
+    let tap_values = match &details.taps {
+        Some((l, r)) => Some((host_pairs(l)?, host_pairs(r)?)),
+        None => None,
+    };
+    let (w2, w12) = (2 * batch, 12 * batch);
+    for t in 0..trials.steps {
+        record.push_step(StepInput {
+            left_hand_m: &left[t * w2..(t + 1) * w2],
+            right_hand_m: &right[t * w2..(t + 1) * w2],
+            left_velocity_m_s: &left_v[t * w2..(t + 1) * w2],
+            right_velocity_m_s: &right_v[t * w2..(t + 1) * w2],
+            command: &commands[t * w12..(t + 1) * w12],
+            taps: tap_values
+                .as_ref()
+                .map(|(l, r)| (&l[t * w12..(t + 1) * w12], &r[t * w12..(t + 1) * w12])),
+        })?;
+    }
+    Ok(record)
+}
+
+/// The trials kept for figures: of reach, the first repetition of every target on each side
+/// (16 trials); of hold, the first trial of each side.
+fn kept_trials(task: Task, trials: &TrialBatch) -> Vec<usize> {
+    let half = trials.batch / 2;
+    match task {
+        Task::Reach => (0..8).chain(half..half + 8).collect(),
+        Task::Hold => vec![0, half],
+    }
+}
+
+/// Trajectory rows (s_0 … s_T, both hands) of the kept trials.
+fn trajectory_rows(
+    key: &RunKey,
+    task: Task,
+    trials: &TrialBatch,
+    trajectory: &Trajectory,
+) -> Result<Vec<TrajectoryRow>, EvaluationError> {
+    let batch = trials.batch;
+    let details = trajectory
+        .details
+        .as_ref()
+        .expect("evaluation rollouts record details");
+    let angles = host_pairs(&details.joint_angles_rad)?; // (T, 2B, 2)
+    let hands = [
+        host_pairs(&trajectory.hand_left_m)?,
+        host_pairs(&trajectory.hand_right_m)?,
+    ];
+    let starts = [
+        host_pairs(&trajectory.start_m.0)?,
+        host_pairs(&trajectory.start_m.1)?,
+    ];
+    let start_angles = plant::params::START_POSTURE_RAD;
+    let mut rows = Vec::new();
+    for b in kept_trials(task, trials) {
+        for (side_index, side) in Side::BOTH.into_iter().enumerate() {
+            let hand = if side_index == 0 {
+                Hand::Left
+            } else {
+                Hand::Right
+            };
+            let row = side_index * batch + b;
+            let target = if side_index == 0 {
+                trials.goal_left_host_m[b]
+            } else {
+                trials.goal_right_host_m[b]
+            };
+            for step in 0..=trials.steps {
+                let (theta1, hand_m) = if step == 0 {
+                    let s = &starts[side_index];
+                    (start_angles[0], [s[2 * b], s[2 * b + 1]])
+                } else {
+                    let t = step - 1;
+                    let h = &hands[side_index];
+                    (
+                        angles[(t * 2 * batch + row) * 2],
+                        [h[(t * batch + b) * 2], h[(t * batch + b) * 2 + 1]],
+                    )
+                };
+                let shoulder = side.shoulder_world_m();
+                let elbow = side.to_world_m([L1_M * theta1.cos(), L1_M * theta1.sin()]);
+                rows.push(TrajectoryRow {
+                    run_id: key.run_id.clone(),
+                    model: key.model,
+                    delay_steps: key.delay_steps,
+                    energy_lambda: key.energy_lambda,
+                    noise_k: key.noise_k,
+                    seed: key.seed,
+                    task,
+                    trial: b as u32,
+                    left_active: trials.left_active[b],
+                    target_index: trials.target_index[b].map(|i| i as u32),
+                    step: step as u32,
+                    hand,
+                    shoulder_x_m: shoulder[0],
+                    shoulder_y_m: shoulder[1],
+                    elbow_x_m: elbow[0],
+                    elbow_y_m: elbow[1],
+                    hand_x_m: hand_m[0],
+                    hand_y_m: hand_m[1],
+                    target_x_m: target[0],
+                    target_y_m: target[1],
+                });
+            }
+        }
+    }
+    Ok(rows)
+}

@@ -1,0 +1,239 @@
+//! The closed loop of PROTOCOL.md §1–§3, shared by training and evaluation: at every step t the
+//! controller reads x(t) from the delayed senses, emits u(t), motor noise makes ũ(t), and the plant
+//! moves from s_t to s_{t+1} under the trial's endpoint loads.
+//!
+//! Training runs it with gradients ([`Gradients::Truncated`]: the controller's recurrent state, and
+//! with `truncate = "all"` also the plant and the sensory buffers, detached every
+//! [`CHUNK_STEPS`] steps); evaluation runs it without ([`Gradients::None`]: everything detached
+//! every step, so no graph outlives its step).
+//!
+//! Draw order per step, from the one generator passed in: sensory noise (only when its std is
+//! positive), then motor noise ε (B × 12, row-major). The trial's loads were drawn when the trial
+//! was made. Rollouts that start from equal generator states and have the same batch and length
+//! therefore see the same noise whatever the controller, lesion or condition (common random
+//! numbers, PROTOCOL §5).
+
+use candle_core::{Result as CandleResult, Tensor};
+use controllers::{apply_motor_noise, draw_motor_noise, Controller, Lesion};
+use plant::{Bimanual, Sensory, SensorySettings, TrialBatch};
+use rand_chacha::ChaCha8Rng;
+
+/// Why a closed-loop rollout failed.
+#[derive(Debug, thiserror::Error)]
+pub enum RolloutError {
+    /// The plant refused its input (e.g. a non-finite command: the run diverged).
+    #[error(transparent)]
+    Plant(#[from] plant::PlantError),
+    /// The controller refused its input, state or lesion.
+    #[error(transparent)]
+    Controller(#[from] controllers::Error),
+    /// A tensor operation failed.
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+}
+
+impl RolloutError {
+    /// Whether a non-finite value reached the plant (the controller diverged).
+    pub fn is_non_finite(&self) -> bool {
+        matches!(
+            self,
+            RolloutError::Plant(plant::PlantError::NonFinite { .. })
+        )
+    }
+}
+
+/// Steps per truncation chunk of the 10-step truncated BPTT **[paper]**.
+pub const CHUNK_STEPS: usize = 10;
+
+/// What truncated BPTT detaches at chunk boundaries (mirrors `experiment::Truncation`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Truncate {
+    /// The controller's recurrent state (GRU hidden states and the channel's delay buffer).
+    Controller,
+    /// Also the plant state and the sensory delay buffers.
+    All,
+}
+
+/// Whether a rollout keeps a graph for backpropagation.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Gradients {
+    /// Keep the graph, truncated every [`CHUNK_STEPS`] steps as given.
+    Truncated(Truncate),
+    /// Evaluation: detach everything every step.
+    None,
+}
+
+/// The fixed settings of a closed loop.
+#[derive(Clone, Copy, Debug)]
+pub struct LoopSettings {
+    /// Motor noise gain k.
+    pub noise_k: f64,
+    /// Sensory delays and noise.
+    pub sensory: SensorySettings,
+    /// The lesion applied to the controller.
+    pub lesion: Lesion,
+    /// Gradient mode.
+    pub gradients: Gradients,
+    /// Record the velocities and the contribution taps (evaluation).
+    pub record_details: bool,
+}
+
+/// A rollout's record, stacked over the samples s_1 … s_T. World frame, metres.
+#[derive(Clone, Debug)]
+pub struct Trajectory {
+    /// Trials B.
+    pub batch: usize,
+    /// Left hand positions (T, B, 2).
+    pub hand_left_m: Tensor,
+    /// Right hand positions (T, B, 2).
+    pub hand_right_m: Tensor,
+    /// Commands u before noise (T, B, 12), [left arm 6, right arm 6].
+    pub commands: Tensor,
+    /// Details recorded for evaluation (`LoopSettings::record_details`).
+    pub details: Option<Details>,
+    /// The hand positions of s_0 (left, right), (B, 2) each.
+    pub start_m: (Tensor, Tensor),
+}
+
+/// What an evaluation rollout records beyond positions and commands (all detached).
+#[derive(Clone, Debug)]
+pub struct Details {
+    /// Left and right hand velocities (T, B, 2) each, world frame, m/s.
+    pub hand_velocities_m_s: (Tensor, Tensor),
+    /// Joint angles of both arms (T, 2B, 2), rad, rows as the plant's (left arm rows 0..B in its
+    /// own mirrored frame, then the right arm).
+    pub joint_angles_rad: Tensor,
+    /// Contribution taps v_L, v_R (T, B, 12) each, on bilateral models.
+    pub taps: Option<(Tensor, Tensor)>,
+}
+
+/// Runs `trials` through the closed loop of `controller` and the plant.
+///
+/// # Errors
+/// A controller or plant error (the plant refuses non-finite commands), a lesion on the monolithic
+/// model.
+pub fn run(
+    controller: &dyn Controller,
+    trials: &TrialBatch,
+    settings: &LoopSettings,
+    rng: &mut ChaCha8Rng,
+) -> Result<Trajectory, RolloutError> {
+    let batch = trials.batch;
+    let device = controller.device().clone();
+    let dtype = controller.dtype();
+    let mut state = Bimanual::reset(batch, &device, dtype)?;
+    let start_m = state.hand_positions_world_m()?;
+    let mut senses = Sensory::new(&state, settings.sensory)?;
+    let mut memory = controller.zero_state(batch)?;
+    let taps_wanted = settings.record_details && controller.spec().is_bilateral();
+
+    let steps = trials.steps;
+    let mut hands = Vec::with_capacity(steps);
+    let mut commands = Vec::with_capacity(steps);
+    let mut velocities = Vec::new();
+    let mut angles = Vec::new();
+    let mut taps = Vec::new();
+    for t in 0..steps {
+        if let Gradients::Truncated(mode) = settings.gradients {
+            if t > 0 && t.is_multiple_of(CHUNK_STEPS) {
+                memory = memory.detach();
+                if mode == Truncate::All {
+                    state = state.detach();
+                    senses = senses.detach();
+                }
+            }
+        }
+        let x = senses.observe(
+            &trials.goal_left_m,
+            &trials.goal_right_m,
+            &trials.context,
+            rng,
+        )?;
+        let out = controller.step(&x, &memory, settings.lesion)?;
+        let eps = draw_motor_noise(rng, batch, &device, dtype)?;
+        let noisy = apply_motor_noise(&out.command, settings.noise_k, &eps)?;
+        let (load_left, load_right) = trials.load_world_n(t);
+        state = Bimanual::step(&state, &noisy, &load_left, &load_right)?;
+        memory = out.state;
+        let mut command = out.command;
+        if settings.gradients == Gradients::None {
+            state = state.detach();
+            senses = senses.detach();
+            memory = memory.detach();
+            command = command.detach();
+        }
+        senses.push(&state)?;
+        hands.push(state.hand_world_m().clone());
+        commands.push(command);
+        if settings.record_details {
+            let (l, r) = state.hand_velocities_world_m_s()?;
+            velocities.push((l.detach(), r.detach()));
+            angles.push(state.arms.joint.angle_rad.detach());
+            if taps_wanted {
+                let t = out.taps.expect("bilateral models return taps");
+                taps.push((t.left.detach(), t.right.detach()));
+            }
+        }
+    }
+    // (T, 2B, 2): one stack, then one narrow per hand, instead of two narrows per step.
+    let hands = Tensor::stack(&hands, 0)?;
+    let stack_pairs = |pairs: Vec<(Tensor, Tensor)>| -> CandleResult<(Tensor, Tensor)> {
+        let (l, r): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
+        Ok((Tensor::stack(&l, 0)?, Tensor::stack(&r, 0)?))
+    };
+    let details = if settings.record_details {
+        Some(Details {
+            hand_velocities_m_s: stack_pairs(velocities)?,
+            joint_angles_rad: Tensor::stack(&angles, 0)?,
+            taps: if taps_wanted {
+                Some(stack_pairs(taps)?)
+            } else {
+                None
+            },
+        })
+    } else {
+        None
+    };
+    Ok(Trajectory {
+        batch,
+        hand_left_m: hands.narrow(1, 0, batch)?,
+        hand_right_m: hands.narrow(1, batch, batch)?,
+        commands: Tensor::stack(&commands, 0)?,
+        details,
+        start_m,
+    })
+}
+
+/// The hands split by role in each trial: the active hand and its target, the resting hand and its
+/// start. World frame, metres.
+#[derive(Clone, Debug)]
+pub struct Roles {
+    /// Active hand over s_1 … s_T, (T, B, 2).
+    pub active_m: Tensor,
+    /// Active hand's target, (B, 2).
+    pub goal_m: Tensor,
+    /// Resting hand over s_1 … s_T, (T, B, 2).
+    pub rest_m: Tensor,
+    /// Resting hand's target (its start), (B, 2).
+    pub rest_goal_m: Tensor,
+}
+
+impl Trajectory {
+    /// Splits the hands by each trial's active side (`trials.left_active_mask`).
+    ///
+    /// # Errors
+    /// Shape mismatches between the trajectory and the trials.
+    pub fn roles(&self, trials: &TrialBatch) -> CandleResult<Roles> {
+        let left = &trials.left_active_mask;
+        let right = left.affine(-1.0, 1.0)?;
+        let pick = |a: &Tensor, b: &Tensor| -> CandleResult<Tensor> {
+            a.broadcast_mul(left)? + b.broadcast_mul(&right)?
+        };
+        Ok(Roles {
+            active_m: pick(&self.hand_left_m, &self.hand_right_m)?,
+            goal_m: pick(&trials.goal_left_m, &trials.goal_right_m)?,
+            rest_m: pick(&self.hand_right_m, &self.hand_left_m)?,
+            rest_goal_m: pick(&trials.goal_right_m, &trials.goal_left_m)?,
+        })
+    }
+}

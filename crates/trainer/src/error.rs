@@ -1,0 +1,77 @@
+//! Errors of training a run.
+
+use std::path::PathBuf;
+
+/// Why training, resuming or writing a run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum TrainError {
+    /// A tensor operation failed.
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+    /// The controller refused its input or state.
+    #[error(transparent)]
+    Controller(#[from] controllers::Error),
+    /// The plant refused its input (non-finite commands are turned into a `diverged` run).
+    #[error(transparent)]
+    Plant(#[from] plant::PlantError),
+    /// The closed loop failed.
+    #[error(transparent)]
+    Rollout(#[from] analysis::rollout::RolloutError),
+    /// Evaluation failed.
+    #[error(transparent)]
+    Evaluation(#[from] analysis::evaluate::EvaluationError),
+    /// A result file could not be written or read.
+    #[error(transparent)]
+    Schema(#[from] analysis::SchemaError),
+    /// The run's metrics rows could not be assembled.
+    #[error(transparent)]
+    Assembly(#[from] analysis::AssemblyError),
+    /// A validation record was malformed.
+    #[error(transparent)]
+    Record(#[from] analysis::RecordError),
+    /// A validation metric failed.
+    #[error(transparent)]
+    Metric(#[from] analysis::MetricError),
+    /// A checkpoint could not be read or written.
+    #[error(transparent)]
+    Checkpoint(#[from] crate::checkpoint::CheckpointError),
+    /// The config could not be used.
+    #[error(transparent)]
+    Config(#[from] experiment::ConfigError),
+    /// A checkpoint belongs to another config.
+    #[error(
+        "the checkpoint belongs to another config:\n--- expected\n{expected}--- found\n{found}"
+    )]
+    ConfigMismatch { expected: String, found: String },
+    /// The run directory holds a different config.
+    #[error("{dir} holds a run with another config ({existing}); this config would be {requested}. Use another --out, or --force to start it over")]
+    RunDirConflict {
+        dir: PathBuf,
+        existing: String,
+        requested: String,
+    },
+    /// A saved state is malformed.
+    #[error("corrupt saved state: {0}")]
+    Corrupt(String),
+    /// The run directory is locked by another process.
+    #[error(transparent)]
+    Locked(#[from] crate::lock::LockError),
+    /// An I/O failure, with the path.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+}
+
+impl TrainError {
+    /// Whether the error is a non-finite value reaching the plant (the run diverged).
+    pub fn is_non_finite(&self) -> bool {
+        match self {
+            TrainError::Plant(e) => matches!(e, plant::PlantError::NonFinite { .. }),
+            TrainError::Rollout(e) => e.is_non_finite(),
+            _ => false,
+        }
+    }
+}

@@ -1,0 +1,293 @@
+//! One run end to end: its directory, resume or fresh start, the training loop with checkpoints,
+//! evaluation with the best parameters, and the results on disk (layout in `experiment::RunPaths`).
+//!
+//! Order of writes, so that a run killed at any point resumes correctly:
+//! 1. `config.toml`, `status = running` (a fresh run).
+//! 2. At every validation: `curves.parquet`, `best.safetensors` (when improved), then
+//!    `checkpoint.safetensors` (which alone decides where a resumed run continues).
+//! 3. When training ends: the checkpoint with the final training status.
+//! 4. `metrics.parquet`, `trajectories.parquet`, then `status` = the final status: a run counts as
+//!    finished only once its results exist.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use analysis::evaluate::{evaluate_run, EvaluationSettings};
+use analysis::RunKey;
+use candle_core::{DType, Device};
+use experiment::{atomic_write, RunConfig, RunPaths, RunStatus};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use crate::checkpoint::{Checkpoint, CurvePoint};
+use crate::error::TrainError;
+use crate::lock::RunLock;
+use crate::output;
+use crate::train::{force_sampling, sensory_settings, Trainer};
+
+/// How one run is carried out.
+#[derive(Clone, Debug)]
+pub struct RunOptions {
+    /// The directory holding run directories.
+    pub out: PathBuf,
+    /// Start over even if the run exists (finished or not).
+    pub force: bool,
+    /// How progress is shown.
+    pub progress: ProgressMode,
+}
+
+/// How training progress is shown.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ProgressMode {
+    /// A progress bar when stderr is a terminal, log lines otherwise.
+    Auto,
+    /// Log lines on stderr at every validation (cluster logs).
+    Lines,
+    /// Nothing (tests).
+    Quiet,
+}
+
+/// What a call to [`run`] did.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum RunOutcome {
+    /// The run was already finished; nothing was done.
+    AlreadyFinished(RunStatus),
+    /// The run was trained (from scratch or resumed) and evaluated.
+    Finished(RunStatus),
+}
+
+/// Trains and evaluates the run of `config` under `options.out` (see the module docs).
+///
+/// # Errors
+/// A run directory holding another config, a locked directory, I/O, tensor and plant failures.
+/// Non-finite values during training are not errors: the run ends as `diverged`.
+pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, TrainError> {
+    let run_id = config.run_id();
+    let paths = RunPaths::new(&options.out, &run_id);
+    let _lock = RunLock::acquire(&paths.dir)?;
+    let config_text = config.to_toml_string();
+    if options.force {
+        clear_run_dir(&paths)?;
+    } else if let Some(existing) = read_optional(&paths.config())? {
+        if existing != config_text {
+            return Err(TrainError::RunDirConflict {
+                dir: paths.dir.clone(),
+                existing: first_difference(&existing, &config_text),
+                requested: run_id,
+            });
+        }
+        if let Some(status) = paths.read_status().map_err(TrainError::Corrupt)? {
+            if status.is_finished() {
+                return Ok(RunOutcome::AlreadyFinished(status));
+            }
+        }
+    }
+    write(&paths.config(), config_text.as_bytes())?;
+    paths
+        .write_status(RunStatus::Running)
+        .map_err(|source| io(&paths.status(), source))?;
+
+    let device = Device::Cpu;
+    let dtype = DType::F32;
+    let mut trainer = if paths.checkpoint().exists() {
+        let names: Vec<String> = Trainer::new(config, &device, dtype)?
+            .controller()
+            .parameters()
+            .names()
+            .into_iter()
+            .map(String::from)
+            .collect();
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        let checkpoint = Checkpoint::load(&paths.checkpoint(), &names, &device)?;
+        Trainer::resume(config, checkpoint, &device, dtype)?
+    } else {
+        Trainer::new(config, &device, dtype)?
+    };
+
+    let mut reporter = Reporter::new(options.progress, config, &run_id, &trainer);
+    let started = Instant::now();
+    let wall_offset = trainer.recorded_wall_seconds();
+    let wall = |start: Instant| wall_offset + start.elapsed().as_secs_f64();
+    if trainer.progress().curve.is_empty() {
+        let validation = trainer.validate(wall(started))?;
+        save_progress(&trainer, &paths, config, true)?;
+        reporter.validation(&validation.point);
+    }
+    while trainer.training_status() == RunStatus::Running {
+        if trainer.progress().update >= config.max_updates {
+            trainer.finish(RunStatus::Done);
+            break;
+        }
+        if !trainer.update()? {
+            break; // diverged: the status is set, the update was not applied
+        }
+        reporter.update(trainer.progress().update);
+        if trainer.validation_due() {
+            let best_before = trainer.progress().early_stopping.best_update;
+            let validation = trainer.validate(wall(started))?;
+            let improved = trainer.progress().early_stopping.best_update != best_before;
+            if validation.stop {
+                trainer.finish(RunStatus::EarlyStopped);
+            } else if trainer.progress().update >= config.max_updates {
+                trainer.finish(RunStatus::Done);
+            }
+            save_progress(&trainer, &paths, config, improved)?;
+            reporter.validation(&validation.point);
+        }
+    }
+    let status = trainer.training_status();
+    save_progress(&trainer, &paths, config, false)?;
+    reporter.finish(status);
+
+    trainer.load_best()?;
+    let settings = EvaluationSettings {
+        noise_k: config.noise_k,
+        sensory: sensory_settings(config),
+        reach_steps: config.reach_steps,
+        hold_steps: config.hold_steps,
+        force_sampling: force_sampling(config),
+        seed: config.seed,
+    };
+    let evaluation = evaluate_run(
+        trainer.controller(),
+        &RunKey::from_config(config),
+        &settings,
+    )?;
+    output::write_metrics(&paths, config, status, &evaluation)?;
+    output::write_trajectories(&paths, &evaluation)?;
+    paths
+        .write_status(status)
+        .map_err(|source| io(&paths.status(), source))?;
+    Ok(RunOutcome::Finished(status))
+}
+
+/// Writes the curve, the best parameters (when `best_changed`), then the checkpoint.
+fn save_progress(
+    trainer: &Trainer,
+    paths: &RunPaths,
+    config: &RunConfig,
+    best_changed: bool,
+) -> Result<(), TrainError> {
+    output::write_curves(paths, config, &trainer.progress().curve)?;
+    let checkpoint = trainer.checkpoint()?;
+    if best_changed {
+        output::write_best(paths, &checkpoint)?;
+    }
+    checkpoint.save(&paths.checkpoint())?;
+    Ok(())
+}
+
+fn clear_run_dir(paths: &RunPaths) -> Result<(), TrainError> {
+    for file in [
+        paths.checkpoint(),
+        paths.best(),
+        paths.curves(),
+        paths.metrics(),
+        paths.trajectories(),
+        paths.status(),
+        paths.config(),
+    ] {
+        match std::fs::remove_file(&file) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io(&file, e)),
+        }
+    }
+    Ok(())
+}
+
+fn read_optional(path: &Path) -> Result<Option<String>, TrainError> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok(Some(text)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(io(path, e)),
+    }
+}
+
+fn first_difference(existing: &str, requested: &str) -> String {
+    existing
+        .lines()
+        .zip(requested.lines())
+        .find(|(a, b)| a != b)
+        .map(|(a, b)| format!("it has `{a}` where this config has `{b}`"))
+        .unwrap_or_else(|| "its config.toml differs".to_string())
+}
+
+fn write(path: &Path, bytes: &[u8]) -> Result<(), TrainError> {
+    atomic_write(path, bytes).map_err(|source| io(path, source))
+}
+
+fn io(path: &Path, source: std::io::Error) -> TrainError {
+    TrainError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Progress display: an indicatif bar on a terminal, plain lines otherwise.
+struct Reporter {
+    bar: Option<ProgressBar>,
+    lines: bool,
+    run_id: String,
+}
+
+impl Reporter {
+    fn new(mode: ProgressMode, config: &RunConfig, run_id: &str, trainer: &Trainer) -> Self {
+        let terminal = std::io::stderr().is_terminal();
+        let (bar, lines) = match mode {
+            ProgressMode::Quiet => (None, false),
+            ProgressMode::Lines => (None, true),
+            ProgressMode::Auto if terminal => {
+                let bar = ProgressBar::new(config.max_updates as u64);
+                bar.set_style(
+                    ProgressStyle::with_template(
+                        "{prefix} [{bar:30}] {pos}/{len} updates, {msg} (ETA {eta})",
+                    )
+                    .expect("valid template")
+                    .progress_chars("=> "),
+                );
+                bar.set_prefix(run_id.to_string());
+                bar.set_position(trainer.progress().update as u64);
+                (Some(bar), false)
+            }
+            ProgressMode::Auto => (None, true),
+        };
+        if lines && trainer.progress().update > 0 {
+            eprintln!("{run_id}: resuming at update {}", trainer.progress().update);
+        }
+        Self {
+            bar,
+            lines,
+            run_id: run_id.to_string(),
+        }
+    }
+
+    fn update(&mut self, update: usize) {
+        if let Some(bar) = &self.bar {
+            bar.set_position(update as u64);
+        }
+    }
+
+    fn validation(&mut self, point: &CurvePoint) {
+        let message = format!(
+            "val loss {:.4}, val SR {:.3}",
+            point.val_loss, point.val_success_rate
+        );
+        if let Some(bar) = &self.bar {
+            bar.set_message(message);
+        } else if self.lines {
+            eprintln!(
+                "{}: update {} {message}, {:.0} s",
+                self.run_id, point.update, point.wall_seconds
+            );
+        }
+    }
+
+    fn finish(&mut self, status: RunStatus) {
+        if let Some(bar) = self.bar.take() {
+            bar.finish_with_message(format!("{status}"));
+        } else if self.lines {
+            eprintln!("{}: training ended: {status}; evaluating", self.run_id);
+        }
+    }
+}

@@ -1,0 +1,243 @@
+//! Running a sweep's runs: one by index (a SLURM array task), a shard in this process, or all of
+//! them on J local worker processes. Finished runs are skipped, so every mode is safe to
+//! interrupt and restart; a run directory's lock keeps two processes off the same run.
+
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command};
+use std::time::Duration;
+
+use experiment::{RunPaths, RunStatus, SweepRun, SweepSpec};
+
+use crate::error::TrainError;
+use crate::run::{run, RunOptions, RunOutcome};
+
+/// Environment variable through which a sweep parent tells its workers its pid: a worker whose
+/// parent dies stops too (its run resumes from the checkpoint when the sweep is restarted).
+pub const PARENT_PID_ENV: &str = "BILATERAL_MOTOR_SWEEP_PARENT";
+
+/// A shard `I/N`: the runs whose index is I modulo N (0-based).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Shard {
+    /// I, in 0..N.
+    pub index: usize,
+    /// N ≥ 1.
+    pub count: usize,
+}
+
+impl std::str::FromStr for Shard {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Self, String> {
+        let bad = || format!("shard `{text}` is not of the form I/N with 0 <= I < N");
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let index: usize = i.trim().parse().map_err(|_| bad())?;
+        let count: usize = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Self { index, count })
+    }
+}
+
+/// One line of `--list`: the run's index, id and overrides.
+pub fn list_line(run: &SweepRun) -> String {
+    let overrides: Vec<String> = run
+        .overrides
+        .iter()
+        .map(|(k, v)| format!("{k}={v}"))
+        .collect();
+    format!("{}\t{}\t{}", run.index, run.run_id, overrides.join(" "))
+}
+
+/// Whether a run's results exist (its status is final).
+pub fn is_finished(out: &Path, run: &SweepRun) -> bool {
+    matches!(
+        RunPaths::new(out, &run.run_id).read_status(),
+        Ok(Some(status)) if status.is_finished()
+    )
+}
+
+/// The sweep's run at `index`.
+///
+/// # Errors
+/// An index past the end (naming the sweep's size).
+pub fn run_at(spec: &SweepSpec, index: usize) -> Result<SweepRun, TrainError> {
+    let runs = spec.runs()?;
+    let total = runs.len();
+    runs.into_iter().nth(index).ok_or_else(|| {
+        TrainError::Corrupt(format!(
+            "run index {index} is out of range: the sweep has {total} runs (0..{})",
+            total.saturating_sub(1)
+        ))
+    })
+}
+
+/// Stops this process when the sweep parent that started it is gone (checked every second).
+pub fn exit_with_parent() {
+    let Some(parent) = std::env::var(PARENT_PID_ENV)
+        .ok()
+        .and_then(|p| p.parse::<u32>().ok())
+    else {
+        return;
+    };
+    std::thread::spawn(move || loop {
+        if std::os::unix::process::parent_id() != parent {
+            eprintln!(
+                "sweep parent {parent} is gone; stopping (the run resumes from its checkpoint)"
+            );
+            std::process::exit(3);
+        }
+        std::thread::sleep(Duration::from_secs(1));
+    });
+}
+
+/// Runs `runs` one after another in this process; returns how many failed (errors are printed
+/// with the run id, and the next run is tried).
+pub fn run_sequentially(runs: &[SweepRun], options: &RunOptions) -> usize {
+    let mut failed = 0;
+    for sweep_run in runs {
+        match run(&sweep_run.config, options) {
+            Ok(RunOutcome::AlreadyFinished(status)) => {
+                eprintln!(
+                    "run {} {}: already {status}",
+                    sweep_run.index, sweep_run.run_id
+                )
+            }
+            Ok(RunOutcome::Finished(status)) => {
+                eprintln!("run {} {}: {status}", sweep_run.index, sweep_run.run_id)
+            }
+            Err(e) => {
+                failed += 1;
+                eprintln!("run {} {}: FAILED: {e}", sweep_run.index, sweep_run.run_id);
+            }
+        }
+    }
+    failed
+}
+
+/// How a local multi-process sweep ended.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct LocalSummary {
+    /// Runs finished before this sweep started.
+    pub skipped: usize,
+    /// Runs this sweep finished.
+    pub finished: usize,
+    /// Runs whose worker failed, by index.
+    pub failed: Vec<usize>,
+}
+
+/// Runs every unfinished run of the sweep in `config` on `jobs` worker processes of this binary
+/// (`trainer sweep --config FILE --index N --out DIR --threads 1`), each single-threaded.
+///
+/// # Errors
+/// A sweep that cannot be expanded or a worker that cannot be started.
+pub fn run_local(
+    config: &Path,
+    spec: &SweepSpec,
+    out: &Path,
+    jobs: usize,
+    force: bool,
+) -> Result<LocalSummary, TrainError> {
+    let runs = spec.runs()?;
+    let mut summary = LocalSummary::default();
+    let mut queue: VecDeque<&SweepRun> = VecDeque::new();
+    for r in &runs {
+        if !force && is_finished(out, r) {
+            summary.skipped += 1;
+        } else {
+            queue.push_back(r);
+        }
+    }
+    eprintln!(
+        "sweep {}: {} runs, {} finished already, {} to run on {jobs} worker(s)",
+        config.display(),
+        runs.len(),
+        summary.skipped,
+        queue.len()
+    );
+    let exe = std::env::current_exe().map_err(|source| TrainError::Io {
+        path: PathBuf::from("current executable"),
+        source,
+    })?;
+    let mut workers: Vec<(usize, Child)> = Vec::new();
+    while !queue.is_empty() || !workers.is_empty() {
+        while workers.len() < jobs.max(1) {
+            let Some(next) = queue.pop_front() else {
+                break;
+            };
+            let mut command = Command::new(&exe);
+            command
+                .arg("sweep")
+                .arg("--config")
+                .arg(config)
+                .arg("--index")
+                .arg(next.index.to_string())
+                .arg("--out")
+                .arg(out)
+                .arg("--threads")
+                .arg("1")
+                .env(PARENT_PID_ENV, std::process::id().to_string())
+                .env("RAYON_NUM_THREADS", "1");
+            if force {
+                command.arg("--force");
+            }
+            let child = command.spawn().map_err(|source| TrainError::Io {
+                path: exe.clone(),
+                source,
+            })?;
+            workers.push((next.index, child));
+        }
+        std::thread::sleep(Duration::from_millis(200));
+        let mut still_running = Vec::with_capacity(workers.len());
+        for (index, mut child) in workers {
+            match child.try_wait() {
+                Ok(Some(status)) if status.success() => summary.finished += 1,
+                Ok(Some(status)) => {
+                    eprintln!("run {index}: worker exited with {status}");
+                    summary.failed.push(index);
+                }
+                Ok(None) => still_running.push((index, child)),
+                Err(e) => {
+                    eprintln!("run {index}: cannot wait for its worker: {e}");
+                    summary.failed.push(index);
+                }
+            }
+        }
+        workers = still_running;
+    }
+    Ok(summary)
+}
+
+/// Counts of runs per status under `out` (for the end-of-sweep report); missing runs counted
+/// apart.
+pub fn status_counts(out: &Path, runs: &[SweepRun]) -> Vec<(String, usize)> {
+    let mut counts: Vec<(String, usize)> = RunStatus::NAMES
+        .iter()
+        .map(|n| (n.to_string(), 0))
+        .chain(std::iter::once(("missing".to_string(), 0)))
+        .collect();
+    for r in runs {
+        let key = match RunPaths::new(out, &r.run_id).read_status() {
+            Ok(Some(status)) => status.as_str().to_string(),
+            _ => "missing".to_string(),
+        };
+        if let Some(entry) = counts.iter_mut().find(|(k, _)| *k == key) {
+            entry.1 += 1;
+        }
+    }
+    counts
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shards_parse_and_reject_nonsense() {
+        assert_eq!("1/4".parse::<Shard>(), Ok(Shard { index: 1, count: 4 }));
+        for bad in ["4/4", "1/0", "x/2", "3", "-1/2"] {
+            assert!(bad.parse::<Shard>().is_err(), "{bad}");
+        }
+    }
+}
