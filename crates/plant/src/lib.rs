@@ -9,6 +9,14 @@
 //! maps joints to muscle paths; [`arm`] composes them and owns the integrator; [`bimanual`]
 //! places two mirrored arms in the world; [`sensory`] owns the delays and the observation;
 //! [`task`] defines the trials. [`params`] names every published constant once.
+//!
+//! Everything is dtype-generic (f32 by default, f64 in the gradient tests) and device-generic.
+//! On the CPU the muscle force runs as one fused custom op with an analytic backward
+//! ([`muscle::contraction`]); the composed-operation version ([`muscle::contraction_reference`])
+//! stays beside it, runs on other devices, and a test asserts that both agree.
+//!
+//! Examples: `cargo run --release -p plant --example rollout` (both arms, 1 s, hand paths) and
+//! `RAYON_NUM_THREADS=1 cargo run --release -p plant --example step_timing` (B = 128 timings).
 
 pub mod arm;
 pub mod bimanual;
