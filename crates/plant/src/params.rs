@@ -120,20 +120,20 @@ pub const TAU_SCALE_SLOPE: f64 = 1.5;
 
 // ---------------------------------------------------------------- two arms (§1.5)
 
-/// Shoulder of the left arm in the world frame (m) [paper: shoulders 0.4 m apart].
+/// Shoulder of the left arm in the world frame (m) \[paper: shoulders 0.4 m apart].
 pub const SHOULDER_LEFT_WORLD_M: [f64; 2] = [-0.2, 0.0];
-/// Shoulder of the right arm in the world frame (m) [paper: shoulders 0.4 m apart].
+/// Shoulder of the right arm in the world frame (m) \[paper: shoulders 0.4 m apart].
 pub const SHOULDER_RIGHT_WORLD_M: [f64; 2] = [0.2, 0.0];
-/// Start posture of both arms in their own frames, [shoulder, elbow] (rad) [choice].
+/// Start posture of both arms in their own frames, [shoulder, elbow] (rad) \[choice].
 pub const START_POSTURE_RAD: [f64; JOINTS] = [FRAC_PI_4, FRAC_PI_2];
 
 // ---------------------------------------------------------------- sensory input (§1.6)
 
-/// Default vision delay (steps): 50 ms [choice, key `vision_delay_steps`].
+/// Default vision delay (steps): 50 ms \[choice, key `vision_delay_steps`].
 pub const VISION_DELAY_STEPS: usize = 5;
-/// Default proprioceptive delay (steps): 20 ms [choice, key `proprio_delay_steps`].
+/// Default proprioceptive delay (steps): 20 ms \[choice, key `proprio_delay_steps`].
 pub const PROPRIO_DELAY_STEPS: usize = 2;
-/// Default sensory noise std (same units as each value) [choice, key `sensory_noise_std`].
+/// Default sensory noise std (same units as each value) \[choice, key `sensory_noise_std`].
 pub const SENSORY_NOISE_STD: f64 = 0.0;
 /// Length of the sensory vector x(t) (values).
 pub const SENSORY_SIZE: usize = 34;
@@ -142,7 +142,7 @@ pub const SENSORY_SIZE: usize = 34;
 
 /// Number of reach targets, evenly spaced on a circle around the start (paper).
 pub const TARGET_COUNT: usize = 8;
-/// Reach target radius of training and the `id` condition (m) [paper].
+/// Reach target radius of training and the `id` condition (m) \[paper].
 pub const REACH_RADIUS_M: f64 = 0.08;
-/// Std of the hold endpoint force per component (N) [paper σ].
+/// Std of the hold endpoint force per component (N) \[paper σ].
 pub const HOLD_FORCE_STD_N: f64 = 0.5;
