@@ -81,7 +81,14 @@ pub enum SchemaError {
         path: PathBuf,
         source: parquet::errors::ParquetError,
     },
-    /// Arrow error building or reading a batch.
+    /// Decoding a batch of `path` failed (e.g. a compression codec this build lacks: files must
+    /// be written UNCOMPRESSED).
+    #[error("reading {path}: {source}")]
+    Read {
+        path: PathBuf,
+        source: arrow_schema::ArrowError,
+    },
+    /// Arrow error building a batch.
     #[error("arrow {op}: {source}")]
     Arrow {
         op: &'static str,
@@ -178,4 +185,32 @@ pub enum TableError {
     /// The paired test failed.
     #[error(transparent)]
     Stat(#[from] StatError),
+}
+
+/// The `table` and `merge` commands.
+#[derive(Debug, thiserror::Error)]
+pub enum CommandError {
+    /// Reading or writing a Parquet file.
+    #[error(transparent)]
+    Schema(#[from] SchemaError),
+    /// Building a table.
+    #[error(transparent)]
+    Table(#[from] TableError),
+    /// Writing a Markdown file or listing a directory.
+    #[error("{op} {path}: {source}")]
+    Io {
+        op: &'static str,
+        path: PathBuf,
+        source: std::io::Error,
+    },
+    /// The same run id in two source files of one kind.
+    #[error("run {run_id} appears in both {first} and {second}")]
+    DuplicateRun {
+        run_id: String,
+        first: PathBuf,
+        second: PathBuf,
+    },
+    /// No `metrics.parquet` found.
+    #[error("no metrics.parquet in or under {0}")]
+    NoMetrics(PathBuf),
 }

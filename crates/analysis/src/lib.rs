@@ -11,6 +11,7 @@
 //! - [`statistic`]: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
 //! - [`table`]: Table 1, the per-δ table and the CI/DDI table, as Markdown and Parquet.
 
+pub mod commands;
 pub mod error;
 pub mod evaluate;
 pub mod metric;
@@ -20,7 +21,9 @@ pub mod schema;
 pub mod statistic;
 pub mod table;
 
-pub use error::{AssemblyError, MetricError, RecordError, SchemaError, StatError, TableError};
+pub use error::{
+    AssemblyError, CommandError, MetricError, RecordError, SchemaError, StatError, TableError,
+};
 pub use metric::PerSide;
 pub use record::{RolloutRecord, StepInput, Taps, Task, TrialLayout};
 pub use schema::{

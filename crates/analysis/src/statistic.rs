@@ -76,12 +76,12 @@ pub fn wilcoxon_signed_rank(x: &[f64], y: &[f64]) -> Result<Wilcoxon, StatError>
         });
     }
     let (ranks, tie_sizes) = average_ranks(&d.iter().map(|v| v.abs()).collect::<Vec<_>>());
+    // Folded from +0.0: `Iterator::sum` of no f64 is −0.0, which would print as "-0".
     let r_plus: f64 = d
         .iter()
         .zip(&ranks)
         .filter(|(v, _)| **v > 0.0)
-        .map(|(_, r)| r)
-        .sum();
+        .fold(0.0, |acc, (_, r)| acc + r);
     let total = (n * (n + 1)) as f64 / 2.0;
     let statistic = r_plus.min(total - r_plus);
     let has_ties = tie_sizes.iter().any(|&t| t > 1);
@@ -269,7 +269,7 @@ mod tests {
         // All four differences positive, n = 4: R+ = 10, p = 2/16.
         let w = wilcoxon_signed_rank(&[1.0, 2.0, 3.0, 4.0], &[0.5, 0.0, 0.0, 0.0]).unwrap();
         assert_eq!(w.method, WilcoxonMethod::Exact);
-        assert_eq!(w.statistic, 0.0);
+        assert_eq!(w.statistic.to_bits(), 0f64.to_bits(), "+0, not −0");
         assert_eq!(w.p_value, 0.125);
     }
 

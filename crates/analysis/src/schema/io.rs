@@ -141,8 +141,8 @@ pub fn read_parquet<T: ParquetTable>(path: &Path) -> Result<Vec<T>, SchemaError>
     let reader = builder.build().map_err(pq_err("build reader", path))?;
     let mut rows = Vec::new();
     for batch in reader {
-        let batch = batch.map_err(|source| SchemaError::Arrow {
-            op: "read batch",
+        let batch = batch.map_err(|source| SchemaError::Read {
+            path: path.to_path_buf(),
             source,
         })?;
         rows.extend(T::from_batch(&batch, path)?);

@@ -1,0 +1,203 @@
+//! The library side of the `analysis` binary's commands: `table` and `merge`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use crate::error::CommandError;
+use crate::schema::{
+    find_files, read_parquet, CurveRow, MetricsRow, ParquetSink, ParquetTable, RunStatus,
+    TrajectoryRow,
+};
+use crate::table::{table1, table_ci_ddi, table_delta, RunSet, Table};
+
+/// The run ids a sweep file expects, in sweep order.
+///
+/// # Errors
+/// The sweep file's [`experiment::ConfigError`].
+pub fn sweep_run_ids(path: &Path) -> Result<Vec<String>, experiment::ConfigError> {
+    Ok(experiment::SweepSpec::load(path)?
+        .runs()?
+        .into_iter()
+        .map(|r| r.run_id)
+        .collect())
+}
+
+/// The metrics rows a table is made from: `dir/metrics.parquet` (a merged file) if it exists,
+/// else every `dir/**/metrics.parquet` in path order. Returns the files read and their rows.
+///
+/// # Errors
+/// [`CommandError::NoMetrics`] if there is none; read errors.
+pub fn load_metrics(dir: &Path) -> Result<(Vec<PathBuf>, Vec<MetricsRow>), CommandError> {
+    let merged = dir.join(MetricsRow::FILE_NAME);
+    let files = if merged.is_file() {
+        vec![merged]
+    } else {
+        find_files(dir, MetricsRow::FILE_NAME)?
+    };
+    if files.is_empty() {
+        return Err(CommandError::NoMetrics(dir.to_path_buf()));
+    }
+    let mut rows = Vec::new();
+    for f in &files {
+        rows.extend(read_parquet::<MetricsRow>(f)?);
+    }
+    Ok((files, rows))
+}
+
+fn write_text(path: &Path, text: &str) -> Result<(), CommandError> {
+    experiment::atomic_write(path, text.as_bytes()).map_err(|source| CommandError::Io {
+        op: "write",
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Builds Table 1, the per-δ table and the CI/DDI table from `rows` and writes
+/// `dir/table1.{md,parquet}`, `dir/table_delta.{md,parquet}`, `dir/table_ci_ddi.{md,parquet}`
+/// (atomic writes; the same rows give the same bytes). `expected` is the sweep's run ids, if known.
+///
+/// # Errors
+/// Table construction or write errors.
+pub fn write_tables(
+    dir: &Path,
+    rows: Vec<MetricsRow>,
+    expected: Option<&[String]>,
+) -> Result<Vec<Table>, CommandError> {
+    let runs = RunSet::from_rows(rows, expected)?;
+    let tables = vec![table1(&runs)?, table_delta(&runs)?, table_ci_ddi(&runs)?];
+    for t in &tables {
+        write_text(&dir.join(format!("{}.md", t.name)), &t.to_markdown())?;
+        crate::schema::write_parquet(&dir.join(format!("{}.parquet", t.name)), &t.to_rows())?;
+    }
+    Ok(tables)
+}
+
+/// What [`merge`] found and wrote.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MergeReport {
+    /// Source files read per kind: metrics, curves, trajectories.
+    pub files: [usize; 3],
+    /// Rows written per kind.
+    pub rows: [usize; 3],
+    /// Distinct runs with metrics rows.
+    pub runs: usize,
+    /// Runs whose metrics rows say `diverged`, sorted.
+    pub diverged: Vec<String>,
+    /// Runs the sweep expects without metrics rows, sorted; `None` without a sweep.
+    pub missing: Option<Vec<String>>,
+    /// Runs with metrics but no curves rows, sorted.
+    pub without_curves: Vec<String>,
+}
+
+/// Source files of `T` under `src`, minus those in `dst` itself (a previous merge's outputs).
+fn sources<T: ParquetTable>(src: &Path, dst: &Path) -> Result<Vec<PathBuf>, CommandError> {
+    let dst = dst.canonicalize().ok();
+    Ok(find_files(src, T::FILE_NAME)?
+        .into_iter()
+        .filter(|p| {
+            let parent = p.parent().and_then(|d| d.canonicalize().ok());
+            dst.is_none() || parent != dst
+        })
+        .collect())
+}
+
+/// Records which file each run id came from; errors if a run id comes from two files.
+fn claim(
+    owner: &mut BTreeMap<String, PathBuf>,
+    run_id: &str,
+    file: &Path,
+) -> Result<(), CommandError> {
+    match owner.get(run_id) {
+        Some(first) if first != file => Err(CommandError::DuplicateRun {
+            run_id: run_id.to_string(),
+            first: first.clone(),
+            second: file.to_path_buf(),
+        }),
+        Some(_) => Ok(()),
+        None => {
+            owner.insert(run_id.to_string(), file.to_path_buf());
+            Ok(())
+        }
+    }
+}
+
+/// Reads every file of `T` under `src` (minus `dst`'s own), checks that no run id comes from two
+/// files, and writes them to `dst/T::FILE_NAME`: rows of small tables (`sort = true`) stably
+/// sorted by run id, large ones (`sort = false`) streamed in path order. Returns
+/// (files, rows, run ids).
+fn merge_kind<T: ParquetTable>(
+    src: &Path,
+    dst: &Path,
+    run_id: fn(&T) -> &str,
+    sort: bool,
+) -> Result<(usize, usize, Vec<String>), CommandError> {
+    let files = sources::<T>(src, dst)?;
+    let mut owner = BTreeMap::new();
+    let mut sink = ParquetSink::<T>::create(&dst.join(T::FILE_NAME))?;
+    let mut kept = Vec::new();
+    let mut n = 0;
+    for f in &files {
+        let rows = read_parquet::<T>(f)?;
+        for r in &rows {
+            claim(&mut owner, run_id(r), f)?;
+        }
+        n += rows.len();
+        if sort {
+            kept.extend(rows);
+        } else {
+            sink.write(&rows)?;
+        }
+    }
+    if sort {
+        kept.sort_by(|a, b| run_id(a).cmp(run_id(b)));
+        sink.write(&kept)?;
+    }
+    sink.finish()?;
+    Ok((files.len(), n, owner.into_keys().collect()))
+}
+
+/// Merges every run under `src` into `dst/metrics.parquet`, `dst/curves.parquet` and
+/// `dst/trajectories.parquet` (each written even when empty). `expected` is the sweep's run ids.
+///
+/// # Errors
+/// [`CommandError::DuplicateRun`] if one run id comes from two files of a kind; read/write errors.
+pub fn merge(
+    src: &Path,
+    dst: &Path,
+    expected: Option<&[String]>,
+) -> Result<MergeReport, CommandError> {
+    std::fs::create_dir_all(dst).map_err(|source| CommandError::Io {
+        op: "create_dir_all",
+        path: dst.to_path_buf(),
+        source,
+    })?;
+    let (mf, mr, runs) = merge_kind::<MetricsRow>(src, dst, |r| &r.run_id, true)?;
+    let (cf, cr, curve_runs) = merge_kind::<CurveRow>(src, dst, |r| &r.run_id, true)?;
+    let (tf, tr, _) = merge_kind::<TrajectoryRow>(src, dst, |r| &r.run_id, false)?;
+    let merged: Vec<MetricsRow> = read_parquet(&dst.join(MetricsRow::FILE_NAME))?;
+    let mut diverged: Vec<String> = merged
+        .iter()
+        .filter(|r| r.status == RunStatus::Diverged)
+        .map(|r| r.run_id.clone())
+        .collect();
+    diverged.dedup();
+    let missing = expected.map(|e| {
+        let mut m: Vec<String> = e.iter().filter(|id| !runs.contains(id)).cloned().collect();
+        m.sort();
+        m.dedup();
+        m
+    });
+    let without_curves = runs
+        .iter()
+        .filter(|id| !curve_runs.contains(id))
+        .cloned()
+        .collect();
+    Ok(MergeReport {
+        files: [mf, cf, tf],
+        rows: [mr, cr, tr],
+        runs: runs.len(),
+        diverged,
+        missing,
+        without_curves,
+    })
+}

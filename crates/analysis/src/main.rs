@@ -1,0 +1,113 @@
+//! `analysis`: the study's tables from runs' metrics, and the merge of many runs' outputs.
+//!
+//! ```text
+//! analysis table DIR [--sweep FILE]          # DIR/table1.{md,parquet}, table_delta.*, table_ci_ddi.*
+//! analysis merge SRC --out DST [--sweep FILE] # DST/metrics.parquet, curves.parquet, trajectories.parquet
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use analysis::commands::{load_metrics, merge, sweep_run_ids, write_tables};
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "analysis",
+    about = "Tables and merged results of the bilateral-motor study"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Table 1, the per-δ table and the CI/DDI table from DIR/metrics.parquet (merged) or,
+    /// when absent, from every DIR/**/metrics.parquet.
+    Table {
+        /// Results directory.
+        dir: PathBuf,
+        /// Sweep file: runs it expects that DIR lacks are counted as missing.
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+    },
+    /// Merge every run's metrics, curves and trajectories under SRC into DST.
+    Merge {
+        /// Directory holding the runs (searched recursively).
+        src: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Sweep file: runs it expects that SRC lacks are reported as missing.
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+    },
+}
+
+fn expected(sweep: Option<&Path>) -> anyhow::Result<Option<Vec<String>>> {
+    sweep
+        .map(|p| sweep_run_ids(p).with_context(|| format!("reading sweep {}", p.display())))
+        .transpose()
+}
+
+fn main() -> anyhow::Result<()> {
+    match Cli::parse().command {
+        Command::Table { dir, sweep } => {
+            let expected = expected(sweep.as_deref())?;
+            let (files, rows) = load_metrics(&dir)?;
+            println!(
+                "read {} rows from {} metrics file(s)",
+                rows.len(),
+                files.len()
+            );
+            let tables = write_tables(&dir, rows, expected.as_deref())?;
+            for t in &tables {
+                println!("\n{}: {}", t.name, t.title);
+                for note in &t.notes {
+                    println!("  {note}");
+                }
+                println!(
+                    "  wrote {} and {}",
+                    dir.join(format!("{}.md", t.name)).display(),
+                    dir.join(format!("{}.parquet", t.name)).display()
+                );
+            }
+        }
+        Command::Merge { src, out, sweep } => {
+            let expected = expected(sweep.as_deref())?;
+            let r = merge(&src, &out, expected.as_deref())?;
+            let kinds = ["metrics", "curves", "trajectories"];
+            for (i, kind) in kinds.iter().enumerate() {
+                println!(
+                    "{kind}: {} rows from {} file(s) -> {}",
+                    r.rows[i],
+                    r.files[i],
+                    out.join(format!("{kind}.parquet")).display()
+                );
+            }
+            println!("runs: {}", r.runs);
+            println!(
+                "diverged runs: {}: {}",
+                r.diverged.len(),
+                r.diverged.join(", ")
+            );
+            match &r.missing {
+                Some(m) => println!(
+                    "missing runs (expected by the sweep): {}: {}",
+                    m.len(),
+                    m.join(", ")
+                ),
+                None => println!("missing runs: unknown (no --sweep given)"),
+            }
+            if !r.without_curves.is_empty() {
+                println!(
+                    "runs with metrics but no curves: {}: {}",
+                    r.without_curves.len(),
+                    r.without_curves.join(", ")
+                );
+            }
+        }
+    }
+    Ok(())
+}

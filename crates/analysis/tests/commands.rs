@@ -1,0 +1,195 @@
+//! The `merge` and `table` commands on a small tree of synthetic per-run files.
+
+use std::path::{Path, PathBuf};
+
+use analysis::commands::{load_metrics, merge, write_tables};
+use analysis::{
+    read_parquet, write_parquet, CommandError, Condition, CurveRow, Lesion, MetricsRow, ModelKind,
+    RunStatus,
+};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("analysis-cmd-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// One (id, none) row and one (hold4, none) row per run; values vary with the seed so the tests
+/// have something to rank.
+fn run_rows(
+    model: ModelKind,
+    delay: Option<usize>,
+    seed: u64,
+    status: RunStatus,
+) -> Vec<MetricsRow> {
+    let id = format!("{}-d{delay:?}-seed{seed}", model.as_str());
+    let base = MetricsRow {
+        run_id: id,
+        model,
+        delay_steps: delay,
+        energy_lambda: 1e-3,
+        noise_k: 0.1,
+        seed,
+        condition: Condition::Id,
+        lesion: Lesion::None,
+        status,
+        p_reach_left: Some(0.5),
+        p_reach_right: Some(0.5),
+        p_hold_left: Some(1.0),
+        p_hold_right: Some(1.0),
+        // Binary fractions, so every Monolithic difference is exactly −0.25 (six tied |d|).
+        success_rate: Some(
+            0.5 + seed as f64 / 64.0
+                - if model == ModelKind::Monolithic {
+                    0.25
+                } else {
+                    0.0
+                },
+        ),
+        endpoint_error_m: Some(0.01),
+        trajectory_error_m: None,
+        movement_variance: None,
+        hold_variance_m2: None,
+        energy: Some(0.1 * seed as f64),
+        cci: None,
+        e_arm_left: None,
+        e_arm_right: None,
+        ci: (model != ModelKind::Monolithic).then_some(0.01),
+        ddi: None,
+        rest_drift_reach_m: None,
+        rest_drift_hold_m: None,
+    };
+    let hold4 = MetricsRow {
+        condition: Condition::Hold4,
+        ci: None,
+        ..base.clone()
+    };
+    vec![base, hold4]
+}
+
+fn write_run(root: &Path, rows: &[MetricsRow]) -> String {
+    let id = rows[0].run_id.clone();
+    let dir = root.join("runs").join(&id);
+    write_parquet(&dir.join("metrics.parquet"), rows).unwrap();
+    let curve = CurveRow {
+        run_id: id.clone(),
+        model: rows[0].model,
+        delay_steps: rows[0].delay_steps,
+        energy_lambda: rows[0].energy_lambda,
+        noise_k: rows[0].noise_k,
+        seed: rows[0].seed,
+        update: 0,
+        train_reach_loss: None,
+        train_hold_loss: None,
+        val_reach_loss: Some(0.1),
+        val_hold_loss: Some(0.1),
+        val_loss: Some(0.2),
+        val_success_rate: Some(0.0),
+        energy: None,
+        wall_seconds: 0.5,
+    };
+    write_parquet(&dir.join("curves.parquet"), &[curve]).unwrap();
+    id
+}
+
+#[test]
+fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
+    let root = tmp("merge");
+    let mut ids = Vec::new();
+    for seed in 0..6 {
+        for (model, delay) in [
+            (ModelKind::BilateralCc, Some(0)),
+            (ModelKind::BilateralCc, Some(5)),
+            (ModelKind::Bilateral, None),
+            (ModelKind::Monolithic, None),
+        ] {
+            let status = if seed == 2 && model == ModelKind::Bilateral {
+                RunStatus::Diverged
+            } else {
+                RunStatus::EarlyStopped
+            };
+            ids.push(write_run(&root, &run_rows(model, delay, seed, status)));
+        }
+    }
+    let mut expected = ids.clone();
+    expected.push("not-run-yet".to_string());
+
+    let out = root.join("merged");
+    let report = merge(&root.join("runs"), &out, Some(&expected)).unwrap();
+    assert_eq!(report.files, [24, 24, 0]);
+    assert_eq!(report.rows, [48, 24, 0]);
+    assert_eq!(report.runs, 24);
+    assert_eq!(report.diverged, ["bilateral-dNone-seed2"]);
+    assert_eq!(report.missing, Some(vec!["not-run-yet".to_string()]));
+    assert!(report.without_curves.is_empty());
+    // Merged rows are sorted by run id, each run's rows in file order.
+    let merged: Vec<MetricsRow> = read_parquet(&out.join("metrics.parquet")).unwrap();
+    assert!(merged.windows(2).all(|w| w[0].run_id <= w[1].run_id));
+    assert_eq!(
+        read_parquet::<analysis::TrajectoryRow>(&out.join("trajectories.parquet")).unwrap(),
+        []
+    );
+
+    // Merging again (outputs now under the source tree) gives the same bytes.
+    let first = std::fs::read(out.join("metrics.parquet")).unwrap();
+    merge(&root, &out, Some(&expected)).unwrap();
+    assert_eq!(std::fs::read(out.join("metrics.parquet")).unwrap(), first);
+
+    // Tables from the merged file and from the per-run files are byte-identical.
+    let (files, rows) = load_metrics(&out).unwrap();
+    assert_eq!(files, [out.join("metrics.parquet")]);
+    write_tables(&out, rows, Some(&expected)).unwrap();
+    let (files, rows) = load_metrics(&root.join("runs")).unwrap();
+    assert_eq!(files.len(), 24);
+    let tables = write_tables(&root.join("runs"), rows, Some(&expected)).unwrap();
+    for name in [
+        "table1.md",
+        "table1.parquet",
+        "table_delta.md",
+        "table_delta.parquet",
+        "table_ci_ddi.md",
+        "table_ci_ddi.parquet",
+    ] {
+        let a = std::fs::read(out.join(name)).unwrap();
+        let b = std::fs::read(root.join("runs").join(name)).unwrap();
+        assert_eq!(a, b, "{name}");
+    }
+    let md = std::fs::read_to_string(out.join("table1.md")).unwrap();
+    assert!(md.contains("missing runs (of 25 the sweep expects): 1: not-run-yet"));
+    assert!(md.contains(
+        "diverged runs (evaluated with their best parameters, kept): 1: bilateral-dNone-seed2"
+    ));
+    // Monolithic is exactly 0.25 lower at all 6 settings: tied |d|, so the normal approximation:
+    // R+ = 0, mean 6·7/4 = 10.5, σ² = 6·7·13/24 − (6³ − 6)/48 = 18.375, z = −10.5/√18.375 = −√6,
+    // p = P(|Z| > √6) = 0.0143059 (normal table); ×3 = 0.0429 < 0.05: a star.
+    let t1 = &tables[0];
+    let mono = t1.cells[0][3].test.as_ref().unwrap();
+    assert!(
+        (mono.p_value.unwrap() - 0.014_305_9).abs() < 1e-7,
+        "{:?}",
+        mono.p_value
+    );
+    assert!(mono.significant);
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn a_run_in_two_files_is_an_error() {
+    let root = tmp("dup");
+    let rows = run_rows(ModelKind::Bilateral, None, 0, RunStatus::Done);
+    write_parquet(&root.join("runs/a/metrics.parquet"), &rows).unwrap();
+    write_parquet(&root.join("runs/b/metrics.parquet"), &rows).unwrap();
+    let err = merge(&root.join("runs"), &root.join("out"), None).unwrap_err();
+    assert!(matches!(err, CommandError::DuplicateRun { .. }), "{err}");
+    assert!(matches!(
+        load_metrics(&root.join("empty-dir-missing")),
+        Err(CommandError::Schema(_))
+    ));
+    std::fs::create_dir_all(root.join("empty")).unwrap();
+    assert!(matches!(
+        load_metrics(&root.join("empty")),
+        Err(CommandError::NoMetrics(_))
+    ));
+    std::fs::remove_dir_all(&root).unwrap();
+}
