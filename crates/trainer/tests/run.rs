@@ -1,0 +1,332 @@
+//! End-to-end runs of the trainer binary (issue 5's proofs): the smoke config learns, a killed run
+//! resumes to the same results bit for bit, the same seed gives the same files and another seed
+//! different ones, and malformed configs are refused with the key or path named and nothing
+//! written.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use analysis::schema::{read_parquet, CurveRow};
+
+const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
+
+fn configs() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("trainer-run-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn trainer(args: &[&str]) -> Output {
+    Command::new(TRAINER)
+        .args(args)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .expect("trainer runs")
+}
+
+/// The single run directory under `out`.
+fn run_dir(out: &Path) -> PathBuf {
+    let dirs: Vec<PathBuf> = std::fs::read_dir(out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_dir())
+        .collect();
+    assert_eq!(dirs.len(), 1, "{dirs:?}");
+    dirs.into_iter().next().unwrap()
+}
+
+fn curve(dir: &Path) -> Vec<CurveRow> {
+    read_parquet::<CurveRow>(&dir.join("curves.parquet")).unwrap()
+}
+
+/// Curves without the wall clock (the one column that may differ between identical runs).
+fn curve_values(dir: &Path) -> Vec<CurveRow> {
+    curve(dir)
+        .into_iter()
+        .map(|r| CurveRow {
+            wall_seconds: 0.0,
+            ..r
+        })
+        .collect()
+}
+
+fn bytes(path: &Path) -> Vec<u8> {
+    std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+}
+
+#[test]
+fn smoke_learns_and_a_killed_run_resumes_bit_for_bit() {
+    let smoke = configs().join("smoke.toml");
+    let smoke = smoke.to_str().unwrap();
+
+    // Uninterrupted.
+    let whole = scratch("whole");
+    let out = trainer(&["--config", smoke, "--out", whole.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let whole_dir = run_dir(&whole);
+    assert_eq!(
+        std::fs::read_to_string(whole_dir.join("status")).unwrap(),
+        "done\n"
+    );
+
+    // Both tasks' validation losses fall over the smoke run.
+    let rows = curve(&whole_dir);
+    let (first, last) = (rows.first().unwrap(), rows.last().unwrap());
+    assert_eq!(first.update, 0);
+    assert!(rows.len() >= 3, "{} validations", rows.len());
+    for (name, before, after) in [
+        ("reach", first.val_reach_loss, last.val_reach_loss),
+        ("hold", first.val_hold_loss, last.val_hold_loss),
+    ] {
+        let (before, after) = (before.unwrap(), after.unwrap());
+        assert!(
+            after < before,
+            "validation {name} loss rose: {before} -> {after}"
+        );
+    }
+
+    // Killed after its second validation (mid-chunk of updates), then restarted.
+    let killed = scratch("killed");
+    let mut child = Command::new(TRAINER)
+        .args(["--config", smoke, "--out", killed.to_str().unwrap()])
+        .env("RAYON_NUM_THREADS", "1")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(300);
+    loop {
+        let validations = std::fs::read_dir(&killed)
+            .ok()
+            .and_then(|mut d| d.next())
+            .and_then(|e| read_parquet::<CurveRow>(&e.ok()?.path().join("curves.parquet")).ok())
+            .map_or(0, |rows| rows.len());
+        if validations >= 2 {
+            break;
+        }
+        assert!(Instant::now() < deadline, "no second validation in 300 s");
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "finished before it could be killed"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    std::thread::sleep(Duration::from_millis(700));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let killed_dir = run_dir(&killed);
+    assert_eq!(
+        std::fs::read_to_string(killed_dir.join("status")).unwrap(),
+        "running\n"
+    );
+    let out = trainer(&["--config", smoke, "--out", killed.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+
+    for file in [
+        "metrics.parquet",
+        "best.safetensors",
+        "trajectories.parquet",
+    ] {
+        assert!(
+            bytes(&whole_dir.join(file)) == bytes(&killed_dir.join(file)),
+            "{file} differs between the uninterrupted and the resumed run"
+        );
+    }
+    assert_eq!(curve_values(&whole_dir), curve_values(&killed_dir));
+    let leftovers: Vec<_> = std::fs::read_dir(&killed_dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.ends_with(".tmp") || n == "lock")
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+
+    // A finished run is skipped.
+    let out = trainer(&["--config", smoke, "--out", whole.to_str().unwrap()]);
+    assert!(out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("already finished"));
+
+    let _ = std::fs::remove_dir_all(&whole);
+    let _ = std::fs::remove_dir_all(&killed);
+}
+
+/// A tiny config: a few updates of a small batch of short trials.
+const TINY: &[&str] = &[
+    "--set",
+    "batch_size=8",
+    "--set",
+    "validation_trials=16",
+    "--set",
+    "max_updates=4",
+    "--set",
+    "validate_every=2",
+    "--set",
+    "reach_steps=30",
+    "--set",
+    "hold_steps=30",
+];
+
+fn tiny_run(out: &Path, seed: &str) -> PathBuf {
+    let config = configs().join("bilateral.toml");
+    let mut args = vec![
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--seed",
+        seed,
+    ];
+    args.extend_from_slice(TINY);
+    let output = trainer(&args);
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    run_dir(out)
+}
+
+#[test]
+fn same_seed_same_files_other_seed_other_numbers() {
+    let (a, b, c) = (scratch("seed-a"), scratch("seed-b"), scratch("seed-c"));
+    let (da, db, dc) = (tiny_run(&a, "3"), tiny_run(&b, "3"), tiny_run(&c, "4"));
+    assert_eq!(da.file_name(), db.file_name());
+    assert_ne!(da.file_name(), dc.file_name());
+    assert!(bytes(&da.join("metrics.parquet")) == bytes(&db.join("metrics.parquet")));
+    assert_eq!(curve_values(&da), curve_values(&db));
+    let metrics = |d: &Path| {
+        read_parquet::<analysis::MetricsRow>(&d.join("metrics.parquet"))
+            .unwrap()
+            .into_iter()
+            .map(|r| (r.energy, r.endpoint_error_m, r.hold_variance_m2))
+            .collect::<Vec<_>>()
+    };
+    let (ma, mc) = (metrics(&da), metrics(&dc));
+    assert_eq!(ma.len(), mc.len());
+    assert!(
+        ma.iter().zip(&mc).all(|(x, y)| x != y),
+        "seed 4 repeated seed 3's numbers"
+    );
+    for d in [a, b, c] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
+
+#[test]
+fn a_changed_config_in_the_same_run_dir_is_refused() {
+    let out = scratch("conflict");
+    let dir = tiny_run(&out, "0");
+    // Forge a different config at the same run id (as if the id scheme had collided).
+    let mut text = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    text = text.replace("patience = 10", "patience = 11");
+    std::fs::write(dir.join("config.toml"), text).unwrap();
+    let config = configs().join("bilateral.toml");
+    let mut args = vec![
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--seed",
+        "0",
+    ];
+    args.extend_from_slice(TINY);
+    let output = trainer(&args);
+    assert!(!output.status.success());
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        stderr.contains("another config") && stderr.contains("patience"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
+#[test]
+fn malformed_configs_are_refused_with_the_key_or_path_and_nothing_is_written() {
+    let inputs = scratch("bad-inputs");
+    std::fs::create_dir_all(&inputs).unwrap();
+    let cases: &[(&str, &str, &str)] = &[
+        ("unknown-model.toml", "model = \"transformer\"\n", "`model`"),
+        (
+            "negative-noise.toml",
+            "model = \"bilateral\"\nnoise_k = -0.1\n",
+            "`noise_k`",
+        ),
+        (
+            "delay-on-monolithic.toml",
+            "model = \"monolithic\"\ndelay_steps = 5\n",
+            "`delay_steps`",
+        ),
+        (
+            "typo.toml",
+            "model = \"bilateral\"\nnoise_kk = 0.1\n",
+            "`noise_kk`",
+        ),
+        (
+            "not-toml.toml",
+            "model = bilateral\n[[[\n",
+            "not valid TOML",
+        ),
+    ];
+    for (file, text, needle) in cases {
+        let path = inputs.join(file);
+        std::fs::write(&path, text).unwrap();
+        let out = inputs.join(format!("{file}.out"));
+        let output = trainer(&[
+            "--config",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(!output.status.success(), "{file} was accepted");
+        let stderr = String::from_utf8_lossy(&output.stderr);
+        assert!(stderr.contains(needle), "{file}: {stderr}");
+        assert!(!out.exists(), "{file}: something was written");
+    }
+    let missing = inputs.join("does-not-exist.toml");
+    let output = trainer(&["--config", missing.to_str().unwrap(), "--dry-run"]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("does-not-exist.toml"));
+    let output = trainer(&["--set", "noise_k=-1", "--dry-run"]);
+    assert!(!output.status.success());
+    assert!(String::from_utf8_lossy(&output.stderr).contains("`noise_k`"));
+    let _ = std::fs::remove_dir_all(&inputs);
+}
+
+#[test]
+fn dry_run_prints_the_parameter_count_and_writes_nothing() {
+    let out = scratch("dry");
+    for (config, count) in [
+        ("monolithic.toml", 64_524),
+        ("bilateral.toml", 39_948),
+        ("bilateral_cc.toml", 72_716),
+    ] {
+        let path = configs().join(config);
+        let output = trainer(&[
+            "--config",
+            path.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--dry-run",
+        ]);
+        assert!(output.status.success());
+        let stdout = String::from_utf8_lossy(&output.stdout);
+        assert!(
+            stdout.lines().any(|l| l == format!("parameters = {count}")),
+            "{config}: {stdout}"
+        );
+        assert!(stdout.lines().any(|l| l.starts_with("model = ")));
+    }
+    assert!(!out.exists());
+}
