@@ -1,0 +1,192 @@
+//! Evaluation throughput without gradients (issue 7): trials per second of the closed loop in
+//! evaluation mode ([`analysis::rollout::Gradients::None`]: everything detached every step).
+//!
+//! ```text
+//! cargo bench -p trainer --bench rollout -- --model M --delay D --repeats N --threads T
+//! ```
+//!
+//! Two measurements per repeat, on the run config `experiment::RunConfig` defaults to (only
+//! `model` and `delay_steps` set), with a freshly initialised controller (the cost of a rollout
+//! does not depend on the weights' values):
+//! - `closed loop`: [`analysis::rollout::run`] on the 256-trial reach evaluation set
+//!   (100 steps), `record_details = false`;
+//! - `evaluate_run`: the whole evaluation of a run ([`analysis::evaluate::evaluate_run`]: every
+//!   condition × lesion rollout of PROTOCOL §5 with details, records and trajectory rows), as
+//!   trials per second summed over its rollouts.
+//!
+//! After one untimed warm-up of each it prints every repeat and the medians, the line
+//! `model=… delay=… threads=… trials_per_s=<median closed loop> eval_trials_per_s=<median
+//! evaluate_run>` and the peak resident set (`VmHWM`). `--threads T` sets `RAYON_NUM_THREADS`
+//! before the first tensor op; `cargo bench` appends `--bench`, which is accepted and ignored.
+
+use std::time::Instant;
+
+use analysis::evaluate::{evaluate_run, EvaluationSettings, HOLD_TRIALS, REACH_REPETITIONS};
+use analysis::record::Task;
+use analysis::rollout::{self, Gradients, LoopSettings};
+use analysis::schema::{required_rollouts, REACH_RADIUS_M};
+use analysis::RunKey;
+use anyhow::Result;
+use candle_core::{DType, Device};
+use clap::Parser;
+use controllers::{build, Controller, Lesion, SENSORY_INPUTS};
+use experiment::{generator, ModelKind, RngStream, RunConfig};
+use plant::task;
+use trainer::train::{force_sampling, model_spec, sensory_settings};
+
+#[derive(Parser, Debug)]
+#[command(about = "Evaluation throughput in trials per second (issue 7).")]
+struct Args {
+    /// `monolithic`, `bilateral` or `bilateral_cc`.
+    #[arg(long, default_value = "bilateral_cc")]
+    model: ModelKind,
+    /// Channel delay δ in steps (bilateral_cc only; ignored for the other models).
+    #[arg(long, default_value_t = experiment::DEFAULT_DELAY_STEPS)]
+    delay: usize,
+    /// Timed repeats of each measurement.
+    #[arg(long, default_value_t = 3)]
+    repeats: usize,
+    /// CPU threads for tensor ops.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
+    /// Appended by `cargo bench`; ignored.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
+/// The protocol's default run config with `model` (and `delay_steps` for the channel model).
+fn bench_config(model: ModelKind, delay: usize) -> Result<RunConfig> {
+    let mut table = toml::Table::new();
+    table.insert("model".into(), model.as_str().into());
+    if model == ModelKind::BilateralCc {
+        table.insert("delay_steps".into(), toml::Value::Integer(delay as i64));
+    }
+    Ok(RunConfig::from_table(&table, "the rollout bench")?)
+}
+
+/// Peak resident set of this process in MiB (`VmHWM`), if available.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// The median of `v` (mean of the two middle values for an even count).
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+/// Trials per second of one closed-loop evaluation rollout of the 256-trial reach set.
+fn closed_loop(controller: &dyn Controller, config: &RunConfig) -> Result<f64> {
+    let trials = task::reach_evaluation(
+        config.reach_steps,
+        REACH_RADIUS_M,
+        REACH_REPETITIONS,
+        controller.device(),
+        controller.dtype(),
+    )?;
+    let settings = LoopSettings {
+        noise_k: config.noise_k,
+        sensory: sensory_settings(config),
+        lesion: Lesion::None,
+        gradients: Gradients::None,
+        record_details: false,
+    };
+    let mut rng = generator(config.seed, RngStream::EvaluationReach);
+    let start = Instant::now();
+    let trajectory = rollout::run(controller, &trials, &settings, &mut rng)?;
+    // Force the last values (candle's CPU ops are eager; this only touches the result).
+    let _ = trajectory.hand_left_m.sum_all()?.to_vec0::<f32>()?;
+    Ok(trials.batch as f64 / start.elapsed().as_secs_f64())
+}
+
+/// Trials per second of a whole run evaluation; returns (trials/s, trials, rollouts).
+fn whole_evaluation(
+    controller: &dyn Controller,
+    config: &RunConfig,
+) -> Result<(f64, usize, usize)> {
+    let settings = EvaluationSettings {
+        noise_k: config.noise_k,
+        sensory: sensory_settings(config),
+        reach_steps: config.reach_steps,
+        hold_steps: config.hold_steps,
+        force_sampling: force_sampling(config),
+        seed: config.seed,
+    };
+    let key = RunKey::from_config(config);
+    let rollouts = required_rollouts(config.model);
+    // Every reach rollout has 8 × 2 × REACH_REPETITIONS trials and every hold rollout
+    // HOLD_TRIALS (analysis::evaluate).
+    let trials: usize = rollouts
+        .iter()
+        .map(|(_, _, task)| match task {
+            Task::Reach => 16 * REACH_REPETITIONS,
+            Task::Hold => HOLD_TRIALS,
+        })
+        .sum();
+    let start = Instant::now();
+    let evaluation = evaluate_run(controller, &key, &settings)?;
+    let seconds = start.elapsed().as_secs_f64();
+    drop(evaluation);
+    Ok((trials as f64 / seconds, trials, rollouts.len()))
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
+    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
+    anyhow::ensure!(args.repeats > 0, "--repeats must be at least 1");
+    let config = bench_config(args.model, args.delay)?;
+    let mut init_rng = generator(config.seed, RngStream::Init);
+    let controller = build(
+        model_spec(&config),
+        SENSORY_INPUTS,
+        &mut init_rng,
+        &Device::Cpu,
+        DType::F32,
+    )?;
+    let controller = controller.as_ref();
+    closed_loop(controller, &config)?;
+    let mut loop_rates = Vec::new();
+    for i in 0..args.repeats {
+        let rate = closed_loop(controller, &config)?;
+        println!(
+            "closed loop {i}: {rate:.0} trials/s (256 reach trials × {} steps)",
+            config.reach_steps
+        );
+        loop_rates.push(rate);
+    }
+    whole_evaluation(controller, &config)?;
+    let mut eval_rates = Vec::new();
+    for i in 0..args.repeats {
+        let (rate, trials, rollouts) = whole_evaluation(controller, &config)?;
+        println!(
+            "evaluate_run {i}: {rate:.0} trials/s ({rollouts} rollouts, {trials} trials, {:.2} s)",
+            trials as f64 / rate
+        );
+        eval_rates.push(rate);
+    }
+    match peak_rss_mib() {
+        Some(mib) => println!("peak_rss_mib={mib:.1}"),
+        None => println!("peak_rss_mib=unavailable"),
+    }
+    let delay = config
+        .delay_steps
+        .map_or_else(|| "none".to_string(), |d| d.to_string());
+    println!(
+        "model={} delay={delay} threads={} trials_per_s={:.0} eval_trials_per_s={:.0}",
+        config.model,
+        args.threads,
+        median(&loop_rates),
+        median(&eval_rates)
+    );
+    Ok(())
+}

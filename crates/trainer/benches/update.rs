@@ -1,0 +1,171 @@
+//! Time of one training update (PROTOCOL.md §3) at the protocol's full size, the counterpart of
+//! `../shared/anchors/torch_reference.py` and `jax_reference.py` (issue 7).
+//!
+//! ```text
+//! cargo bench -p trainer --bench update -- --model M --delay D --updates N --threads T
+//! ```
+//!
+//! One update = one reach batch + one hold batch of B = 128 trials, 100 steps each, through the
+//! closed loop with 10-step truncated BPTT (`truncate = "controller"`), both backward passes,
+//! global-norm clipping and one Adam step: exactly [`trainer::Trainer::update`]. The config is
+//! `experiment::RunConfig`'s default (the protocol's values: k = 0.1, λ = 1e−3,
+//! `loss_normalization = "mean"`, per-step hold forces) with only `model` and `delay_steps` set,
+//! so nothing is re-stated here. No validation and no checkpoint I/O (as in the anchors).
+//!
+//! After `--warmup` updates (default 2: first-touch allocations, page faults) it times `--updates`
+//! updates and prints each one's wall time and this thread's on-CPU time
+//! (`/proc/thread-self/schedstat`, less disturbed by other processes on a shared machine), then
+//! the anchors' summary line `model=… delay=… threads=… batch=… steps=… ms_per_update=<median
+//! wall ms>` and the process's peak resident set (`VmHWM` of `/proc/self/status`).
+//!
+//! `--threads T` sets `RAYON_NUM_THREADS` before the first tensor op: candle's CPU matmul
+//! (gemm) and rayon read it. Pin the process too (`taskset -c 0`) for one-core numbers.
+//! `cargo bench` appends `--bench`, which is accepted and ignored.
+
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use candle_core::{DType, Device};
+use clap::Parser;
+use experiment::{ModelKind, RunConfig};
+use trainer::Trainer;
+
+#[derive(Parser, Debug)]
+#[command(about = "Time full-size training updates (issue 7).")]
+struct Args {
+    /// `monolithic`, `bilateral` or `bilateral_cc`.
+    #[arg(long, default_value = "bilateral_cc")]
+    model: ModelKind,
+    /// Channel delay δ in steps (bilateral_cc only; ignored for the other models).
+    #[arg(long, default_value_t = experiment::DEFAULT_DELAY_STEPS)]
+    delay: usize,
+    /// Timed updates.
+    #[arg(long, default_value_t = 10)]
+    updates: usize,
+    /// Untimed updates before the timed ones.
+    #[arg(long, default_value_t = 2)]
+    warmup: usize,
+    /// CPU threads for tensor ops.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
+    /// Appended by `cargo bench`; ignored.
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
+/// The protocol's default run config with `model` (and `delay_steps` for the channel model).
+fn bench_config(model: ModelKind, delay: usize) -> Result<RunConfig> {
+    let mut table = toml::Table::new();
+    table.insert("model".into(), model.as_str().into());
+    if model == ModelKind::BilateralCc {
+        table.insert("delay_steps".into(), toml::Value::Integer(delay as i64));
+    }
+    Ok(RunConfig::from_table(&table, "the update bench")?)
+}
+
+/// Nanoseconds this thread has spent on a CPU (Linux `schedstat`), if available.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// Peak resident set of this process in MiB (`VmHWM`), if available.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib / 1024.0)
+}
+
+/// The median of `v` (mean of the two middle values for an even count).
+fn median(v: &[f64]) -> f64 {
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let n = s.len();
+    if n % 2 == 1 {
+        s[n / 2]
+    } else {
+        0.5 * (s[n / 2 - 1] + s[n / 2])
+    }
+}
+
+fn main() -> Result<()> {
+    let args = Args::parse();
+    // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
+    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
+    let config = bench_config(args.model, args.delay)?;
+    // Steps per task batch, as the anchors print them (both tasks have 100).
+    let steps = if config.reach_steps == config.hold_steps {
+        config.reach_steps.to_string()
+    } else {
+        format!("{}+{}", config.reach_steps, config.hold_steps)
+    };
+    let mut trainer = Trainer::new(&config, &Device::Cpu, DType::F32)?;
+    eprintln!(
+        "{} ({} parameters), B = {}, {} + {} steps, k = {}, λ = {}, truncate = {}, \
+         loss_normalization = {}, hold forces {}, f32, {} thread(s)",
+        config.model,
+        trainer.controller().parameter_count(),
+        config.batch_size,
+        config.reach_steps,
+        config.hold_steps,
+        config.noise_k,
+        config.energy_lambda,
+        config.truncate,
+        config.loss_normalization,
+        config.hold_force_sampling,
+        args.threads
+    );
+    for i in 0..args.warmup {
+        let start = Instant::now();
+        let applied = trainer.update()?;
+        anyhow::ensure!(applied, "warm-up update {i} diverged");
+        eprintln!("warm-up {i}: {:.1} ms", start.elapsed().as_secs_f64() * 1e3);
+    }
+    let mut wall = Vec::with_capacity(args.updates);
+    let mut cpu = Vec::with_capacity(args.updates);
+    for i in 0..args.updates {
+        let cpu_start = thread_cpu_ns();
+        let start = Instant::now();
+        let applied = trainer.update()?;
+        let ms = start.elapsed().as_secs_f64() * 1e3;
+        anyhow::ensure!(applied, "update {i} diverged");
+        let cpu_ms = match (cpu_start, thread_cpu_ns()) {
+            (Some(a), Some(b)) => Some((b - a) as f64 / 1e6),
+            _ => None,
+        };
+        let (reach, hold) = trainer
+            .progress()
+            .last_train_losses
+            .context("an applied update records its losses")?;
+        match cpu_ms {
+            Some(c) => {
+                cpu.push(c);
+                println!(
+                    "update {i}: {ms:.1} ms (main thread on-CPU {c:.1} ms), loss reach {reach:.5} hold {hold:.5}"
+                );
+            }
+            None => println!("update {i}: {ms:.1} ms, loss reach {reach:.5} hold {hold:.5}"),
+        }
+        wall.push(ms);
+    }
+    anyhow::ensure!(!wall.is_empty(), "--updates must be at least 1");
+    if cpu.len() == wall.len() {
+        println!("main thread on-CPU median {:.1} ms", median(&cpu));
+    }
+    match peak_rss_mib() {
+        Some(mib) => println!("peak_rss_mib={mib:.1}"),
+        None => println!("peak_rss_mib=unavailable"),
+    }
+    let delay = config
+        .delay_steps
+        .map_or_else(|| "none".to_string(), |d| d.to_string());
+    println!(
+        "model={} delay={delay} threads={} batch={} steps={steps} ms_per_update={:.1}",
+        config.model,
+        args.threads,
+        config.batch_size,
+        median(&wall)
+    );
+    Ok(())
+}
