@@ -37,12 +37,10 @@ pub use metrics::{MetricsRow, METRICS_COLUMNS};
 
 pub use trajectories::{Hand, TrajectoryRow};
 
-/// Reach target radius of the in-distribution conditions (m) [paper, PROTOCOL §3].
-pub const REACH_RADIUS_M: f64 = 0.08;
+/// The in-distribution reach radius (m) and hold force std (N), defined once in the plant crate.
+pub use plant::params::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 /// Reach target radius of the `reach16` condition (m) [PROTOCOL §5].
 pub const REACH16_RADIUS_M: f64 = 0.16;
-/// Hold endpoint-force std of the in-distribution conditions (N) [paper, PROTOCOL §3].
-pub const HOLD_FORCE_STD_N: f64 = 0.5;
 /// Hold endpoint-force std of `hold1.5`, `hold2`, `hold4` (N) [PROTOCOL §5].
 pub const HOLD_OOD_FORCE_STD_N: [f64; 3] = [1.5, 2.0, 4.0];
 
