@@ -56,3 +56,16 @@ fn smoke_sweep_expands() {
     let spec = SweepSpec::load(&configs_dir().join("sweeps/smoke.toml")).unwrap();
     assert_eq!(spec.runs().unwrap().len(), 8);
 }
+
+#[test]
+fn reduced_sweep_is_96_runs_of_six_variants() {
+    let spec = SweepSpec::load(&configs_dir().join("sweeps/reduced.toml")).unwrap();
+    let runs = spec.runs().unwrap();
+    assert_eq!(runs.len(), 96);
+    let variants: BTreeSet<(String, Option<usize>)> = runs
+        .iter()
+        .map(|r| (r.config.model.to_string(), r.config.delay_steps))
+        .collect();
+    assert_eq!(variants.len(), 6);
+    assert!(runs.iter().all(|r| r.config.batch_size == 128));
+}
