@@ -65,6 +65,7 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
     let run_id = config.run_id();
     let paths = RunPaths::new(&options.out, &run_id);
     let _lock = RunLock::acquire(&paths.dir)?;
+    remove_stale_temporaries(&paths)?;
     let config_text = config.to_toml_string();
     if options.force {
         clear_run_dir(&paths)?;
@@ -121,7 +122,7 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
         if !trainer.update()? {
             break; // diverged: the status is set, the update was not applied
         }
-        reporter.update(trainer.progress().update);
+        reporter.update(trainer.progress());
         if trainer.validation_due() {
             let best_before = trainer.progress().early_stopping.best_update;
             let validation = trainer.validate(wall(started))?;
@@ -196,6 +197,31 @@ fn clear_run_dir(paths: &RunPaths) -> Result<(), TrainError> {
     Ok(())
 }
 
+/// Removes the temporary files (`NAME.<pid>.tmp`, `experiment::temporary_path`) that a writer killed
+/// mid-write left in the run directory. Only the lock holder writes there, so with the lock held
+/// every such file is stale.
+fn remove_stale_temporaries(paths: &RunPaths) -> Result<(), TrainError> {
+    let entries = std::fs::read_dir(&paths.dir).map_err(|source| io(&paths.dir, source))?;
+    for entry in entries {
+        let entry = entry.map_err(|source| io(&paths.dir, source))?;
+        let name = entry.file_name();
+        let is_temporary = name.to_str().is_some_and(|n| {
+            n.strip_suffix(".tmp")
+                .and_then(|stem| stem.rsplit_once('.'))
+                .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()))
+        });
+        if is_temporary {
+            let path = entry.path();
+            match std::fs::remove_file(&path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io(&path, e)),
+            }
+        }
+    }
+    Ok(())
+}
+
 fn read_optional(path: &Path) -> Result<Option<String>, TrainError> {
     match std::fs::read_to_string(path) {
         Ok(text) => Ok(Some(text)),
@@ -229,6 +255,8 @@ struct Reporter {
     bar: Option<ProgressBar>,
     lines: bool,
     run_id: String,
+    /// The last validation's summary, shown beside the training loss.
+    validation: String,
 }
 
 impl Reporter {
@@ -259,12 +287,20 @@ impl Reporter {
             bar,
             lines,
             run_id: run_id.to_string(),
+            validation: String::new(),
         }
     }
 
-    fn update(&mut self, update: usize) {
+    fn update(&mut self, progress: &crate::checkpoint::Progress) {
         if let Some(bar) = &self.bar {
-            bar.set_position(update as u64);
+            bar.set_position(progress.update as u64);
+            if let Some((reach, hold)) = progress.last_train_losses {
+                bar.set_message(format!(
+                    "loss {:.4} (reach {reach:.4}, hold {hold:.4}); {}",
+                    reach + hold,
+                    self.validation
+                ));
+            }
         }
     }
 
@@ -274,7 +310,8 @@ impl Reporter {
             point.val_loss, point.val_success_rate
         );
         if let Some(bar) = &self.bar {
-            bar.set_message(message);
+            bar.set_message(message.clone());
+            self.validation = message;
         } else if self.lines {
             eprintln!(
                 "{}: update {} {message}, {:.0} s",
