@@ -15,6 +15,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{Error, Result};
 use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::lesion::Lesion;
+use crate::linear::linear;
 use crate::parameters::Parameters;
 
 /// A hemisphere's last ℓ hidden states, each (B, H): after step t it holds
@@ -169,7 +170,7 @@ impl Channel {
         let send = |active: bool, from: &DelayLine, w: &Var| -> Result<Tensor> {
             let h = from.oldest();
             if active {
-                Ok(h.matmul(&w.t()?)?)
+                linear(h, w, None)
             } else {
                 Ok(h.zeros_like()?)
             }

@@ -11,12 +11,15 @@
 //! ```
 //!
 //! Three implementations of one step, which the tests assert agree in values and gradients:
-//! - [`GruCell::step`], the fast path used by the models: one fused (B, in)·(in, 3H) and one
-//!   (B, H)·(H, 3H) matmul per step, each bias added as a (B, 1)·(1, 3H) outer product with a
-//!   ones column (its backward is a matmul instead of candle's slow broadcast sum), and the
+//! - [`GruCell::step`], the fast path used by the models: the two gate-stacked projections
+//!   x W_ihᵀ + b_ih and h W_hhᵀ + b_hh, each one fused affine op whose backward produces the
+//!   weight gradient directly in the (3H, ·) layout of the parameter (`linear.rs`), and the
 //!   element-wise gate arithmetic in one fused CPU kernel with a hand-written backward
 //!   (`gru_kernel.rs`). On a non-CPU device it falls back to the composed path.
-//! - [`GruCell::step_composed`]: the same matmuls with the gate arithmetic as candle ops, tanh
+//! - [`GruCell::step_composed`]: the same two gate-stacked matmuls as composed candle ops
+//!   (transposed weights, each bias added as a (B, 1)·(1, 3H) outer product with a ones column,
+//!   whose backward is a matmul instead of candle's slow broadcast sum), the gate arithmetic as
+//!   candle ops, tanh
 //!   computed as 2σ(2x) − 1 (candle's tanh is ~5× slower than its sigmoid, CANDLE_NOTES.md) and
 //!   h' = n + z ⊙ (h − n).
 //! - [`GruCell::step_reference`]: the readable per-gate equations above, with `broadcast_add`
@@ -29,6 +32,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{Error, Result};
 use crate::gru_kernel::GruGates;
 use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
+use crate::linear::linear;
 use crate::parameters::Parameters;
 
 /// tanh(x) = 2σ(2x) − 1, same shape as `x`.
@@ -150,8 +154,22 @@ impl GruCell {
         Ok(b)
     }
 
-    /// The (B, 3H) input and recurrent projections gi = x W_ihᵀ + b_ih, gh = h W_hhᵀ + b_hh.
-    fn projections(&self, x: &Tensor, h: &Tensor, batch: usize) -> Result<(Tensor, Tensor)> {
+    /// The (B, 3H) input and recurrent projections gi = x W_ihᵀ + b_ih, gh = h W_hhᵀ + b_hh,
+    /// each one fused [`linear`] op (contiguous weight gradients, see `linear.rs`).
+    fn projections(&self, x: &Tensor, h: &Tensor) -> Result<(Tensor, Tensor)> {
+        let gi = linear(x, &self.weight_ih, Some(&self.bias_ih))?;
+        let gh = linear(h, &self.weight_hh, Some(&self.bias_hh))?;
+        Ok((gi, gh))
+    }
+
+    /// The projections of [`GruCell::projections`] as composed candle ops: transposed-weight
+    /// matmuls and each bias added as a ones-column outer product.
+    fn projections_composed(
+        &self,
+        x: &Tensor,
+        h: &Tensor,
+        batch: usize,
+    ) -> Result<(Tensor, Tensor)> {
         let ones = ones_column(batch, x)?;
         let gi = (x.matmul(&self.weight_ih.t()?)? + bias_rows(&ones, &self.bias_ih)?)?;
         let gh = (h.matmul(&self.weight_hh.t()?)? + bias_rows(&ones, &self.bias_hh)?)?;
@@ -166,8 +184,8 @@ impl GruCell {
         if !x.device().is_cpu() {
             return self.step_composed(x, h);
         }
-        let b = self.check(x, h)?;
-        let (gi, gh) = self.projections(x, h, b)?;
+        self.check(x, h)?;
+        let (gi, gh) = self.projections(x, h)?;
         let h = h.contiguous()?;
         let op = GruGates {
             hidden: self.hidden_size,
@@ -183,7 +201,7 @@ impl GruCell {
     pub fn step_composed(&self, x: &Tensor, h: &Tensor) -> Result<Tensor> {
         let b = self.check(x, h)?;
         let hs = self.hidden_size;
-        let (gi, gh) = self.projections(x, h, b)?;
+        let (gi, gh) = self.projections_composed(x, h, b)?;
         let rz = sigmoid(&(gi.narrow(1, 0, 2 * hs)? + gh.narrow(1, 0, 2 * hs)?)?)?;
         let r = rz.narrow(1, 0, hs)?;
         let z = rz.narrow(1, hs, hs)?;

@@ -21,7 +21,7 @@
 //! tests assert both agree in values and gradients. F32 and F64 only, CPU only.
 
 use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Storage, Tensor};
 
 /// The floating-point operations the kernel needs, for f32 and f64.
 trait GateFloat:
@@ -310,35 +310,52 @@ impl CustomOp3 for GruGates {
         let hs = self.hidden;
         let (b, _) = h.dims2()?;
         let dev = h.device();
-        fn flat<T: candle_core::WithDType>(t: &Tensor) -> candle_core::Result<Vec<T>> {
-            t.flatten_all()?.to_vec1::<T>()
+        // Read the four inputs in place (no host copies); all are contiguous op outputs, and
+        // `contiguous` is a no-op for them.
+        let (gi, gh, h, grad) = (
+            gi.contiguous()?,
+            gh.contiguous()?,
+            h.contiguous()?,
+            grad.contiguous()?,
+        );
+        let guards = [&gi, &gh, &h, &grad].map(|t| t.storage_and_layout());
+        let cpu = |i: usize| -> candle_core::Result<(&CpuStorage, &Layout)> {
+            match &*guards[i].0 {
+                Storage::Cpu(s) => Ok((s, guards[i].1)),
+                _ => Err(candle_core::Error::Msg(
+                    "gru-gates backward: CPU tensors required".to_string(),
+                )
+                .bt()),
+            }
+        };
+        let [(s1, l1), (s2, l2), (s3, l3), (s4, l4)] = [cpu(0)?, cpu(1)?, cpu(2)?, cpu(3)?];
+        fn run<T: GateFloat>(
+            ins: [(&CpuStorage, &Layout); 4],
+            hs: usize,
+            dev: &candle_core::Device,
+        ) -> candle_core::Result<[Tensor; 3]> {
+            let [a, b, c, d] = ins.map(|(s, l)| contiguous::<T>(s, l));
+            let out = backward_dispatch::<T>(a?, b?, c?, d?, hs);
+            let [x, y, z] = out.map(|v| {
+                let n = v.len();
+                Tensor::from_vec(v, n, dev)
+            });
+            Ok([x?, y?, z?])
         }
-        let [dgi, dgh, dh] =
-            match h.dtype() {
-                DType::F32 => {
-                    backward_dispatch::<f32>(&flat(gi)?, &flat(gh)?, &flat(h)?, &flat(grad)?, hs)
-                        .map(|v| {
-                            let n = v.len();
-                            Tensor::from_vec(v, n, dev)
-                        })
-                }
-                DType::F64 => {
-                    backward_dispatch::<f64>(&flat(gi)?, &flat(gh)?, &flat(h)?, &flat(grad)?, hs)
-                        .map(|v| {
-                            let n = v.len();
-                            Tensor::from_vec(v, n, dev)
-                        })
-                }
-                other => {
-                    return Err(candle_core::Error::Msg(format!(
-                        "gru-gates backward: unsupported dtype {other:?}"
-                    )))
-                }
-            };
+        let ins = [(s1, l1), (s2, l2), (s3, l3), (s4, l4)];
+        let [dgi, dgh, dh] = match h.dtype() {
+            DType::F32 => run::<f32>(ins, hs, dev)?,
+            DType::F64 => run::<f64>(ins, hs, dev)?,
+            other => {
+                return Err(candle_core::Error::Msg(format!(
+                    "gru-gates backward: unsupported dtype {other:?}"
+                )))
+            }
+        };
         Ok((
-            Some(dgi?.reshape((b, 3 * hs))?),
-            Some(dgh?.reshape((b, 3 * hs))?),
-            Some(dh?.reshape((b, hs))?),
+            Some(dgi.reshape((b, 3 * hs))?),
+            Some(dgh.reshape((b, 3 * hs))?),
+            Some(dh.reshape((b, hs))?),
         ))
     }
 }

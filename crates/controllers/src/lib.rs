@@ -25,6 +25,7 @@ pub mod gru;
 mod gru_kernel;
 pub mod init;
 pub mod lesion;
+mod linear;
 pub mod monolithic;
 pub mod noise;
 pub mod parameters;

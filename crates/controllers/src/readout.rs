@@ -9,6 +9,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::Result;
 use crate::gru::{bias_rows, ones_column};
 use crate::init::{tensor_from_f64, xavier_uniform};
+use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
 use crate::spec::{COMMANDS, OUTPUT_BIAS_INIT};
 
@@ -36,9 +37,14 @@ impl ReadoutWeight {
         Ok(Self { weight })
     }
 
-    /// v = h Wᵀ: h (B, H) → (B, 12), in logit units.
+    /// v = h Wᵀ: h (B, H) → (B, 12), in logit units (one fused op, `linear.rs`).
     pub fn contribution(&self, h: &Tensor) -> Result<Tensor> {
-        Ok(h.matmul(&self.weight.t()?)?)
+        linear(h, &self.weight, None)
+    }
+
+    /// As [`ReadoutWeight::contribution`], as the composed candle matmul (the reference).
+    pub fn contribution_reference(&self, h: &Tensor) -> Result<Tensor> {
+        linear_reference(h, &self.weight, None)
     }
 }
 

@@ -1,0 +1,375 @@
+//! The affine map y = x Wᵀ (+ b) of every projection in the controllers, as one candle custom op
+//! with a hand-written backward, and its composed-op reference.
+//!
+//! Shapes: x (B, in), W (out, in) in PyTorch's `Linear` layout, b (out), y (B, out).
+//! Backward, with g = ∂L/∂y (B, out):
+//!
+//! ```text
+//! ∂x = g W        (B, out)·(out, in)
+//! ∂W = gᵀ x       (out, B)·(B, in), produced directly in W's (out, in) layout
+//! ∂b = 1ᵀ g       (1, B)·(B, out), as a matmul
+//! ```
+//!
+//! Why: the composed form `x.matmul(&w.t()) + ones.matmul(&b)` (the one [`linear_reference`]
+//! keeps) costs, per call, five graph nodes (transpose, matmul, unsqueeze, ones column, bias
+//! matmul, add) and in the backward a transposed (in, out) weight gradient that candle adds into
+//! W's (out, in) gradient with a strided, scalar loop, once per step and weight (200 steps per
+//! task batch). Here it is one node whose weight gradient is contiguous in W's layout, so the
+//! accumulation over steps is a vectorised add; gradients are only computed for inputs that are
+//! tracked (a detached hidden state at a truncation boundary gets none, a parameter always does).
+//!
+//! CPU, F32/F64 only; on another device [`linear`] falls back to the composed ops. The tests
+//! assert that both agree in values and gradients and check the gradients against central finite
+//! differences.
+
+use candle_core::backend::BackendStorage;
+use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
+
+use crate::error::Result;
+
+/// y = x Wᵀ (+ b): x (B, in), W (out, in), b (out) → y (B, out). Fused custom op on the CPU
+/// (see the module docs), composed ops elsewhere.
+///
+/// # Errors
+/// candle errors naming `linear` and the shapes for mismatched inputs.
+pub(crate) fn linear(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tensor> {
+    if !x.device().is_cpu() {
+        return linear_reference(x, w, b);
+    }
+    Ok(match b {
+        None => x.apply_op2(w, Linear)?,
+        Some(b) => x.apply_op3(w, b, LinearBias)?,
+    })
+}
+
+/// The composed reference of [`linear`]: `x.matmul(&w.t())`, plus `b` with `broadcast_add`.
+///
+/// # Errors
+/// candle errors for mismatched shapes.
+pub(crate) fn linear_reference(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tensor> {
+    let y = x.matmul(&w.t()?)?;
+    Ok(match b {
+        None => y,
+        Some(b) => y.broadcast_add(b)?,
+    })
+}
+
+/// Checks x (B, in) against W (out, in); returns (B, in, out).
+fn check(op: &'static str, lx: &Layout, lw: &Layout) -> candle_core::Result<(usize, usize, usize)> {
+    let dims_error = || {
+        candle_core::Error::Msg(format!(
+            "{op}: expected x (batch, in) and weight (out, in), got x {:?} and weight {:?}",
+            lx.dims(),
+            lw.dims()
+        ))
+        .bt()
+    };
+    let (&[batch, input], &[out, w_in]) = (lx.dims(), lw.dims()) else {
+        return Err(dims_error());
+    };
+    if input != w_in {
+        return Err(dims_error());
+    }
+    Ok((batch, input, out))
+}
+
+/// x Wᵀ through candle's own CPU matmul (the weight read through a transposed layout, no copy).
+fn forward(
+    sx: &CpuStorage,
+    lx: &Layout,
+    sw: &CpuStorage,
+    lw: &Layout,
+    op: &'static str,
+) -> candle_core::Result<(CpuStorage, Shape)> {
+    let (batch, input, out) = check(op, lx, lw)?;
+    let wt = lw.transpose(0, 1)?;
+    let y = sx.matmul(sw, (1, batch, out, input), lx, &wt)?;
+    Ok((y, Shape::from((batch, out))))
+}
+
+/// Adds the bias row `b` (out) to every row of the row-major `y` (B, out).
+fn add_rows<T: candle_core::WithDType>(y: &mut [T], b: &[T]) {
+    for row in y.chunks_exact_mut(b.len()) {
+        for (v, &c) in row.iter_mut().zip(b) {
+            *v += c;
+        }
+    }
+}
+
+/// (∂x, ∂W) of y = x Wᵀ for the tracked inputs.
+fn backward_xw(
+    x: &Tensor,
+    w: &Tensor,
+    grad: &Tensor,
+) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+    let dx = if x.track_op() {
+        Some(grad.matmul(w)?)
+    } else {
+        None
+    };
+    let dw = if w.track_op() {
+        Some(grad.t()?.matmul(x)?)
+    } else {
+        None
+    };
+    Ok((dx, dw))
+}
+
+/// The op y = x Wᵀ: (x (B, in), W (out, in)) → (B, out).
+#[derive(Debug, Clone, Copy)]
+struct Linear;
+
+impl CustomOp2 for Linear {
+    fn name(&self) -> &'static str {
+        "linear"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        forward(sx, lx, sw, lw, "linear")
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        backward_xw(x, w, grad)
+    }
+}
+
+/// The op y = x Wᵀ + b: (x (B, in), W (out, in), b (out)) → (B, out).
+#[derive(Debug, Clone, Copy)]
+struct LinearBias;
+
+impl CustomOp3 for LinearBias {
+    fn name(&self) -> &'static str {
+        "linear-bias"
+    }
+
+    fn cpu_fwd(
+        &self,
+        sx: &CpuStorage,
+        lx: &Layout,
+        sw: &CpuStorage,
+        lw: &Layout,
+        sb: &CpuStorage,
+        lb: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        let (y, shape) = forward(sx, lx, sw, lw, "linear-bias")?;
+        let out = shape.dims()[1];
+        let bias_range = match (lb.dims(), lb.contiguous_offsets()) {
+            (&[n], Some(range)) if n == out => range,
+            _ => {
+                return Err(candle_core::Error::Msg(format!(
+                    "linear-bias: expected a contiguous bias ({out}), got {:?}",
+                    lb.dims()
+                ))
+                .bt())
+            }
+        };
+        let (start, end) = bias_range;
+        let y = match (y, sb) {
+            (CpuStorage::F32(mut y), CpuStorage::F32(b)) => {
+                add_rows(&mut y, &b[start..end]);
+                CpuStorage::F32(y)
+            }
+            (CpuStorage::F64(mut y), CpuStorage::F64(b)) => {
+                add_rows(&mut y, &b[start..end]);
+                CpuStorage::F64(y)
+            }
+            (y, b) => {
+                return Err(candle_core::Error::Msg(format!(
+                    "linear-bias: F32 or F64 of one dtype required, got {:?} and bias {:?}",
+                    y.dtype(),
+                    b.dtype()
+                ))
+                .bt())
+            }
+        };
+        Ok((y, shape))
+    }
+
+    fn bwd(
+        &self,
+        x: &Tensor,
+        w: &Tensor,
+        b: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (dx, dw) = backward_xw(x, w, grad)?;
+        let db = if b.track_op() {
+            let batch = grad.dim(0)?;
+            let ones = Tensor::ones((1, batch), grad.dtype(), grad.device())?;
+            Some(ones.matmul(grad)?.reshape(b.dims())?)
+        } else {
+            None
+        };
+        Ok((dx, dw, db))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{DType, Device, Var};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Uniform};
+
+    fn random(rng: &mut ChaCha8Rng, shape: &[usize], dtype: DType) -> Tensor {
+        let n: usize = shape.iter().product();
+        let d = Uniform::new(-1.5f64, 1.5).unwrap();
+        let v: Vec<f64> = (0..n).map(|_| d.sample(rng)).collect();
+        Tensor::from_vec(v, shape, &Device::Cpu)
+            .unwrap()
+            .to_dtype(dtype)
+            .unwrap()
+    }
+
+    fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
+        let a: Vec<f64> = a
+            .to_dtype(DType::F64)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        let b: Vec<f64> = b
+            .to_dtype(DType::F64)
+            .unwrap()
+            .flatten_all()
+            .unwrap()
+            .to_vec1()
+            .unwrap();
+        assert_eq!(a.len(), b.len());
+        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-30);
+        a.iter()
+            .zip(&b)
+            .fold(0.0, |m, (x, y)| m.max((x - y).abs() / scale))
+    }
+
+    /// Loss Σ c ⊙ tanh(y) (non-linear, so the gradient of y differs from c).
+    fn loss(y: &Tensor, c: &Tensor) -> Tensor {
+        (y.tanh().unwrap() * c).unwrap().sum_all().unwrap()
+    }
+
+    /// Fused and composed paths agree in values and in every gradient (x, W, b), with and
+    /// without bias, in f64 (1e-12 relative to the largest entry) and f32 (1e-5).
+    #[test]
+    fn fused_and_reference_agree_in_values_and_gradients() {
+        for (dtype, tol) in [(DType::F64, 1e-12), (DType::F32, 1e-5)] {
+            let mut rng = ChaCha8Rng::seed_from_u64(3);
+            let x = Var::from_tensor(&random(&mut rng, &[7, 5], dtype)).unwrap();
+            let w = Var::from_tensor(&random(&mut rng, &[9, 5], dtype)).unwrap();
+            let b = Var::from_tensor(&random(&mut rng, &[9], dtype)).unwrap();
+            let c = random(&mut rng, &[7, 9], dtype);
+            for bias in [None, Some(b.as_tensor())] {
+                let yf = linear(&x, &w, bias).unwrap();
+                let yr = linear_reference(&x, &w, bias).unwrap();
+                assert!(max_rel(&yf, &yr) < tol, "{dtype:?} values");
+                let gf = loss(&yf, &c).backward().unwrap();
+                let gr = loss(&yr, &c).backward().unwrap();
+                let mut vars = vec![("x", &x), ("w", &w)];
+                if bias.is_some() {
+                    vars.push(("b", &b));
+                }
+                for (name, v) in vars {
+                    let e = max_rel(gf.get(v).unwrap(), gr.get(v).unwrap());
+                    assert!(e < tol, "{dtype:?} gradient of {name}: {e}");
+                }
+                if bias.is_none() {
+                    assert!(gf.get(&b).is_none());
+                }
+            }
+        }
+    }
+
+    /// The fused op's gradients against central differences of the loss, every entry of x, W
+    /// and b (f64, step 1e-6).
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let x0 = random(&mut rng, &[3, 4], DType::F64);
+        let w0 = random(&mut rng, &[2, 4], DType::F64);
+        let b0 = random(&mut rng, &[2], DType::F64);
+        let c = random(&mut rng, &[3, 2], DType::F64);
+        let (x, w, b) = (
+            Var::from_tensor(&x0).unwrap(),
+            Var::from_tensor(&w0).unwrap(),
+            Var::from_tensor(&b0).unwrap(),
+        );
+        let grads = loss(&linear(&x, &w, Some(&b)).unwrap(), &c)
+            .backward()
+            .unwrap();
+        let eval = |x: &Tensor, w: &Tensor, b: &Tensor| -> f64 {
+            loss(&linear(x, w, Some(b)).unwrap(), &c)
+                .to_scalar::<f64>()
+                .unwrap()
+        };
+        let eps = 1e-6;
+        for which in 0..3 {
+            let (base, var) = match which {
+                0 => (&x0, &x),
+                1 => (&w0, &w),
+                _ => (&b0, &b),
+            };
+            let analytic: Vec<f64> = grads
+                .get(var)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1()
+                .unwrap();
+            let flat: Vec<f64> = base.flatten_all().unwrap().to_vec1().unwrap();
+            for i in 0..flat.len() {
+                let shifted = |d: f64| {
+                    let mut v = flat.clone();
+                    v[i] += d;
+                    let t = Tensor::from_vec(v, base.dims(), &Device::Cpu).unwrap();
+                    match which {
+                        0 => eval(&t, &w0, &b0),
+                        1 => eval(&x0, &t, &b0),
+                        _ => eval(&x0, &w0, &t),
+                    }
+                };
+                let numeric = (shifted(eps) - shifted(-eps)) / (2.0 * eps);
+                let err = (numeric - analytic[i]).abs();
+                assert!(
+                    err < 1e-8 * (1.0 + numeric.abs()),
+                    "input {which} entry {i}: analytic {} vs numeric {numeric}",
+                    analytic[i]
+                );
+            }
+        }
+    }
+
+    /// Strided inputs (a transposed x) give the same values; untracked inputs get no gradient;
+    /// mismatched shapes are refused.
+    #[test]
+    fn strided_untracked_and_bad_inputs() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let xt = random(&mut rng, &[5, 6], DType::F64).t().unwrap(); // (6, 5), strided
+        let w = Var::from_tensor(&random(&mut rng, &[3, 5], DType::F64)).unwrap();
+        let y = linear(&xt, &w, None).unwrap();
+        assert!(max_rel(&y, &linear_reference(&xt, &w, None).unwrap()) < 1e-14);
+        let grads = y.sum_all().unwrap().backward().unwrap();
+        assert!(
+            grads.get(&xt).is_none(),
+            "a constant input gets no gradient"
+        );
+        assert!(grads.get(&w).is_some());
+        let bad = random(&mut rng, &[6, 4], DType::F64);
+        assert!(linear(&bad, &w, None).is_err());
+        let bad_bias = random(&mut rng, &[4], DType::F64);
+        assert!(linear(&xt, &w, Some(&bad_bias)).is_err());
+    }
+}
