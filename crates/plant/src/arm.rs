@@ -3,7 +3,7 @@
 
 use std::sync::Arc;
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{DType, Device, Tensor, TensorId};
 
 use crate::checks;
 use crate::error::Result;
@@ -11,6 +11,7 @@ use crate::geometry::{self, Geometry, GeometryConstants};
 use crate::muscle::{self, MuscleConstants, MuscleState};
 use crate::params::{JOINTS, MUSCLES};
 use crate::skeleton::{self, JointState, SkeletonConstants};
+use crate::step_fused::{self, RowLayout};
 
 /// All constant tensors of one arm in one dtype on one device, built once per
 /// (device, dtype) and shared (behind an `Arc`) by every state derived from a reset.
@@ -38,7 +39,35 @@ impl ArmConstants {
     }
 }
 
+/// Which implementation steps the plant. Both compute the same step (tests assert values and
+/// gradients agree); the choice is made at reset and kept by every state derived from it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum StepPath {
+    /// One custom op per step with a hand-derived backward (CPU, f32/f64; other devices and
+    /// dtypes fall back to [`StepPath::Reference`]). The default.
+    #[default]
+    Fused,
+    /// The readable composed tensor operations of [`crate::skeleton`], [`crate::geometry`] and
+    /// [`crate::muscle::contraction_reference`], on any device.
+    Reference,
+}
+
+/// The packed tensor of a fused step and the ids of the fields read back from it.
+#[derive(Debug, Clone)]
+struct Packed {
+    /// The (14, N, 6) output of the fused step (see `step_fused`).
+    tensor: Tensor,
+    /// Ids of θ, ω, a and F as views of `tensor`: a field replaced by the caller is noticed.
+    ids: [TensorId; 4],
+    /// Row layout the world-frame hand block was written in.
+    layout: RowLayout,
+    /// World hand position (m) and velocity (m/s), (N, 2) each, views of `tensor`.
+    hand_world: (Tensor, Tensor),
+}
+
 /// The state s_t of a batch of N arms, each in its own shoulder frame.
+///
+/// On the fused path every field is a view of one packed tensor written by the step (no copies).
 #[derive(Debug, Clone)]
 pub struct ArmState {
     /// Joint angles and velocities, (N, 2) each.
@@ -49,6 +78,11 @@ pub struct ArmState {
     pub geometry: Geometry,
     /// Hand position of `joint` (m), (N, 2), computed once per state.
     hand_m: Tensor,
+    /// Hand velocity (m/s), (N, 2), when the step produced it (fused path).
+    hand_velocity_m_s: Option<Tensor>,
+    /// The fused step's output this state was read from.
+    packed: Option<Packed>,
+    path: StepPath,
     constants: Arc<ArmConstants>,
 }
 
@@ -63,7 +97,10 @@ impl ArmState {
     /// # Errors
     /// Candle errors.
     pub fn hand_velocity_m_s(&self) -> Result<Tensor> {
-        skeleton::hand_velocity(&self.constants.skeleton, &self.joint)
+        match &self.hand_velocity_m_s {
+            Some(v) => Ok(v.clone()),
+            None => skeleton::hand_velocity(&self.constants.skeleton, &self.joint),
+        }
     }
 
     /// Number of rows N.
@@ -86,21 +123,102 @@ impl ArmState {
         &self.constants
     }
 
+    /// The implementation that steps this state.
+    pub fn path(&self) -> StepPath {
+        self.path
+    }
+
     /// The same state cut from the autodiff graph (truncated backpropagation).
     pub fn detach(&self) -> Self {
+        if let Some(p) = self.current_packed() {
+            if let Ok(s) = Self::from_packed(&p.tensor.detach(), p.layout, &self.constants) {
+                return s;
+            }
+        }
         Self {
             joint: self.joint.detach(),
             muscle: self.muscle.detach(),
             geometry: self.geometry.detach(),
             hand_m: self.hand_m.detach(),
+            hand_velocity_m_s: self.hand_velocity_m_s.as_ref().map(Tensor::detach),
+            packed: None,
+            path: self.path,
             constants: self.constants.clone(),
         }
+    }
+
+    /// World hand position and velocity, (N, 2) each, if the fused step wrote them for `layout`
+    /// and the state's fields are still the views of that output.
+    pub(crate) fn fused_hand_world(&self, layout: RowLayout) -> Option<(Tensor, Tensor)> {
+        self.current_packed()
+            .filter(|p| p.layout == layout)
+            .map(|p| p.hand_world.clone())
+    }
+
+    /// The packed output, unless a field read from it was replaced since.
+    fn current_packed(&self) -> Option<&Packed> {
+        self.packed.as_ref().filter(|p| {
+            p.ids
+                == [
+                    self.joint.angle_rad.id(),
+                    self.joint.velocity_rad_s.id(),
+                    self.muscle.activation.id(),
+                    self.muscle.force_n.id(),
+                ]
+        })
+    }
+
+    /// The state whose fields are the views of a fused step's output `packed` (14, N, 6).
+    fn from_packed(
+        packed: &Tensor,
+        layout: RowLayout,
+        constants: &Arc<ArmConstants>,
+    ) -> Result<Self> {
+        let v = step_fused::views(packed)?;
+        let ids = [
+            v.joint.angle_rad.id(),
+            v.joint.velocity_rad_s.id(),
+            v.muscle.activation.id(),
+            v.muscle.force_n.id(),
+        ];
+        Ok(Self {
+            joint: v.joint,
+            muscle: v.muscle,
+            geometry: v.geometry,
+            hand_m: v.hand_m,
+            hand_velocity_m_s: Some(v.hand_velocity_m_s),
+            packed: Some(Packed {
+                tensor: packed.clone(),
+                ids,
+                layout,
+                hand_world: (v.hand_world_m, v.hand_velocity_world_m_s),
+            }),
+            path: StepPath::Fused,
+            constants: constants.clone(),
+        })
+    }
+
+    /// The fused step's state input: the packed output this state was read from, or the minimal
+    /// (3, N, 6) packing of its fields.
+    fn fused_input(&self) -> Result<Tensor> {
+        match self.current_packed() {
+            Some(p) => Ok(p.tensor.clone()),
+            None => step_fused::pack(&self.joint, &self.muscle.activation, &self.muscle.force_n),
+        }
+    }
+
+    /// Whether this state can take the fused step (its path, device and dtype).
+    fn fused(&self) -> bool {
+        self.path == StepPath::Fused
+            && self.device().is_cpu()
+            && matches!(self.dtype(), DType::F32 | DType::F64)
     }
 }
 
 /// Reset to the joint state `joint` (PROTOCOL §1.4): the joint state as given (including a
 /// non-zero velocity), the geometry (and musculotendon velocity) from it, activation a_min and the
-/// muscle forces of that geometry. Builds the constants for the joint's dtype and device.
+/// muscle forces of that geometry. Builds the constants for the joint's dtype and device; the
+/// state takes the [`StepPath::Fused`] path.
 ///
 /// # Errors
 /// Candle errors.
@@ -114,6 +232,19 @@ pub fn reset(joint: &JointState) -> Result<ArmState> {
 /// # Errors
 /// [`crate::PlantError::DType`] if the joint state's dtype differs from the constants', candle errors.
 pub fn reset_with(constants: &Arc<ArmConstants>, joint: &JointState) -> Result<ArmState> {
+    reset_using(constants, joint, StepPath::Fused)
+}
+
+/// [`reset_with`] on the step path `path`: [`StepPath::Reference`] also computes the reset
+/// forces with [`muscle::contraction_reference`], so that path is composed operations throughout.
+///
+/// # Errors
+/// [`crate::PlantError::DType`] if the joint state's dtype differs from the constants', candle errors.
+pub fn reset_using(
+    constants: &Arc<ArmConstants>,
+    joint: &JointState,
+    path: StepPath,
+) -> Result<ArmState> {
     checks::dtype(
         "arm::reset",
         "joint",
@@ -121,17 +252,27 @@ pub fn reset_with(constants: &Arc<ArmConstants>, joint: &JointState) -> Result<A
         constants.skeleton.dtype(),
     )?;
     let geometry = geometry::compute(&constants.geometry, joint)?;
-    let muscle = muscle::reset(
-        &constants.muscle,
-        &geometry.mt_length_m,
-        &geometry.mt_velocity_m_s,
-    )?;
+    let muscle = match path {
+        StepPath::Fused => muscle::reset(
+            &constants.muscle,
+            &geometry.mt_length_m,
+            &geometry.mt_velocity_m_s,
+        )?,
+        StepPath::Reference => muscle::reset_reference(
+            &constants.muscle,
+            &geometry.mt_length_m,
+            &geometry.mt_velocity_m_s,
+        )?,
+    };
     let hand_m = skeleton::hand_position(&constants.skeleton, joint)?;
     Ok(ArmState {
         joint: joint.clone(),
         muscle,
         geometry,
         hand_m,
+        hand_velocity_m_s: None,
+        packed: None,
+        path,
         constants: constants.clone(),
     })
 }
@@ -145,6 +286,10 @@ pub fn reset_with(constants: &Arc<ArmConstants>, joint: &JointState) -> Result<A
 /// 3. new activation a' = clip(a + ȧ dt), and the muscle state of a' on the *current* geometry;
 /// 4. Euler step of the skeleton with joint limits;
 /// 5. geometry and hand position of the new joint state.
+///
+/// On the state's [`StepPath`]: [`StepPath::Fused`] runs all five stages as one custom op
+/// (forward and hand-derived backward, see `step_fused`), [`StepPath::Reference`] as composed
+/// tensor operations.
 ///
 /// # Errors
 /// [`crate::PlantError::Shape`], [`crate::PlantError::DType`] or [`crate::PlantError::NonFinite`]
@@ -163,12 +308,37 @@ pub(crate) fn step_unchecked(
     excitation: &Tensor,
     load_n: &Tensor,
 ) -> Result<ArmState> {
+    if state.fused() {
+        step_fused_rows(state, RowLayout::Arms, excitation, load_n)
+    } else {
+        step_reference(state, excitation, load_n)
+    }
+}
+
+/// The fused step of all rows of `state`, with commands and loads laid out as `layout` says.
+pub(crate) fn step_fused_rows(
+    state: &ArmState,
+    layout: RowLayout,
+    command: &Tensor,
+    load: &Tensor,
+) -> Result<ArmState> {
+    let packed = step_fused::apply(layout, &state.fused_input()?, command, load)?;
+    ArmState::from_packed(&packed, layout, &state.constants)
+}
+
+/// Whether `state` takes the fused step.
+pub(crate) fn takes_fused_step(state: &ArmState) -> bool {
+    state.fused()
+}
+
+/// The step as composed tensor operations (the readable reference of the fused step).
+fn step_reference(state: &ArmState, excitation: &Tensor, load_n: &Tensor) -> Result<ArmState> {
     let c = &state.constants;
     let rate = muscle::activation_rate(&state.muscle.activation, excitation)?;
     let torque = geometry::muscle_torque(&state.muscle.force_n, &state.geometry.moment_arm_m)?;
     let acceleration = skeleton::acceleration(&c.skeleton, &state.joint, &torque, load_n)?;
     let activation = muscle::next_activation(&state.muscle.activation, &rate)?;
-    let muscle = muscle::contraction(
+    let muscle = muscle::contraction_reference(
         &c.muscle,
         &activation,
         &state.geometry.mt_length_m,
@@ -182,6 +352,9 @@ pub(crate) fn step_unchecked(
         muscle,
         geometry,
         hand_m,
+        hand_velocity_m_s: None,
+        packed: None,
+        path: state.path,
         constants: c.clone(),
     })
 }

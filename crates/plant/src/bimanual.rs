@@ -11,13 +11,14 @@ use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor};
 
-use crate::arm::{self, ArmConstants, ArmState};
+use crate::arm::{self, ArmConstants, ArmState, StepPath};
 use crate::checks;
 use crate::error::{PlantError, Result};
 use crate::params::{
     JOINTS, MUSCLES, SHOULDER_LEFT_WORLD_M, SHOULDER_RIGHT_WORLD_M, START_POSTURE_RAD,
 };
 use crate::skeleton::{self, JointState};
+use crate::step_fused::RowLayout;
 
 /// Which arm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -103,6 +104,8 @@ pub struct BimanualState {
     pub arms: ArmState,
     /// Hand positions in the world (m), (2B, 2), rows as `arms`.
     hand_world_m: Tensor,
+    /// Hand velocities in the world (m/s), (2B, 2), when the fused step wrote them.
+    hand_velocity_world_m_s: Option<Tensor>,
     batch: usize,
     frame: Arc<WorldFrame>,
 }
@@ -135,7 +138,10 @@ impl BimanualState {
     /// # Errors
     /// Candle errors.
     pub fn hand_velocities_world_m_s(&self) -> Result<(Tensor, Tensor)> {
-        let v = self.arms.hand_velocity_m_s()?.mul(&self.frame.sign)?;
+        let v = match &self.hand_velocity_world_m_s {
+            Some(v) => v.clone(),
+            None => self.arms.hand_velocity_m_s()?.mul(&self.frame.sign)?,
+        };
         let b = self.batch;
         Ok((v.narrow(0, 0, b)?, v.narrow(0, b, b)?))
     }
@@ -152,22 +158,42 @@ impl BimanualState {
 
     /// The same state cut from the autodiff graph.
     pub fn detach(&self) -> Self {
-        Self {
-            arms: self.arms.detach(),
-            hand_world_m: self.hand_world_m.detach(),
-            batch: self.batch,
-            frame: self.frame.clone(),
+        let arms = self.arms.detach();
+        match arms.fused_hand_world(RowLayout::Bimanual) {
+            Some((p, v)) => Self {
+                arms,
+                hand_world_m: p,
+                hand_velocity_world_m_s: Some(v),
+                batch: self.batch,
+                frame: self.frame.clone(),
+            },
+            None => Self {
+                arms,
+                hand_world_m: self.hand_world_m.detach(),
+                hand_velocity_world_m_s: None,
+                batch: self.batch,
+                frame: self.frame.clone(),
+            },
         }
     }
 
+    /// The state of the arms `arms` (2B rows): world hands as the fused step wrote them, or
+    /// mapped from the arms' own frames.
     fn from_arms(arms: ArmState, batch: usize, frame: Arc<WorldFrame>) -> Result<Self> {
-        let hand_world_m = arms
-            .hand_position_m()
-            .mul(&frame.sign)?
-            .add(&frame.offset)?;
+        let (hand_world_m, hand_velocity_world_m_s) =
+            match arms.fused_hand_world(RowLayout::Bimanual) {
+                Some((p, v)) => (p, Some(v)),
+                None => (
+                    arms.hand_position_m()
+                        .mul(&frame.sign)?
+                        .add(&frame.offset)?,
+                    None,
+                ),
+            };
         Ok(Self {
             arms,
             hand_world_m,
+            hand_velocity_world_m_s,
             batch,
             frame,
         })
@@ -184,10 +210,23 @@ impl Bimanual {
     /// # Errors
     /// [`PlantError::Parameter`] if `batch` is 0, candle errors.
     pub fn reset(batch: usize, device: &Device, dtype: DType) -> Result<BimanualState> {
+        Self::reset_using(batch, device, dtype, StepPath::Fused)
+    }
+
+    /// [`Bimanual::reset`] on the step path `path` (the default is [`StepPath::Fused`]).
+    ///
+    /// # Errors
+    /// As [`Bimanual::reset`].
+    pub fn reset_using(
+        batch: usize,
+        device: &Device,
+        dtype: DType,
+        path: StepPath,
+    ) -> Result<BimanualState> {
         Self::check_batch("Bimanual::reset", batch)?;
         let joint =
             JointState::uniform(2 * batch, START_POSTURE_RAD, [0.0; JOINTS], device, dtype)?;
-        Self::reset_to(batch, &joint)
+        Self::reset_to_using(batch, &joint, path)
     }
 
     /// B trials from the joint state `joint` of 2B rows (rows 0..B the left arm in its own
@@ -196,6 +235,18 @@ impl Bimanual {
     /// # Errors
     /// [`PlantError::Shape`] unless `joint` has 2B rows, [`PlantError::Parameter`] if `batch` is 0.
     pub fn reset_to(batch: usize, joint: &JointState) -> Result<BimanualState> {
+        Self::reset_to_using(batch, joint, StepPath::Fused)
+    }
+
+    /// [`Bimanual::reset_to`] on the step path `path`.
+    ///
+    /// # Errors
+    /// As [`Bimanual::reset_to`].
+    pub fn reset_to_using(
+        batch: usize,
+        joint: &JointState,
+        path: StepPath,
+    ) -> Result<BimanualState> {
         const OP: &str = "Bimanual::reset_to";
         Self::check_batch(OP, batch)?;
         checks::shape(
@@ -207,7 +258,7 @@ impl Bimanual {
         let (device, dtype) = (joint.angle_rad.device(), joint.angle_rad.dtype());
         let constants = ArmConstants::new(device, dtype)?;
         let frame = Arc::new(WorldFrame::new(batch, device, dtype)?);
-        let arms = arm::reset_with(&constants, joint)?;
+        let arms = arm::reset_using(&constants, joint, path)?;
         BimanualState::from_arms(arms, batch, frame)
     }
 
@@ -243,6 +294,12 @@ impl Bimanual {
             &[b, JOINTS],
             dtype,
         )?;
+        if arm::takes_fused_step(&state.arms) {
+            // One custom op reads the command halves and the mirrored left load itself.
+            let loads = Tensor::cat(&[load_left_world_n, load_right_world_n], 1)?;
+            let arms = arm::step_fused_rows(&state.arms, RowLayout::Bimanual, command, &loads)?;
+            return BimanualState::from_arms(arms, b, state.frame.clone());
+        }
         let excitation = Tensor::cat(
             &[
                 command.narrow(1, 0, MUSCLES)?,

@@ -28,9 +28,11 @@ mod muscle_fused;
 pub mod params;
 pub mod sensory;
 pub mod skeleton;
+mod step_fused;
+mod step_kernel;
 pub mod task;
 
-pub use arm::{ArmConstants, ArmState};
+pub use arm::{ArmConstants, ArmState, StepPath};
 pub use bimanual::{start_hand_world_m, Bimanual, BimanualState, Side};
 pub use error::{PlantError, Result};
 pub use geometry::Geometry;

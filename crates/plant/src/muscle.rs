@@ -258,6 +258,19 @@ pub fn reset(
     contraction(c, &activation, mt_length_m, mt_velocity_m_s)
 }
 
+/// [`reset`] with the composed [`contraction_reference`] (the reference step path).
+///
+/// # Errors
+/// Candle errors on mismatched shapes.
+pub fn reset_reference(
+    c: &MuscleConstants,
+    mt_length_m: &Tensor,
+    mt_velocity_m_s: &Tensor,
+) -> Result<MuscleState> {
+    let activation = mt_length_m.ones_like()?.affine(A_MIN, 0.0)?.detach();
+    contraction_reference(c, &activation, mt_length_m, mt_velocity_m_s)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

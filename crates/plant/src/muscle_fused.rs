@@ -33,15 +33,17 @@ pub(crate) const LENGTH: usize = 4;
 
 /// Outputs of one element and their partial derivatives with respect to
 /// (activation, musculotendon length, musculotendon velocity).
-struct Element {
-    out: [f64; BLOCKS],
+pub(crate) struct Element {
+    /// Outputs, per block index.
+    pub(crate) out: [f64; BLOCKS],
     /// `d[k] = [∂out_k/∂a, ∂out_k/∂ℓ, ∂out_k/∂v]`.
-    d: [[f64; 3]; BLOCKS],
+    pub(crate) d: [[f64; 3]; BLOCKS],
 }
 
 /// The Hill model of PROTOCOL §1.3 for muscle `m` at activation `a`, musculotendon length `l`
 /// (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand).
-fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
+#[inline(always)]
+pub(crate) fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
     let (l_se, l_ce, f_max) = (L_SE_M[m], L_CE_OPT_M[m], F_MAX_N[m]);
     let (l_pe, v_max) = (PE_SLACK_RATIO * l_ce, V_MAX_PER_L_CE_PER_S * l_ce);
     // Derivatives are carried as [∂/∂a, ∂/∂ℓ, ∂/∂v].
