@@ -16,7 +16,7 @@ use crate::gru::{check_2d, GruCell};
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
-use crate::spec::{check_dtype, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
+use crate::spec::{check_dtype, Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
 use crate::state::RecurrentState;
 use crate::{Controller, StepOutput, Taps};
 
@@ -37,6 +37,7 @@ pub struct Bilateral {
     bias: ReadoutBias,
     channel: Option<Channel>,
     params: Parameters,
+    kernels: Kernels,
     device: Device,
     dtype: DType,
 }
@@ -88,9 +89,21 @@ impl Bilateral {
             bias,
             channel,
             params,
+            kernels: Kernels::Fused,
             device: device.clone(),
             dtype,
         })
+    }
+
+    /// The same model (sharing its parameter `Var`s) running `kernels`.
+    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
+        self.kernels = kernels;
+        self
+    }
+
+    /// The implementation this model runs.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
     }
 
     /// The delay lines' length: ℓ = max(δ, 1) with the channel, 1 without.
@@ -162,29 +175,30 @@ impl Controller for Bilateral {
                 got: left.newest().dims().to_vec(),
             });
         }
+        let k = self.kernels;
         let (h_left, h_right) = match &self.channel {
             None => (
-                self.gru_left.step(x, left.newest())?,
-                self.gru_right.step(x, right.newest())?,
+                self.gru_left.step_with(k, x, left.newest())?,
+                self.gru_right.step_with(k, x, right.newest())?,
             ),
             Some(channel) => {
-                let (to_left, to_right) = channel.messages(left, right, lesion)?;
+                let (to_left, to_right) = channel.messages_with(k, left, right, lesion)?;
                 let x_left = Tensor::cat(&[x, &to_left], 1)?;
                 let x_right = Tensor::cat(&[x, &to_right], 1)?;
                 (
-                    self.gru_left.step(&x_left, left.newest())?,
-                    self.gru_right.step(&x_right, right.newest())?,
+                    self.gru_left.step_with(k, &x_left, left.newest())?,
+                    self.gru_right.step_with(k, &x_right, right.newest())?,
                 )
             }
         };
         let zero = || Tensor::zeros((batch, COMMANDS), self.dtype, &self.device);
         let v_left = if lesion.left_active() {
-            self.readout_left.contribution(&h_left)?
+            self.readout_left.contribution_with(k, &h_left)?
         } else {
             zero()?
         };
         let v_right = if lesion.right_active() {
-            self.readout_right.contribution(&h_right)?
+            self.readout_right.contribution_with(k, &h_right)?
         } else {
             zero()?
         };

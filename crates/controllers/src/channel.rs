@@ -15,8 +15,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::{Error, Result};
 use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::lesion::Lesion;
-use crate::linear::linear;
+use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
+use crate::spec::Kernels;
 
 /// A hemisphere's last ℓ hidden states, each (B, H): after step t it holds
 /// h(t − ℓ + 1) … h(t), oldest first, so [`DelayLine::newest`] is the GRU's own recurrent state
@@ -167,10 +168,25 @@ impl Channel {
         right: &DelayLine,
         lesion: Lesion,
     ) -> Result<(Tensor, Tensor)> {
+        self.messages_with(Kernels::Fused, left, right, lesion)
+    }
+
+    /// As [`Channel::messages`] with the chosen implementation of the maps (fused affine op or
+    /// the composed `h.matmul(&w.t())`).
+    pub fn messages_with(
+        &self,
+        kernels: Kernels,
+        left: &DelayLine,
+        right: &DelayLine,
+        lesion: Lesion,
+    ) -> Result<(Tensor, Tensor)> {
         let send = |active: bool, from: &DelayLine, w: &Var| -> Result<Tensor> {
             let h = from.oldest();
             if active {
-                linear(h, w, None)
+                match kernels {
+                    Kernels::Fused => linear(h, w, None),
+                    Kernels::Reference => linear_reference(h, w, None),
+                }
             } else {
                 Ok(h.zeros_like()?)
             }

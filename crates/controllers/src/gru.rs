@@ -34,6 +34,7 @@ use crate::gru_kernel::GruGates;
 use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
 use crate::linear::linear;
 use crate::parameters::Parameters;
+use crate::spec::Kernels;
 
 /// tanh(x) = 2σ(2x) − 1, same shape as `x`.
 pub(crate) fn tanh_via_sigmoid(x: &Tensor) -> Result<Tensor> {
@@ -174,6 +175,18 @@ impl GruCell {
         let gi = (x.matmul(&self.weight_ih.t()?)? + bias_rows(&ones, &self.bias_ih)?)?;
         let gh = (h.matmul(&self.weight_hh.t()?)? + bias_rows(&ones, &self.bias_hh)?)?;
         Ok((gi, gh))
+    }
+
+    /// One step with the chosen implementation: [`GruCell::step`] for [`Kernels::Fused`],
+    /// [`GruCell::step_reference`] for [`Kernels::Reference`].
+    ///
+    /// # Errors
+    /// As the chosen step.
+    pub fn step_with(&self, kernels: Kernels, x: &Tensor, h: &Tensor) -> Result<Tensor> {
+        match kernels {
+            Kernels::Fused => self.step(x, h),
+            Kernels::Reference => self.step_reference(x, h),
+        }
     }
 
     /// One step, fast path: x (B, in), h (B, H) → h' (B, H) (fused gate kernel on the CPU).

@@ -46,7 +46,7 @@ pub use monolithic::Monolithic;
 pub use noise::{apply_motor_noise, draw_motor_noise, draw_motor_noise_values, MotorNoise};
 pub use parameters::Parameters;
 pub use spec::{
-    build, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN, MUSCLES_PER_ARM,
+    build, Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN, MUSCLES_PER_ARM,
     OUTPUT_BIAS_INIT, SENSORY_INPUTS,
 };
 pub use state::RecurrentState;

@@ -10,7 +10,7 @@ use crate::gru::GruCell;
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
-use crate::spec::{check_dtype, ModelSpec, MONOLITHIC_HIDDEN};
+use crate::spec::{check_dtype, Kernels, ModelSpec, MONOLITHIC_HIDDEN};
 use crate::state::RecurrentState;
 use crate::{Controller, StepOutput};
 
@@ -23,6 +23,7 @@ pub struct Monolithic {
     readout: ReadoutWeight,
     bias: ReadoutBias,
     params: Parameters,
+    kernels: Kernels,
     device: Device,
     dtype: DType,
 }
@@ -58,9 +59,21 @@ impl Monolithic {
             readout,
             bias,
             params,
+            kernels: Kernels::Fused,
             device: device.clone(),
             dtype,
         })
+    }
+
+    /// The same model (sharing its parameter `Var`s) running `kernels`.
+    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
+        self.kernels = kernels;
+        self
+    }
+
+    /// The implementation this model runs.
+    pub fn kernels(&self) -> Kernels {
+        self.kernels
     }
 }
 
@@ -100,8 +113,9 @@ impl Controller for Monolithic {
                 state: state.describe(),
             });
         };
-        let h = self.gru.step(x, hidden)?;
-        let command = self.bias.command(&self.readout.contribution(&h)?)?;
+        let h = self.gru.step_with(self.kernels, x, hidden)?;
+        let v = self.readout.contribution_with(self.kernels, &h)?;
+        let command = self.bias.command(&v)?;
         Ok(StepOutput {
             command,
             state: RecurrentState::Monolithic { hidden: h },

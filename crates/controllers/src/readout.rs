@@ -11,7 +11,7 @@ use crate::gru::{bias_rows, ones_column};
 use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
-use crate::spec::{COMMANDS, OUTPUT_BIAS_INIT};
+use crate::spec::{Kernels, COMMANDS, OUTPUT_BIAS_INIT};
 
 /// One bias-free readout matrix W (12, H): the contribution v = W h of one hidden state.
 #[derive(Debug, Clone)]
@@ -42,9 +42,12 @@ impl ReadoutWeight {
         linear(h, &self.weight, None)
     }
 
-    /// As [`ReadoutWeight::contribution`], as the composed candle matmul (the reference).
-    pub fn contribution_reference(&self, h: &Tensor) -> Result<Tensor> {
-        linear_reference(h, &self.weight, None)
+    /// v = h Wᵀ with the chosen implementation (the reference is the composed candle matmul).
+    pub fn contribution_with(&self, kernels: Kernels, h: &Tensor) -> Result<Tensor> {
+        match kernels {
+            Kernels::Fused => self.contribution(h),
+            Kernels::Reference => linear_reference(h, &self.weight, None),
+        }
     }
 }
 

@@ -26,6 +26,20 @@ pub const HEMISPHERE_HIDDEN: usize = 64;
 /// policy]**.
 pub const OUTPUT_BIAS_INIT: f64 = -5.0;
 
+/// Which implementation of a step's arithmetic a model runs. Both compute the same function
+/// (the tests assert values and gradients agree); [`Kernels::Fused`] is the default and the one
+/// training uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
+pub enum Kernels {
+    /// Fused CPU custom ops with hand-written backwards: the affine maps of `linear.rs`
+    /// ([`crate::GruCell::step`], readouts, channel) and the GRU gate kernel.
+    #[default]
+    Fused,
+    /// The readable composed candle ops: [`crate::GruCell::step_reference`] (per-gate matmuls,
+    /// `broadcast_add` biases, candle's tanh) and `x.matmul(&w.t())` readouts and channel maps.
+    Reference,
+}
+
 /// The three controller families of PROTOCOL.md §2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ModelSpec {
