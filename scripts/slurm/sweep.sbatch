@@ -1,0 +1,72 @@
+#!/bin/bash
+# One run of a sweep per SLURM array task: task N runs the N-th line of
+# `trainer sweep --config CONFIG --list` (0-based, SLURM_ARRAY_TASK_ID), single-threaded.
+#
+# Usage (submit.sh does this, sizing the array and snapshotting the binary):
+#   sbatch [--array=0-959%100] scripts/slurm/sweep.sbatch CONFIG OUT TRAINER
+#     CONFIG   the sweep file (absolute path: tasks may start in another directory)
+#     OUT      the directory holding the run directories (OUT/<run_id>/...)
+#     TRAINER  the release `trainer` binary, built once before submitting
+#
+# Requeue-safe: a task that is preempted, requeued (`scontrol requeue`) or stopped near its time
+# limit starts the same run again, and the trainer resumes it from its last checkpoint (written at
+# every validation, every 50 updates); a finished run is not trained again. Near the time limit
+# SLURM sends SIGUSR1 to this script (--signal below), which requeues the task itself, so a run
+# longer than one allocation still completes.
+#
+# Limits, from runs measured on this project's 2-core development machine (shared, load ~5, so
+# wall times are about 2x CPU times), release build, one thread, PROTOCOL defaults (batch 128,
+# 100-step reach and hold trials, 256 validation trials per task):
+#   peak RSS (GNU time, 20 updates + 3 validations + the full evaluation):
+#     monolithic 344 MB, bilateral 309 MB, bilateral_cc (delay 20) 330 MB;
+#     the smoke sweep's runs (batch 16, 50-step trials): 105 MB.
+#   wall time per update including validations (curves.parquet wall_seconds, updates 0-20):
+#     monolithic 0.72 s, bilateral 0.50 s, bilateral_cc (delay 20) 0.65 s;
+#     smoke sweep: 0.08 s per update (0.47 s for 6 updates), too small a batch to extrapolate from.
+#   extrapolated to max_updates = 5000: 5000 x 0.72 s = 3600 s = 1.0 h, plus about 3 s of evaluation.
+# Hence 1 CPU, 1 GiB (3x the peak) and 3 h (3x; early-stopped runs finish sooner). On slower nodes
+# the USR1 requeue carries a run across allocations instead of losing it.
+#
+#SBATCH --job-name=bilateral-sweep
+#SBATCH --array=0-959
+#SBATCH --ntasks=1
+#SBATCH --cpus-per-task=1
+#SBATCH --mem=1G
+#SBATCH --time=03:00:00
+#SBATCH --requeue
+#SBATCH --signal=B:USR1@300
+#SBATCH --open-mode=append
+#SBATCH --output=slurm-%x_%A_%a.out
+
+set -euo pipefail
+
+if [ $# -ne 3 ]; then
+    echo "usage: sbatch sweep.sbatch CONFIG OUT TRAINER" >&2
+    exit 2
+fi
+config=$1
+out=$2
+trainer=$3
+index=${SLURM_ARRAY_TASK_ID:?sweep.sbatch runs as a SLURM array task (SLURM_ARRAY_TASK_ID unset)}
+task="${SLURM_ARRAY_JOB_ID:-?}_${index}"
+
+echo "$(date -Is) task $task (job ${SLURM_JOB_ID:-?}, restart ${SLURM_RESTART_COUNT:-0}) on $(hostname): run $index of $config -> $out"
+
+# Near the time limit: put this task back in the queue; the run resumes from its checkpoint.
+requeue() {
+    echo "$(date -Is) task $task: SIGUSR1 (time limit near), requeueing; the run resumes from its checkpoint"
+    scontrol requeue "$task"
+}
+trap requeue USR1
+
+export RAYON_NUM_THREADS=1
+"$trainer" sweep --config "$config" --index "$index" --out "$out" --threads 1 &
+pid=$!
+# `wait` returns early when a trapped signal arrives; wait again until the trainer has exited.
+status=0
+while true; do
+    wait "$pid" && status=0 || status=$?
+    kill -0 "$pid" 2>/dev/null || break
+done
+echo "$(date -Is) task $task: trainer exited with status $status"
+exit "$status"
