@@ -1,0 +1,438 @@
+#!/usr/bin/env bash
+# Check the reproduction report generator (issue 8) end to end on synthetic results:
+#   1. two seeded synthetic results sets (scripts/synthetic_results.py): A, the default grid
+#      (k ∈ {0.05, 0.1} only, so orderings 2 and 3 lack noise levels), and B, the same generator on
+#      the sweep's four noise levels k ∈ {0, 0.05, 0.1, 0.2}; `analysis table` on both, figures on B;
+#   2. scripts/reproduction.py on A (bare) and on B (with a run list naming two runs without
+#      results, a sweep file with its update cap, the figures);
+#   3. each report exists, names every ordering with a verdict, contains no "nan", and a rerun gives
+#      identical bytes; B's links resolve; B's headline SR, core-hours and status counts equal an
+#      independent pandas computation from the Parquet files; the study's numbers appear as typed;
+#   4. hand-computed cases of the verdict rules, the stale-table and significance guards, the run
+#      list of the real `trainer sweep --list` (configs/sweeps/reduced.toml: 96 runs, cap 2000), and
+#      that reproduction.py types no number (only 0, 1, 2 and named module constants; no study number).
+# Prints one line per check and "check_reproduction: N passed, N failed"; exits non-zero on a failure.
+# Usage: bash scripts/check_reproduction.sh   (from anywhere; env FIGURES_VENV overrides the venv path)
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+VENV="${FIGURES_VENV:-.venv-figures}"
+STAMP="$VENV/.requirements.txt"
+if [ ! -x "$VENV/bin/python" ] || ! cmp -s scripts/requirements.txt "$STAMP"; then
+    echo "check_reproduction: installing $VENV from scripts/requirements.txt" >&2
+    python3 -m venv "$VENV"
+    "$VENV/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt
+    cp scripts/requirements.txt "$STAMP"
+fi
+
+TMP="$(mktemp -d)"
+trap 'rm -rf "$TMP"' EXIT
+
+# The release binaries the check calls (already built by the workspace's release build).
+cargo build --release --quiet -p analysis -p trainer
+ANALYSIS=target/release/analysis
+TRAINER=target/release/trainer
+
+"$VENV/bin/python" - "$TMP" "$ANALYSIS" "$TRAINER" <<'PY'
+import ast
+import math
+import re
+import subprocess
+import sys
+import tomllib
+import traceback
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.parquet as pq
+
+sys.path.insert(0, "scripts")
+import reproduction as rp
+import synthetic_results
+
+TMP, ANALYSIS, TRAINER = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+PYTHON = sys.executable
+STUDY = tomllib.loads(Path("docs/study_numbers.toml").read_text())
+SWEEP_KS = (0.0, 0.05, 0.1, 0.2)  # the reduced sweep's noise levels (configs/sweeps/reduced.toml)
+SYNTHETIC_CAP = 1000  # synthetic "done" runs have 21 validations, every 50 updates: last update 1000
+results_log = []
+
+
+def check(name):
+    def wrap(fn):
+        try:
+            fn()
+            results_log.append((name, None))
+            print(f"ok   {name}")
+        except Exception as error:  # one failing check must not hide the others
+            results_log.append((name, error))
+            print(f"FAIL {name}: {error!r}")
+            traceback.print_exc()
+        return fn
+
+    return wrap
+
+
+def run(cmd):
+    proc = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+    return proc.returncode, proc.stdout, proc.stderr
+
+
+def report(results, out, *extra):
+    code, _, err = run([PYTHON, "scripts/reproduction.py", "--results", results, "--out", out, *extra])
+    assert code == 0, f"reproduction.py exited {code}: {err[-2000:]}"
+    return out.read_text(encoding="utf-8")
+
+
+def read(path):
+    return pq.read_table(str(path), use_threads=False).to_pandas(use_threads=False)
+
+
+# ---- inputs ------------------------------------------------------------------------------------
+A, B = TMP / "a", TMP / "b"
+synthetic_results.write_synthetic(A, seed=0)
+synthetic_results.NOISE_KS = SWEEP_KS  # the generator reads its grid at call time
+synthetic_results.write_synthetic(B, seed=1)
+for d in (A, B):
+    code, _, err = run([ANALYSIS, "table", d])
+    assert code == 0, f"analysis table {d}: {err}"
+code, _, err = run([PYTHON, "scripts/figures.py", "--results", B, "--out", B / "figures"])
+assert code == 0, f"figures.py: {err[-2000:]}"
+
+metrics_b = read(B / "metrics.parquet")
+run_ids_b = sorted(metrics_b["run_id"].unique())
+MISSING = [
+    ("bilateral_cc-d5-lam0.01-k0.1-seed7-000000000000", 'model="bilateral_cc" delay_steps=5'),
+    ("monolithic-lam0.01-k0.1-seed7-000000000001", 'model="monolithic"'),
+]
+lines = []
+for i, rid in enumerate(run_ids_b):
+    row = metrics_b[metrics_b["run_id"] == rid].iloc[0]
+    delay = "" if pd.isna(row["delay_steps"]) else f" delay_steps={int(row['delay_steps'])}"
+    lines.append(f'{i}\t{rid}\tmodel="{row["model"]}"{delay} seed={int(row["seed"])}')
+for j, (rid, overrides) in enumerate(MISSING):
+    lines.append(f"{len(run_ids_b) + j}\t{rid}\t{overrides}")
+RUNS = TMP / "runs.tsv"
+RUNS.write_text("\n".join(lines) + "\n")
+SWEEP = TMP / "sweep.toml"
+SWEEP.write_text(f"[set]\nmax_updates = {SYNTHETIC_CAP}\n\n[grid]\nseed = [0]\n\n[[variant]]\nmodel = \"monolithic\"\n")
+
+DOCS = TMP / "docs"
+REPORT_A = DOCS / "reproduction_a.md"
+REPORT_B = DOCS / "reproduction_b.md"
+OPTIONS_B = ["--runs", RUNS, "--sweep", SWEEP, "--figures", B / "figures"]
+text_a = report(A, REPORT_A)
+text_b = report(B, REPORT_B, *OPTIONS_B)
+TITLES = {
+    1: "Modular controllers succeed more often than the monolithic one",
+    2: "The monolithic controller is fragile at intermediate noise, and its high-noise rebound is hold-driven",
+    3: "The monolithic rebound persists at hold1.5 and collapses at hold4",
+    4: "Bi w/ CC, d>0 has the lowest co-contraction (CCI)",
+    5: "CI and DDI are larger with the channel at δ = 0",
+}
+VERDICT = r"(reproduced|not reproduced|inconclusive)"
+
+
+# ---- the reports -------------------------------------------------------------------------------
+for label, text in (("A", text_a), ("B", text_b)):
+
+    @check(f"report {label}: every ordering has a heading with a verdict, a summary row and a criterion")
+    def _(text=text):
+        for n, title in TITLES.items():
+            assert re.search(rf"^### \({n}\) {re.escape(title)}: {VERDICT}$", text, re.M), f"no heading ({n})"
+            assert re.search(rf"^\| \({n}\) \| {re.escape(title)} \| \*\*{VERDICT}\*\* \|", text, re.M), (
+                f"no summary row ({n})"
+            )
+        assert text.count("Criterion. ") == len(TITLES)
+
+    @check(f'report {label}: no "nan" (any case) and no "inf"')
+    def _(text=text):
+        assert "nan" not in text.lower(), text[max(0, text.lower().find("nan") - 80) :][:160]
+        assert not re.search(r"\binf\b", text, re.I)
+
+
+@check("rerun gives identical bytes (A bare, B with run list, sweep file and figures)")
+def _():
+    first_a, first_b = REPORT_A.read_bytes(), REPORT_B.read_bytes()
+    report(A, REPORT_A)
+    report(B, REPORT_B, *OPTIONS_B)
+    assert REPORT_A.read_bytes() == first_a and REPORT_B.read_bytes() == first_b
+
+
+@check("A: orderings 2 and 3 inconclusive for want of k = 0 and k = 0.2; 1, 4, 5 decided from the tables")
+def _():
+    assert re.search(r"^### \(2\) .*: inconclusive$", text_a, re.M)
+    assert re.search(r"^### \(3\) .*: inconclusive$", text_a, re.M)
+    assert "(a noise level has no runs)" in text_a
+    assert "No run list was given" in text_a
+
+
+@check("B: every noise level present, so no part lacks data; figures linked and every relative link resolves")
+def _():
+    assert "a noise level has no runs" not in text_b
+    assert "Not generated yet" not in text_b
+    links = re.findall(r"\]\(([^)]+)\)", text_b)
+    assert len([x for x in links if x.endswith(".png")]) == len(rp.FIGURES), links
+    for link in links:
+        assert (REPORT_B.parent / link).exists(), f"broken link {link}"
+
+
+@check("B: headline SR per column equals an independent pandas computation from metrics.parquet")
+def _():
+    rows = metrics_b[(metrics_b["condition"] == "id") & (metrics_b["lesion"] == "none")].copy()
+    keys = ["energy_lambda", "noise_k", "seed"]
+    columns = {
+        "Bi w/ CC, d>0": rows[(rows["model"] == "bilateral_cc") & rows["delay_steps"].isin([5, 10, 20])],
+        "Bi w/ CC, d=0": rows[(rows["model"] == "bilateral_cc") & (rows["delay_steps"] == 0)],
+        "Bi w/o CC": rows[rows["model"] == "bilateral"],
+        "Monolithic": rows[rows["model"] == "monolithic"],
+    }
+    for label, sel in columns.items():
+        per_setting = sel.groupby(keys)["success_rate"].mean()
+        cell = f"{per_setting.mean() * 100:.2f} % ± {per_setting.std(ddof=1) * 100:.2f}"
+        study = next(e for e in STUDY["success_rate"] if e["column"] == label)
+        typed = f"{study['mean_percent']:.2f} % ± {study['sd_percent']:.2f}"
+        assert re.search(rf"^\| {re.escape(label)} \| {re.escape(typed)} \| {re.escape(cell)} \|", text_b, re.M), (
+            label,
+            cell,
+        )
+
+
+@check("B: status counts, the two missing runs, the cap from the sweep file, core-hours from the curves")
+def _():
+    runs = metrics_b.drop_duplicates("run_id")
+    counts = runs["status"].value_counts()
+    total = len(runs) + len(MISSING)
+    row = f"| all | {counts.get('done', 0)} | {counts.get('early_stopped', 0)} | {counts.get('diverged', 0)} | 2 | {total} |"
+    assert row in text_b, row
+    for rid, _ in MISSING:
+        assert f"`{rid}`" in text_b, rid
+    assert f"Cap: {SYNTHETIC_CAP} updates (`[set] max_updates` of `sweep.toml`)" in text_b
+    curves = read(B / "curves.parquet")
+    hours = curves.groupby("run_id")["wall_seconds"].max().sum() / 3600
+    assert f"{hours:.2f} core-hours" in text_b, f"{hours:.2f}"
+
+
+@check("B: the study's CI/DDI numbers appear as typed in docs/study_numbers.toml")
+def _():
+    for entry in STUDY["lateralization"]:
+        cell = f"{entry['with_cc_mean']:.4f} ± {entry['with_cc_sd']:.4f} | {entry['without_cc_mean']:.4f} ± {entry['without_cc_sd']:.4f}"
+        assert f"| {entry['metric'].upper()} | {cell} |" in text_b, cell
+    lo = STUDY["monolithic_intermediate_noise"]["sr_min_percent"]
+    hi = STUDY["monolithic_intermediate_noise"]["sr_max_percent"]
+    assert f"study {lo:g}–{hi:g} %" in text_b
+
+
+# ---- hand-computed cases -----------------------------------------------------------------------
+def table(rows, name="table1", reference="R"):
+    """A table Parquet frame from (metric, column, mean, p_adjusted) tuples; the reference has no test."""
+    out = []
+    for metric, column, mean, p in rows:
+        tested = column != reference
+        out.append(
+            {
+                "table": name,
+                "metric": metric,
+                "column": column,
+                "reference": reference,
+                "n": 16,
+                "mean": mean,
+                "sd": 0.1,
+                "n_paired": 16.0 if tested else math.nan,
+                "n_excluded": 0.0 if tested else math.nan,
+                "statistic": 3.0 if tested else math.nan,
+                "p_value": p / 3 if tested else math.nan,
+                "p_adjusted": p if tested else math.nan,
+                "significant": (p < 0.05) if tested else None,
+                "best": False,
+                "comparisons": 3,
+                "partial_cells": 0,
+            }
+        )
+    return pd.DataFrame(out)
+
+
+@check("tested_greater: in order and p×3 = 0.01 → reproduced; p×3 = 0.2 → inconclusive; reversed → not reproduced")
+def _():
+    alpha = STUDY["protocol"]["significance_level"]
+    t = table([("m", "R", 0.5, None), ("m", "X", 0.8, 0.01)])
+    assert rp.tested_greater(t, "m", "X", "R", alpha).verdict == rp.REPRODUCED
+    t = table([("m", "R", 0.5, None), ("m", "X", 0.8, 0.2)])
+    assert rp.tested_greater(t, "m", "X", "R", alpha).verdict == rp.INCONCLUSIVE
+    t = table([("m", "R", 0.5, None), ("m", "X", 0.4, 0.01)])
+    part = rp.tested_greater(t, "m", "X", "R", alpha)
+    assert part.verdict == rp.NOT_REPRODUCED and "other order" in part.evidence
+    # the reference as the higher side: "R > X" with X's test row
+    t = table([("m", "R", 0.9, None), ("m", "X", 0.4, 0.01)])
+    assert rp.tested_greater(t, "m", "R", "X", alpha).verdict == rp.REPRODUCED
+    # a pair the table does not test (neither is the reference) → inconclusive
+    t = table([("m", "R", 0.9, None), ("m", "X", 0.4, 0.01), ("m", "Y", 0.3, 0.01)])
+    assert rp.tested_greater(t, "m", "X", "Y", alpha).verdict == rp.INCONCLUSIVE
+    assert rp.tested_greater(t, "m", "X", "Z", alpha).verdict == rp.INCONCLUSIVE
+
+
+@check("combine: all reproduced → reproduced; any not → not; a mix with inconclusive → inconclusive; none → inconclusive")
+def _():
+    R, N, I = rp.REPRODUCED, rp.NOT_REPRODUCED, rp.INCONCLUSIVE
+    assert rp.combine([R, R]) == R
+    assert rp.combine([R, I, N]) == N
+    assert rp.combine([R, I]) == I
+    assert rp.combine([]) == I
+
+
+def mono_metrics(levels):
+    """Monolithic (id, none) rows: for each k, (SR, p_reach, p_hold) set on two seeds alike."""
+    rows = []
+    for k, (sr, reach, hold) in levels.items():
+        for seed in (0, 1):
+            rows.append(
+                {
+                    "run_id": f"m-{k}-{seed}",
+                    "model": "monolithic",
+                    "delay_steps": math.nan,
+                    "energy_lambda": 0.0,
+                    "noise_k": k,
+                    "seed": seed,
+                    "condition": "id",
+                    "lesion": "none",
+                    "status": "done",
+                    "success_rate": sr,
+                    "p_reach_left": reach,
+                    "p_reach_right": reach,
+                    "p_hold_left": hold,
+                    "p_hold_right": hold,
+                }
+            )
+    return pd.DataFrame(rows)
+
+
+@check("rebound and hold-driven parts on hand-made monolithic rows (SR 0.9, 0.4, 0.5, 0.7 at k = 0 … 0.2)")
+def _():
+    study = rp.load_study(Path("docs/study_numbers.toml"))
+    # p_hold rises 0.3 → 0.8 (mean of 0.3, 0.3 → 0.8: +50 points), p_reach 0.6 → 0.7 (+10 points)
+    m = mono_metrics({0.0: (0.9, 0.95, 0.95), 0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.7, 0.7, 0.8)})
+    mono = rp.by_k(m, rp.fg.MONOLITHIC)
+    assert rp.at_k(mono, 0.1, "success_rate") == 0.5 and rp.at_k(mono, 0.1, "n") == 2
+    assert rp.rebound_part(mono, study, "id", expect=True).verdict == rp.REPRODUCED
+    assert rp.rebound_part(mono, study, "hold4", expect=False).verdict == rp.NOT_REPRODUCED
+    # SR at 0.2 equal to the one at 0.1: no rebound → persists fails, collapses holds
+    flat = rp.by_k(mono_metrics({0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.5, 0.7, 0.8)}), rp.fg.MONOLITHIC)
+    assert rp.rebound_part(flat, study, "id", expect=True).verdict == rp.NOT_REPRODUCED
+    assert rp.rebound_part(flat, study, "hold4", expect=False).verdict == rp.REPRODUCED
+    # hold-driven: through ordering_fragile's last part on a minimal Inputs
+    empty = table([("success_rate", "Bi w/ CC, d>0", 0.9, None)], reference="Bi w/ CC, d>0")
+    inputs = rp.Inputs(Path("."), m, None, {"table1": empty}, None, None, None, None, [])
+    part = rp.ordering_fragile(inputs, study).parts[-1]
+    assert part.verdict == rp.REPRODUCED, part
+    assert "Δp_hold = 50.00 % points, Δp_reach = 10.00 % points" in part.evidence, part.evidence
+    # reach-driven rebound: p_reach +40 points, p_hold +10 → not reproduced
+    m2 = mono_metrics({0.0: (0.9, 0.9, 0.9), 0.05: (0.4, 0.5, 0.6), 0.1: (0.5, 0.5, 0.6), 0.2: (0.7, 0.9, 0.7)})
+    inputs2 = rp.Inputs(Path("."), m2, None, {"table1": empty}, None, None, None, None, [])
+    assert rp.ordering_fragile(inputs2, study).parts[-1].verdict == rp.NOT_REPRODUCED
+
+
+@check("guards: a stale table1 and a `significant` flag that is not p×3 < 0.05 are refused")
+def _():
+    study = rp.load_study(Path("docs/study_numbers.toml"))
+    inputs = rp.load_inputs(B, None, None, study)
+    rp.check_table1_matches_metrics(inputs)  # the real tables pass
+    t1 = inputs.tables["table1"].copy()
+    t1.loc[(t1["metric"] == "success_rate") & (t1["column"] == "Monolithic"), "mean"] += 1e-6
+    inputs.tables["table1"] = t1
+    try:
+        rp.check_table1_matches_metrics(inputs)
+        raise AssertionError("stale table1 accepted")
+    except rp.ReportError as error:
+        assert "stale" in str(error)
+    bad = {"t": table([("m", "R", 0.5, None), ("m", "X", 0.8, 0.2)])}
+    bad["t"].loc[1, "significant"] = True
+    try:
+        rp.check_significance(bad, study.alpha)
+        raise AssertionError("inconsistent significance accepted")
+    except rp.ReportError:
+        pass
+
+
+@check("CLI errors: no tables → exit 2 naming `analysis table`; an unknown study column → exit 2")
+def _():
+    bare = TMP / "bare"
+    synthetic_results.write_synthetic(bare, seed=2)
+    code, _, err = run([PYTHON, "scripts/reproduction.py", "--results", bare, "--out", TMP / "x.md"])
+    assert code == 2 and "analysis -- table" in err, err
+    wrong = TMP / "study.toml"
+    wrong.write_text(Path("docs/study_numbers.toml").read_text().replace('"Bi w/o CC"', '"Bi without"'))
+    code, _, err = run([PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--study", wrong])
+    assert code == 2 and "unknown column" in err, err
+
+
+@check("the real run list: `trainer sweep --config configs/sweeps/reduced.toml --list` → 96 runs, 16 per variant, cap 2000")
+def _():
+    code, out, err = run([TRAINER, "sweep", "--config", "configs/sweeps/reduced.toml", "--list"])
+    assert code == 0, err
+    listed = TMP / "reduced_runs.tsv"
+    listed.write_text(out)
+    runs = rp.read_run_list(listed)
+    assert len(runs) == 96 and runs["index"].tolist() == list(range(96))
+    variants = [rp.variant_of(m, d) for m, d in zip(runs["model"], runs["delay_steps"])]
+    assert sorted(pd.Series(variants).value_counts().tolist()) == [16] * 6
+    assert rp.sweep_cap(Path("configs/sweeps/reduced.toml"), 5000)[0] == 2000
+    base = TMP / "base.toml"
+    base.write_text("model = \"monolithic\"\nmax_updates = 300\n")
+    (TMP / "with_base.toml").write_text('base = "base.toml"\n[grid]\nseed = [0]\n')
+    assert rp.sweep_cap(TMP / "with_base.toml", 5000)[0] == 300
+    (TMP / "plain.toml").write_text("[grid]\nseed = [0]\n")
+    assert rp.sweep_cap(TMP / "plain.toml", 5000)[0] == 5000
+
+
+@check("reproduction.py types no number: literals only 0, 1, 2 or named module constants; no study number in it")
+def _():
+    source = Path("scripts/reproduction.py").read_text()
+    tree = ast.parse(source)
+    constants = set()
+    for node in tree.body:  # NAME = <number> at module level, NAME in capitals
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant):
+            if all(isinstance(t, ast.Name) and t.id.isupper() for t in node.targets):
+                constants.add(id(node.value))
+    bad = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Constant) and type(node.value) in (int, float) and not isinstance(node.value, bool):
+            if node.value not in (0, 1, 2) and id(node) not in constants:
+                bad.append((node.lineno, node.value))
+    assert not bad, f"numeric literals outside named constants: {bad}"
+
+    def numbers(value):
+        if isinstance(value, dict):
+            for v in value.values():
+                yield from numbers(v)
+        elif isinstance(value, list):
+            for v in value:
+                yield from numbers(v)
+        elif isinstance(value, (int, float)) and not isinstance(value, bool) and value not in (0, 1, 2):
+            yield value
+
+    # the report's text: every string constant but docstrings (section signs "§5" are references)
+    docstrings = {
+        id(node.body[0].value)
+        for node in ast.walk(tree)
+        if isinstance(node, (ast.Module, ast.FunctionDef, ast.ClassDef))
+        and node.body
+        and isinstance(node.body[0], ast.Expr)
+        and isinstance(node.body[0].value, ast.Constant)
+    }
+    strings = [
+        node.value
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings
+    ]
+    typed = sorted({repr(v) for v in numbers(STUDY)} | {f"{v:g}" for v in numbers(STUDY)})
+    found = [
+        (t, s) for t in typed for s in strings if re.search(rf"(?<![\w.§]){re.escape(t)}(?![\w])", s)
+    ]
+    assert not found, f"study numbers typed in reproduction.py's text: {found}"
+
+
+passed = sum(1 for _, e in results_log if e is None)
+failed = len(results_log) - passed
+print(f"check_reproduction: {passed} passed, {failed} failed")
+sys.exit(1 if failed else 0)
+PY
