@@ -115,7 +115,9 @@ for j, (rid, overrides) in enumerate(MISSING):
 RUNS = TMP / "runs.tsv"
 RUNS.write_text("\n".join(lines) + "\n")
 SWEEP = TMP / "sweep.toml"
-SWEEP.write_text(f"[set]\nmax_updates = {SYNTHETIC_CAP}\n\n[grid]\nseed = [0]\n\n[[variant]]\nmodel = \"monolithic\"\n")
+SWEEP.write_text(
+    f'[set]\nmax_updates = {SYNTHETIC_CAP}\n\n[grid]\nseed = [0]\n\n[[variant]]\nmodel = "monolithic"\n'
+)
 
 DOCS = TMP / "docs"
 REPORT_A = DOCS / "reproduction_a.md"
@@ -125,7 +127,8 @@ text_a = report(A, REPORT_A)
 text_b = report(B, REPORT_B, *OPTIONS_B)
 TITLES = {
     1: "Modular controllers succeed more often than the monolithic one",
-    2: "The monolithic controller is fragile at intermediate noise, and its high-noise rebound is hold-driven",
+    2: "The monolithic controller is fragile at intermediate noise, and its high-noise rebound is "
+    "hold-driven",
     3: "The monolithic rebound persists at hold1.5 and collapses at hold4",
     4: "Bi w/ CC, d>0 has the lowest co-contraction (CCI)",
     5: "CI and DDI are larger with the channel at δ = 0",
@@ -172,7 +175,8 @@ def _():
     assert "a noise level has no runs" not in text_b
     assert "Not generated yet" not in text_b
     links = re.findall(r"\]\(([^)]+)\)", text_b)
-    assert len([x for x in links if x.endswith(".png")]) == len(rp.FIGURES), links
+    pngs = {Path(x).stem for x in links if x.endswith(".png")}
+    assert pngs == {name for name, _ in rp.FIGURES}, pngs
     for link in links:
         assert (REPORT_B.parent / link).exists(), f"broken link {link}"
 
@@ -192,7 +196,9 @@ def _():
         cell = f"{per_setting.mean() * 100:.2f} % ± {per_setting.std(ddof=1) * 100:.2f}"
         study = next(e for e in STUDY["success_rate"] if e["column"] == label)
         typed = f"{study['mean_percent']:.2f} % ± {study['sd_percent']:.2f}"
-        assert re.search(rf"^\| {re.escape(label)} \| {re.escape(typed)} \| {re.escape(cell)} \|", text_b, re.M), (
+        assert re.search(
+            rf"^\| {re.escape(label)} \| {re.escape(typed)} \| {re.escape(cell)} \|", text_b, re.M
+        ), (
             label,
             cell,
         )
@@ -203,7 +209,8 @@ def _():
     runs = metrics_b.drop_duplicates("run_id")
     counts = runs["status"].value_counts()
     total = len(runs) + len(MISSING)
-    row = f"| all | {counts.get('done', 0)} | {counts.get('early_stopped', 0)} | {counts.get('diverged', 0)} | 2 | {total} |"
+    cells = [counts.get(s, 0) for s in ("done", "early_stopped", "diverged")] + [len(MISSING), total]
+    row = "| all | " + " | ".join(str(c) for c in cells) + " |"
     assert row in text_b, row
     for rid, _ in MISSING:
         assert f"`{rid}`" in text_b, rid
@@ -213,10 +220,30 @@ def _():
     assert f"{hours:.2f} core-hours" in text_b, f"{hours:.2f}"
 
 
+@check("a run with curves but no results is reported apart as unfinished, with its core-hours")
+def _():
+    c = TMP / "c"
+    c.mkdir()
+    for name in ("metrics", "table1", "table_delta", "table_ci_ddi"):
+        (c / f"{name}.parquet").write_bytes((B / f"{name}.parquet").read_bytes())
+    curves = read(B / "curves.parquet")
+    extra = curves[curves["run_id"] == curves["run_id"].iloc[0]].copy()
+    extra["run_id"] = "monolithic-unfinished-000000000000"
+    extra["wall_seconds"] = [900.0 * (i + 1) for i in range(len(extra))]  # last: 900 s × rows
+    pd.concat([curves, extra]).to_parquet(c / "curves.parquet", index=False)
+    text = report(c, DOCS / "c.md")
+    hours = 900.0 * len(extra) / 3600
+    assert f"1 run(s) with curves but no results (unfinished), {hours:.2f} core-hours so far" in text, hours
+    # the finished runs' total is unchanged
+    total = curves.groupby("run_id")["wall_seconds"].max().sum() / 3600
+    assert f"**{total:.2f} core-hours**" in text
+
+
 @check("B: the study's CI/DDI numbers appear as typed in docs/study_numbers.toml")
 def _():
     for entry in STUDY["lateralization"]:
-        cell = f"{entry['with_cc_mean']:.4f} ± {entry['with_cc_sd']:.4f} | {entry['without_cc_mean']:.4f} ± {entry['without_cc_sd']:.4f}"
+        with_cc = f"{entry['with_cc_mean']:.4f} ± {entry['with_cc_sd']:.4f}"
+        cell = f"{with_cc} | {entry['without_cc_mean']:.4f} ± {entry['without_cc_sd']:.4f}"
         assert f"| {entry['metric'].upper()} | {cell} |" in text_b, cell
     lo = STUDY["monolithic_intermediate_noise"]["sr_min_percent"]
     hi = STUDY["monolithic_intermediate_noise"]["sr_max_percent"]
@@ -252,7 +279,9 @@ def table(rows, name="table1", reference="R"):
     return pd.DataFrame(out)
 
 
-@check("tested_greater: in order and p×3 = 0.01 → reproduced; p×3 = 0.2 → inconclusive; reversed → not reproduced")
+@check(
+    "tested_greater: in order, p×3 = 0.01 → reproduced; p×3 = 0.2 → inconclusive; reversed → not reproduced"
+)
 def _():
     alpha = STUDY["protocol"]["significance_level"]
     t = table([("m", "R", 0.5, None), ("m", "X", 0.8, 0.01)])
@@ -271,13 +300,16 @@ def _():
     assert rp.tested_greater(t, "m", "X", "Z", alpha).verdict == rp.INCONCLUSIVE
 
 
-@check("combine: all reproduced → reproduced; any not → not; a mix with inconclusive → inconclusive; none → inconclusive")
+@check(
+    "combine: all reproduced → reproduced; any not → not; reproduced + inconclusive → inconclusive; none → "
+    "inconclusive"
+)
 def _():
-    R, N, I = rp.REPRODUCED, rp.NOT_REPRODUCED, rp.INCONCLUSIVE
+    R, N, U = rp.REPRODUCED, rp.NOT_REPRODUCED, rp.INCONCLUSIVE
     assert rp.combine([R, R]) == R
-    assert rp.combine([R, I, N]) == N
-    assert rp.combine([R, I]) == I
-    assert rp.combine([]) == I
+    assert rp.combine([R, U, N]) == N
+    assert rp.combine([R, U]) == U
+    assert rp.combine([]) == U
 
 
 def mono_metrics(levels):
@@ -310,13 +342,17 @@ def mono_metrics(levels):
 def _():
     study = rp.load_study(Path("docs/study_numbers.toml"))
     # p_hold rises 0.3 → 0.8 (mean of 0.3, 0.3 → 0.8: +50 points), p_reach 0.6 → 0.7 (+10 points)
-    m = mono_metrics({0.0: (0.9, 0.95, 0.95), 0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.7, 0.7, 0.8)})
+    m = mono_metrics(
+        {0.0: (0.9, 0.95, 0.95), 0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.7, 0.7, 0.8)}
+    )
     mono = rp.by_k(m, rp.fg.MONOLITHIC)
     assert rp.at_k(mono, 0.1, "success_rate") == 0.5 and rp.at_k(mono, 0.1, "n") == 2
     assert rp.rebound_part(mono, study, "id", expect=True).verdict == rp.REPRODUCED
     assert rp.rebound_part(mono, study, "hold4", expect=False).verdict == rp.NOT_REPRODUCED
     # SR at 0.2 equal to the one at 0.1: no rebound → persists fails, collapses holds
-    flat = rp.by_k(mono_metrics({0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.5, 0.7, 0.8)}), rp.fg.MONOLITHIC)
+    flat = rp.by_k(
+        mono_metrics({0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.5, 0.7, 0.8)}), rp.fg.MONOLITHIC
+    )
     assert rp.rebound_part(flat, study, "id", expect=True).verdict == rp.NOT_REPRODUCED
     assert rp.rebound_part(flat, study, "hold4", expect=False).verdict == rp.REPRODUCED
     # hold-driven: through ordering_fragile's last part on a minimal Inputs
@@ -324,9 +360,11 @@ def _():
     inputs = rp.Inputs(Path("."), m, None, {"table1": empty}, None, None, None, None, [])
     part = rp.ordering_fragile(inputs, study).parts[-1]
     assert part.verdict == rp.REPRODUCED, part
-    assert "Δp_hold = 50.00 % points, Δp_reach = 10.00 % points" in part.evidence, part.evidence
+    assert "Δp_hold = +50.00 pp, Δp_reach = +10.00 pp" in part.evidence, part.evidence
     # reach-driven rebound: p_reach +40 points, p_hold +10 → not reproduced
-    m2 = mono_metrics({0.0: (0.9, 0.9, 0.9), 0.05: (0.4, 0.5, 0.6), 0.1: (0.5, 0.5, 0.6), 0.2: (0.7, 0.9, 0.7)})
+    m2 = mono_metrics(
+        {0.0: (0.9, 0.9, 0.9), 0.05: (0.4, 0.5, 0.6), 0.1: (0.5, 0.5, 0.6), 0.2: (0.7, 0.9, 0.7)}
+    )
     inputs2 = rp.Inputs(Path("."), m2, None, {"table1": empty}, None, None, None, None, [])
     assert rp.ordering_fragile(inputs2, study).parts[-1].verdict == rp.NOT_REPRODUCED
 
@@ -361,11 +399,16 @@ def _():
     assert code == 2 and "analysis -- table" in err, err
     wrong = TMP / "study.toml"
     wrong.write_text(Path("docs/study_numbers.toml").read_text().replace('"Bi w/o CC"', '"Bi without"'))
-    code, _, err = run([PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--study", wrong])
+    code, _, err = run(
+        [PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--study", wrong]
+    )
     assert code == 2 and "unknown column" in err, err
 
 
-@check("the real run list: `trainer sweep --config configs/sweeps/reduced.toml --list` → 96 runs, 16 per variant, cap 2000")
+@check(
+    "the real run list: `trainer sweep --config configs/sweeps/reduced.toml --list` → 96 runs, 16 per "
+    "variant, cap 2000"
+)
 def _():
     code, out, err = run([TRAINER, "sweep", "--config", "configs/sweeps/reduced.toml", "--list"])
     assert code == 0, err
@@ -373,18 +416,20 @@ def _():
     listed.write_text(out)
     runs = rp.read_run_list(listed)
     assert len(runs) == 96 and runs["index"].tolist() == list(range(96))
-    variants = [rp.variant_of(m, d) for m, d in zip(runs["model"], runs["delay_steps"])]
+    variants = [rp.variant_of(m, d) for m, d in zip(runs["model"], runs["delay_steps"], strict=True)]
     assert sorted(pd.Series(variants).value_counts().tolist()) == [16] * 6
     assert rp.sweep_cap(Path("configs/sweeps/reduced.toml"), 5000)[0] == 2000
     base = TMP / "base.toml"
-    base.write_text("model = \"monolithic\"\nmax_updates = 300\n")
+    base.write_text('model = "monolithic"\nmax_updates = 300\n')
     (TMP / "with_base.toml").write_text('base = "base.toml"\n[grid]\nseed = [0]\n')
     assert rp.sweep_cap(TMP / "with_base.toml", 5000)[0] == 300
     (TMP / "plain.toml").write_text("[grid]\nseed = [0]\n")
     assert rp.sweep_cap(TMP / "plain.toml", 5000)[0] == 5000
 
 
-@check("reproduction.py types no number: literals only 0, 1, 2 or named module constants; no study number in it")
+@check(
+    "reproduction.py types no number: literals only 0, 1, 2 or named module constants; no study number in it"
+)
 def _():
     source = Path("scripts/reproduction.py").read_text()
     tree = ast.parse(source)
@@ -395,7 +440,11 @@ def _():
                 constants.add(id(node.value))
     bad = []
     for node in ast.walk(tree):
-        if isinstance(node, ast.Constant) and type(node.value) in (int, float) and not isinstance(node.value, bool):
+        if (
+            isinstance(node, ast.Constant)
+            and type(node.value) in (int, float)
+            and not isinstance(node.value, bool)
+        ):
             if node.value not in (0, 1, 2) and id(node) not in constants:
                 bad.append((node.lineno, node.value))
     assert not bad, f"numeric literals outside named constants: {bad}"
@@ -425,9 +474,7 @@ def _():
         if isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in docstrings
     ]
     typed = sorted({repr(v) for v in numbers(STUDY)} | {f"{v:g}" for v in numbers(STUDY)})
-    found = [
-        (t, s) for t in typed for s in strings if re.search(rf"(?<![\w.§]){re.escape(t)}(?![\w])", s)
-    ]
+    found = [(t, s) for t in typed for s in strings if re.search(rf"(?<![\w.§]){re.escape(t)}(?![\w])", s)]
     assert not found, f"study numbers typed in reproduction.py's text: {found}"
 
 

@@ -190,6 +190,18 @@ def pct(x, spec: str = ".2f") -> str:
     return "n/a" if _missing(x) else f"{format(float(x) * PERCENT, spec)} %"
 
 
+def pp(x) -> str:
+    """A difference of fractions in percentage points, signed."""
+    return "n/a" if _missing(x) else f"{format(float(x) * PERCENT, '+.2f')} pp"
+
+
+def metric_text(metric: str, x) -> str:
+    """A metric's value as the report prints it: SR in percent, CI/DDI with four decimals."""
+    if metric == "success_rate":
+        return pct(x)
+    return num(x, LAT) if metric in ("ci", "ddi") else num(x)
+
+
 def pval(x) -> str:
     return num(x, ".3g")
 
@@ -385,12 +397,11 @@ def tested_greater(table: pd.DataFrame, metric: str, higher: str, lower: str, al
     test = a if pd.notna(a["p_adjusted"]) else b
     if pd.isna(test["p_adjusted"]) or test["reference"] not in (higher, lower):
         return Part(claim, f"{table['table'].iloc[0]} does not test {higher} against {lower}", INCONCLUSIVE)
-    show = pct if metric == "success_rate" else num
     significant = float(test["p_adjusted"]) < alpha
     evidence = (
-        f"{show(a['mean'])} vs {show(b['mean'])}; paired Wilcoxon over {int(test['n_paired'])} matched "
-        f"settings: W = {num(test['statistic'])}, p = {pval(test['p_value'])}, "
-        f"p×{int(test['comparisons'])} = {pval(test['p_adjusted'])} "
+        f"{metric_text(metric, a['mean'])} vs {metric_text(metric, b['mean'])}; paired Wilcoxon "
+        f"over {int(test['n_paired'])} matched settings: W = {num(test['statistic'])}, "
+        f"p = {pval(test['p_value'])}, p×{int(test['comparisons'])} = {pval(test['p_adjusted'])} "
         f"({'significant' if significant else 'not significant'})"
     )
     if _missing(a["mean"]) or _missing(b["mean"]):
@@ -558,7 +569,7 @@ def ordering_fragile(inputs: Inputs, study: Study) -> Ordering:
         for name in mid
     }
     evidence = (
-        f"Δp_hold = {pct(delta['p_hold'])} points, Δp_reach = {pct(delta['p_reach'])} points "
+        f"Δp_hold = {pp(delta['p_hold'])}, Δp_reach = {pp(delta['p_reach'])} "
         f"(k = {kval(study.rebound_k)} minus the mean over k ∈ {mids})"
     )
     claim = "the rebound is hold-driven: Δp_hold > 0 and Δp_hold > Δp_reach"
@@ -664,7 +675,8 @@ def variant_order() -> list[str]:
     return [c.label for c in fg.PER_DELTA_COLUMNS]
 
 
-def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Path) -> str:
+def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Path, figures_dir: Path) -> str:
+    """Size, status counts (with missing runs), the update cap and the compute of the sweep."""
     metrics = inputs.metrics
     lines = ["## The sweep", ""]
     grid = {
@@ -683,12 +695,7 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
     rows = []
     for column in fg.STUDY_COLUMNS:
         row = table_row(table1, "success_rate", column.label)
-        col_runs = runs[
-            [
-                variant_of(m, d) in _variant_labels(column)
-                for m, d in zip(runs["model"], runs["delay_steps"], strict=True)
-            ]
-        ]
+        col_runs = runs[runs["variant"].isin(_variant_labels(column))]
         rows.append(
             [
                 column.label,
@@ -711,8 +718,9 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
         ]
         missing = listed[~listed["run_id"].isin(runs.index)].sort_values("index")
         extra = sorted(set(runs.index) - set(listed["run_id"]))
-    statuses = [s for s in STATUSES if s in set(runs["status"]) or s != "running"]
-    statuses += sorted(set(runs["status"]) - set(statuses))
+    present = set(runs["status"])  # `running` gets a column only when a run has it
+    statuses = [s for s in STATUSES if s != "running" or s in present]
+    statuses += sorted(present - set(statuses))
     headers = ["variant"] + [s.replace("_", " ") for s in statuses] + ["missing", "total"]
     rows = []
     for variant in [*variant_order(), "all"]:
@@ -762,33 +770,34 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
     done = runs[runs["status"] == "done"]
     observed = sorted({int(u) for u in done["last_update"].dropna()})
     cap, cap_text = update_cap(inputs, runs)
+    n_stopped = int((runs["status"] == "early_stopped").sum())
+    n_diverged = int((runs["status"] == "diverged").sum())
+    lines.append(f"- Cap: {cap_text}; the protocol's default is {study.max_updates_default} (PROTOCOL §3).")
     lines.append(
-        f"Cap: {cap_text}; the protocol's default is {study.max_updates_default} (PROTOCOL §3). "
-        f"Of {len(runs)} runs, {len(done)} reached the cap (`done`), "
-        f"{int((runs['status'] == 'early_stopped').sum())} stopped early (patience exhausted) and "
-        f"{int((runs['status'] == 'diverged').sum())} diverged."
+        f"- Of {len(runs)} runs, {len(done)} reached the cap (`done`), {n_stopped} stopped early "
+        f"(patience exhausted) and {n_diverged} diverged."
     )
     if cap is not None and observed and observed != [cap]:
-        lines.append("")
-        lines.append(f"Warning: the `done` runs' last updates {observed} differ from the cap {cap}.")
+        lines.append(f"- Warning: the `done` runs' last updates {observed} differ from the cap {cap}.")
     if len(done) and inputs.curves is not None:
         improving = done[done["best_update"] == done["last_update"]]
+        by_variant = "; ".join(f"{v}: {n}" for v, n in _count_by_variant(improving))
         lines.append(
-            f"{len(improving)} of the {len(done)} capped runs had their lowest validation loss at the cap "
-            "itself, i.e. were still improving when stopped"
-            + (
-                ": " + ", ".join(f"{v} {n}" for v, n in _count_by_variant(improving))
-                if len(improving)
-                else ""
-            )
-            + "."
+            f"- {len(improving)} of the {len(done)} capped runs had their lowest validation loss at the cap "
+            "itself, i.e. were still improving when stopped" + (f" ({by_variant})." if by_variant else ".")
         )
     stopped = runs[runs["status"] == "early_stopped"]
     if len(stopped) and stopped["last_update"].notna().any():
         ends = stopped["last_update"]
         lines.append(
-            f"Early-stopped runs ended after {num(ends.min(), '.0f')}–{num(ends.max(), '.0f')} updates "
+            f"- Early-stopped runs ended after {num(ends.min(), '.0f')}–{num(ends.max(), '.0f')} updates "
             f"(median {num(ends.median(), '.0f')})."
+        )
+    curves_png = figures_dir / "learning_curves.png"
+    if curves_png.exists():
+        lines.append(
+            f"- Learning curves (validation SR and loss against update, per column): "
+            f"[`learning_curves.png`]({rel(curves_png, out_dir)})."
         )
     lines.append("")
     lines.append(_updates_table(runs))
@@ -813,7 +822,16 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
     )
     if len(timed) < len(runs):
         lines.append("")
-        lines.append(f"{len(runs) - len(timed)} run(s) have no curves and no recorded time.")
+        lines.append(f"{len(runs) - len(timed)} run(s) with results have no curves and no recorded time.")
+    if inputs.curves is not None:
+        unfinished = inputs.curves[~inputs.curves["run_id"].isin(runs.index)]
+        if not unfinished.empty:
+            hours = unfinished.groupby("run_id")["wall_seconds"].max().sum() / SECONDS_PER_HOUR
+            lines.append("")
+            lines.append(
+                f"Not counted above: {unfinished['run_id'].nunique()} run(s) with curves but no results "
+                f"(unfinished), {num(hours, '.2f')} core-hours so far."
+            )
     lines.append("")
     return "\n".join(lines)
 
@@ -873,7 +891,7 @@ def section_headline(inputs: Inputs, study: Study, results_rel: str) -> str:
     lines.append(
         "Success rate SR (PROTOCOL §5), mean ± sample sd over matched settings (λ, k, seed), (id, none) "
         f"rows; {DPOS_LABEL} averages δ ∈ {_klist(fg.DELTAS_POSITIVE)} within each setting. Ours from "
-        "`table1.parquet`; the study's from `docs/study_numbers.toml` "
+        f"`table1.parquet`; the study's from `{study.path.name}` "
         f"({study.design['matched_settings_per_column']} settings per column). p: our paired Wilcoxon "
         f"against {DPOS_LABEL}, Bonferroni ×{comparisons(table1)}."
     )
@@ -898,7 +916,7 @@ def section_headline(inputs: Inputs, study: Study, results_rel: str) -> str:
         )
     lines.append(
         md_table(
-            ["column", "study SR", "our SR", "ours − study (points)", "settings", f"p×{comparisons(table1)}"],
+            ["column", "study SR", "our SR", "ours − study (pp)", "settings", f"p×{comparisons(table1)}"],
             rows,
         )
     )
@@ -1148,7 +1166,7 @@ def render(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) ->
         "\n".join(header),
         section_summary(items),
         section_headline(inputs, study, results_rel),
-        section_sweep(inputs, study, runs, out_dir),
+        section_sweep(inputs, study, runs, out_dir, figures_dir),
         section_orderings(items),
         section_figures(figures_dir, out_dir),
         section_differences(inputs, study, runs),
