@@ -40,12 +40,36 @@ pub(crate) struct Element {
     pub(crate) d: [[f64; 3]; BLOCKS],
 }
 
+/// 1 / l_ce per muscle (1/m): divisions by constants become multiplications.
+const INV_L_CE: [f64; MUSCLES] = {
+    let mut v = [0.0; MUSCLES];
+    let mut i = 0;
+    while i < MUSCLES {
+        v[i] = 1.0 / L_CE_OPT_M[i];
+        i += 1;
+    }
+    v
+};
+/// 1 / v_max per muscle (s/m).
+const INV_V_MAX: [f64; MUSCLES] = {
+    let mut v = [0.0; MUSCLES];
+    let mut i = 0;
+    while i < MUSCLES {
+        v[i] = 1.0 / (V_MAX_PER_L_CE_PER_S * L_CE_OPT_M[i]);
+        i += 1;
+    }
+    v
+};
+/// 1 / 0.66² of the force–length parabola (1).
+const INV_FL_WIDTH_SQ: f64 = 1.0 / (FL_WIDTH * FL_WIDTH);
+
 /// The Hill model of PROTOCOL §1.3 for muscle `m` at activation `a`, musculotendon length `l`
 /// (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand).
 #[inline(always)]
 pub(crate) fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
     let (l_se, l_ce, f_max) = (L_SE_M[m], L_CE_OPT_M[m], F_MAX_N[m]);
-    let (l_pe, v_max) = (PE_SLACK_RATIO * l_ce, V_MAX_PER_L_CE_PER_S * l_ce);
+    let l_pe = PE_SLACK_RATIO * l_ce;
+    let (inv_l_ce, inv_v_max) = (INV_L_CE[m], INV_V_MAX[m]);
     // Derivatives are carried as [∂/∂a, ∂/∂ℓ, ∂/∂v].
     let stretch = l - l_se;
     let (len, d_len) = if stretch >= 0.0 {
@@ -53,23 +77,23 @@ pub(crate) fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
     } else {
         (0.0, 0.0)
     };
-    let len_n = len / l_ce;
-    let d_len_n = d_len / l_ce;
-    let vel_n = v / v_max;
-    let d_vel_n = 1.0 / v_max;
+    let len_n = len * inv_l_ce;
+    let d_len_n = d_len * inv_l_ce;
+    let vel_n = v * inv_v_max;
+    let d_vel_n = inv_v_max;
     let over = len - l_pe;
     let (strain, d_strain) = if over >= 0.0 {
-        (over / l_ce, d_len / l_ce)
+        (over * inv_l_ce, d_len * inv_l_ce)
     } else {
         (0.0, 0.0)
     };
     let f_pe = PE_STIFFNESS * strain * strain;
     let d_f_pe = 2.0 * PE_STIFFNESS * strain * d_strain;
-    let x = 1.0 - (len_n - 1.0) * (len_n - 1.0) / (FL_WIDTH * FL_WIDTH);
+    let x = 1.0 - (len_n - 1.0) * (len_n - 1.0) * INV_FL_WIDTH_SQ;
     let (f_ce, d_f_ce) = if x < FL_MIN {
         (FL_MIN, 0.0)
     } else {
-        (x, -2.0 * (len_n - 1.0) / (FL_WIDTH * FL_WIDTH) * d_len_n)
+        (x, -2.0 * (len_n - 1.0) * INV_FL_WIDTH_SQ * d_len_n)
     };
     let (a_rel, d_a_rel) = if len_n > 1.0 {
         (FV_A_REL * f_ce, FV_A_REL * d_f_ce)
@@ -86,23 +110,25 @@ pub(crate) fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
     // ∂/∂a and ∂/∂ℓ of the intermediate quantities (none depends on v).
     let f_iso = f_ce * a;
     let df_iso = [f_ce, d_f_ce * a];
-    let d0 = a * (f_ce + a_rel) / b_rel;
+    let inv_b = 1.0 / b_rel;
+    let d0 = a * (f_ce + a_rel) * inv_b;
     let dd0 = [
-        (f_ce + a_rel) / b_rel - d0 * d_b_rel / b_rel,
-        a * (d_f_ce + d_a_rel) / b_rel,
+        (f_ce + a_rel) * inv_b - d0 * d_b_rel * inv_b,
+        a * (d_f_ce + d_a_rel) * inv_b,
     ];
     let pn = 0.5 * f_iso;
     let pd = FV_SLOPE_AS - 2.0 * d0;
-    let p1 = -pn / pd;
-    let p2 = pn * pn / pd;
+    let inv_pd = 1.0 / pd;
+    let p1 = -pn * inv_pd;
+    let p2 = pn * pn * inv_pd;
     let p3 = -FV_ECCENTRIC_ASYMPTOTE * f_iso;
     let mut dp1 = [0.0; 2];
     let mut dp2 = [0.0; 2];
     let mut dp3 = [0.0; 2];
     for k in 0..2 {
         let (dpn, dpd) = (0.5 * df_iso[k], -2.0 * dd0[k]);
-        dp1[k] = -(dpn * pd - pn * dpd) / (pd * pd);
-        dp2[k] = (2.0 * pn * dpn * pd - pn * pn * dpd) / (pd * pd);
+        dp1[k] = -(dpn * pd - pn * dpd) * inv_pd * inv_pd;
+        dp2[k] = (2.0 * pn * dpn * pd - pn * pn * dpd) * inv_pd * inv_pd;
         dp3[k] = -FV_ECCENTRIC_ASYMPTOTE * df_iso[k];
     }
     let d_b = [d_b_rel, 0.0];
@@ -132,8 +158,10 @@ pub(crate) fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
             [dp1[0], dp1[1], 1.0],
         )
     };
-    let f_v = num / den;
-    let df_v: [f64; 3] = std::array::from_fn(|k| (dnum[k] * den - num * dden[k]) / (den * den));
+    let inv_den = 1.0 / den;
+    let f_v = num * inv_den;
+    let df_v: [f64; 3] =
+        std::array::from_fn(|k| (dnum[k] * den - num * dden[k]) * inv_den * inv_den);
     let (active, d_active) = if f_v >= 0.0 {
         (f_v, [df_v[0], df_v[1], df_v[2] * d_vel_n])
     } else {

@@ -282,14 +282,15 @@ fn forward<T: Float>(
         let io = layout.row(r, n);
         let x = row_in(state, full, n, command, load, &io, r);
         let t = step_kernel::forward(&x, &bounds, T::PRECISION);
+        let d = step_kernel::derived(&t);
         let mut put = |k: usize, values: &[f64; W]| {
             let base = (k * n + r) * W;
             for (o, &v) in out[base..base + W].iter_mut().zip(values) {
                 *o = T::put(v);
             }
         };
-        let [x_own, y_own] = t.hand_new;
-        let [vx, vy] = t.hand_velocity_new;
+        let [x_own, y_own] = d.hand_new;
+        let [vx, vy] = d.hand_velocity_new;
         put(
             JOINT,
             &[
@@ -302,17 +303,17 @@ fn forward<T: Float>(
             ],
         );
         put(ACTIVATION, &t.a_new);
-        put(FORCE, &t.muscle[muscle_fused::FORCE]);
-        put(TRIG, &t.trig_new.to_array());
-        put(LENGTH, &t.muscle[muscle_fused::LENGTH]);
+        put(FORCE, &d.muscle[muscle_fused::FORCE]);
+        put(TRIG, &d.trig_new.to_array());
+        put(LENGTH, &d.muscle[muscle_fused::LENGTH]);
         put(VELOCITY, &t.paths.v);
-        put(F_PE, &t.muscle[muscle_fused::F_PE]);
-        put(F_CE, &t.muscle[muscle_fused::F_CE]);
-        put(ACTIVE, &t.muscle[muscle_fused::ACTIVE]);
-        put(MT_LENGTH, &t.paths_new.l);
-        put(MT_VELOCITY, &t.paths_new.v);
-        put(MOMENT_ARM, &t.paths_new.r[0]);
-        put(MOMENT_ARM + 1, &t.paths_new.r[1]);
+        put(F_PE, &d.muscle[muscle_fused::F_PE]);
+        put(F_CE, &d.muscle[muscle_fused::F_CE]);
+        put(ACTIVE, &d.muscle[muscle_fused::ACTIVE]);
+        put(MT_LENGTH, &d.paths_new.l);
+        put(MT_VELOCITY, &d.paths_new.v);
+        put(MOMENT_ARM, &d.paths_new.r[0]);
+        put(MOMENT_ARM + 1, &d.paths_new.r[1]);
         put(
             HAND,
             &[
@@ -338,6 +339,7 @@ fn backward<T: Float>(
     state_dims: &[usize],
     command: &[T],
     load: &[T],
+    res: &[T],
     grad: &[T],
     want: [bool; 3],
 ) -> Grads<T> {
@@ -352,6 +354,7 @@ fn backward<T: Float>(
         let io = layout.row(r, n);
         let x = row_in(state, full, n, command, load, &io, r);
         let t = step_kernel::forward(&x, &bounds, T::PRECISION);
+        let trig_new = Trig::from_array(std::array::from_fn(|c| res[(TRIG * n + r) * W + c].get()));
         let blk = |k: usize| -> [f64; W] {
             let base = (k * n + r) * W;
             std::array::from_fn(|c| grad[base + c].get())
@@ -376,7 +379,7 @@ fn backward<T: Float>(
         g.muscle[muscle_fused::F_CE] = blk(F_CE);
         g.muscle[muscle_fused::ACTIVE] = blk(ACTIVE);
         g.muscle[muscle_fused::LENGTH] = blk(LENGTH);
-        let gi = step_kernel::backward(&x, &t, &g);
+        let gi = step_kernel::backward(&x, &t, &trig_new, &g);
         if let Some(gs) = g_state.as_mut() {
             let mut set = |k: usize, c: usize, v: f64| gs[(k * n + r) * W + c] = T::put(v);
             for j in 0..JOINTS {
@@ -454,7 +457,7 @@ impl CustomOp3 for FusedStep {
         state: &Tensor,
         command: &Tensor,
         load: &Tensor,
-        _res: &Tensor,
+        res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let want = [state.track_op(), command.track_op(), load.track_op()];
@@ -463,8 +466,14 @@ impl CustomOp3 for FusedStep {
         let (cs, cl) = command.storage_and_layout();
         let (ls, ll) = load.storage_and_layout();
         let (gs, gl) = grad.storage_and_layout();
-        let (Storage::Cpu(ss), Storage::Cpu(cs), Storage::Cpu(ls), Storage::Cpu(gs)) =
-            (&*ss, &*cs, &*ls, &*gs)
+        let (rs, rl) = res.storage_and_layout();
+        let (
+            Storage::Cpu(ss),
+            Storage::Cpu(cs),
+            Storage::Cpu(ls),
+            Storage::Cpu(gs),
+            Storage::Cpu(rs),
+        ) = (&*ss, &*cs, &*ls, &*gs, &*rs)
         else {
             return Err(op_error("backward needs CPU tensors".into()));
         };
@@ -476,6 +485,7 @@ impl CustomOp3 for FusedStep {
                     sl.dims(),
                     elements(cs, cl, "command")?,
                     elements(ls, ll, "load")?,
+                    elements(rs, rl, "result")?,
                     elements(gs, gl, "grad")?,
                     want,
                 );
@@ -488,6 +498,7 @@ impl CustomOp3 for FusedStep {
                     sl.dims(),
                     elements(cs, cl, "command")?,
                     elements(ls, ll, "load")?,
+                    elements(rs, rl, "result")?,
                     elements(gs, gl, "grad")?,
                     want,
                 );

@@ -71,13 +71,13 @@ impl Trig {
     #[inline(always)]
     pub(crate) fn of(th: [f64; JOINTS]) -> Self {
         let (s1, c1) = th[0].sin_cos();
-        let (s12, c12) = (th[0] + th[1]).sin_cos();
         let (s2, c2) = th[1].sin_cos();
+        // Angle addition instead of a third sin_cos (same values to ~1e-16).
         Self {
             c1,
             s1,
-            c12,
-            s12,
+            c12: c1 * c2 - s1 * s2,
+            s12: s1 * c2 + c1 * s2,
             c2,
             s2,
         }
@@ -233,7 +233,7 @@ pub(crate) struct RowIn {
     pub load: [f64; 2],
 }
 
-/// Every intermediate of one row's forward pass, as [`backward`] needs it.
+/// Every intermediate of stages 1–4 of one row's forward pass, as [`backward`] needs it.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Tape {
     // ---- activation dynamics
@@ -243,22 +243,27 @@ pub(crate) struct Tape {
     ah_pass: [bool; MUSCLES],
     s: [f64; MUSCLES],
     act: [bool; MUSCLES],
-    tau: [f64; MUSCLES],
+    inv_tau: [f64; MUSCLES],
     a_pass: [bool; MUSCLES],
     // ---- current geometry and skeleton
     /// Geometry of the current state (its velocities are the muscle state's velocity output).
     pub paths: Paths,
     rhs: [f64; JOINTS],
-    det: f64,
+    inv_det: f64,
     alpha: [f64; JOINTS],
     th_pass: [bool; JOINTS],
     w_pass: [bool; JOINTS],
     blocked: [bool; JOINTS],
-    // ---- outputs (new state and derived)
-    /// New joint angles, velocities, activation (stored precision).
+    // ---- the new state (stored precision)
+    /// New joint angles (rad), velocities (rad/s) and activation (1).
     pub th_new: [f64; JOINTS],
     pub w_new: [f64; JOINTS],
     pub a_new: [f64; MUSCLES],
+}
+
+/// The outputs of one row beyond the new state: the muscle (stage 3) and stage 5.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Derived {
     /// Muscle outputs per block of `muscle_fused` (force, f_pe, f_ce, active, length).
     pub muscle: [[f64; MUSCLES]; muscle_fused::BLOCKS],
     /// Trigonometry, geometry, hand position and velocity of the new state (own frame).
@@ -312,7 +317,8 @@ fn inertia(c2: f64) -> (f64, f64, f64, f64) {
     (C12, adj12, adj22, det)
 }
 
-/// The forward pass of one row (stages in the order of [`crate::arm::step`]).
+/// Stages 1–4 of one row's forward pass (the order of [`crate::arm::step`]), without the
+/// muscle's outputs (see [`derived`]).
 #[inline(always)]
 pub(crate) fn forward(x: &RowIn, b: &Bounds, p: Precision) -> Tape {
     let mut t = Tape::default();
@@ -323,12 +329,12 @@ pub(crate) fn forward(x: &RowIn, b: &Bounds, p: Precision) -> Tape {
         (t.ah[i], t.ah_pass[i]) = clip(x.a[i], b.a_min, b.one);
         t.s[i] = TAU_SCALE_OFFSET + TAU_SCALE_SLOPE * t.ah[i];
         t.act[i] = t.e[i] > t.ah[i];
-        t.tau[i] = if t.act[i] {
-            TAU_ACT_S * t.s[i]
+        t.inv_tau[i] = if t.act[i] {
+            1.0 / (TAU_ACT_S * t.s[i])
         } else {
-            TAU_DEACT_S / t.s[i]
+            t.s[i] * (1.0 / TAU_DEACT_S)
         };
-        rate[i] = (t.e[i] - t.ah[i]) / t.tau[i];
+        rate[i] = (t.e[i] - t.ah[i]) * t.inv_tau[i];
     }
     // 2. Joint acceleration from the current forces, moment arms and load.
     t.paths = Paths::of(x.th, x.w);
@@ -350,20 +356,16 @@ pub(crate) fn forward(x: &RowIn, b: &Bounds, p: Precision) -> Tape {
     rhs[1] -= D12 * tr.s2 * w1 * w1;
     let (adj11, adj12, adj22, det) = inertia(tr.c2);
     t.rhs = rhs;
-    t.det = det;
+    t.inv_det = 1.0 / det;
     t.alpha = [
-        (adj11 * rhs[0] + adj12 * rhs[1]) / det,
-        (adj12 * rhs[0] + adj22 * rhs[1]) / det,
+        (adj11 * rhs[0] + adj12 * rhs[1]) * t.inv_det,
+        (adj12 * rhs[0] + adj22 * rhs[1]) * t.inv_det,
     ];
-    // 3. New activation and the muscle on the current geometry.
+    // 3. New activation (its muscle state is in [`derived`]).
     for i in 0..MUSCLES {
         let (a_new, pass) = clip(x.a[i] + rate[i] * DT_S, b.a_min, b.one);
         t.a_pass[i] = pass;
         t.a_new[i] = p.round(a_new);
-        let m = element(i, t.a_new[i], t.paths.l[i], t.paths.v[i]);
-        for k in 0..muscle_fused::BLOCKS {
-            t.muscle[k][i] = m.out[k];
-        }
     }
     // 4. Euler step of the skeleton with joint limits.
     for j in 0..JOINTS {
@@ -383,12 +385,25 @@ pub(crate) fn forward(x: &RowIn, b: &Bounds, p: Precision) -> Tape {
             th_pre
         });
     }
-    // 5. Geometry, trigonometry and hand of the new state.
-    t.trig_new = Trig::of(t.th_new);
-    t.paths_new = Paths::of(t.th_new, t.w_new);
-    t.hand_new = t.trig_new.hand();
-    t.hand_velocity_new = t.trig_new.hand_velocity(t.w_new);
     t
+}
+
+/// The muscle state of the new activation on the current geometry (stage 3) and the geometry,
+/// trigonometry and hand of the new joint state (stage 5), from the tape `t`.
+#[inline(always)]
+pub(crate) fn derived(t: &Tape) -> Derived {
+    let mut d = Derived::default();
+    for i in 0..MUSCLES {
+        let m = element(i, t.a_new[i], t.paths.l[i], t.paths.v[i]);
+        for k in 0..muscle_fused::BLOCKS {
+            d.muscle[k][i] = m.out[k];
+        }
+    }
+    d.trig_new = Trig::of(t.th_new);
+    d.paths_new = Paths::of(t.th_new, t.w_new);
+    d.hand_new = d.trig_new.hand();
+    d.hand_velocity_new = d.trig_new.hand_velocity(t.w_new);
+    d
 }
 
 /// Gradients of a loss with respect to every output of one row (own frame; the caller maps the
@@ -422,14 +437,15 @@ pub(crate) struct RowGradIn {
 }
 
 /// Reverse-mode pass of one row: the gradients of the inputs `x` from the gradients `g` of the
-/// outputs, through the forward tape `t` of `x`.
+/// outputs, through the forward tape `t` of `x`; `trig_new` is the trigonometry of the new angles
+/// as the forward pass wrote it.
 #[inline(always)]
-pub(crate) fn backward(x: &RowIn, t: &Tape, g: &RowGradOut) -> RowGradIn {
+pub(crate) fn backward(x: &RowIn, t: &Tape, trig_new: &Trig, g: &RowGradOut) -> RowGradIn {
     let mut out = RowGradIn::default();
     // 5. New geometry, trigonometry and hand → new joint state.
     let mut g_th_new = g.th;
     let mut g_w_new = g.w;
-    t.paths_new.backward(
+    Paths::of(t.th_new, t.w_new).backward(
         t.w_new,
         &g.l_new,
         &g.v_new,
@@ -437,7 +453,7 @@ pub(crate) fn backward(x: &RowIn, t: &Tape, g: &RowGradOut) -> RowGradIn {
         &mut g_th_new,
         &mut g_w_new,
     );
-    let tn = &t.trig_new;
+    let tn = trig_new;
     let mut gt = TrigGrad {
         c1: g.trig[0],
         s1: g.trig[1],
@@ -487,15 +503,16 @@ pub(crate) fn backward(x: &RowIn, t: &Tape, g: &RowGradOut) -> RowGradIn {
     // 2. Acceleration α = adj(M) rhs / det M.
     let tr = &x.trig;
     let (adj11, adj12, adj22, det) = inertia(tr.c2);
+    let _ = det;
     let g_rhs = [
-        (adj11 * g_alpha[0] + adj12 * g_alpha[1]) / det,
-        (adj12 * g_alpha[0] + adj22 * g_alpha[1]) / det,
+        (adj11 * g_alpha[0] + adj12 * g_alpha[1]) * t.inv_det,
+        (adj12 * g_alpha[0] + adj22 * g_alpha[1]) * t.inv_det,
     ];
     let rhs = t.rhs;
     let d_det = C12 * D11 - 2.0 * (C12 + D12 * tr.c2) * D12;
     let d_alpha_c2 = [
-        (-D12 * rhs[1] - t.alpha[0] * d_det) / t.det,
-        (-D12 * rhs[0] + D11 * rhs[1] - t.alpha[1] * d_det) / t.det,
+        (-D12 * rhs[1] - t.alpha[0] * d_det) * t.inv_det,
+        (-D12 * rhs[0] + D11 * rhs[1] - t.alpha[1] * d_det) * t.inv_det,
     ];
     let mut gtc = TrigGrad {
         c2: g_alpha[0] * d_alpha_c2[0] + g_alpha[1] * d_alpha_c2[1],
@@ -532,14 +549,15 @@ pub(crate) fn backward(x: &RowIn, t: &Tape, g: &RowGradOut) -> RowGradIn {
     // 1. Activation rate ȧ = (e − â) / τ.
     for i in 0..MUSCLES {
         let gr = g_rate[i];
-        let tau = t.tau[i];
+        // ȧ = (e − â) / τ(â): ∂ȧ/∂e = 1/τ, ∂ȧ/∂â = −1/τ − (e − â) τ'(â) / τ².
+        let inv_tau = t.inv_tau[i];
         let d_tau = if t.act[i] {
             TAU_ACT_S * TAU_SCALE_SLOPE
         } else {
             -TAU_DEACT_S * TAU_SCALE_SLOPE / (t.s[i] * t.s[i])
         };
-        let g_e = gr / tau;
-        let g_ah = -gr / tau - gr * (t.e[i] - t.ah[i]) / (tau * tau) * d_tau;
+        let g_e = gr * inv_tau;
+        let g_ah = -gr * inv_tau - gr * (t.e[i] - t.ah[i]) * inv_tau * inv_tau * d_tau;
         if t.e_pass[i] {
             out.u[i] = g_e;
         }

@@ -1,6 +1,7 @@
-//! Golden test: replays MotorNet 0.3.0 reference trajectories through `arm::reset` / `arm::step`
-//! in f32 and compares every recorded state (joint, cartesian, muscle 7 × 6, geometry 4 × 6)
-//! after reset and after every step, within 1e-4 absolute or 1e-4 relative.
+//! Golden test: replays MotorNet 0.3.0 reference trajectories through `arm::reset_using` /
+//! `arm::step` in f32 on both step paths (the fused custom op and the composed reference) and
+//! compares every recorded state (joint, cartesian, muscle 7 × 6, geometry 4 × 6) after reset and
+//! after every step, within 1e-4 absolute or 1e-4 relative.
 //!
 //! File: `$GOLDEN_ARM26` if set, else `$CARGO_MANIFEST_DIR/../../../shared/golden/arm26_motornet.json`.
 //! Run: `cargo test --release -p plant golden -- --nocapture`.
@@ -9,7 +10,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use candle_core::{DType, Device, Tensor};
-use plant::{arm, ArmState, JointState};
+use plant::{arm, ArmConstants, ArmState, JointState, StepPath};
 use serde::Deserialize;
 
 const TOLERANCE: f64 = 1e-4;
@@ -144,15 +145,26 @@ impl Mismatches {
 
 #[test]
 fn golden() {
-    let path = golden_path();
-    let text = std::fs::read_to_string(&path)
-        .unwrap_or_else(|e| panic!("cannot read golden file {}: {e}", path.display()));
+    let mut cases = None;
+    for path in [StepPath::Fused, StepPath::Reference] {
+        let checked = golden_on(path);
+        assert!(cases.is_none_or(|c| c == checked));
+        cases = Some(checked);
+    }
+    println!("checked {} cases", cases.unwrap_or(0));
+}
+
+/// Replays every case on `path`; returns the number of cases checked.
+fn golden_on(path: StepPath) -> usize {
+    let file_path = golden_path();
+    let text = std::fs::read_to_string(&file_path)
+        .unwrap_or_else(|e| panic!("cannot read golden file {}: {e}", file_path.display()));
     let file: GoldenFile = serde_json::from_str(&text)
-        .unwrap_or_else(|e| panic!("cannot parse golden file {}: {e}", path.display()));
+        .unwrap_or_else(|e| panic!("cannot parse golden file {}: {e}", file_path.display()));
     assert!(
         !file.cases.is_empty(),
         "golden file {} has zero cases",
-        path.display()
+        file_path.display()
     );
 
     // Cases with the same number of steps run together as one batch (rows must not interact).
@@ -199,7 +211,8 @@ fn golden() {
         let init = Tensor::from_vec(init, (n, 4), &dev).unwrap();
         let joint =
             JointState::new(init.narrow(1, 0, 2).unwrap(), init.narrow(1, 2, 2).unwrap()).unwrap();
-        let mut state = arm::reset(&joint).unwrap();
+        let constants = ArmConstants::new(&dev, DType::F32).unwrap();
+        let mut state = arm::reset_using(&constants, &joint, path).unwrap();
         for t in 0..=*steps {
             if t > 0 {
                 let pick = |f: &dyn Fn(&Case) -> &Vec<f64>, w: usize| {
@@ -212,6 +225,7 @@ fn golden() {
                 let e = pick(&|c: &Case| &c.excitation[t - 1], 6);
                 let f = pick(&|c: &Case| &c.endpoint_load[t - 1], 2);
                 state = arm::step(&state, &e, &f).unwrap();
+                assert_eq!(state.path(), path);
             }
             let got = observe(&state);
             for (b, &i) in idx.iter().enumerate() {
@@ -241,8 +255,8 @@ fn golden() {
         checked += n;
     }
     println!(
-        "golden {}: {} values compared, worst |diff| / max(1, |want|) {:.2e}",
-        path.display(),
+        "golden {} ({path:?} path): {} values compared, worst |diff| / max(1, |want|) {:.2e}",
+        file_path.display(),
         mm.compared,
         mm.worst
     );
@@ -253,5 +267,5 @@ fn golden() {
         mm.first.join("\n")
     );
     assert!(mm.compared > 0, "no values compared");
-    println!("checked {checked} cases");
+    checked
 }
