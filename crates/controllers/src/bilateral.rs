@@ -207,7 +207,7 @@ impl Controller for Bilateral {
             Lesion::Left => v_right.clone(),
             Lesion::Right => v_left.clone(),
         };
-        let command = self.bias.command(&v)?;
+        let command = self.bias.command_with(self.kernels, &v)?;
         Ok(StepOutput {
             command,
             state: RecurrentState::Bilateral {

@@ -29,6 +29,7 @@ mod linear;
 pub mod monolithic;
 pub mod noise;
 pub mod parameters;
+mod pointwise_kernel;
 pub mod readout;
 pub mod spec;
 pub mod state;
@@ -43,7 +44,10 @@ pub use error::{Error, Result};
 pub use gru::GruCell;
 pub use lesion::Lesion;
 pub use monolithic::Monolithic;
-pub use noise::{apply_motor_noise, draw_motor_noise, draw_motor_noise_values, MotorNoise};
+pub use noise::{
+    apply_motor_noise, apply_motor_noise_reference, draw_motor_noise, draw_motor_noise_values,
+    MotorNoise,
+};
 pub use parameters::Parameters;
 pub use spec::{
     build, Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN, MUSCLES_PER_ARM,

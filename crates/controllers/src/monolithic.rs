@@ -115,7 +115,7 @@ impl Controller for Monolithic {
         };
         let h = self.gru.step_with(self.kernels, x, hidden)?;
         let v = self.readout.contribution_with(self.kernels, &h)?;
-        let command = self.bias.command(&v)?;
+        let command = self.bias.command_with(self.kernels, &v)?;
         Ok(StepOutput {
             command,
             state: RecurrentState::Monolithic { hidden: h },

@@ -13,6 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
+use crate::pointwise_kernel::noise_clip;
 use crate::spec::COMMANDS;
 
 /// One step's ε: `batch · 12` standard-normal values, row-major (trial, muscle).
@@ -39,11 +40,38 @@ pub fn draw_motor_noise(
 
 /// ũ = clip(u ⊙ (1 + k ε), 0, 1): `u` and `eps` (B, 12) of the same shape and dtype, k ≥ 0 the
 /// noise scale (dimensionless). k = 0 returns `u` itself (bit-identical, same graph node).
-/// Gradients flow to `u` where the clip is inactive.
+/// Gradients flow to `u` where the clip is inactive (half of it at an exact tie with a bound, as
+/// candle's clamp). On the CPU this is one fused op (`pointwise_kernel.rs`) with the same values,
+/// bit for bit, as [`apply_motor_noise_reference`] and the same gradients.
 ///
 /// # Errors
 /// [`Error::OutOfRange`] for a negative or non-finite k; [`Error::Shape`] if the shapes differ.
 pub fn apply_motor_noise(u: &Tensor, k: f64, eps: &Tensor) -> Result<Tensor> {
+    check_noise_args(u, k, eps)?;
+    if k == 0.0 {
+        return Ok(u.clone());
+    }
+    if !u.device().is_cpu() {
+        return apply_motor_noise_reference(u, k, eps);
+    }
+    Ok(noise_clip(&u.contiguous()?, &eps.contiguous()?, k)?)
+}
+
+/// [`apply_motor_noise`] as composed candle ops (`affine`, `mul`, `clamp`): the reference the
+/// fused op is tested against.
+///
+/// # Errors
+/// As [`apply_motor_noise`].
+pub fn apply_motor_noise_reference(u: &Tensor, k: f64, eps: &Tensor) -> Result<Tensor> {
+    check_noise_args(u, k, eps)?;
+    if k == 0.0 {
+        return Ok(u.clone());
+    }
+    let gain = eps.affine(k, 1.0)?;
+    Ok((u * gain)?.clamp(0.0, 1.0)?)
+}
+
+fn check_noise_args(u: &Tensor, k: f64, eps: &Tensor) -> Result<()> {
     if !k.is_finite() || k < 0.0 {
         return Err(Error::OutOfRange {
             op: "apply_motor_noise",
@@ -59,11 +87,7 @@ pub fn apply_motor_noise(u: &Tensor, k: f64, eps: &Tensor) -> Result<Tensor> {
             got: eps.dims().to_vec(),
         });
     }
-    if k == 0.0 {
-        return Ok(u.clone());
-    }
-    let gain = eps.affine(k, 1.0)?;
-    Ok((u * gain)?.clamp(0.0, 1.0)?)
+    Ok(())
 }
 
 /// Motor noise with a fixed scale k, bundling the draw and the application.
@@ -153,6 +177,78 @@ mod tests {
             assert!((got - expected).abs() < 1e-15);
         }
         assert!(v.contains(&0.0) && v.contains(&1.0));
+    }
+
+    /// The fused op against the composed reference: values bit-identical, gradients equal,
+    /// including exact ties with both bounds (y = 0 and y = 1 exactly, where candle's clamp
+    /// passes half the gradient), clipped entries and ordinary ones, in f32 and f64.
+    #[test]
+    fn fused_noise_matches_the_composed_reference_with_ties() {
+        use candle_core::Var;
+        let mut rng = ChaCha8Rng::seed_from_u64(31);
+        for dtype in [DType::F32, DType::F64] {
+            let k = 1.0;
+            // Entries 0–3 by hand: y = 0.5 · (1 + 1) = 1 (tie at 1), y = 0.5 · (1 − 1) = 0 (tie at
+            // 0), y = 0.8 · 1.5 = 1.2 (clipped at 1), y = 0.4 · (1 − 1.5) < 0 (clipped at 0).
+            let mut u_vals = vec![0.5, 0.5, 0.8, 0.4];
+            let mut e_vals = vec![1.0, -1.0, 0.5, -1.5];
+            u_vals.extend((4..24).map(|i| 0.05 + 0.04 * i as f64));
+            e_vals.extend(draw_motor_noise_values(&mut rng, 2).into_iter().take(20));
+            let u = Var::from_tensor(
+                &Tensor::from_vec(u_vals, (2, COMMANDS), &Device::Cpu)
+                    .unwrap()
+                    .to_dtype(dtype)
+                    .unwrap(),
+            )
+            .unwrap();
+            let eps = Tensor::from_vec(e_vals, (2, COMMANDS), &Device::Cpu)
+                .unwrap()
+                .to_dtype(dtype)
+                .unwrap();
+            let c = Tensor::arange(1.0f64, 25.0, &Device::Cpu)
+                .unwrap()
+                .reshape((2, COMMANDS))
+                .unwrap()
+                .to_dtype(dtype)
+                .unwrap();
+            let fused = apply_motor_noise(&u, k, &eps).unwrap();
+            let reference = apply_motor_noise_reference(&u, k, &eps).unwrap();
+            let (a, b) = (values(&fused), values(&reference));
+            assert!(
+                a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits()),
+                "{dtype:?}"
+            );
+            assert_eq!(&a[..4], &[1.0, 0.0, 1.0, 0.0]);
+            let gf = (fused * &c).unwrap().sum_all().unwrap().backward().unwrap();
+            let gr = (reference * &c)
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .backward()
+                .unwrap();
+            let (ga, gb) = (values(gf.get(&u).unwrap()), values(gr.get(&u).unwrap()));
+            assert_eq!(ga, gb, "{dtype:?}");
+            // By hand: tie at 1 → ½ · c · gain = ½ · 1 · 2; tie at 0 → ½ · 2 · 0; clipped → 0.
+            assert_eq!(&ga[..4], &[1.0, 0.0, 0.0, 0.0]);
+            // The other entries by hand: c · (1 + k ε) inside (0, 1), 0 where clipped.
+            let (uv, ev) = (values(&u), values(&eps));
+            let mut inside = 0;
+            for i in 4..24 {
+                let y = uv[i] * (1.0 + k * ev[i]);
+                let want = if y > 0.0 && y < 1.0 {
+                    inside += 1;
+                    (i + 1) as f64 * (1.0 + k * ev[i])
+                } else {
+                    0.0
+                };
+                assert!(
+                    (ga[i] - want).abs() <= 1e-6 * want.abs(),
+                    "{i}: {} vs {want}",
+                    ga[i]
+                );
+            }
+            assert!(inside >= 5, "too few unclipped entries ({inside})");
+        }
     }
 
     #[test]

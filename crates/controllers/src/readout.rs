@@ -11,6 +11,7 @@ use crate::gru::{bias_rows, ones_column};
 use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
+use crate::pointwise_kernel::sigmoid_bias;
 use crate::spec::{Kernels, COMMANDS, OUTPUT_BIAS_INIT};
 
 /// One bias-free readout matrix W (12, H): the contribution v = W h of one hidden state.
@@ -68,9 +69,28 @@ impl ReadoutBias {
     }
 
     /// u = σ(v + b): `v` (B, 12) is the sum of the hemispheres' contributions (logit units);
-    /// u (B, 12) ∈ (0, 1). The bias is added as a ones-column outer product (cheap backward).
+    /// u (B, 12) ∈ (0, 1). On the CPU one fused op with a hand-written backward
+    /// (`pointwise_kernel.rs`); elsewhere [`ReadoutBias::command_reference`].
     pub fn command(&self, v: &Tensor) -> Result<Tensor> {
+        if !v.device().is_cpu() {
+            return self.command_reference(v);
+        }
+        Ok(sigmoid_bias(&v.contiguous()?, &self.bias)?)
+    }
+
+    /// u = σ(v + b) as composed candle ops, the bias added as a ones-column outer product
+    /// (whose backward is a matmul, cheaper than `broadcast_add`'s): the reference of
+    /// [`ReadoutBias::command`].
+    pub fn command_reference(&self, v: &Tensor) -> Result<Tensor> {
         let ones = ones_column(v.dim(0)?, v)?;
         Ok(sigmoid(&(v + bias_rows(&ones, &self.bias)?)?)?)
+    }
+
+    /// u = σ(v + b) with the chosen implementation.
+    pub fn command_with(&self, kernels: Kernels, v: &Tensor) -> Result<Tensor> {
+        match kernels {
+            Kernels::Fused => self.command(v),
+            Kernels::Reference => self.command_reference(v),
+        }
     }
 }
