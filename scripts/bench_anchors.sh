@@ -10,10 +10,10 @@
 # - torch: ../shared/anchors/torch_reference.py --threads 1 (PyTorch + MotorNet, eager)
 # - jax:   ../shared/anchors/jax_reference.py with XLA limited to one thread (its compile time is
 #          excluded by the script itself)
-# Each runs under `taskset -c $CORE`, twice (see `measure`). Reported: each program's own median
-# wall `ms_per_update` (1 + $UPDATES timed updates after $WARMUP warm-up updates), the on-CPU ms
-# per update from the difference of the two runs' CPU times, and the peak resident set (GNU
-# time's %M). Runs are sequential, model by model (ours, torch, jax), so all three see the
+# Each runs under `taskset -c $CORE` (ours and torch twice, see `measure`). Reported: each
+# program's own median wall `ms_per_update` (1 + $UPDATES timed updates after $WARMUP warm-up
+# updates), for ours and torch the on-CPU ms per update from the difference of the two runs' CPU
+# times, and the peak resident set (GNU time's %M). Runs are sequential, model by model (ours, torch, jax), so all three see the
 # same machine load; the load average is printed before and after. Never gate CI on these timings.
 set -euo pipefail
 
@@ -80,23 +80,25 @@ for model in $MODELS; do
     read -r torch torch_cpu torch_rss < <(measure "torch_$model" env OMP_NUM_THREADS=1 \
         MKL_NUM_THREADS=1 "$PYTHON" "$ANCHORS/torch_reference.py" --model "$model" \
         --delay "$DELAY" --warmup "$WARMUP" --threads 1)
-    read -r jax jax_cpu jax_rss < <(measure "jax_$model" env \
+    # One run for JAX: its compile time (~20 s, varying by seconds between runs) would swamp
+    # the CPU-time difference, so it has no on-CPU figure.
+    read -r jax _ jax_rss < <(run "jax_$model" $((1 + UPDATES)) env \
         XLA_FLAGS="--xla_cpu_multi_thread_eigen=false intra_op_parallelism_threads=1" \
         "$PYTHON" "$ANCHORS/jax_reference.py" --model "$model" --delay "$DELAY" \
         --warmup "$WARMUP")
-    rows+=("$model $ours $torch $jax $ours_cpu $torch_cpu $jax_cpu $ours_rss $torch_rss $jax_rss")
-    echo "  done $model: wall ours $ours, torch $torch, jax $jax ms; on-CPU ours $ours_cpu, torch $torch_cpu, jax $jax_cpu ms ($(cut -d' ' -f1 /proc/loadavg) load)"
+    rows+=("$model $ours $torch $jax $ours_cpu $torch_cpu $ours_rss $torch_rss $jax_rss")
+    echo "  done $model: wall ours $ours, torch $torch, jax $jax ms; on-CPU ours $ours_cpu, torch $torch_cpu ms ($(cut -d' ' -f1 /proc/loadavg) load)"
 done
 echo "load after: $(cut -d' ' -f1-3 /proc/loadavg)"
 echo
-echo "| model | wall ms/update: ours / PyTorch / JAX | wall ratio PyTorch÷ours, JAX÷ours | on-CPU ms/update: ours / PyTorch / JAX | on-CPU ratio PyTorch÷ours, JAX÷ours | peak RSS MiB: ours / PyTorch / JAX |"
+echo "| model | wall ms/update: ours / PyTorch / JAX | wall ratio PyTorch÷ours, JAX÷ours | on-CPU ms/update: ours / PyTorch | on-CPU ratio PyTorch÷ours | peak RSS MiB: ours / PyTorch / JAX |"
 echo "|---|---|---|---|---|---|"
 for row in "${rows[@]}"; do
     # shellcheck disable=SC2086
     set -- $row
-    awk -v m="$1" -v o="$2" -v t="$3" -v j="$4" -v co="$5" -v ct="$6" -v cj="$7" \
-        -v ro="$8" -v rt="$9" -v rj="${10}" 'BEGIN {
-        printf "| %s | %.1f / %.1f / %.1f | %.2f×, %.2f× | %.1f / %.1f / %.1f | %.2f×, %.2f× | %s / %s / %s |\n",
-            m, o, t, j, t / o, j / o, co, ct, cj, ct / co, cj / co, ro, rt, rj
+    awk -v m="$1" -v o="$2" -v t="$3" -v j="$4" -v co="$5" -v ct="$6" \
+        -v ro="$7" -v rt="$8" -v rj="$9" 'BEGIN {
+        printf "| %s | %.1f / %.1f / %.1f | %.2f×, %.2f× | %.1f / %.1f | %.2f× | %s / %s / %s |\n",
+            m, o, t, j, t / o, j / o, co, ct, ct / co, ro, rt, rj
     }'
 done
