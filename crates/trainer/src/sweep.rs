@@ -10,6 +10,7 @@ use std::time::Duration;
 use experiment::{RunPaths, RunStatus, SweepRun, SweepSpec};
 
 use crate::error::TrainError;
+use crate::lock::RunLock;
 use crate::run::{run, RunOptions, RunOutcome};
 
 /// Environment variable through which a sweep parent tells its workers its pid: a worker whose
@@ -144,6 +145,10 @@ pub fn run_local(
     let mut queue: VecDeque<&SweepRun> = VecDeque::new();
     for r in &runs {
         if !force && is_finished(out, r) {
+            // A worker stopped between writing the final status and releasing its lock leaves a
+            // stale lock that no later run of this directory would clear: take it over and drop it
+            // (a lock held by a live process is left alone).
+            drop(RunLock::acquire(&RunPaths::new(out, &r.run_id).dir));
             summary.skipped += 1;
         } else {
             queue.push_back(r);

@@ -9,7 +9,8 @@
 //!    exactly once: every run ends with a final status, metrics and a complete learning curve; no run
 //!    validates "update 0" twice (which a second start from scratch would do: the logs of both sweeps
 //!    are counted); the interrupted run resumes from its checkpoint and its results equal, bit for
-//!    bit, those of the same run trained without interruption; no lock or temporary file is left.
+//!    bit, those of the same run trained without interruption; no lock or temporary file is left,
+//!    and a stale lock left in a finished run is cleared by the next sweep.
 //!
 //! Runs here use tiny sweeps written into a temporary folder (batch 8, 20-step trials), so the whole
 //! file takes seconds. The longer smoke-sweep version is `scripts/sweep_interrupt_test.sh`.
@@ -555,23 +556,44 @@ fn interrupted_local_sweep_completes_every_run_exactly_once() {
             );
         }
     }
-    for &(i, checkpointed) in &interrupted {
+    // `curves.parquet` is written just before the checkpoint at each validation, so a run cut off
+    // between the two resumes one validation before its curve's last row.
+    for &(i, curve_end) in &interrupted {
         let resumed = format!("{}: resuming at update ", lines[i].run_id);
-        let resumed_at: u32 = second
+        let resumed_at: Option<u32> = second
             .split(&resumed)
             .nth(1)
             .and_then(|rest| rest.split_whitespace().next())
-            .and_then(|n| n.parse().ok())
-            .unwrap_or_else(|| panic!("no `{resumed}` line in:\n{second}"));
-        assert!(
-            resumed_at >= checkpointed,
-            "resumed at {resumed_at}, before the checkpointed validation at {checkpointed}"
-        );
+            .and_then(|n| n.parse().ok());
+        match resumed_at {
+            Some(at) => assert!(
+                at == curve_end || at + INTERRUPT_VALIDATE_EVERY == curve_end,
+                "{} resumed at update {at}; its curve ended at {curve_end}",
+                lines[i].run_id
+            ),
+            // A checkpoint still at update 0 resumes silently (and validates update 0 no more).
+            None => assert_eq!(
+                curve_end, INTERRUPT_VALIDATE_EVERY,
+                "no `{resumed}` line in:\n{second}"
+            ),
+        }
     }
 
     // 5. Nothing left behind: no lock, no temporary file.
     let leftovers = files_named(&out, |n| n == "lock" || n.ends_with(".tmp"));
     assert!(leftovers.is_empty(), "left behind: {leftovers:?}");
+
+    // A worker stopped between writing a run's final status and releasing its lock leaves a stale
+    // lock in a finished run; a sweep that skips that run clears it (seen in the smoke-sweep
+    // version of this test). A pid above the kernel's pid_max (2^22) cannot be alive.
+    let stale = paths[0].dir.join("lock");
+    std::fs::write(&stale, "4194304999\n").unwrap();
+    let third_log = scratch.path("third.log");
+    let mut third = spawn_sweep(&sweep, &out, &third_log);
+    assert!(wait_bounded(&mut third, "the sweep of finished runs").success());
+    let third = std::fs::read_to_string(&third_log).unwrap();
+    assert!(third.contains("4 runs, 4 finished already"), "{third}");
+    assert!(!stale.exists(), "the stale lock of a finished run was kept");
 
     // 6. The interrupted runs' results equal those of the same runs trained in one go.
     let reference = scratch.path("reference");
