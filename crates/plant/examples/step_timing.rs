@@ -52,14 +52,36 @@ fn time_path(path: StepPath) -> Result<(), Box<dyn std::error::Error>> {
         wall.push(w);
         cpu += c;
     }
+    let min = wall.iter().copied().fold(f64::INFINITY, f64::min);
     println!(
-        "{path:?}: forward step, B={batch}: median {:.1} us wall, mean {:.1} us on-CPU",
+        "{path:?}: forward step, B={batch}: median {:.1} us wall (minimum {:.1}), mean {:.1} us on-CPU",
         1e6 * median(wall),
+        1e6 * min,
         1e6 * cpu / 200.0
+    );
+
+    // One step forward + backward (gradient of a weighted sum of the hands and the proprioceptive
+    // fields), minimum of 300: the least disturbed run on a shared machine.
+    let var = Var::from_tensor(&command)?;
+    let mut best = f64::INFINITY;
+    for _ in 0..300 {
+        let t0 = Instant::now();
+        let s = Bimanual::step(&state, var.as_tensor(), &zero, &zero)?;
+        let loss = (s.hand_world_m().sum_all()?
+            + s.arms.muscle.length_m.sum_all()?
+            + s.arms.muscle.velocity_m_s.sum_all()?)?;
+        let g = loss.backward()?;
+        best = best.min(t0.elapsed().as_secs_f64());
+        assert!(g.get(var.as_tensor()).is_some());
+    }
+    println!(
+        "{path:?}: one step forward + backward, B={batch}: minimum {:.1} us",
+        1e6 * best
     );
 
     let goal = Tensor::full(0.1f32, (batch, 2), &dev)?;
     let (mut fwd, mut total, mut total_cpu) = (Vec::new(), Vec::new(), Vec::new());
+    let mut best_total = f64::INFINITY;
     for _ in 0..7 {
         let vars: Vec<Var> = (0..steps)
             .map(|_| Var::from_tensor(&command))
@@ -81,11 +103,13 @@ fn time_path(path: StepPath) -> Result<(), Box<dyn std::error::Error>> {
         fwd.push((t1 - t0).as_secs_f64());
         total.push((t2 - t0).as_secs_f64());
         total_cpu.push(c2 - c0);
+        best_total = best_total.min((t2 - t0).as_secs_f64());
     }
     println!(
-        "{path:?}: 100-step rollout, B={batch}: forward {:.1} ms, forward + backward {:.1} ms wall, {:.1} ms on-CPU (median of 7)",
+        "{path:?}: 100-step rollout, B={batch}: forward {:.1} ms, forward + backward {:.1} ms wall (minimum {:.1}), {:.1} ms on-CPU (median of 7)",
         1e3 * median(fwd),
         1e3 * median(total),
+        1e3 * best_total,
         1e3 * median(total_cpu)
     );
     Ok(())

@@ -1,6 +1,6 @@
 //! Small private helpers: constant tensors and input validation.
 
-use candle_core::{DType, Device, Tensor};
+use candle_core::{CpuStorage, DType, Device, Storage, Tensor};
 
 use crate::error::{PlantError, Result};
 
@@ -52,16 +52,22 @@ pub(crate) fn dtype(
 
 /// Fails with [`PlantError::NonFinite`] if `t` holds a NaN or an infinity.
 ///
-/// One reduction (a sum of the detached tensor, read back as f64): NaN and ±inf propagate into
-/// the sum (inf − inf is NaN). A finite input whose sum overflows (|values| near 1e38 in f32)
-/// is also reported, which no physical command or load comes near.
+/// A contiguous f32/f64 CPU tensor is scanned in place (one pass over its values, no tensor
+/// operation); any other tensor is checked with one reduction (a sum of the detached tensor, read
+/// back as f64: NaN and ±inf propagate into the sum, inf − inf is NaN; a finite input whose sum
+/// overflows, |values| near 1e38 in f32, is also reported, which no physical command or load
+/// comes near).
 pub(crate) fn finite(op: &'static str, input: &'static str, t: &Tensor) -> Result<()> {
-    let sum = t
-        .detach()
-        .sum_all()?
-        .to_dtype(DType::F64)?
-        .to_scalar::<f64>()?;
-    if !sum.is_finite() {
+    let ok = match scan_finite(t) {
+        Some(ok) => ok,
+        None => t
+            .detach()
+            .sum_all()?
+            .to_dtype(DType::F64)?
+            .to_scalar::<f64>()?
+            .is_finite(),
+    };
+    if !ok {
         return Err(PlantError::NonFinite {
             op,
             input,
@@ -69,6 +75,17 @@ pub(crate) fn finite(op: &'static str, input: &'static str, t: &Tensor) -> Resul
         });
     }
     Ok(())
+}
+
+/// Whether every value of a contiguous f32/f64 CPU tensor is finite; `None` for other tensors.
+fn scan_finite(t: &Tensor) -> Option<bool> {
+    let (storage, layout) = t.storage_and_layout();
+    let (start, end) = layout.contiguous_offsets()?;
+    match &*storage {
+        Storage::Cpu(CpuStorage::F32(v)) => Some(v[start..end].iter().all(|x| x.is_finite())),
+        Storage::Cpu(CpuStorage::F64(v)) => Some(v[start..end].iter().all(|x| x.is_finite())),
+        _ => None,
+    }
 }
 
 /// Shape, dtype and finiteness of one input, in that order.

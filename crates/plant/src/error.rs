@@ -32,7 +32,7 @@ pub enum PlantError {
         /// The dtype received.
         got: DType,
     },
-    /// A tensor argument contains NaN or an infinite value (detected by one sum over it).
+    /// A tensor argument contains NaN or an infinite value (detected by one pass over it).
     #[error("{op}: `{input}` of shape {shape:?} contains NaN or infinite values")]
     NonFinite {
         /// The operation that rejected the input.

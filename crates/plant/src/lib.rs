@@ -23,6 +23,7 @@ pub mod bimanual;
 mod checks;
 pub mod error;
 pub mod geometry;
+mod lanes;
 pub mod muscle;
 mod muscle_fused;
 pub mod params;

@@ -12,6 +12,8 @@
 
 use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor};
 
+use crate::lanes::Num;
+
 use crate::params::{
     FL_MIN, FL_WIDTH, FV_A_REL, FV_B_REL, FV_B_REL_REDUCTION, FV_ECCENTRIC_ASYMPTOTE, FV_Q_CRIT,
     FV_Q_LOW, FV_SLOPE_AS, F_MAX_N, L_CE_OPT_M, L_SE_M, MUSCLES, PE_SLACK_RATIO, PE_STIFFNESS,
@@ -31,13 +33,13 @@ pub(crate) const ACTIVE: usize = 3;
 /// Block index of the contractile length.
 pub(crate) const LENGTH: usize = 4;
 
-/// Outputs of one element and their partial derivatives with respect to
-/// (activation, musculotendon length, musculotendon velocity).
-pub(crate) struct Element {
+/// Outputs of one element (or of [`crate::lanes::LANES`] elements) and their partial
+/// derivatives with respect to (activation, musculotendon length, musculotendon velocity).
+pub(crate) struct Element<T = f64> {
     /// Outputs, per block index.
-    pub(crate) out: [f64; BLOCKS],
+    pub(crate) out: [T; BLOCKS],
     /// `d[k] = [∂out_k/∂a, ∂out_k/∂ℓ, ∂out_k/∂v]`.
-    pub(crate) d: [[f64; 3]; BLOCKS],
+    pub(crate) d: [[T; 3]; BLOCKS],
 }
 
 /// 1 / l_ce per muscle (1/m): divisions by constants become multiplications.
@@ -64,122 +66,118 @@ const INV_V_MAX: [f64; MUSCLES] = {
 const INV_FL_WIDTH_SQ: f64 = 1.0 / (FL_WIDTH * FL_WIDTH);
 
 /// The Hill model of PROTOCOL §1.3 for muscle `m` at activation `a`, musculotendon length `l`
-/// (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand).
+/// (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand), on one value
+/// or on [`crate::lanes::LANES`] values of the same muscle at once (the same IEEE operations per
+/// lane). Every branch is a select of both sides.
 #[inline(always)]
-pub(crate) fn element(m: usize, a: f64, l: f64, v: f64) -> Element {
-    let (l_se, l_ce, f_max) = (L_SE_M[m], L_CE_OPT_M[m], F_MAX_N[m]);
-    let l_pe = PE_SLACK_RATIO * l_ce;
-    let (inv_l_ce, inv_v_max) = (INV_L_CE[m], INV_V_MAX[m]);
+pub(crate) fn element<T: Num>(m: usize, a: T, l: T, v: T) -> Element<T> {
+    let c = T::splat;
+    let (zero, one) = (c(0.0), c(1.0));
+    let (l_se, l_ce, f_max) = (c(L_SE_M[m]), c(L_CE_OPT_M[m]), c(F_MAX_N[m]));
+    let l_pe = c(PE_SLACK_RATIO) * l_ce;
+    let (inv_l_ce, inv_v_max) = (c(INV_L_CE[m]), c(INV_V_MAX[m]));
     // Derivatives are carried as [∂/∂a, ∂/∂ℓ, ∂/∂v].
     let stretch = l - l_se;
-    let (len, d_len) = if stretch >= 0.0 {
-        (stretch, 1.0)
-    } else {
-        (0.0, 0.0)
-    };
+    let taut = stretch.ge(zero);
+    let len = T::select(taut, stretch, zero);
+    let d_len = T::select(taut, one, zero);
     let len_n = len * inv_l_ce;
     let d_len_n = d_len * inv_l_ce;
     let vel_n = v * inv_v_max;
     let d_vel_n = inv_v_max;
     let over = len - l_pe;
-    let (strain, d_strain) = if over >= 0.0 {
-        (over * inv_l_ce, d_len * inv_l_ce)
-    } else {
-        (0.0, 0.0)
-    };
-    let f_pe = PE_STIFFNESS * strain * strain;
-    let d_f_pe = 2.0 * PE_STIFFNESS * strain * d_strain;
-    let x = 1.0 - (len_n - 1.0) * (len_n - 1.0) * INV_FL_WIDTH_SQ;
-    let (f_ce, d_f_ce) = if x < FL_MIN {
-        (FL_MIN, 0.0)
-    } else {
-        (x, -2.0 * (len_n - 1.0) * INV_FL_WIDTH_SQ * d_len_n)
-    };
-    let (a_rel, d_a_rel) = if len_n > 1.0 {
-        (FV_A_REL * f_ce, FV_A_REL * d_f_ce)
-    } else {
-        (FV_A_REL, 0.0)
-    };
+    let stretched = over.ge(zero);
+    let strain = T::select(stretched, over * inv_l_ce, zero);
+    let d_strain = T::select(stretched, d_len * inv_l_ce, zero);
+    let f_pe = c(PE_STIFFNESS) * strain * strain;
+    let d_f_pe = c(2.0 * PE_STIFFNESS) * strain * d_strain;
+    let x = one - (len_n - one) * (len_n - one) * c(INV_FL_WIDTH_SQ);
+    let floored = x.lt(c(FL_MIN));
+    let f_ce = T::select(floored, c(FL_MIN), x);
+    let d_f_ce = T::select(
+        floored,
+        zero,
+        c(-2.0) * (len_n - one) * c(INV_FL_WIDTH_SQ) * d_len_n,
+    );
+    let long = len_n.gt(one);
+    let a_rel = T::select(long, c(FV_A_REL) * f_ce, c(FV_A_REL));
+    let d_a_rel = T::select(long, c(FV_A_REL) * d_f_ce, zero);
     let b_slope = -FV_B_REL_REDUCTION / (FV_Q_LOW - FV_Q_CRIT);
-    let (b_rel, d_b_rel) = if a < FV_Q_CRIT {
-        let u = 1.0 + b_slope * (a - FV_Q_CRIT);
-        (FV_B_REL * u * u, 2.0 * FV_B_REL * u * b_slope)
-    } else {
-        (FV_B_REL, 0.0)
-    };
+    let low = a.lt(c(FV_Q_CRIT));
+    let u = one + c(b_slope) * (a - c(FV_Q_CRIT));
+    let b_rel = T::select(low, c(FV_B_REL) * u * u, c(FV_B_REL));
+    let d_b_rel = T::select(low, c(2.0 * FV_B_REL) * u * c(b_slope), zero);
     // ∂/∂a and ∂/∂ℓ of the intermediate quantities (none depends on v).
     let f_iso = f_ce * a;
     let df_iso = [f_ce, d_f_ce * a];
-    let inv_b = 1.0 / b_rel;
+    let inv_b = one / b_rel;
     let d0 = a * (f_ce + a_rel) * inv_b;
     let dd0 = [
         (f_ce + a_rel) * inv_b - d0 * d_b_rel * inv_b,
         a * (d_f_ce + d_a_rel) * inv_b,
     ];
-    let pn = 0.5 * f_iso;
-    let pd = FV_SLOPE_AS - 2.0 * d0;
-    let inv_pd = 1.0 / pd;
+    let pn = c(0.5) * f_iso;
+    let pd = c(FV_SLOPE_AS) - c(2.0) * d0;
+    let inv_pd = one / pd;
     let p1 = -pn * inv_pd;
     let p2 = pn * pn * inv_pd;
-    let p3 = -FV_ECCENTRIC_ASYMPTOTE * f_iso;
-    let mut dp1 = [0.0; 2];
-    let mut dp2 = [0.0; 2];
-    let mut dp3 = [0.0; 2];
+    let p3 = c(-FV_ECCENTRIC_ASYMPTOTE) * f_iso;
+    let mut dp1 = [zero; 2];
+    let mut dp2 = [zero; 2];
+    let mut dp3 = [zero; 2];
     for k in 0..2 {
-        let (dpn, dpd) = (0.5 * df_iso[k], -2.0 * dd0[k]);
+        let (dpn, dpd) = (c(0.5) * df_iso[k], c(-2.0) * dd0[k]);
         dp1[k] = -(dpn * pd - pn * dpd) * inv_pd * inv_pd;
-        dp2[k] = (2.0 * pn * dpn * pd - pn * pn * dpd) * inv_pd * inv_pd;
-        dp3[k] = -FV_ECCENTRIC_ASYMPTOTE * df_iso[k];
+        dp2[k] = (c(2.0) * pn * dpn * pd - pn * pn * dpd) * inv_pd * inv_pd;
+        dp3[k] = c(-FV_ECCENTRIC_ASYMPTOTE) * df_iso[k];
     }
-    let d_b = [d_b_rel, 0.0];
-    let d_a_rel2 = [0.0, d_a_rel];
-    // num, den and their derivatives [∂/∂a, ∂/∂ℓ, ∂/∂vel_n].
-    let (num, den, dnum, dden) = if vel_n < 0.0 {
-        let num = vel_n * a * a_rel + f_iso * b_rel;
-        let den = b_rel - vel_n;
-        let dnum_a = vel_n * a_rel + vel_n * a * d_a_rel2[0] + df_iso[0] * b_rel + f_iso * d_b[0];
-        let dnum_l = vel_n * a * d_a_rel2[1] + df_iso[1] * b_rel + f_iso * d_b[1];
-        (
-            num,
-            den,
-            [dnum_a, dnum_l, a * a_rel],
-            [d_b[0], d_b[1], -1.0],
-        )
-    } else {
-        let s = FV_SLOPE_AS;
-        let num = -p1 * p3 + s * p1 * vel_n + p2 - p3 * vel_n + s * vel_n * vel_n;
-        let den = p1 + vel_n;
-        let dn =
-            |k: usize| -dp1[k] * p3 - p1 * dp3[k] + s * dp1[k] * vel_n + dp2[k] - dp3[k] * vel_n;
-        (
-            num,
-            den,
-            [dn(0), dn(1), s * p1 - p3 + 2.0 * s * vel_n],
-            [dp1[0], dp1[1], 1.0],
-        )
-    };
-    let inv_den = 1.0 / den;
+    let d_b = [d_b_rel, zero];
+    let d_a_rel2 = [zero, d_a_rel];
+    // Shortening (vel_n < 0): num, den and their derivatives [∂/∂a, ∂/∂ℓ, ∂/∂vel_n].
+    let num_s = vel_n * a * a_rel + f_iso * b_rel;
+    let den_s = b_rel - vel_n;
+    let dnum_s = [
+        vel_n * a_rel + vel_n * a * d_a_rel2[0] + df_iso[0] * b_rel + f_iso * d_b[0],
+        vel_n * a * d_a_rel2[1] + df_iso[1] * b_rel + f_iso * d_b[1],
+        a * a_rel,
+    ];
+    let dden_s = [d_b[0], d_b[1], c(-1.0)];
+    // Lengthening.
+    let s_as = c(FV_SLOPE_AS);
+    let num_l = -p1 * p3 + s_as * p1 * vel_n + p2 - p3 * vel_n + s_as * vel_n * vel_n;
+    let den_l = p1 + vel_n;
+    let dn =
+        |k: usize| -dp1[k] * p3 - p1 * dp3[k] + s_as * dp1[k] * vel_n + dp2[k] - dp3[k] * vel_n;
+    let dnum_l = [dn(0), dn(1), s_as * p1 - p3 + c(2.0) * s_as * vel_n];
+    let dden_l = [dp1[0], dp1[1], one];
+    let shortening = vel_n.lt(zero);
+    let num = T::select(shortening, num_s, num_l);
+    let den = T::select(shortening, den_s, den_l);
+    let dnum: [T; 3] = std::array::from_fn(|k| T::select(shortening, dnum_s[k], dnum_l[k]));
+    let dden: [T; 3] = std::array::from_fn(|k| T::select(shortening, dden_s[k], dden_l[k]));
+    let inv_den = one / den;
     let f_v = num * inv_den;
-    let df_v: [f64; 3] =
-        std::array::from_fn(|k| (dnum[k] * den - num * dden[k]) * inv_den * inv_den);
-    let (active, d_active) = if f_v >= 0.0 {
-        (f_v, [df_v[0], df_v[1], df_v[2] * d_vel_n])
-    } else {
-        (0.0, [0.0; 3])
-    };
+    let df_v: [T; 3] = std::array::from_fn(|k| (dnum[k] * den - num * dden[k]) * inv_den * inv_den);
+    let pulling = f_v.ge(zero);
+    let active = T::select(pulling, f_v, zero);
+    let d_active = [
+        T::select(pulling, df_v[0], zero),
+        T::select(pulling, df_v[1], zero),
+        T::select(pulling, df_v[2] * d_vel_n, zero),
+    ];
     let force = (active + f_pe) * f_max;
     let d_force = [
         d_active[0] * f_max,
         (d_active[1] + d_f_pe) * f_max,
         d_active[2] * f_max,
     ];
-    let mut d = [[0.0; 3]; BLOCKS];
+    let mut d = [[zero; 3]; BLOCKS];
     d[FORCE] = d_force;
-    d[F_PE] = [0.0, d_f_pe, 0.0];
-    d[F_CE] = [0.0, d_f_ce, 0.0];
+    d[F_PE] = [zero, d_f_pe, zero];
+    d[F_CE] = [zero, d_f_ce, zero];
     d[ACTIVE] = d_active;
-    d[LENGTH] = [0.0, d_len, 0.0];
-    let mut out = [0.0; BLOCKS];
+    d[LENGTH] = [zero, d_len, zero];
+    let mut out = [zero; BLOCKS];
     out[FORCE] = force;
     out[F_PE] = f_pe;
     out[F_CE] = f_ce;

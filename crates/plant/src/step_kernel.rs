@@ -21,6 +21,7 @@
 // The per-muscle and per-joint loops index several parallel arrays at once, as the formulas do.
 #![allow(clippy::needless_range_loop)]
 
+use crate::lanes::Num;
 use crate::muscle_fused::{self, element};
 use crate::params::{
     A_MIN, DT_S, GEOMETRY_A0_M, GEOMETRY_A1_M, GEOMETRY_A2_M, GEOMETRY_ANGLE_OFFSET_RAD,
@@ -261,11 +262,10 @@ pub(crate) struct Tape {
     pub a_new: [f64; MUSCLES],
 }
 
-/// The outputs of one row beyond the new state: the muscle (stage 3) and stage 5.
+/// The outputs of stage 5 of one row (the muscle state of stage 3 is computed per muscle over
+/// all rows, see `step_fused`).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Derived {
-    /// Muscle outputs per block of `muscle_fused` (force, f_pe, f_ce, active, length).
-    pub muscle: [[f64; MUSCLES]; muscle_fused::BLOCKS],
     /// Trigonometry, geometry, hand position and velocity of the new state (own frame).
     pub trig_new: Trig,
     pub paths_new: Paths,
@@ -388,17 +388,10 @@ pub(crate) fn forward(x: &RowIn, b: &Bounds, p: Precision) -> Tape {
     t
 }
 
-/// The muscle state of the new activation on the current geometry (stage 3) and the geometry,
-/// trigonometry and hand of the new joint state (stage 5), from the tape `t`.
+/// The geometry, trigonometry and hand of the new joint state (stage 5), from the tape `t`.
 #[inline(always)]
 pub(crate) fn derived(t: &Tape) -> Derived {
     let mut d = Derived::default();
-    for i in 0..MUSCLES {
-        let m = element(i, t.a_new[i], t.paths.l[i], t.paths.v[i]);
-        for k in 0..muscle_fused::BLOCKS {
-            d.muscle[k][i] = m.out[k];
-        }
-    }
     d.trig_new = Trig::of(t.th_new);
     d.paths_new = Paths::of(t.th_new, t.w_new);
     d.hand_new = d.trig_new.hand();
@@ -407,22 +400,51 @@ pub(crate) fn derived(t: &Tape) -> Derived {
 }
 
 /// Gradients of a loss with respect to every output of one row (own frame; the caller maps the
-/// world-frame hand outputs into `hand` and `hand_velocity` first).
+/// world-frame hand outputs into `hand` and `hand_velocity` first). The muscle outputs enter
+/// through [`MuscleGrad`].
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct RowGradOut {
     pub th: [f64; JOINTS],
     pub w: [f64; JOINTS],
-    pub a: [f64; MUSCLES],
-    /// Per block of `muscle_fused` (force, f_pe, f_ce, active, length).
-    pub muscle: [[f64; MUSCLES]; muscle_fused::BLOCKS],
-    /// The muscle velocity output (= the current musculotendon velocity).
-    pub muscle_velocity: [f64; MUSCLES],
     pub trig: [f64; 6],
     pub l_new: [f64; MUSCLES],
     pub v_new: [f64; MUSCLES],
     pub r_new: [[f64; MUSCLES]; JOINTS],
     pub hand: [f64; 2],
     pub hand_velocity: [f64; 2],
+}
+
+/// Gradients of a loss with respect to the muscle's inputs of one row: the new activation a'
+/// (including the activation output itself), the current musculotendon lengths ℓ and velocities
+/// v (including the muscle velocity output), as [`muscle_grad`] computes them.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct MuscleGrad {
+    pub a_new: [f64; MUSCLES],
+    pub l: [f64; MUSCLES],
+    pub v: [f64; MUSCLES],
+}
+
+/// Gradients of (a', ℓ, v) of muscle `m` from the gradients `g` of the five muscle outputs
+/// (per block of `muscle_fused`) plus `g_activation` (the activation output) and `g_velocity`
+/// (the muscle velocity output); on one row or on [`crate::lanes::LANES`] rows at once.
+#[inline(always)]
+pub(crate) fn muscle_grad<T: Num>(
+    m: usize,
+    a_new: T,
+    l: T,
+    v: T,
+    g: [T; muscle_fused::BLOCKS],
+    g_activation: T,
+    g_velocity: T,
+) -> [T; 3] {
+    let e = element(m, a_new, l, v);
+    let mut out = [g_activation, T::splat(0.0), g_velocity];
+    for k in 0..muscle_fused::BLOCKS {
+        for (o, d) in out.iter_mut().zip(e.d[k]) {
+            *o = *o + g[k] * d;
+        }
+    }
+    out
 }
 
 /// Gradients with respect to the inputs of one row.
@@ -440,7 +462,13 @@ pub(crate) struct RowGradIn {
 /// outputs, through the forward tape `t` of `x`; `trig_new` is the trigonometry of the new angles
 /// as the forward pass wrote it.
 #[inline(always)]
-pub(crate) fn backward(x: &RowIn, t: &Tape, trig_new: &Trig, g: &RowGradOut) -> RowGradIn {
+pub(crate) fn backward(
+    x: &RowIn,
+    t: &Tape,
+    trig_new: &Trig,
+    g: &RowGradOut,
+    gm: &MuscleGrad,
+) -> RowGradIn {
     let mut out = RowGradIn::default();
     // 5. New geometry, trigonometry and hand → new joint state.
     let mut g_th_new = g.th;
@@ -483,20 +511,11 @@ pub(crate) fn backward(x: &RowIn, t: &Tape, trig_new: &Trig, g: &RowGradOut) -> 
         out.w[j] += DT_S * g_th_pre + g_w_pre;
         g_alpha[j] = DT_S * g_w_pre;
     }
-    // 3. Muscle on the current geometry, and the activation update.
-    let mut g_l = [0.0; MUSCLES];
-    let mut g_v = g.muscle_velocity;
+    // 3. Muscle on the current geometry (gradients in `gm`), and the activation update.
+    let (g_l, g_v) = (gm.l, gm.v);
     let mut g_rate = [0.0; MUSCLES];
     for i in 0..MUSCLES {
-        let m = element(i, t.a_new[i], t.paths.l[i], t.paths.v[i]);
-        let mut g_a_new = g.a[i];
-        for k in 0..muscle_fused::BLOCKS {
-            let gk = g.muscle[k][i];
-            g_a_new += gk * m.d[k][0];
-            g_l[i] += gk * m.d[k][1];
-            g_v[i] += gk * m.d[k][2];
-        }
-        let g_pre = if t.a_pass[i] { g_a_new } else { 0.0 };
+        let g_pre = if t.a_pass[i] { gm.a_new[i] } else { 0.0 };
         out.a[i] += g_pre;
         g_rate[i] = DT_S * g_pre;
     }
