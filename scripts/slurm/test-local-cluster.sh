@@ -177,10 +177,11 @@ task_states() {
         $1 == "ArrayTaskId" {t = $2} $1 == "JobState" {s = $2} $1 == "ExitCode" {print t, s, $2}'
 }
 
-# Checks one sweep's runs under OUT: final status, results, nothing left behind.
+# Checks one sweep's runs under OUT: final status, results, nothing left behind (listing the runs
+# with the binary submit.sh snapshotted into OUT, which a rebuild of the checkout cannot remove).
 check_runs() { # check_runs CONFIG OUT
     local config=$1 out=$2 ids id status bad=0
-    ids=$("$repo/target/release/trainer" sweep --config "$config" --list 2>/dev/null | cut -f2)
+    ids=$("$out/slurm/bin/trainer" sweep --config "$config" --list 2>/dev/null | cut -f2)
     for id in $ids; do
         status=$(cat "$out/$id/status" 2>/dev/null || echo missing)
         case $status in
@@ -211,7 +212,7 @@ squeue
 smoke_start=$SECONDS
 check "smoke sweep and its aggregation left the queue within ${timeout}s" wait_jobs "$array_job,$aggregate_job"
 smoke_seconds=$((SECONDS - smoke_start))
-n_runs=$("$repo/target/release/trainer" sweep --config "$smoke" --list 2>/dev/null | wc -l)
+n_runs=$("$runs_dir/slurm/bin/trainer" sweep --config "$smoke" --list 2>/dev/null | wc -l)
 states=$(task_states "$array_job")
 echo "$states" | sed 's/^/  task /'
 check "all $n_runs array tasks COMPLETED with exit code 0:0" \
@@ -252,7 +253,7 @@ log "submitting the requeue sweep"
 submitted=$(RESULTS="$work/requeue/results" MAX_CONCURRENT=2 bash "$repo/scripts/slurm/submit.sh" "$requeue_sweep" "$requeue_runs")
 rq_job=$(sed -n 's/^array_job=//p' <<<"$submitted")
 rq_aggregate=$(sed -n 's/^aggregate_job=//p' <<<"$submitted")
-mapfile -t rq_ids < <("$repo/target/release/trainer" sweep --config "$requeue_sweep" --list 2>/dev/null | cut -f2)
+mapfile -t rq_ids < <("$requeue_runs/slurm/bin/trainer" sweep --config "$requeue_sweep" --list 2>/dev/null | cut -f2)
 rq_log() { echo "$requeue_runs/slurm/logs/bm-requeue_${rq_job}_$1.out"; }
 # Interrupt task $1 with command $2... once its log shows a checkpointed validation after update 0.
 interrupt_when_training() {
@@ -292,7 +293,7 @@ echo "=== summary ==="
 echo "SLURM $(sinfo -V | awk '{print $2}'), node $host ($cpus CPUs), config $SLURM_CONF"
 echo "smoke sweep: $n_runs runs, array job $array_job, aggregation job $aggregate_job, ${smoke_seconds}s from submission to an empty queue"
 printf '  %-50s %s\n' run status
-for id in $("$repo/target/release/trainer" sweep --config "$smoke" --list 2>/dev/null | cut -f2); do
+for id in $("$runs_dir/slurm/bin/trainer" sweep --config "$smoke" --list 2>/dev/null | cut -f2); do
     printf '  %-50s %s\n' "$id" "$(cat "$runs_dir/$id/status" 2>/dev/null || echo missing)"
 done
 echo "aggregation log ($agg_log):"
