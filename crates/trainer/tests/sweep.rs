@@ -369,8 +369,9 @@ fn curve_progress(paths: &RunPaths) -> Option<u32> {
         .max()
 }
 
-/// Whether process `pid` exists, as the run lock judges it (`/proc/<pid>`): an exited worker that
-/// has not been reaped yet (a zombie) still counts, since the lock would still refuse to be taken.
+/// Whether process `pid` exists (`/proc/<pid>`): stricter than the run lock, which treats an
+/// exited but unreaped worker (a zombie) as dead; waiting for the reap keeps the test's phases
+/// apart.
 fn alive(pid: u32) -> bool {
     Path::new(&format!("/proc/{pid}")).exists()
 }
@@ -482,7 +483,7 @@ fn interrupted_local_sweep_completes_every_run_exactly_once() {
         let holders: Vec<u32> = paths
             .iter()
             .filter_map(|p| std::fs::read_to_string(p.dir.join("lock")).ok())
-            .filter_map(|t| t.trim().parse().ok())
+            .filter_map(|t| t.split_whitespace().next()?.parse().ok())
             .filter(|&pid| alive(pid))
             .collect();
         if holders.is_empty() {
