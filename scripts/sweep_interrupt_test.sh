@@ -59,7 +59,7 @@ lock_holders_alive() {
     local lock pid
     for lock in "$out"/*/lock; do
         [ -e "$lock" ] || continue
-        pid=$(cat "$lock" 2>/dev/null || true)
+        pid=$(awk '{print $1}' "$lock" 2>/dev/null || true)
         [ -n "$pid" ] && [ -e "/proc/$pid" ] && return 0
     done
     return 1
