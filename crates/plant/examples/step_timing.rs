@@ -60,8 +60,9 @@ fn time_path(path: StepPath) -> Result<(), Box<dyn std::error::Error>> {
         1e6 * cpu / 200.0
     );
 
-    // One step forward + backward (gradient of a weighted sum of the hands and the proprioceptive
-    // fields), minimum of 300: the least disturbed run on a shared machine.
+    // One step forward + backward (gradient of the sum of the hands, the proprioceptive fields and
+    // the activation), minimum of 300: the least disturbed run on a shared machine. Each run
+    // frees its graph, so this includes the allocator returning memory to the system.
     let var = Var::from_tensor(&command)?;
     let mut best = f64::INFINITY;
     for _ in 0..300 {
@@ -69,7 +70,8 @@ fn time_path(path: StepPath) -> Result<(), Box<dyn std::error::Error>> {
         let s = Bimanual::step(&state, var.as_tensor(), &zero, &zero)?;
         let loss = (s.hand_world_m().sum_all()?
             + s.arms.muscle.length_m.sum_all()?
-            + s.arms.muscle.velocity_m_s.sum_all()?)?;
+            + s.arms.muscle.velocity_m_s.sum_all()?
+            + s.arms.muscle.activation.sum_all()?)?;
         let g = loss.backward()?;
         best = best.min(t0.elapsed().as_secs_f64());
         assert!(g.get(var.as_tensor()).is_some());

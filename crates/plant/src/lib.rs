@@ -11,12 +11,24 @@
 //! [`task`] defines the trials. [`params`] names every published constant once.
 //!
 //! Everything is dtype-generic (f32 by default, f64 in the gradient tests) and device-generic.
-//! On the CPU the muscle force runs as one fused custom op with an analytic backward
-//! ([`muscle::contraction`]); the composed-operation version ([`muscle::contraction_reference`])
-//! stays beside it, runs on other devices, and a test asserts that both agree.
+//!
+//! Two step paths, chosen at reset ([`StepPath`], kept by every state derived from it):
+//! - [`StepPath::Fused`] (the default): on the CPU in f32/f64 the whole arm step (activation
+//!   dynamics, muscle, skeleton with joint limits, geometry, hand) is one candle custom op with a
+//!   hand-derived backward, over all 2B rows (private module `step_fused`, per-row arithmetic in
+//!   `step_kernel`); the state's fields are views of its one output tensor. Other devices and
+//!   dtypes fall back to the reference.
+//! - [`StepPath::Reference`]: the readable composed tensor operations of [`skeleton`],
+//!   [`geometry`] and [`muscle::contraction_reference`]. `tests/fused.rs` asserts that both
+//!   paths agree on every field and every input gradient over a 30-step rollout (f64 to 1e-10,
+//!   f32 to 1e-5, max-norm relative), the golden test runs both.
+//!
+//! The muscle alone is also available fused ([`muscle::contraction`], used by the fused path's
+//! reset) beside its reference ([`muscle::contraction_reference`]).
 //!
 //! Examples: `cargo run --release -p plant --example rollout` (both arms, 1 s, hand paths) and
-//! `RAYON_NUM_THREADS=1 cargo run --release -p plant --example step_timing` (B = 128 timings).
+//! `RAYON_NUM_THREADS=1 cargo run --release -p plant --example step_timing` (B = 128 timings of
+//! both paths).
 
 pub mod arm;
 pub mod bimanual;
