@@ -67,7 +67,11 @@ struct Packed {
 
 /// The state s_t of a batch of N arms, each in its own shoulder frame.
 ///
-/// On the fused path every field is a view of one packed tensor written by the step (no copies).
+/// On the fused path every field is a view of one packed tensor written by the step (no copies),
+/// and the next fused step reads that tensor. A caller that replaces the joint state, the
+/// activation or the force is noticed (tensor ids) and the next step packs the fields instead.
+/// The fused step recomputes the geometry and the hand from the joint state: a replaced
+/// `geometry` field is not read by it (the reference step reads it).
 #[derive(Debug, Clone)]
 pub struct ArmState {
     /// Joint angles and velocities, (N, 2) each.
