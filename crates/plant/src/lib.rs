@@ -15,8 +15,8 @@
 //! Two step paths, chosen at reset ([`StepPath`], kept by every state derived from it):
 //! - [`StepPath::Fused`] (the default): on the CPU in f32/f64 the whole arm step (activation
 //!   dynamics, muscle, skeleton with joint limits, geometry, hand) is one candle custom op with a
-//!   hand-derived backward, over all 2B rows (private module `step_fused`, per-row arithmetic in
-//!   `step_kernel`); the state's fields are views of its one output tensor. Other devices and
+//!   hand-derived backward, over all 2B rows (private modules: the op in `step_fused`, its loops
+//!   over rows in `step_rows`, the per-row arithmetic in `step_kernel`); the state's fields are views of its one output tensor. Other devices and
 //!   dtypes fall back to the reference.
 //! - [`StepPath::Reference`]: the readable composed tensor operations of [`skeleton`],
 //!   [`geometry`] and [`muscle::contraction_reference`]. `tests/fused.rs` asserts that both
@@ -43,6 +43,7 @@ pub mod sensory;
 pub mod skeleton;
 mod step_fused;
 mod step_kernel;
+mod step_rows;
 pub mod task;
 
 pub use arm::{ArmConstants, ArmState, StepPath};
