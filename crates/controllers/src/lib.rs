@@ -12,9 +12,15 @@
 //! - Parameters have PyTorch-style names and layouts ([`Parameters`]) and are saved and loaded
 //!   as safetensors.
 //!
-//! Speed: each GRU step is two fused-gate matmuls plus one fused element-wise kernel with a
-//! hand-written backward (`gru.rs`, `gru_kernel.rs`); `examples/controller_timing.rs` times
-//! 100 steps forward + backward at B = 128.
+//! Speed: every projection (both GRU projections, readouts, channel maps) is one fused affine
+//! op whose backward gives the weight gradient in the parameter's own layout (`linear.rs`); the
+//! GRU gate arithmetic is one fused kernel (`gru_kernel.rs`); the readout's σ(v + b) and the motor
+//! noise's clip are fused too (`pointwise_kernel.rs`), all with hand-written backwards. The
+//! readable composed-op versions stay beside them, selected by [`Kernels::Reference`], and
+//! `tests/fused_paths.rs` asserts both agree (values and gradients over a truncated 30-step
+//! rollout, parameters after 3 Adam updates). `examples/controller_timing.rs` times 100 steps
+//! forward + backward at B = 128; `examples/matmul_rate.rs` measures candle's matmul rate at these
+//! shapes against the core's FMA peak (docs/performance.md).
 //!
 //! This crate does not depend on the plant; the trainer and the analysis join the two.
 

@@ -3,13 +3,13 @@
 //!
 //! Order (used by [`Parameters::vars`], snapshots and checkpoints, and also the order in which
 //! the initialisers draw from the generator):
-//! - monolithic: `gru.weight_ih` [384, 34], `gru.weight_hh` [384, 128], `gru.bias_ih` [384],
-//!   `gru.bias_hh` [384], `readout.weight` [12, 128], `readout.bias` [12];
-//! - bilateral: `gru_left.weight_ih` [192, in], `gru_left.weight_hh` [192, 64],
-//!   `gru_left.bias_ih` [192], `gru_left.bias_hh` [192], the same four for `gru_right`,
-//!   `readout_left.weight` [12, 64], `readout_right.weight` [12, 64], `readout.bias` [12], and
-//!   with the channel `channel_right_to_left.weight` [64, 64], `channel_left_to_right.weight`
-//!   [64, 64]; in = 34 without and 34 + 64 = 98 with the channel.
+//! - monolithic: `gru.weight_ih` \[384, 34\], `gru.weight_hh` \[384, 128\], `gru.bias_ih` \[384\],
+//!   `gru.bias_hh` \[384\], `readout.weight` \[12, 128\], `readout.bias` \[12\];
+//! - bilateral: `gru_left.weight_ih` \[192, in\], `gru_left.weight_hh` \[192, 64\],
+//!   `gru_left.bias_ih` \[192\], `gru_left.bias_hh` \[192\], the same four for `gru_right`,
+//!   `readout_left.weight` \[12, 64\], `readout_right.weight` \[12, 64\], `readout.bias` \[12\], and
+//!   with the channel `channel_right_to_left.weight` \[64, 64\], `channel_left_to_right.weight`
+//!   \[64, 64\]; in = 34 without and 34 + 64 = 98 with the channel.
 //!
 //! GRU weights are stacked by gate in PyTorch's order (r, z, n): rows 0..H are the reset gate,
 //! H..2H the update gate, 2H..3H the candidate.

@@ -18,9 +18,9 @@ pub const SENSORY_INPUTS: usize = 34;
 pub const MUSCLES_PER_ARM: usize = 6;
 /// Length of the command u: [left arm's 6 muscles, right arm's 6 muscles].
 pub const COMMANDS: usize = 2 * MUSCLES_PER_ARM;
-/// Hidden units of the monolithic GRU **[paper]**.
+/// Hidden units of the monolithic GRU **\[paper\]**.
 pub const MONOLITHIC_HIDDEN: usize = 128;
-/// Hidden units of each hemisphere's GRU **[paper]**.
+/// Hidden units of each hemisphere's GRU **\[paper\]**.
 pub const HEMISPHERE_HIDDEN: usize = 64;
 /// Initial value of the readout bias b (logit units; σ(−5) ≈ 0.0067) **[choice, MotorNet's GRU
 /// policy]**.
