@@ -7,14 +7,15 @@
 //! is one pass over the rows. The fields of [`crate::ArmState`] and [`crate::BimanualState`] are
 //! views of that tensor (no copies), and the next step reads the tensor itself.
 //!
-//! The loops over rows are in `step_rows`. Kernel structure (forward and backward alike): a per-row pass for the activation dynamics,
-//! the skeleton and the new geometry, and a per-muscle pass over all rows for the Hill muscle,
-//! four rows at a time ([`crate::lanes::F64x4`]); both compiled for AVX2 when the CPU has it
-//! (runtime detection). The backward recomputes the forward tape per row instead of storing it
-//! (measured faster: 75 vs 88 µs at 256 rows). At 256 rows, f32, one thread: forward 29 µs,
-//! backward 75 µs (`cargo test --release -p plant kernel_timing -- --ignored --nocapture`).
-//! A version with every per-row pass on four lanes as well was tried and was slower (45 / 116 µs:
-//! the four-lane tape spills); it is not kept.
+//! The loops over rows are in `step_rows`. Kernel structure (forward and backward alike): a
+//! per-row pass for the activation dynamics, the skeleton and the new geometry, and a per-muscle
+//! pass over all rows for the Hill muscle, four rows at a time ([`crate::lanes::F64x4`]); both
+//! compiled for AVX2 when the CPU has it (runtime detection). The backward recomputes the
+//! forward tape per row instead of storing it (measured faster: 75 vs 88 µs at 256 rows). At 256
+//! rows, f32, one thread: forward 29 µs, backward 75 µs
+//! (`cargo test --release -p plant kernel_timing -- --ignored --nocapture`). A version with every
+//! per-row pass on four lanes as well was tried and was slower (45 / 116 µs: the four-lane tape
+//! spills); it is not kept.
 //!
 //! # Packed layout
 //! Block-major, (blocks, N, 6), each block (N, 6) contiguous. Own frame unless named:
