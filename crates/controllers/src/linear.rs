@@ -10,13 +10,15 @@
 //! ∂b = 1ᵀ g       (1, B)·(B, out), as a matmul
 //! ```
 //!
-//! Why: the composed form `x.matmul(&w.t()) + ones.matmul(&b)` (the one [`linear_reference`]
-//! keeps) costs, per call, five graph nodes (transpose, matmul, unsqueeze, ones column, bias
-//! matmul, add) and in the backward a transposed (in, out) weight gradient that candle adds into
-//! W's (out, in) gradient with a strided, scalar loop, once per step and weight (200 steps per
-//! task batch). Here it is one node whose weight gradient is contiguous in W's layout, so the
-//! accumulation over steps is a vectorised add; gradients are only computed for inputs that are
-//! tracked (a detached hidden state at a truncation boundary gets none, a parameter always does).
+//! Why: the composed form the models used before, `x.matmul(&w.t()) + ones.matmul(&b)` (still
+//! in [`crate::GruCell::step_composed`]), costs per call five graph nodes (transpose, matmul,
+//! unsqueeze, bias matmul, add) and, in the backward, a transposed (in, out) weight gradient that
+//! candle adds into W's (out, in) gradient with a strided scalar loop, once per step and weight
+//! (200 steps per task batch). Here it is one node whose weight gradient is contiguous in W's
+//! layout, so the accumulation over steps is a vectorised add; gradients are only computed for
+//! inputs that are tracked (a detached hidden state at a truncation boundary gets none, a
+//! parameter always does). [`linear_reference`] is the plainest composed form
+//! (`x.matmul(&w.t())`, `broadcast_add`), the one the tests compare against.
 //!
 //! CPU, F32/F64 only; on another device [`linear`] falls back to the composed ops. The tests
 //! assert that both agree in values and gradients and check the gradients against central finite
