@@ -15,7 +15,7 @@
 
 use candle_core::{Result as CandleResult, Tensor};
 use controllers::{apply_motor_noise, draw_motor_noise, Controller, Lesion};
-use plant::{Bimanual, Sensory, SensorySettings, TrialBatch};
+use plant::{Bimanual, Sensory, SensorySettings, StepPath, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 /// Why a closed-loop rollout failed.
@@ -107,7 +107,7 @@ pub struct Details {
     pub taps: Option<(Tensor, Tensor)>,
 }
 
-/// Runs `trials` through the closed loop of `controller` and the plant.
+/// Runs `trials` through the closed loop of `controller` and the plant (its fused step).
 ///
 /// # Errors
 /// A controller or plant error (the plant refuses non-finite commands), a lesion on the monolithic
@@ -118,10 +118,26 @@ pub fn run(
     settings: &LoopSettings,
     rng: &mut ChaCha8Rng,
 ) -> Result<Trajectory, RolloutError> {
+    run_with_plant_path(controller, trials, settings, rng, StepPath::Fused)
+}
+
+/// As [`run`], with the plant's step implementation chosen: [`StepPath::Fused`] (what training
+/// and evaluation use) or [`StepPath::Reference`] (the composed ops the fused step is tested
+/// against).
+///
+/// # Errors
+/// As [`run`].
+pub fn run_with_plant_path(
+    controller: &dyn Controller,
+    trials: &TrialBatch,
+    settings: &LoopSettings,
+    rng: &mut ChaCha8Rng,
+    plant_path: StepPath,
+) -> Result<Trajectory, RolloutError> {
     let batch = trials.batch;
     let device = controller.device().clone();
     let dtype = controller.dtype();
-    let mut state = Bimanual::reset(batch, &device, dtype)?;
+    let mut state = Bimanual::reset_using(batch, &device, dtype, plant_path)?;
     let start_m = state.hand_positions_world_m()?;
     let mut senses = Sensory::new(&state, settings.sensory)?;
     let mut memory = controller.zero_state(batch)?;
