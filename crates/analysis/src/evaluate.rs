@@ -299,3 +299,75 @@ fn trajectory_rows(
     }
     Ok(rows)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::Rng;
+
+    fn settings(seed: u64) -> EvaluationSettings {
+        EvaluationSettings {
+            noise_k: 0.1,
+            sensory: SensorySettings::default(),
+            reach_steps: 20,
+            hold_steps: 20,
+            force_sampling: ForceSampling::PerStep,
+            seed,
+        }
+    }
+
+    /// Common random numbers (PROTOCOL §5): every hold condition sees the same standard-normal
+    /// force draws scaled by its σ, and its noise stream continues from the same state; every
+    /// reach condition starts its noise from the same state; all of it depends on the seed only.
+    #[test]
+    fn conditions_share_their_draws() {
+        let (device, dtype) = (Device::Cpu, DType::F64);
+        let s = settings(5);
+        let (id_hold, mut id_rng) =
+            evaluation_trials(Task::Hold, Condition::Id, &s, &device, dtype).unwrap();
+        let id_next = id_rng.next_u64();
+        for (condition, ratio) in [
+            (Condition::Hold1_5, 3.0),
+            (Condition::Hold2, 4.0),
+            (Condition::Hold4, 8.0),
+        ] {
+            let (trials, mut rng) =
+                evaluation_trials(Task::Hold, condition, &s, &device, dtype).unwrap();
+            assert_eq!(
+                rng.next_u64(),
+                id_next,
+                "{condition:?}: noise stream differs"
+            );
+            for t in [0, 7, 19] {
+                for b in [0, 100, 200, 255] {
+                    let (a, f) = (
+                        id_hold.active_force_world_n(t, b),
+                        trials.active_force_world_n(t, b),
+                    );
+                    for i in 0..2 {
+                        assert!((f[i] - ratio * a[i]).abs() <= 1e-12 * f[i].abs().max(1.0));
+                    }
+                }
+            }
+        }
+        let (id_reach, mut r1) =
+            evaluation_trials(Task::Reach, Condition::Id, &s, &device, dtype).unwrap();
+        let (far, mut r2) =
+            evaluation_trials(Task::Reach, Condition::Reach16, &s, &device, dtype).unwrap();
+        assert_eq!(r1.next_u64(), r2.next_u64());
+        assert_eq!(id_reach.target_index, far.target_index);
+        assert_eq!(id_reach.left_active, far.left_active);
+        // Another seed draws other forces; the same seed the same ones.
+        let (again, _) = evaluation_trials(Task::Hold, Condition::Id, &s, &device, dtype).unwrap();
+        let (other, _) =
+            evaluation_trials(Task::Hold, Condition::Id, &settings(6), &device, dtype).unwrap();
+        assert_eq!(
+            again.active_force_world_n(3, 3),
+            id_hold.active_force_world_n(3, 3)
+        );
+        assert_ne!(
+            other.active_force_world_n(3, 3),
+            id_hold.active_force_world_n(3, 3)
+        );
+    }
+}
