@@ -19,6 +19,8 @@
 //! evaluate_run>` and the peak resident set (`VmHWM`). `--threads T` sets `RAYON_NUM_THREADS`
 //! before the first tensor op; `cargo bench` appends `--bench`, which is accepted and ignored.
 
+mod common;
+
 use std::time::Instant;
 
 use analysis::evaluate::{evaluate_run, EvaluationSettings, HOLD_TRIALS, REACH_REPETITIONS};
@@ -29,6 +31,7 @@ use analysis::RunKey;
 use anyhow::Result;
 use candle_core::{DType, Device};
 use clap::Parser;
+use common::{bench_config, median, peak_rss_mib};
 use controllers::{build, Controller, Lesion, SENSORY_INPUTS};
 use experiment::{generator, ModelKind, RngStream, RunConfig};
 use plant::task;
@@ -52,36 +55,6 @@ struct Args {
     /// Appended by `cargo bench`; ignored.
     #[arg(long, hide = true)]
     bench: bool,
-}
-
-/// The protocol's default run config with `model` (and `delay_steps` for the channel model).
-fn bench_config(model: ModelKind, delay: usize) -> Result<RunConfig> {
-    let mut table = toml::Table::new();
-    table.insert("model".into(), model.as_str().into());
-    if model == ModelKind::BilateralCc {
-        table.insert("delay_steps".into(), toml::Value::Integer(delay as i64));
-    }
-    Ok(RunConfig::from_table(&table, "the rollout bench")?)
-}
-
-/// Peak resident set of this process in MiB (`VmHWM`), if available.
-fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
-/// The median of `v` (mean of the two middle values for an even count).
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
 }
 
 /// Trials per second of one closed-loop evaluation rollout of the 256-trial reach set.
@@ -144,7 +117,7 @@ fn main() -> Result<()> {
     // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
     anyhow::ensure!(args.repeats > 0, "--repeats must be at least 1");
-    let config = bench_config(args.model, args.delay)?;
+    let config = bench_config(args.model, args.delay, "the rollout bench")?;
     let mut init_rng = generator(config.seed, RngStream::Init);
     let controller = build(
         model_spec(&config),

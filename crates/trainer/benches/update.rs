@@ -22,12 +22,15 @@
 //! (gemm) and rayon read it. Pin the process too (`taskset -c 0`) for one-core numbers.
 //! `cargo bench` appends `--bench`, which is accepted and ignored.
 
+mod common;
+
 use std::time::Instant;
 
 use anyhow::{Context, Result};
 use candle_core::{DType, Device};
 use clap::Parser;
-use experiment::{ModelKind, RunConfig};
+use common::{bench_config, median, peak_rss_mib, thread_cpu_ns};
+use experiment::ModelKind;
 use trainer::Trainer;
 
 #[derive(Parser, Debug)]
@@ -53,47 +56,11 @@ struct Args {
     bench: bool,
 }
 
-/// The protocol's default run config with `model` (and `delay_steps` for the channel model).
-fn bench_config(model: ModelKind, delay: usize) -> Result<RunConfig> {
-    let mut table = toml::Table::new();
-    table.insert("model".into(), model.as_str().into());
-    if model == ModelKind::BilateralCc {
-        table.insert("delay_steps".into(), toml::Value::Integer(delay as i64));
-    }
-    Ok(RunConfig::from_table(&table, "the update bench")?)
-}
-
-/// Nanoseconds this thread has spent on a CPU (Linux `schedstat`), if available.
-fn thread_cpu_ns() -> Option<u64> {
-    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
-    s.split_whitespace().next()?.parse().ok()
-}
-
-/// Peak resident set of this process in MiB (`VmHWM`), if available.
-fn peak_rss_mib() -> Option<f64> {
-    let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
-    let kib: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
-    Some(kib / 1024.0)
-}
-
-/// The median of `v` (mean of the two middle values for an even count).
-fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
-}
-
 fn main() -> Result<()> {
     let args = Args::parse();
     // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
-    let config = bench_config(args.model, args.delay)?;
+    let config = bench_config(args.model, args.delay, "the update bench")?;
     // Steps per task batch, as the anchors print them (both tasks have 100).
     let steps = if config.reach_steps == config.hold_steps {
         config.reach_steps.to_string()
