@@ -56,8 +56,8 @@ pub use noise::{
 };
 pub use parameters::Parameters;
 pub use spec::{
-    build, Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN, MUSCLES_PER_ARM,
-    OUTPUT_BIAS_INIT, SENSORY_INPUTS,
+    build, build_with, Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN,
+    MUSCLES_PER_ARM, OUTPUT_BIAS_INIT, SENSORY_INPUTS,
 };
 pub use state::RecurrentState;
 

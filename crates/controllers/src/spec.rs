@@ -144,16 +144,33 @@ pub fn build(
     device: &Device,
     dtype: DType,
 ) -> Result<Box<dyn Controller>> {
+    build_with(spec, inputs, rng, device, dtype, Kernels::Fused)
+}
+
+/// As [`build`], running the given implementation: [`Kernels::Fused`] (what [`build`] returns)
+/// or [`Kernels::Reference`] (the composed ops the fused kernels are tested against). The same
+/// seed gives the same parameters either way.
+///
+/// # Errors
+/// As [`build`].
+pub fn build_with(
+    spec: ModelSpec,
+    inputs: usize,
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+    dtype: DType,
+    kernels: Kernels,
+) -> Result<Box<dyn Controller>> {
     Ok(match spec {
-        ModelSpec::Monolithic => Box::new(Monolithic::new(inputs, rng, device, dtype)?),
-        ModelSpec::Bilateral => Box::new(Bilateral::new(None, inputs, rng, device, dtype)?),
-        ModelSpec::BilateralCc { delay_steps } => Box::new(Bilateral::new(
-            Some(delay_steps),
-            inputs,
-            rng,
-            device,
-            dtype,
-        )?),
+        ModelSpec::Monolithic => {
+            Box::new(Monolithic::new(inputs, rng, device, dtype)?.with_kernels(kernels))
+        }
+        ModelSpec::Bilateral => {
+            Box::new(Bilateral::new(None, inputs, rng, device, dtype)?.with_kernels(kernels))
+        }
+        ModelSpec::BilateralCc { delay_steps } => Box::new(
+            Bilateral::new(Some(delay_steps), inputs, rng, device, dtype)?.with_kernels(kernels),
+        ),
     })
 }
 

@@ -12,12 +12,12 @@ use analysis::record::Task;
 use analysis::rollout::{self, Gradients, LoopSettings, Trajectory, Truncate};
 use analysis::schema::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use candle_core::{DType, Device, Tensor};
-use controllers::{build, Controller, Lesion, ModelSpec, SENSORY_INPUTS};
+use controllers::{build_with, Controller, Kernels, Lesion, ModelSpec, SENSORY_INPUTS};
 use experiment::{
     generator, HoldForceSampling, LossNormalization, ModelKind, RngState, RngStream, RunConfig,
     RunStatus, Truncation,
 };
-use plant::{task, ForceSampling, SensorySettings, TrialBatch};
+use plant::{task, ForceSampling, SensorySettings, StepPath, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 use crate::checkpoint::{Checkpoint, CurvePoint, LossScales, Progress};
@@ -61,9 +61,28 @@ pub fn force_sampling(config: &RunConfig) -> ForceSampling {
     }
 }
 
+/// Which implementation of the plant step and the controller ops a run uses: the fused kernels
+/// (the default, what training runs) or the composed reference ops they are tested against.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct Implementation {
+    /// The plant's step.
+    pub plant: StepPath,
+    /// The controller's ops.
+    pub controller: Kernels,
+}
+
+impl Implementation {
+    /// The composed reference ops throughout.
+    pub const REFERENCE: Implementation = Implementation {
+        plant: StepPath::Reference,
+        controller: Kernels::Reference,
+    };
+}
+
 /// A live training run: the controller, its optimizer and generator, and the scalar progress.
 pub struct Trainer {
     config: RunConfig,
+    implementation: Implementation,
     controller: Box<dyn Controller>,
     adam: Adam,
     rng: ChaCha8Rng,
@@ -88,13 +107,28 @@ impl Trainer {
     /// # Errors
     /// Controller construction failures.
     pub fn new(config: &RunConfig, device: &Device, dtype: DType) -> Result<Self, TrainError> {
+        Self::new_with(config, device, dtype, Implementation::default())
+    }
+
+    /// As [`Trainer::new`], with the implementation chosen (the same seed gives the same initial
+    /// parameters either way).
+    ///
+    /// # Errors
+    /// Controller construction failures.
+    pub fn new_with(
+        config: &RunConfig,
+        device: &Device,
+        dtype: DType,
+        implementation: Implementation,
+    ) -> Result<Self, TrainError> {
         let mut init_rng = generator(config.seed, RngStream::Init);
-        let controller = build(
+        let controller = build_with(
             model_spec(config),
             SENSORY_INPUTS,
             &mut init_rng,
             device,
             dtype,
+            implementation.controller,
         )?;
         let adam = Adam::new(controller.vars())?;
         let best = controller.parameters().snapshot()?;
@@ -112,6 +146,7 @@ impl Trainer {
         };
         Ok(Self {
             config: config.clone(),
+            implementation,
             controller,
             adam,
             rng,
@@ -270,7 +305,13 @@ impl Trainer {
     fn training_batch(&mut self, kind: LossKind) -> Result<TaskLoss, TrainError> {
         let trials = self.training_trials(kind)?;
         let settings = self.loop_settings(self.training_gradients());
-        let trajectory = rollout::run(self.controller.as_ref(), &trials, &settings, &mut self.rng)?;
+        let trajectory = rollout::run_with_plant_path(
+            self.controller.as_ref(),
+            &trials,
+            &settings,
+            &mut self.rng,
+            self.implementation.plant,
+        )?;
         self.task_loss(kind, &trials, &trajectory)
     }
 
@@ -361,18 +402,20 @@ impl Trainer {
         let mut settings = self.loop_settings(Gradients::None);
         settings.record_details = true;
         let mut reach_rng = generator(self.config.seed, RngStream::ValidationReach);
-        let reach = rollout::run(
+        let reach = rollout::run_with_plant_path(
             self.controller.as_ref(),
             &sets.reach,
             &settings,
             &mut reach_rng,
+            self.implementation.plant,
         )?;
         let mut hold_rng = sets.hold_rng.clone();
-        let hold = rollout::run(
+        let hold = rollout::run_with_plant_path(
             self.controller.as_ref(),
             &sets.hold,
             &settings,
             &mut hold_rng,
+            self.implementation.plant,
         )?;
         let reach_loss = self.task_loss(LossKind::Reach, &sets.reach, &reach)?;
         let hold_loss = self.task_loss(LossKind::Hold, &sets.hold, &hold)?;
