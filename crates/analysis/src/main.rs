@@ -87,27 +87,27 @@ fn main() -> anyhow::Result<()> {
                 );
             }
             println!("runs: {}", r.runs);
-            println!(
-                "diverged runs: {}: {}",
-                r.diverged.len(),
-                r.diverged.join(", ")
-            );
+            println!("{}", counted("diverged runs", &r.diverged));
             match &r.missing {
-                Some(m) => println!(
-                    "missing runs (expected by the sweep): {}: {}",
-                    m.len(),
-                    m.join(", ")
-                ),
+                Some(m) => println!("{}", counted("missing runs (expected by the sweep)", m)),
                 None => println!("missing runs: unknown (no --sweep given)"),
             }
             if !r.without_curves.is_empty() {
                 println!(
-                    "runs with metrics but no curves: {}: {}",
-                    r.without_curves.len(),
-                    r.without_curves.join(", ")
+                    "{}",
+                    counted("runs with metrics but no curves", &r.without_curves)
                 );
             }
         }
     }
     Ok(())
+}
+
+/// `label: N` when the list is empty, `label: N: a, b, …` otherwise.
+fn counted(label: &str, items: &[String]) -> String {
+    if items.is_empty() {
+        format!("{label}: 0")
+    } else {
+        format!("{label}: {}: {}", items.len(), items.join(", "))
+    }
 }
