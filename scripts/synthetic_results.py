@@ -40,6 +40,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from figures import CURVES_COLUMNS, METRICS_COLUMNS, RUN_KEYS
+
 # ---- plant geometry, PROTOCOL.md §1.1 and §1.5 -------------------------------------------------
 UPPER_ARM_M = 0.309  # L1, upper-arm length (m) [paper, MotorNet RigidTendonArm26]
 FOREARM_M = 0.333  # L2, forearm length (m) [paper, MotorNet RigidTendonArm26]
@@ -101,33 +103,12 @@ RUN_KEY_FIELDS = [
     _required("noise_k", pa.float64()),
     _required("seed", pa.uint64()),
 ]
-METRIC_VALUE_COLUMNS = (
-    "p_reach_left",
-    "p_reach_right",
-    "p_hold_left",
-    "p_hold_right",
-    "success_rate",
-    "endpoint_error_m",
-    "trajectory_error_m",
-    "movement_variance",
-    "hold_variance_m2",
-    "energy",
-    "cci",
-    "e_arm_left",
-    "e_arm_right",
-    "ci",
-    "ddi",
-    "rest_drift_reach_m",
-    "rest_drift_hold_m",
+# The value columns, taken from the figures module's schema so the two never disagree.
+METRIC_VALUE_COLUMNS = tuple(
+    c for c in METRICS_COLUMNS if c not in RUN_KEYS + ["condition", "lesion", "status"]
 )
-CURVE_VALUE_COLUMNS = (
-    "train_reach_loss",
-    "train_hold_loss",
-    "val_reach_loss",
-    "val_hold_loss",
-    "val_loss",
-    "val_success_rate",
-    "energy",
+CURVE_VALUE_COLUMNS = tuple(
+    c for c in CURVES_COLUMNS if c not in RUN_KEYS + ["update", "wall_seconds"]
 )
 POSITION_COLUMNS = (
     "shoulder_x_m",
