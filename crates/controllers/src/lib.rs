@@ -15,7 +15,9 @@
 //! Speed: every projection (both GRU projections, readouts, channel maps) is one fused affine
 //! op whose backward gives the weight gradient in the parameter's own layout (`linear.rs`); the
 //! GRU gate arithmetic is one fused kernel (`gru_kernel.rs`); the readout's σ(v + b) and the motor
-//! noise's clip are fused too (`pointwise_kernel.rs`), all with hand-written backwards. The
+//! noise's clip are fused too (`pointwise_kernel.rs`), all with hand-written backwards.
+//! [`backward`] (`deferred.rs`), the backward training runs, sums each weight's gradient over a
+//! chunk of steps in one product instead of adding one per step. The
 //! readable composed-op versions stay beside them, selected by [`Kernels::Reference`], and
 //! `tests/fused_paths.rs` asserts both agree (values and gradients over a truncated 30-step
 //! rollout, parameters after 3 Adam updates). `examples/controller_timing.rs` times 100 steps
@@ -26,6 +28,7 @@
 
 pub mod bilateral;
 pub mod channel;
+pub mod deferred;
 pub mod error;
 pub mod gru;
 mod gru_kernel;
@@ -46,6 +49,7 @@ use candle_core::{DType, Device, Tensor, Var};
 
 pub use bilateral::Bilateral;
 pub use channel::{Channel, DelayLine};
+pub use deferred::backward;
 pub use error::{Error, Result};
 pub use gru::GruCell;
 pub use lesion::Lesion;

@@ -17,7 +17,9 @@
 //! (200 steps per task batch). Here it is one node whose weight gradient is contiguous in W's
 //! layout, so the accumulation over steps is a vectorised add; gradients are only computed for
 //! inputs that are tracked (a detached hidden state at a truncation boundary gets none, a
-//! parameter always does). [`linear_reference`] is the plainest composed form
+//! parameter always does). Inside [`crate::backward`] the weight and bias gradients are not
+//! formed per call: the pair (g, x) goes to the deferred tape, which sums them over a chunk of
+//! steps in one product (`deferred.rs`). [`linear_reference`] is the plainest composed form
 //! (`x.matmul(&w.t())`, `broadcast_add`), the one the tests compare against.
 //!
 //! CPU, F32/F64 only; on another device [`linear`] falls back to the composed ops. The tests
@@ -27,6 +29,7 @@
 use candle_core::backend::BackendStorage;
 use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
 
+use crate::deferred;
 use crate::error::Result;
 
 /// y = x Wᵀ (+ b): x (B, in), W (out, in), b (out) → y (B, out). Fused custom op on the CPU
@@ -98,23 +101,38 @@ fn add_rows<T: candle_core::WithDType>(y: &mut [T], b: &[T]) {
     }
 }
 
-/// (∂x, ∂W) of y = x Wᵀ for the tracked inputs.
-fn backward_xw(
+/// (∂x, ∂W, ∂b) of y = x Wᵀ (+ b) for the tracked inputs. Inside [`crate::backward`] the
+/// weight's (and bias's) share goes to the deferred tape (`deferred.rs`) and comes back as
+/// `None` here.
+fn backward_xwb(
     x: &Tensor,
     w: &Tensor,
+    b: Option<&Tensor>,
     grad: &Tensor,
-) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
     let dx = if x.track_op() {
         Some(grad.matmul(w)?)
     } else {
         None
     };
+    let bias = b.filter(|b| b.track_op());
+    if w.track_op() && deferred::record(w, bias, grad, x)? {
+        return Ok((dx, None, None));
+    }
     let dw = if w.track_op() {
         Some(grad.t()?.matmul(x)?)
     } else {
         None
     };
-    Ok((dx, dw))
+    let db = match bias {
+        Some(b) => {
+            let batch = grad.dim(0)?;
+            let ones = Tensor::ones((1, batch), grad.dtype(), grad.device())?;
+            Some(ones.matmul(grad)?.reshape(b.dims())?)
+        }
+        None => None,
+    };
+    Ok((dx, dw, db))
 }
 
 /// The op y = x Wᵀ: (x (B, in), W (out, in)) → (B, out).
@@ -143,7 +161,8 @@ impl CustomOp2 for Linear {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
-        backward_xw(x, w, grad)
+        let (dx, dw, _) = backward_xwb(x, w, None, grad)?;
+        Ok((dx, dw))
     }
 }
 
@@ -207,15 +226,7 @@ impl CustomOp3 for LinearBias {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let (dx, dw) = backward_xw(x, w, grad)?;
-        let db = if b.track_op() {
-            let batch = grad.dim(0)?;
-            let ones = Tensor::ones((1, batch), grad.dtype(), grad.device())?;
-            Some(ones.matmul(grad)?.reshape(b.dims())?)
-        } else {
-            None
-        };
-        Ok((dx, dw, db))
+        backward_xwb(x, w, Some(b), grad)
     }
 }
 

@@ -359,7 +359,7 @@ impl Trainer {
             };
             // One backward per task batch; only the parameters' gradients are kept, so this
             // batch's graph and the gradients of its intermediates die here.
-            let store = task_loss.total.affine(1.0 / scale, 0.0)?.backward()?;
+            let store = controllers::backward(&task_loss.total.affine(1.0 / scale, 0.0)?)?;
             accumulate(&mut grads, parameter_gradients(&params, &store))?;
         }
         let norm = clip_grad_norm(&mut grads, self.config.grad_clip_norm)?;

@@ -173,7 +173,8 @@ fn training_gradient(
         &trajectory.commands,
     )
     .unwrap();
-    let grads = loss.total.backward().unwrap();
+    // The backward training runs (`Trainer::update`), weight gradients accumulated in place.
+    let grads = controllers::backward(&loss.total).unwrap();
     probes
         .iter()
         .map(|(name, index)| {
