@@ -63,7 +63,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             }
             let loss = (Tensor::stack(&energy, 0)?.sum_all()? / STEPS as f64)?;
             let forward = start.elapsed();
-            let grads = loss.backward()?;
+            let grads = controllers::backward(&loss)?;
             let total = start.elapsed();
             if let (Some(a), Some(b)) = (cpu_start, thread_cpu_ns()) {
                 cpu_times.push((b - a) as f64 / 1e6);

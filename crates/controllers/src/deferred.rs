@@ -24,8 +24,9 @@
 use std::cell::RefCell;
 
 use candle_core::backprop::GradStore;
-use candle_core::{CpuStorage, Layout, Result, Storage, Tensor, WithDType};
-use gemm::Parallelism;
+use candle_core::{CpuStorage, Result, Storage, Tensor, WithDType};
+
+use crate::product::{gemm_into, Operand};
 
 /// A gradient sum in the dtype of its parameter.
 enum Buffer {
@@ -34,26 +35,91 @@ enum Buffer {
 }
 
 impl Buffer {
-    fn into_tensor(self, like: &Tensor) -> Result<Tensor> {
+    /// A zero sum of `n` entries in `t`'s dtype, or `None` for a dtype the tape does not handle.
+    fn zeros_like(t: &Tensor) -> Option<Self> {
+        let n = t.elem_count();
+        match t.dtype() {
+            candle_core::DType::F32 => Some(Buffer::F32(vec![0.0; n])),
+            candle_core::DType::F64 => Some(Buffer::F64(vec![0.0; n])),
+            _ => None,
+        }
+    }
+
+    /// The sum as a tensor of `dims` (row-major).
+    fn into_tensor(self, dims: &[usize], like: &Tensor) -> Result<Tensor> {
         match self {
-            Buffer::F32(v) => Tensor::from_vec(v, like.dims(), like.device()),
-            Buffer::F64(v) => Tensor::from_vec(v, like.dims(), like.device()),
+            Buffer::F32(v) => Tensor::from_vec(v, dims, like.device()),
+            Buffer::F64(v) => Tensor::from_vec(v, dims, like.device()),
         }
     }
 }
 
-/// One affine op's parameters on the tape: W and its optional bias with their running sums.
+/// Rows of the gemm kernel's tile along the destination's contiguous dimension (gemm 0.19's
+/// f32 AVX2 kernel is 16 × 6).
+const TILE_ROWS: usize = 16;
+
+/// Fraction of a dimension of `d` entries lost to padding to whole tiles of [`TILE_ROWS`].
+fn tile_waste(d: usize) -> f64 {
+    let padded = d.div_ceil(TILE_ROWS) * TILE_ROWS;
+    (padded - d) as f64 / padded as f64
+}
+
+/// A parameter and its gradient.
+type TensorGradient = (Tensor, Tensor);
+
+/// One affine map's parameters on the tape: W (out, in), its optional bias, and the running
+/// sums. ∂W is kept transposed, as (in, out) row-major, when `out` fills the kernel's tiles better
+/// than `in` (the kernel's 16-row tile runs along the destination's contiguous dimension:
+/// W_ih of the monolithic model, (384, 34), accumulates at ~100 GFLOP/s transposed and ~67 as
+/// is, measured with gemm at B = 128).
 struct Entry {
     weight: Tensor,
     bias: Option<Tensor>,
+    transposed: bool,
     weight_grad: Buffer,
     bias_grad: Option<Buffer>,
 }
 
 impl Entry {
+    fn new(weight: &Tensor, bias: Option<&Tensor>) -> Option<Self> {
+        let (out, input) = weight.dims2().ok()?;
+        let bias_grad = match bias {
+            Some(b) => Some(Buffer::zeros_like(b)?),
+            None => None,
+        };
+        Some(Self {
+            weight: weight.clone(),
+            bias: bias.cloned(),
+            transposed: tile_waste(out) < tile_waste(input),
+            weight_grad: Buffer::zeros_like(weight)?,
+            bias_grad,
+        })
+    }
+
     fn matches(&self, weight: &Tensor, bias: Option<&Tensor>) -> bool {
         self.weight.id() == weight.id()
             && self.bias.as_ref().map(Tensor::id) == bias.map(Tensor::id)
+    }
+
+    /// (W, ∂W) with ∂W in W's (out, in) layout, and (b, ∂b) when there is a bias.
+    fn into_gradients(self) -> Result<(TensorGradient, Option<TensorGradient>)> {
+        let (out, input) = self.weight.dims2()?;
+        let dw = if self.transposed {
+            self.weight_grad
+                .into_tensor(&[input, out], &self.weight)?
+                .t()?
+                .contiguous()?
+        } else {
+            self.weight_grad.into_tensor(&[out, input], &self.weight)?
+        };
+        let db = match (self.bias, self.bias_grad) {
+            (Some(b), Some(sum)) => {
+                let db = sum.into_tensor(b.dims(), &b)?;
+                Some((b, db))
+            }
+            _ => None,
+        };
+        Ok(((self.weight, dw), db))
     }
 }
 
@@ -68,72 +134,30 @@ thread_local! {
     static TAPE: RefCell<Option<Tape>> = const { RefCell::new(None) };
 }
 
-/// The (row, column) strides and start offset of a 2-D layout.
-fn strides_2d(layout: &Layout) -> Option<(isize, isize, usize)> {
-    match layout.stride() {
-        &[rs, cs] => Some((rs as isize, cs as isize, layout.start_offset())),
-        _ => None,
-    }
-}
-
-/// dw (out, in, row-major) += gᵀ x and db (out) += column sums of g, with g (B, out) and
-/// x (B, in) read through their strides.
-#[allow(clippy::too_many_arguments)]
+/// dw += gᵀ x (dw (out, in) row-major, or (in, out) row-major when `transposed`) and
+/// db += column sums of g, with g (B, out) and x (B, in).
 fn accumulate<T: WithDType + std::ops::AddAssign>(
     dw: &mut [T],
+    transposed: bool,
     db: Option<&mut [T]>,
-    g: &[T],
-    g_layout: (isize, isize, usize),
-    x: &[T],
-    x_layout: (isize, isize, usize),
-    (batch, input, out): (usize, usize, usize),
+    g: Operand<'_, T>,
+    x: Operand<'_, T>,
 ) {
-    let (g_rs, g_cs, g_off) = g_layout;
-    let (x_rs, x_cs, x_off) = x_layout;
-    assert_eq!(dw.len(), out * input);
-    let parallelism = match candle_core::utils::get_num_threads() {
-        n if n > 1 => Parallelism::Rayon(n),
-        _ => Parallelism::None,
-    };
-    // SAFETY: dw is a contiguous (out, in) buffer (row stride in, column stride 1); the lhs gᵀ
-    // (out, B) reads g[b, i] at g_off + b·g_rs + i·g_cs and the rhs x (B, in) reads
-    // x_off + b·x_rs + j·x_cs, all inside the storages because the layouts describe tensors of
-    // exactly these shapes over them (checked by the caller).
-    unsafe {
-        gemm::gemm(
-            out,
-            input,
-            batch,
-            dw.as_mut_ptr(),
-            1,
-            input as isize,
-            true,
-            g.as_ptr().add(g_off),
-            g_rs,
-            g_cs,
-            x.as_ptr().add(x_off),
-            x_cs,
-            x_rs,
-            T::from_f64(1.0),
-            T::from_f64(1.0),
-            false,
-            false,
-            false,
-            parallelism,
-        );
-    }
+    let (out, input) = (g.cols, x.cols);
+    let (row_stride, col_stride) = if transposed { (1, out) } else { (input, 1) };
+    gemm_into(dw, row_stride, col_stride, true, g.t(), x);
     if let Some(db) = db {
-        for b in 0..batch {
-            let row = g_off as isize + b as isize * g_rs;
+        for b in 0..g.rows {
+            let row = g.offset + b * g.row_stride;
             for (i, d) in db.iter_mut().enumerate() {
-                *d += g[(row + i as isize * g_cs) as usize];
+                *d += g.data[row + i * g.col_stride];
             }
         }
     }
 }
 
 /// Adds gᵀ x (and 1ᵀ g) into `entry`. Returns `false`, touching nothing, for anything but 2-D
-/// CPU tensors of one float dtype matching the entry.
+/// CPU tensors of the entry's dtype and matching shapes.
 fn add_pair(entry: &mut Entry, g: &Tensor, x: &Tensor) -> Result<bool> {
     let (Ok((batch, out)), Ok((xb, input))) = (g.dims2(), x.dims2()) else {
         return Ok(false);
@@ -143,10 +167,7 @@ fn add_pair(entry: &mut Entry, g: &Tensor, x: &Tensor) -> Result<bool> {
     }
     let (g_storage, g_layout) = g.storage_and_layout();
     let (x_storage, x_layout) = x.storage_and_layout();
-    let (Some(gl), Some(xl)) = (strides_2d(g_layout), strides_2d(x_layout)) else {
-        return Ok(false);
-    };
-    let shape = (batch, input, out);
+    let transposed = entry.transposed;
     match (&*g_storage, &*x_storage, &mut entry.weight_grad) {
         (Storage::Cpu(CpuStorage::F32(g)), Storage::Cpu(CpuStorage::F32(x)), Buffer::F32(dw)) => {
             let db = match &mut entry.bias_grad {
@@ -154,7 +175,13 @@ fn add_pair(entry: &mut Entry, g: &Tensor, x: &Tensor) -> Result<bool> {
                 None => None,
                 Some(_) => return Ok(false),
             };
-            accumulate(dw, db, g, gl, x, xl, shape);
+            let (Some(g), Some(x)) = (
+                Operand::from_layout(g, g_layout),
+                Operand::from_layout(x, x_layout),
+            ) else {
+                return Ok(false);
+            };
+            accumulate(dw, transposed, db, g, x);
         }
         (Storage::Cpu(CpuStorage::F64(g)), Storage::Cpu(CpuStorage::F64(x)), Buffer::F64(dw)) => {
             let db = match &mut entry.bias_grad {
@@ -162,21 +189,17 @@ fn add_pair(entry: &mut Entry, g: &Tensor, x: &Tensor) -> Result<bool> {
                 None => None,
                 Some(_) => return Ok(false),
             };
-            accumulate(dw, db, g, gl, x, xl, shape);
+            let (Some(g), Some(x)) = (
+                Operand::from_layout(g, g_layout),
+                Operand::from_layout(x, x_layout),
+            ) else {
+                return Ok(false);
+            };
+            accumulate(dw, transposed, db, g, x);
         }
         _ => return Ok(false),
     }
     Ok(true)
-}
-
-/// A zero sum shaped like `t` in its dtype, or `None` for a dtype the tape does not handle.
-fn zero_buffer(t: &Tensor) -> Option<Buffer> {
-    let n = t.elem_count();
-    match t.dtype() {
-        candle_core::DType::F32 => Some(Buffer::F32(vec![0.0; n])),
-        candle_core::DType::F64 => Some(Buffer::F64(vec![0.0; n])),
-        _ => None,
-    }
 }
 
 /// Called by the affine op's backward with g = ∂L/∂y (B, out) and its input x (B, in). Returns
@@ -200,22 +223,10 @@ pub(crate) fn record(
         let index = match tape.entries.iter().position(|e| e.matches(weight, bias)) {
             Some(i) => i,
             None => {
-                let Some(weight_grad) = zero_buffer(weight) else {
+                let Some(entry) = Entry::new(weight, bias) else {
                     return Ok(false);
                 };
-                let bias_grad = match bias {
-                    Some(b) => match zero_buffer(b) {
-                        Some(buffer) => Some(buffer),
-                        None => return Ok(false),
-                    },
-                    None => None,
-                };
-                tape.entries.push(Entry {
-                    weight: weight.clone(),
-                    bias: bias.cloned(),
-                    weight_grad,
-                    bias_grad,
-                });
+                tape.entries.push(entry);
                 tape.entries.len() - 1
             }
         };
@@ -281,11 +292,10 @@ fn backward_counted(loss: &Tensor) -> Result<(GradStore, usize)> {
     let tape = recording.finish();
     let deferred = tape.entries.len();
     for entry in tape.entries {
-        let dw = entry.weight_grad.into_tensor(&entry.weight)?;
-        add_into(&mut store, &entry.weight, dw)?;
-        if let (Some(bias), Some(db)) = (&entry.bias, entry.bias_grad) {
-            let db = db.into_tensor(bias)?;
-            add_into(&mut store, bias, db)?;
+        let ((weight, dw), bias) = entry.into_gradients()?;
+        add_into(&mut store, &weight, dw)?;
+        if let Some((bias, db)) = bias {
+            add_into(&mut store, &bias, db)?;
         }
     }
     Ok((store, deferred))
@@ -363,7 +373,9 @@ mod tests {
     fn deferred_and_candle_backward_agree() {
         for (dtype, tol) in [(DType::F64, 1e-12), (DType::F32, 1e-5)] {
             let mut rng = ChaCha8Rng::seed_from_u64(9);
-            let (batch, input, hidden, steps) = (5, 4, 3, 7);
+            // W (16, 4) accumulates transposed (16 fills the kernel's tiles), U (16, 16) as is.
+            let (batch, input, hidden, steps) = (5, 4, 16, 7);
+            assert!(tile_waste(hidden) < tile_waste(input));
             let w = Var::from_tensor(&random(&mut rng, &[hidden, input], dtype)).unwrap();
             let u = Var::from_tensor(&random(&mut rng, &[hidden, hidden], dtype)).unwrap();
             let b = Var::from_tensor(&random(&mut rng, &[hidden], dtype)).unwrap();

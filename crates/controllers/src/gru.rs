@@ -11,11 +11,12 @@
 //! ```
 //!
 //! Three implementations of one step, which the tests assert agree in values and gradients:
-//! - [`GruCell::step`], the fast path used by the models: the two gate-stacked projections
-//!   x W_ihᵀ + b_ih and h W_hhᵀ + b_hh, each one fused affine op whose backward produces the
-//!   weight gradient directly in the (3H, ·) layout of the parameter (`linear.rs`), and the
-//!   element-wise gate arithmetic in one fused CPU kernel with a hand-written backward
-//!   (`gru_kernel.rs`). On a non-CPU device it falls back to the composed path.
+//! - [`GruCell::step`], the fast path used by the models: the whole step (both gate-stacked
+//!   projections with their biases and the gate arithmetic) as one CPU op with a hand-written
+//!   backward (`gru_step.rs`, gate kernel in `gru_kernel.rs`). Its weight gradients are
+//!   accumulated by [`crate::backward`], which models using it must be differentiated with (a
+//!   plain `Tensor::backward` fails with an error saying so). On a non-CPU device it falls back
+//!   to the composed path.
 //! - [`GruCell::step_composed`]: the same two gate-stacked matmuls as composed candle ops
 //!   (transposed weights, each bias added as a (B, 1)·(1, 3H) outer product with a ones column,
 //!   whose backward is a matmul instead of candle's slow broadcast sum), the gate arithmetic as
@@ -30,9 +31,8 @@ use candle_nn::ops::sigmoid;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
-use crate::gru_kernel::GruGates;
+use crate::gru_step::GruStep;
 use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
-use crate::linear::linear;
 use crate::parameters::Parameters;
 use crate::spec::Kernels;
 
@@ -155,15 +155,7 @@ impl GruCell {
         Ok(b)
     }
 
-    /// The (B, 3H) input and recurrent projections gi = x W_ihᵀ + b_ih, gh = h W_hhᵀ + b_hh,
-    /// each one fused [`linear`] op (contiguous weight gradients, see `linear.rs`).
-    fn projections(&self, x: &Tensor, h: &Tensor) -> Result<(Tensor, Tensor)> {
-        let gi = linear(x, &self.weight_ih, Some(&self.bias_ih))?;
-        let gh = linear(h, &self.weight_hh, Some(&self.bias_hh))?;
-        Ok((gi, gh))
-    }
-
-    /// The projections of [`GruCell::projections`] as composed candle ops: transposed-weight
+    /// The (B, 3H) projections gi = x W_ihᵀ + b_ih, gh = h W_hhᵀ + b_hh as composed candle ops: transposed-weight
     /// matmuls and each bias added as a ones-column outer product.
     fn projections_composed(
         &self,
@@ -189,7 +181,8 @@ impl GruCell {
         }
     }
 
-    /// One step, fast path: x (B, in), h (B, H) → h' (B, H) (fused gate kernel on the CPU).
+    /// One step, fast path: x (B, in), h (B, H) → h' (B, H), one fused op on the CPU.
+    /// Differentiate through it with [`crate::backward`].
     ///
     /// # Errors
     /// [`Error::Shape`] for mismatched inputs; candle errors.
@@ -198,12 +191,14 @@ impl GruCell {
             return self.step_composed(x, h);
         }
         self.check(x, h)?;
-        let (gi, gh) = self.projections(x, h)?;
         let h = h.contiguous()?;
-        let op = GruGates {
-            hidden: self.hidden_size,
-        };
-        Ok(gi.apply_op3(&gh, &h, op)?)
+        let op = GruStep::new(
+            self.weight_hh.as_tensor(),
+            self.bias_ih.as_tensor(),
+            self.bias_hh.as_tensor(),
+            self.hidden_size,
+        );
+        Ok(x.apply_op3(&h, self.weight_ih.as_tensor(), op)?)
     }
 
     /// One step with the gate arithmetic as composed candle ops: x (B, in), h (B, H) → h'
@@ -404,7 +399,7 @@ mod tests {
             let lf = two_step_loss(&cell, path, &x, &h0, &c);
             let lf_v = lf.to_scalar::<f64>().unwrap();
             assert!((lf_v - lr_v).abs() < 1e-12, "{path:?}: {lf_v} vs {lr_v}");
-            let gf = lf.backward().unwrap();
+            let gf = crate::backward(&lf).unwrap();
             for (name, v) in &wrt {
                 let a = gf.get(v).unwrap();
                 let b = gr.get(v).unwrap();
@@ -422,6 +417,21 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A plain `Tensor::backward` through the fused step fails and says what to use instead
+    /// (its weight gradients exist only through `controllers::backward`).
+    #[test]
+    fn plain_backward_through_the_fused_step_is_refused() {
+        let mut rng = ChaCha8Rng::seed_from_u64(44);
+        let (cell, _params) = random_cell(&mut rng, 5, 4);
+        let x = random_tensor(&mut rng, &[3, 5]);
+        let h0 = random_tensor(&mut rng, &[3, 4]);
+        let c = random_tensor(&mut rng, &[3, 4]);
+        let loss = two_step_loss(&cell, Path::Fused, &x, &h0, &c);
+        let err = loss.backward().unwrap_err().to_string();
+        assert!(err.contains("controllers::backward"), "{err}");
+        assert!(crate::backward(&loss).is_ok());
     }
 
     /// The fused path agrees with the reference in f32 too (values and gradients, 1e-5).
@@ -442,7 +452,7 @@ mod tests {
         let lr = two_step_loss(&cell, Path::Reference, &x, &h0, &c);
         let d = (lf.to_scalar::<f32>().unwrap() - lr.to_scalar::<f32>().unwrap()).abs();
         assert!(d < 1e-5, "{d}");
-        let (gf, gr) = (lf.backward().unwrap(), lr.backward().unwrap());
+        let (gf, gr) = (crate::backward(&lf).unwrap(), lr.backward().unwrap());
         for v in params.vars().iter().chain([&h0]) {
             let diff = (gf.get(v).unwrap() - gr.get(v).unwrap())
                 .unwrap()
@@ -465,9 +475,7 @@ mod tests {
         let x = random_tensor(&mut rng, &[2, 3]);
         let h0 = random_tensor(&mut rng, &[2, 2]);
         let c = random_tensor(&mut rng, &[2, 2]);
-        let grads = two_step_loss(&cell, Path::Fused, &x, &h0, &c)
-            .backward()
-            .unwrap();
+        let grads = crate::backward(&two_step_loss(&cell, Path::Fused, &x, &h0, &c)).unwrap();
         let eps = 1e-6;
         for (name, var) in params.iter() {
             let analytic: Vec<f64> = grads

@@ -1,5 +1,5 @@
-//! A fused CPU kernel for the element-wise part of a GRU step (PyTorch `GRUCell` equations),
-//! as a candle [`CustomOp3`] with a hand-written backward.
+//! The element-wise part of a GRU step (PyTorch `GRUCell` equations) and its hand-written
+//! backward, as loops over rows for the fused step op (`gru_step.rs`).
 //!
 //! Inputs: the input projection gi = x W_ihᵀ + b_ih (B, 3H), the recurrent projection
 //! gh = h W_hhᵀ + b_hh (B, 3H), both gate-stacked (r, z, n), and h (B, H). Output h' (B, H):
@@ -17,14 +17,12 @@
 //! ```
 //!
 //! One pass over memory instead of ~12 candle ops (each allocating and each with its own
-//! backward). The composed-op path ([`crate::GruCell::step_composed`]) stays beside it and the
-//! tests assert both agree in values and gradients. F32 and F64 only, CPU only.
-
-use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Storage, Tensor};
+//! backward). The composed-op paths ([`crate::GruCell::step_composed`],
+//! [`crate::GruCell::step_reference`]) stay beside it and the tests assert they agree in values
+//! and gradients. F32 and F64 only.
 
 /// The floating-point operations the kernel needs, for f32 and f64.
-trait GateFloat:
+pub(crate) trait GateFloat:
     Copy
     + std::ops::Add<Output = Self>
     + std::ops::Sub<Output = Self>
@@ -184,7 +182,7 @@ fn backward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], g: &[T], hs: usize) -> [V
 
 /// [`forward`] compiled for AVX2 when the CPU has it (identical results: no FMA contraction,
 /// element-wise IEEE operations do not depend on the vector width).
-fn forward_dispatch<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> Vec<T> {
+pub(crate) fn forward_dispatch<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> Vec<T> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
@@ -194,7 +192,13 @@ fn forward_dispatch<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> Vec
 }
 
 /// [`backward`] compiled for AVX2 when the CPU has it (identical results).
-fn backward_dispatch<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 3] {
+pub(crate) fn backward_dispatch<T: GateFloat>(
+    gi: &[T],
+    gh: &[T],
+    h: &[T],
+    g: &[T],
+    hs: usize,
+) -> [Vec<T>; 3] {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
@@ -219,145 +223,6 @@ unsafe fn backward_avx2<T: GateFloat>(
     hs: usize,
 ) -> [Vec<T>; 3] {
     backward(gi, gh, h, g, hs)
-}
-
-fn contiguous<'a, T: GateFloat>(s: &'a CpuStorage, l: &Layout) -> candle_core::Result<&'a [T]> {
-    match l.contiguous_offsets() {
-        Some((start, end)) => Ok(&s.as_slice::<T>()?[start..end]),
-        None => Err(candle_core::Error::RequiresContiguous { op: "gru-gates" }.bt()),
-    }
-}
-
-/// The fused GRU gate op: (gi (B, 3H), gh (B, 3H), h (B, H)) → h' (B, H).
-#[derive(Debug, Clone, Copy)]
-pub(crate) struct GruGates {
-    pub hidden: usize,
-}
-
-impl GruGates {
-    fn check(&self, l1: &Layout, l2: &Layout, l3: &Layout) -> candle_core::Result<usize> {
-        let hs = self.hidden;
-        let (b, h3) = l1.shape().dims2()?;
-        let ok =
-            h3 == 3 * hs && l2.shape().dims2()? == (b, 3 * hs) && l3.shape().dims2()? == (b, hs);
-        if !ok {
-            return Err(candle_core::Error::Msg(format!(
-                "gru-gates: expected gi ({b}, {}), gh ({b}, {}), h ({b}, {hs}), got {:?}, {:?}, {:?}",
-                3 * hs,
-                3 * hs,
-                l1.dims(),
-                l2.dims(),
-                l3.dims()
-            )));
-        }
-        Ok(b)
-    }
-}
-
-impl CustomOp3 for GruGates {
-    fn name(&self) -> &'static str {
-        "gru-gates"
-    }
-
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let b = self.check(l1, l2, l3)?;
-        let hs = self.hidden;
-        let out = match (s1, s2, s3) {
-            (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
-                CpuStorage::F32(forward_dispatch::<f32>(
-                    contiguous(s1, l1)?,
-                    contiguous(s2, l2)?,
-                    contiguous(s3, l3)?,
-                    hs,
-                ))
-            }
-            (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
-                CpuStorage::F64(forward_dispatch::<f64>(
-                    contiguous(s1, l1)?,
-                    contiguous(s2, l2)?,
-                    contiguous(s3, l3)?,
-                    hs,
-                ))
-            }
-            _ => {
-                return Err(candle_core::Error::Msg(format!(
-                    "gru-gates: F32 or F64 inputs of one dtype required, got {:?}, {:?}, {:?}",
-                    s1.dtype(),
-                    s2.dtype(),
-                    s3.dtype()
-                )))
-            }
-        };
-        Ok((out, Shape::from((b, hs))))
-    }
-
-    fn bwd(
-        &self,
-        gi: &Tensor,
-        gh: &Tensor,
-        h: &Tensor,
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let hs = self.hidden;
-        let (b, _) = h.dims2()?;
-        let dev = h.device();
-        // Read the four inputs in place (no host copies); all are contiguous op outputs, and
-        // `contiguous` is a no-op for them.
-        let (gi, gh, h, grad) = (
-            gi.contiguous()?,
-            gh.contiguous()?,
-            h.contiguous()?,
-            grad.contiguous()?,
-        );
-        let guards = [&gi, &gh, &h, &grad].map(|t| t.storage_and_layout());
-        let cpu = |i: usize| -> candle_core::Result<(&CpuStorage, &Layout)> {
-            match &*guards[i].0 {
-                Storage::Cpu(s) => Ok((s, guards[i].1)),
-                _ => Err(candle_core::Error::Msg(
-                    "gru-gates backward: CPU tensors required".to_string(),
-                )
-                .bt()),
-            }
-        };
-        let [(s1, l1), (s2, l2), (s3, l3), (s4, l4)] = [cpu(0)?, cpu(1)?, cpu(2)?, cpu(3)?];
-        fn run<T: GateFloat>(
-            ins: [(&CpuStorage, &Layout); 4],
-            hs: usize,
-            dev: &candle_core::Device,
-        ) -> candle_core::Result<[Tensor; 3]> {
-            let [a, b, c, d] = ins.map(|(s, l)| contiguous::<T>(s, l));
-            let out = backward_dispatch::<T>(a?, b?, c?, d?, hs);
-            let [x, y, z] = out.map(|v| {
-                let n = v.len();
-                Tensor::from_vec(v, n, dev)
-            });
-            Ok([x?, y?, z?])
-        }
-        let ins = [(s1, l1), (s2, l2), (s3, l3), (s4, l4)];
-        let [dgi, dgh, dh] = match h.dtype() {
-            DType::F32 => run::<f32>(ins, hs, dev)?,
-            DType::F64 => run::<f64>(ins, hs, dev)?,
-            other => {
-                return Err(candle_core::Error::Msg(format!(
-                    "gru-gates backward: unsupported dtype {other:?}"
-                )))
-            }
-        };
-        Ok((
-            Some(dgi.reshape((b, 3 * hs))?),
-            Some(dgh.reshape((b, 3 * hs))?),
-            Some(dh.reshape((b, hs))?),
-        ))
-    }
 }
 
 #[cfg(test)]

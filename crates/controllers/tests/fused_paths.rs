@@ -2,9 +2,9 @@
 //! runs) and the readable composed ops ([`Kernels::Reference`]) agree over a 30-step rollout with
 //! 10-step truncation, in the commands u(t) and in the gradients of a loss with respect to every
 //! parameter and every input x(t) (in training x depends on the plant, so its gradient matters),
-//! for every model; and on the parameters after 3 Adam updates. The fused side's gradients are
-//! checked both from candle's own backward and from [`controllers::backward`] (the one training
-//! runs, weight gradients accumulated in place); the Adam updates use the latter.
+//! for every model; and on the parameters after 3 Adam updates. The fused side is differentiated
+//! with [`controllers::backward`] (the backward training runs; the fused GRU step's weight
+//! gradients exist only through it), the reference side with candle's own backward.
 //!
 //! Tolerances, the bounds of the issue: 1e-10 in f64 and 1e-5 in f32. Rollout values and
 //! gradients are compared entry-wise (max |fused − reference| over a tensor divided by
@@ -155,12 +155,10 @@ fn fused_and_reference_agree_over_a_truncated_30_step_rollout() {
                 worst_u < tol,
                 "{spec} {dtype:?}: commands differ by {worst_u:e}"
             );
-            let (gf, gr) = (lf.backward().unwrap(), lr.backward().unwrap());
-            // The training path's backward (weight gradients accumulated in place) on the same
-            // fused graph.
-            let gd = controllers::backward(&lf).unwrap();
+            // The fused models are differentiated with the backward training runs (weight
+            // gradients accumulated in place); the reference with candle's own.
+            let (gf, gr) = (controllers::backward(&lf).unwrap(), lr.backward().unwrap());
             let mut worst_p = 0.0f64;
-            let mut worst_d = 0.0f64;
             for (name, var) in fused.parameters().iter() {
                 let e = rel(gf.get(var).unwrap(), gr.get(var).unwrap());
                 assert!(
@@ -168,12 +166,6 @@ fn fused_and_reference_agree_over_a_truncated_30_step_rollout() {
                     "{spec} {dtype:?}: gradient of {name} differs by {e:e}"
                 );
                 worst_p = worst_p.max(e);
-                let d = rel(gd.get(var).unwrap(), gr.get(var).unwrap());
-                assert!(
-                    d < tol,
-                    "{spec} {dtype:?}: deferred gradient of {name} differs by {d:e}"
-                );
-                worst_d = worst_d.max(d);
             }
             let mut worst_x = 0.0f64;
             for (t, x) in xs.iter().enumerate() {
@@ -183,16 +175,10 @@ fn fused_and_reference_agree_over_a_truncated_30_step_rollout() {
                     "{spec} {dtype:?}: gradient of x({t}) differs by {e:e}"
                 );
                 worst_x = worst_x.max(e);
-                assert_eq!(
-                    to_vec(gd.get(x).unwrap()),
-                    to_vec(gf.get(x).unwrap()),
-                    "{spec} {dtype:?}: the deferred backward changed the gradient of x({t})"
-                );
             }
             println!(
                 "{spec} {dtype:?}: worst relative difference u {worst_u:.1e}, parameter \
-                 gradients {worst_p:.1e} ({worst_d:.1e} with controllers::backward), input \
-                 gradients {worst_x:.1e}"
+                 gradients {worst_p:.1e}, input gradients {worst_x:.1e}"
             );
         }
     }

@@ -590,7 +590,7 @@ fn detach_cuts_hidden_states_and_the_delay_buffer() {
                     });
                 }
             }
-            let grads = loss.unwrap().backward().unwrap();
+            let grads = controllers::backward(&loss.unwrap()).unwrap();
             let g = grads
                 .get(&x0)
                 .map(|g| to_vec(g).iter().map(|v| v.abs()).sum::<f64>());

@@ -117,7 +117,7 @@ fn main() -> Result<()> {
     // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
     anyhow::ensure!(args.repeats > 0, "--repeats must be at least 1");
-    let config = bench_config(args.model, args.delay, "the rollout bench")?;
+    let config = bench_config(args.model, args.delay, None, "the rollout bench")?;
     let mut init_rng = generator(config.seed, RngStream::Init);
     let controller = build(
         model_spec(&config),

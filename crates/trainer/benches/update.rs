@@ -42,6 +42,9 @@ struct Args {
     /// Channel delay δ in steps (bilateral_cc only; ignored for the other models).
     #[arg(long, default_value_t = experiment::DEFAULT_DELAY_STEPS)]
     delay: usize,
+    /// Trials per task batch (the protocol's 128 by default; other values for scaling studies).
+    #[arg(long)]
+    batch: Option<usize>,
     /// Timed updates.
     #[arg(long, default_value_t = 10)]
     updates: usize,
@@ -60,7 +63,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
-    let config = bench_config(args.model, args.delay, "the update bench")?;
+    let config = bench_config(args.model, args.delay, args.batch, "the update bench")?;
     // Steps per task batch, as the anchors print them (both tasks have 100).
     let steps = if config.reach_steps == config.hold_steps {
         config.reach_steps.to_string()

@@ -4,9 +4,18 @@
 use anyhow::Result;
 use experiment::{ModelKind, RunConfig};
 
-/// The protocol's default run config with `model` (and `delay_steps` for the channel model).
-pub fn bench_config(model: ModelKind, delay: usize, origin: &str) -> Result<RunConfig> {
+/// The protocol's default run config with `model` (and `delay_steps` for the channel model, and
+/// `batch_size` when given), validated as a config file would be.
+pub fn bench_config(
+    model: ModelKind,
+    delay: usize,
+    batch: Option<usize>,
+    origin: &str,
+) -> Result<RunConfig> {
     let mut table = toml::Table::new();
+    if let Some(batch) = batch {
+        table.insert("batch_size".into(), toml::Value::Integer(batch as i64));
+    }
     table.insert("model".into(), model.as_str().into());
     if model == ModelKind::BilateralCc {
         table.insert("delay_steps".into(), toml::Value::Integer(delay as i64));
