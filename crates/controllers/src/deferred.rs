@@ -5,8 +5,9 @@
 //! backward computes each step's ∂W_t = g_tᵀ x_t into a freshly allocated (zeroed) tensor, then
 //! adds it into W's gradient slot, which allocates again and makes another pass over W: per
 //! step and weight, two allocations and three passes over a (out, in) array besides the
-//! product. Inside [`backward`] the fused affine op (`linear.rs`) instead hands (g_t, x_t) to a
-//! tape and returns no weight or bias gradient; the tape accumulates into one buffer per weight
+//! product. Inside [`backward`] the fused affine op (`linear.rs`) and the fused GRU step
+//! (`gru_step.rs`, for both its projections) instead hand (g_t, x_t) to a tape and return no
+//! weight or bias gradient; the tape accumulates into one buffer per weight
 //! with the same gemm kernel candle uses, in place (dst ← dst + gᵀ x, `read_dst`):
 //!
 //! ```text

@@ -8,7 +8,8 @@
 //! r = σ(gi_r + gh_r),  z = σ(gi_z + gh_z),  n = tanh(gi_n + r ⊙ gh_n),  h' = n + z ⊙ (h − n)
 //! ```
 //!
-//! Backward, with g = ∂L/∂h' (r, z, n recomputed from the saved inputs):
+//! Backward, with g = ∂L/∂h', from r, z, n and gh_n saved by the forward (no σ or tanh
+//! recomputed):
 //!
 //! ```text
 //! ∂n = g (1 − z),  ∂z = g (h − n),  ∂h = g z
@@ -94,72 +95,74 @@ pub(crate) fn exp_f32(x: f32) -> f32 {
     p * scale
 }
 
-/// h' for every row; see the module docs. Loops run over contiguous slices of equal length so
-/// that they vectorise.
+/// Per row, the gate values the backward needs, 4H wide: [r, z, n, gh_n].
+pub(crate) const SAVED_PER_UNIT: usize = 4;
+
+/// h' for every row, and the gate values [r, z, n, gh_n] per row for the backward (so it
+/// recomputes no σ or tanh); see the module docs. Loops run over contiguous slices of equal
+/// length so that they vectorise.
 #[inline(always)]
-fn forward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> Vec<T> {
+fn forward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> (Vec<T>, Vec<T>) {
     let mut out = vec![T::ZERO; h.len()];
-    let mut rz = vec![T::ZERO; 2 * hs];
-    for (((gi, gh), h), out) in gi
+    let mut saved = vec![T::ZERO; SAVED_PER_UNIT * h.len()];
+    for (((gi, gh), h), (out, saved)) in gi
         .chunks_exact(3 * hs)
         .zip(gh.chunks_exact(3 * hs))
         .zip(h.chunks_exact(hs))
-        .zip(out.chunks_exact_mut(hs))
+        .zip(
+            out.chunks_exact_mut(hs)
+                .zip(saved.chunks_exact_mut(SAVED_PER_UNIT * hs)),
+        )
     {
         let (gi_rz, gi_n) = gi.split_at(2 * hs);
         let (gh_rz, gh_n) = gh.split_at(2 * hs);
+        let (rz, n_ghn) = saved.split_at_mut(2 * hs);
+        let (n, saved_gh_n) = n_ghn.split_at_mut(hs);
         for ((g, &a), &b) in rz.iter_mut().zip(gi_rz).zip(gh_rz) {
             *g = (a + b).sigmoid();
         }
         let (r, z) = rz.split_at(hs);
-        for (((((o, &hj), &r), &z), &a), &b) in
-            out.iter_mut().zip(h).zip(r).zip(z).zip(gi_n).zip(gh_n)
-        {
-            let n = (a + r * b).tanh();
-            *o = n + z * (hj - n);
+        for (((n, &a), &rj), &b) in n.iter_mut().zip(gi_n).zip(r).zip(gh_n) {
+            *n = (a + rj * b).tanh();
         }
+        for (((o, &hj), &zj), &nj) in out.iter_mut().zip(h).zip(z).zip(n.iter()) {
+            *o = nj + zj * (hj - nj);
+        }
+        saved_gh_n.copy_from_slice(gh_n);
     }
-    out
+    (out, saved)
 }
 
-/// Returns (∂gi, ∂gh, ∂h), row-major (B, 3H), (B, 3H), (B, H).
+/// Returns (∂gi, ∂gh, ∂h), row-major (B, 3H), (B, 3H), (B, H), from the forward's saved
+/// [r, z, n, gh_n] rows, h and g = ∂L/∂h'.
 #[inline(always)]
-fn backward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 3] {
-    let mut dgi = vec![T::ZERO; gi.len()];
-    let mut dgh = vec![T::ZERO; gh.len()];
+fn backward<T: GateFloat>(saved: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 3] {
+    let mut dgi = vec![T::ZERO; 3 * h.len()];
+    let mut dgh = vec![T::ZERO; 3 * h.len()];
     let mut dh = vec![T::ZERO; h.len()];
-    let mut rz = vec![T::ZERO; 2 * hs];
-    let mut n = vec![T::ZERO; hs];
-    let rows = gi
-        .chunks_exact(3 * hs)
-        .zip(gh.chunks_exact(3 * hs))
+    let rows = saved
+        .chunks_exact(SAVED_PER_UNIT * hs)
         .zip(h.chunks_exact(hs).zip(g.chunks_exact(hs)))
         .zip(
             dgi.chunks_exact_mut(3 * hs)
                 .zip(dgh.chunks_exact_mut(3 * hs)),
         )
         .zip(dh.chunks_exact_mut(hs));
-    for ((((gi, gh), (h, g)), (dgi, dgh)), dh) in rows {
-        let (gi_rz, gi_n) = gi.split_at(2 * hs);
-        let (gh_rz, gh_n) = gh.split_at(2 * hs);
-        for ((s, &a), &c) in rz.iter_mut().zip(gi_rz).zip(gh_rz) {
-            *s = (a + c).sigmoid();
-        }
-        let (r, z) = rz.split_at(hs);
+    for (((saved, (h, g)), (dgi, dgh)), dh) in rows {
+        let (r, rest) = saved.split_at(hs);
+        let (z, rest) = rest.split_at(hs);
+        let (n, gh_n) = rest.split_at(hs);
         let (dgi_r, dgi_zn) = dgi.split_at_mut(hs);
         let (dgi_z, dgi_n) = dgi_zn.split_at_mut(hs);
         let (dgh_r, dgh_zn) = dgh.split_at_mut(hs);
         let (dgh_z, dgh_n) = dgh_zn.split_at_mut(hs);
         // One output per loop, so that each loop vectorises (LLVM gives up on loops writing
         // several slices it cannot prove disjoint).
-        for (((n, &a), &rj), &b) in n.iter_mut().zip(gi_n).zip(r).zip(gh_n) {
-            *n = (a + rj * b).tanh();
-        }
         for ((d, &gj), &zj) in dh.iter_mut().zip(g).zip(z) {
             *d = gj * zj;
         }
         // ∂a_n = g (1 − z)(1 − n²)
-        for (((d, &gj), &zj), &nj) in dgi_n.iter_mut().zip(g).zip(z).zip(n.iter()) {
+        for (((d, &gj), &zj), &nj) in dgi_n.iter_mut().zip(g).zip(z).zip(n) {
             *d = gj * (T::ONE - zj) * (T::ONE - nj * nj);
         }
         // ∂gh_n = ∂a_n r
@@ -171,7 +174,7 @@ fn backward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], g: &[T], hs: usize) -> [V
             *d = da * b * rj * (T::ONE - rj);
         }
         // ∂a_z = g (h − n) z (1 − z)
-        for ((((d, &gj), &hj), &nj), &zj) in dgi_z.iter_mut().zip(g).zip(h).zip(n.iter()).zip(z) {
+        for ((((d, &gj), &hj), &nj), &zj) in dgi_z.iter_mut().zip(g).zip(h).zip(n).zip(z) {
             *d = gj * (hj - nj) * zj * (T::ONE - zj);
         }
         dgh_r.copy_from_slice(dgi_r);
@@ -182,7 +185,12 @@ fn backward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], g: &[T], hs: usize) -> [V
 
 /// [`forward`] compiled for AVX2 when the CPU has it (identical results: no FMA contraction,
 /// element-wise IEEE operations do not depend on the vector width).
-pub(crate) fn forward_dispatch<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> Vec<T> {
+pub(crate) fn forward_dispatch<T: GateFloat>(
+    gi: &[T],
+    gh: &[T],
+    h: &[T],
+    hs: usize,
+) -> (Vec<T>, Vec<T>) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
@@ -193,8 +201,7 @@ pub(crate) fn forward_dispatch<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: us
 
 /// [`backward`] compiled for AVX2 when the CPU has it (identical results).
 pub(crate) fn backward_dispatch<T: GateFloat>(
-    gi: &[T],
-    gh: &[T],
+    saved: &[T],
     h: &[T],
     g: &[T],
     hs: usize,
@@ -202,27 +209,21 @@ pub(crate) fn backward_dispatch<T: GateFloat>(
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { backward_avx2(gi, gh, h, g, hs) };
+        return unsafe { backward_avx2(saved, h, g, hs) };
     }
-    backward(gi, gh, h, g, hs)
+    backward(saved, h, g, hs)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn forward_avx2<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> Vec<T> {
+unsafe fn forward_avx2<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> (Vec<T>, Vec<T>) {
     forward(gi, gh, h, hs)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn backward_avx2<T: GateFloat>(
-    gi: &[T],
-    gh: &[T],
-    h: &[T],
-    g: &[T],
-    hs: usize,
-) -> [Vec<T>; 3] {
-    backward(gi, gh, h, g, hs)
+unsafe fn backward_avx2<T: GateFloat>(saved: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 3] {
+    backward(saved, h, g, hs)
 }
 
 #[cfg(test)]
@@ -256,12 +257,11 @@ mod tests {
         let h: Vec<f32> = (0..batch * hs).map(|i| val(i, 1.3) / 3.0).collect();
         let g: Vec<f32> = (0..batch * hs).map(|i| val(i, 2.1)).collect();
         let same = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
-        assert!(same(
-            &forward_dispatch(&gi, &gh, &h, hs),
-            &forward(&gi, &gh, &h, hs)
-        ));
-        let a = backward_dispatch(&gi, &gh, &h, &g, hs);
-        let b = backward(&gi, &gh, &h, &g, hs);
+        let (out_d, saved_d) = forward_dispatch(&gi, &gh, &h, hs);
+        let (out_p, saved_p) = forward(&gi, &gh, &h, hs);
+        assert!(same(&out_d, &out_p) && same(&saved_d, &saved_p));
+        let a = backward_dispatch(&saved_d, &h, &g, hs);
+        let b = backward(&saved_p, &h, &g, hs);
         for (x, y) in a.iter().zip(&b) {
             assert!(same(x, y));
         }

@@ -5,8 +5,8 @@
 //!
 //! ```text
 //! forward:   gi = b_ih + x W_ihᵀ,  gh = b_hh + h W_hhᵀ   (gemm accumulating onto the bias rows)
-//!            h' = gates(gi, gh, h)                       (`gru_kernel.rs`; gi, gh kept for the backward)
-//! backward:  (∂gi, ∂gh, ∂h_direct) = gates'(gi, gh, h, g)
+//!            h' = gates(gi, gh, h)        (`gru_kernel.rs`; r, z, n, gh_n kept for the backward)
+//! backward:  (∂gi, ∂gh, ∂h_direct) = gates'(r, z, n, gh_n, h, g)
 //!            ∂x = ∂gi W_ih,  ∂h = ∂h_direct + ∂gh W_hh   (gemm accumulating onto ∂h_direct)
 //!            ∂W_ih += ∂giᵀ x, ∂b_ih += 1ᵀ ∂gi, ∂W_hh += ∂ghᵀ h, ∂b_hh += 1ᵀ ∂gh   (the tape of
 //!            `deferred.rs`)
@@ -34,10 +34,10 @@ use crate::deferred;
 use crate::gru_kernel::{backward_dispatch, forward_dispatch, GateFloat};
 use crate::product::{gemm_into, Operand};
 
-/// The projections of one forward, kept for the backward.
+/// The gate values [r, z, n, gh_n] (B, 4H) of one forward, kept for the backward.
 enum Saved {
-    F32 { gi: Vec<f32>, gh: Vec<f32> },
-    F64 { gi: Vec<f64>, gh: Vec<f64> },
+    F32(Vec<f32>),
+    F64(Vec<f64>),
 }
 
 /// The fused step: graph inputs (x, h, W_ih), with W_hh, b_ih, b_hh held.
@@ -126,14 +126,14 @@ impl GruStep {
         Ok((batch, input))
     }
 
-    /// gi, gh and h' for dtype `T`.
+    /// h' and the saved gate values for dtype `T`.
     fn forward<T: GateFloat>(
         &self,
         (sx, lx): (&CpuStorage, &Layout),
         (sh, lh): (&CpuStorage, &Layout),
         (sw, lw): (&CpuStorage, &Layout),
         batch: usize,
-    ) -> candle_core::Result<(Vec<T>, Vec<T>, Vec<T>)> {
+    ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
         let hs = self.hidden;
         let width = 3 * hs;
         let x = Operand::from_layout(sx.as_slice::<T>()?, lx).ok_or_else(|| error("x".into()))?;
@@ -158,8 +158,7 @@ impl GruStep {
                 w_hh.t(),
             );
         }
-        let out = forward_dispatch(&gi, &gh, h, hs);
-        Ok((gi, gh, out))
+        Ok(forward_dispatch(&gi, &gh, h, hs))
     }
 }
 
@@ -180,12 +179,12 @@ impl CustomOp3 for GruStep {
         let (batch, _) = self.check(lx, lh, lw)?;
         let (saved, out) = match (sx, sh, sw) {
             (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
-                let (gi, gh, out) = self.forward::<f32>((sx, lx), (sh, lh), (sw, lw), batch)?;
-                (Saved::F32 { gi, gh }, CpuStorage::F32(out))
+                let (out, saved) = self.forward::<f32>((sx, lx), (sh, lh), (sw, lw), batch)?;
+                (Saved::F32(saved), CpuStorage::F32(out))
             }
             (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
-                let (gi, gh, out) = self.forward::<f64>((sx, lx), (sh, lh), (sw, lw), batch)?;
-                (Saved::F64 { gi, gh }, CpuStorage::F64(out))
+                let (out, saved) = self.forward::<f64>((sx, lx), (sh, lh), (sw, lw), batch)?;
+                (Saved::F64(saved), CpuStorage::F64(out))
             }
             _ => {
                 return Err(error(format!(
@@ -213,12 +212,8 @@ impl CustomOp3 for GruStep {
             return Err(error("backward before forward".into()));
         };
         let (dx, dh, dgi, dgh) = match (saved, x.dtype()) {
-            (Saved::F32 { gi, gh }, DType::F32) => {
-                self.backward::<f32>(gi, gh, x, h, w_ih, grad)?
-            }
-            (Saved::F64 { gi, gh }, DType::F64) => {
-                self.backward::<f64>(gi, gh, x, h, w_ih, grad)?
-            }
+            (Saved::F32(saved), DType::F32) => self.backward::<f32>(saved, x, h, w_ih, grad)?,
+            (Saved::F64(saved), DType::F64) => self.backward::<f64>(saved, x, h, w_ih, grad)?,
             (_, dtype) => return Err(error(format!("dtype {dtype:?} changed since the forward"))),
         };
         let recorded = deferred::record(w_ih, Some(&self.bias_ih), &dgi, x)?
@@ -240,8 +235,7 @@ type StepGradients = (Option<Tensor>, Option<Tensor>, Tensor, Tensor);
 impl GruStep {
     fn backward<T: GateFloat>(
         &self,
-        gi: &[T],
-        gh: &[T],
+        saved: &[T],
         x: &Tensor,
         h: &Tensor,
         w_ih: &Tensor,
@@ -273,7 +267,7 @@ impl GruStep {
                 }
                 _ => return Err(error("CPU tensors required".into())),
             };
-            backward_dispatch(gi, gh, h_values, g_values, hs)
+            backward_dispatch(saved, h_values, g_values, hs)
         };
         let width = 3 * hs;
         let dx = if x.track_op() {

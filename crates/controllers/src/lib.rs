@@ -12,12 +12,14 @@
 //! - Parameters have PyTorch-style names and layouts ([`Parameters`]) and are saved and loaded
 //!   as safetensors.
 //!
-//! Speed: every projection (both GRU projections, readouts, channel maps) is one fused affine
-//! op whose backward gives the weight gradient in the parameter's own layout (`linear.rs`); the
-//! GRU gate arithmetic is one fused kernel (`gru_kernel.rs`); the readout's σ(v + b) and the motor
-//! noise's clip are fused too (`pointwise_kernel.rs`), all with hand-written backwards.
-//! [`backward`] (`deferred.rs`), the backward training runs, sums each weight's gradient over a
-//! chunk of steps in one product instead of adding one per step. The
+//! Speed: each GRU step (both gate-stacked projections, biases and gates) is one fused op
+//! (`gru_step.rs`, gate arithmetic in `gru_kernel.rs`); readouts and channel maps are one fused
+//! affine op each (`linear.rs`); the readout's σ(v + b) and the motor noise's clip are fused too
+//! (`pointwise_kernel.rs`), all with hand-written backwards. **Differentiate the models with
+//! [`backward`]** (`deferred.rs`): it accumulates each weight's gradient over all steps in place
+//! (one buffer, gemm accumulating) instead of a product plus an add per step, and it is the only
+//! way to get the fused GRU step's weight gradients (a plain `Tensor::backward` through that op
+//! fails, naming [`backward`]). The
 //! readable composed-op versions stay beside them, selected by [`Kernels::Reference`], and
 //! `tests/fused_paths.rs` asserts both agree (values and gradients over a truncated 30-step
 //! rollout, parameters after 3 Adam updates). `examples/controller_timing.rs` times 100 steps
@@ -126,7 +128,7 @@ pub trait Controller: Send + Sync + std::fmt::Debug {
 
     /// One step: x (B, input_size) and the state after step t − 1 → u(t) (B, 12), the state
     /// after step t, and the taps (bilateral models only). Differentiable w.r.t. x, the state and
-    /// the parameters.
+    /// the parameters, with [`backward`] (the fused kernels' weight gradients need it).
     ///
     /// # Errors
     /// [`Error::LesionUnsupported`] for a lesion other than `none` on the monolithic model;
