@@ -150,8 +150,15 @@ fn accumulate<T: WithDType + std::ops::AddAssign>(
     if let Some(db) = db {
         for b in 0..g.rows {
             let row = g.offset + b * g.row_stride;
-            for (i, d) in db.iter_mut().enumerate() {
-                *d += g.data[row + i * g.col_stride];
+            if g.col_stride == 1 {
+                // Contiguous rows (every gradient the ops produce): a vectorised add.
+                for (d, &v) in db.iter_mut().zip(&g.data[row..row + out]) {
+                    *d += v;
+                }
+            } else {
+                for (i, d) in db.iter_mut().enumerate() {
+                    *d += g.data[row + i * g.col_stride];
+                }
             }
         }
     }
