@@ -137,7 +137,7 @@ thread_local! {
 
 /// dw += gᵀ x (dw (out, in) row-major, or (in, out) row-major when `transposed`) and
 /// db += column sums of g, with g (B, out) and x (B, in).
-fn accumulate<T: WithDType + std::ops::AddAssign>(
+fn accumulate<T: Summed>(
     dw: &mut [T],
     transposed: bool,
     db: Option<&mut [T]>,
@@ -164,6 +164,47 @@ fn accumulate<T: WithDType + std::ops::AddAssign>(
     }
 }
 
+/// The dtypes a [`Buffer`] holds.
+trait Summed: WithDType + std::ops::AddAssign {
+    /// The buffer's values when it holds this dtype.
+    fn values(buffer: &mut Buffer) -> Option<&mut [Self]>;
+}
+
+impl Summed for f32 {
+    fn values(buffer: &mut Buffer) -> Option<&mut [Self]> {
+        match buffer {
+            Buffer::F32(v) => Some(v),
+            Buffer::F64(_) => None,
+        }
+    }
+}
+
+impl Summed for f64 {
+    fn values(buffer: &mut Buffer) -> Option<&mut [Self]> {
+        match buffer {
+            Buffer::F64(v) => Some(v),
+            Buffer::F32(_) => None,
+        }
+    }
+}
+
+/// [`add_pair`] for one dtype: `false` when the entry's buffers hold another.
+fn add_pair_typed<T: Summed>(entry: &mut Entry, g: Operand<'_, T>, x: Operand<'_, T>) -> bool {
+    let transposed = entry.transposed;
+    let Some(dw) = T::values(&mut entry.weight_grad) else {
+        return false;
+    };
+    let db = match &mut entry.bias_grad {
+        Some(buffer) => match T::values(buffer) {
+            Some(db) => Some(db),
+            None => return false,
+        },
+        None => None,
+    };
+    accumulate(dw, transposed, db, g, x);
+    true
+}
+
 /// Adds gᵀ x (and 1ᵀ g) into `entry`. Returns `false`, touching nothing, for anything but 2-D
 /// CPU tensors of the entry's dtype and matching shapes.
 fn add_pair(entry: &mut Entry, g: &Tensor, x: &Tensor) -> Result<bool> {
@@ -175,39 +216,27 @@ fn add_pair(entry: &mut Entry, g: &Tensor, x: &Tensor) -> Result<bool> {
     }
     let (g_storage, g_layout) = g.storage_and_layout();
     let (x_storage, x_layout) = x.storage_and_layout();
-    let transposed = entry.transposed;
-    match (&*g_storage, &*x_storage, &mut entry.weight_grad) {
-        (Storage::Cpu(CpuStorage::F32(g)), Storage::Cpu(CpuStorage::F32(x)), Buffer::F32(dw)) => {
-            let db = match &mut entry.bias_grad {
-                Some(Buffer::F32(db)) => Some(db.as_mut_slice()),
-                None => None,
-                Some(_) => return Ok(false),
-            };
-            let (Some(g), Some(x)) = (
+    Ok(match (&*g_storage, &*x_storage) {
+        (Storage::Cpu(CpuStorage::F32(g)), Storage::Cpu(CpuStorage::F32(x))) => {
+            match (
                 Operand::from_layout(g, g_layout),
                 Operand::from_layout(x, x_layout),
-            ) else {
-                return Ok(false);
-            };
-            accumulate(dw, transposed, db, g, x);
+            ) {
+                (Some(g), Some(x)) => add_pair_typed(entry, g, x),
+                _ => false,
+            }
         }
-        (Storage::Cpu(CpuStorage::F64(g)), Storage::Cpu(CpuStorage::F64(x)), Buffer::F64(dw)) => {
-            let db = match &mut entry.bias_grad {
-                Some(Buffer::F64(db)) => Some(db.as_mut_slice()),
-                None => None,
-                Some(_) => return Ok(false),
-            };
-            let (Some(g), Some(x)) = (
+        (Storage::Cpu(CpuStorage::F64(g)), Storage::Cpu(CpuStorage::F64(x))) => {
+            match (
                 Operand::from_layout(g, g_layout),
                 Operand::from_layout(x, x_layout),
-            ) else {
-                return Ok(false);
-            };
-            accumulate(dw, transposed, db, g, x);
+            ) {
+                (Some(g), Some(x)) => add_pair_typed(entry, g, x),
+                _ => false,
+            }
         }
-        _ => return Ok(false),
-    }
-    Ok(true)
+        _ => false,
+    })
 }
 
 /// Called by the affine op's backward with g = ∂L/∂y (B, out) and its input x (B, in). Returns

@@ -83,17 +83,26 @@ fn operand<'a, T: WithDType>(
         .ok_or_else(|| error(format!("{what} must be 2-D, got {:?}", layout.dims())))
 }
 
+/// The values of a contiguous CPU tensor's storage (`what` names it in errors).
+fn contiguous_values<'a, T: WithDType>(
+    storage: &'a Storage,
+    layout: &Layout,
+    what: &str,
+) -> candle_core::Result<&'a [T]> {
+    let Storage::Cpu(cpu) = storage else {
+        return Err(error(format!("{what} must be on the CPU")));
+    };
+    let Some((start, end)) = layout.contiguous_offsets() else {
+        return Err(error(format!("{what} must be contiguous")));
+    };
+    Ok(&cpu.as_slice::<T>()?[start..end])
+}
+
 /// `rows` copies of the contiguous vector `bias` (the destination the projection accumulates
 /// onto).
 fn bias_rows<T: WithDType>(bias: &Tensor, rows: usize) -> candle_core::Result<Vec<T>> {
     let (storage, layout) = bias.storage_and_layout();
-    let Storage::Cpu(cpu) = &*storage else {
-        return Err(error("biases must be on the CPU".into()));
-    };
-    let Some((start, end)) = layout.contiguous_offsets() else {
-        return Err(error("biases must be contiguous".into()));
-    };
-    let b = &cpu.as_slice::<T>()?[start..end];
+    let b = contiguous_values::<T>(&storage, layout, "a bias")?;
     let mut out = Vec::with_capacity(rows * b.len());
     for _ in 0..rows {
         out.extend_from_slice(b);
@@ -249,24 +258,8 @@ impl GruStep {
         let [dgi, dgh, mut dh] = {
             let (hs_storage, h_layout) = h.storage_and_layout();
             let (g_storage, g_layout) = grad.storage_and_layout();
-            let h_values = match &*hs_storage {
-                Storage::Cpu(cpu) => {
-                    let (s, e) = h_layout
-                        .contiguous_offsets()
-                        .ok_or_else(|| error("h".into()))?;
-                    &cpu.as_slice::<T>()?[s..e]
-                }
-                _ => return Err(error("CPU tensors required".into())),
-            };
-            let g_values = match &*g_storage {
-                Storage::Cpu(cpu) => {
-                    let (s, e) = g_layout
-                        .contiguous_offsets()
-                        .ok_or_else(|| error("grad".into()))?;
-                    &cpu.as_slice::<T>()?[s..e]
-                }
-                _ => return Err(error("CPU tensors required".into())),
-            };
+            let h_values = contiguous_values::<T>(&hs_storage, h_layout, "h")?;
+            let g_values = contiguous_values::<T>(&g_storage, g_layout, "the gradient")?;
             backward_dispatch(saved, h_values, g_values, hs)
         };
         let width = 3 * hs;
