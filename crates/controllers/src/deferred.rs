@@ -351,33 +351,11 @@ mod tests {
     use candle_core::{DType, Device, Var};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, Uniform};
+
+    use crate::test_support::{max_rel, uniform};
 
     fn random(rng: &mut ChaCha8Rng, shape: &[usize], dtype: DType) -> Tensor {
-        let n: usize = shape.iter().product();
-        let d = Uniform::new(-1.0f64, 1.0).unwrap();
-        let v: Vec<f64> = (0..n).map(|_| d.sample(rng)).collect();
-        Tensor::from_vec(v, shape, &Device::Cpu)
-            .unwrap()
-            .to_dtype(dtype)
-            .unwrap()
-    }
-
-    fn values(t: &Tensor) -> Vec<f64> {
-        t.to_dtype(DType::F64)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap()
-    }
-
-    fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
-        let (a, b) = (values(a), values(b));
-        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
-        a.iter()
-            .zip(&b)
-            .fold(0.0, |m, (x, y)| m.max((x - y).abs() / scale))
+        uniform(rng, shape, 1.0, dtype)
     }
 
     /// A recurrence h ← tanh(linear(x_t, W, b) + linear(h, U)) over `steps` steps, with x_t read

@@ -46,6 +46,8 @@ mod product;
 pub mod readout;
 pub mod spec;
 pub mod state;
+#[cfg(test)]
+mod test_support;
 
 use std::path::Path;
 

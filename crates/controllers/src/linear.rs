@@ -236,38 +236,11 @@ mod tests {
     use candle_core::{DType, Device, Var};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
-    use rand_distr::{Distribution, Uniform};
+
+    use crate::test_support::{max_rel, uniform};
 
     fn random(rng: &mut ChaCha8Rng, shape: &[usize], dtype: DType) -> Tensor {
-        let n: usize = shape.iter().product();
-        let d = Uniform::new(-1.5f64, 1.5).unwrap();
-        let v: Vec<f64> = (0..n).map(|_| d.sample(rng)).collect();
-        Tensor::from_vec(v, shape, &Device::Cpu)
-            .unwrap()
-            .to_dtype(dtype)
-            .unwrap()
-    }
-
-    fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
-        let a: Vec<f64> = a
-            .to_dtype(DType::F64)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
-        let b: Vec<f64> = b
-            .to_dtype(DType::F64)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap();
-        assert_eq!(a.len(), b.len());
-        let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-30);
-        a.iter()
-            .zip(&b)
-            .fold(0.0, |m, (x, y)| m.max((x - y).abs() / scale))
+        uniform(rng, shape, 1.5, dtype)
     }
 
     /// Loss Σ c ⊙ tanh(y) (non-linear, so the gradient of y differs from c).

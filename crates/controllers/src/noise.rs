@@ -114,14 +114,7 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
-    fn values(t: &Tensor) -> Vec<f64> {
-        t.to_dtype(DType::F64)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap()
-    }
+    use crate::test_support::values;
 
     #[test]
     fn zero_k_leaves_u_bit_identical() {

@@ -308,16 +308,9 @@ impl CustomOp2 for NoiseClip {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use candle_core::{DType, Device, Var};
+    use candle_core::{Device, Var};
 
-    fn values(t: &Tensor) -> Vec<f64> {
-        t.to_dtype(DType::F64)
-            .unwrap()
-            .flatten_all()
-            .unwrap()
-            .to_vec1()
-            .unwrap()
-    }
+    use crate::test_support::values;
 
     /// σ(v + b) by hand and its gradients against central differences (f64, step 1e-6), for
     /// every entry of v and b, with a loss Σ c ⊙ u² so the gradient depends on u.

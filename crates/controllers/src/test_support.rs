@@ -1,0 +1,34 @@
+//! Helpers shared by the crate's unit tests (the integration tests have `tests/common`).
+
+use candle_core::{DType, Device, Tensor};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Uniform};
+
+/// A tensor of `shape` with entries uniform in [−`bound`, `bound`), drawn in f64 then cast to
+/// `dtype`.
+pub(crate) fn uniform(rng: &mut ChaCha8Rng, shape: &[usize], bound: f64, dtype: DType) -> Tensor {
+    let n: usize = shape.iter().product();
+    let d = Uniform::new(-bound, bound).expect("a valid range");
+    let v: Vec<f64> = (0..n).map(|_| d.sample(rng)).collect();
+    Tensor::from_vec(v, shape, &Device::Cpu)
+        .and_then(|t| t.to_dtype(dtype))
+        .expect("a CPU tensor")
+}
+
+/// All entries as f64, flattened.
+pub(crate) fn values(t: &Tensor) -> Vec<f64> {
+    t.to_dtype(DType::F64)
+        .and_then(|t| t.flatten_all())
+        .and_then(|t| t.to_vec1())
+        .expect("a float tensor")
+}
+
+/// max |a − b| / max |b| over the tensor (b's scale floored at 1e−300).
+pub(crate) fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
+    let (a, b) = (values(a), values(b));
+    assert_eq!(a.len(), b.len(), "tensors of different sizes");
+    let scale = b.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-300);
+    a.iter()
+        .zip(&b)
+        .fold(0.0, |m, (x, y)| m.max((x - y).abs() / scale))
+}
