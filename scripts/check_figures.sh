@@ -15,14 +15,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-VENV="${FIGURES_VENV:-.venv-figures}"
-STAMP="$VENV/.requirements.txt"
-if [ ! -x "$VENV/bin/python" ] || ! cmp -s scripts/requirements.txt "$STAMP"; then
-    echo "check_figures: installing $VENV from scripts/requirements.txt" >&2
-    python3 -m venv "$VENV"
-    "$VENV/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt
-    cp scripts/requirements.txt "$STAMP"
-fi
+source scripts/lib/figures_venv.sh
+ensure_figures_venv check_figures
 
 TMP="$(mktemp -d)"
 trap 'rm -rf "$TMP"' EXIT
@@ -35,7 +29,6 @@ import os
 import shutil
 import subprocess
 import sys
-import traceback
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -44,28 +37,16 @@ import pyarrow.parquet as pq
 from PIL import Image
 
 sys.path.insert(0, "scripts")
+sys.path.insert(0, "scripts/lib")
 import figures
 import synthetic_results
+import checks
+from checks import check
 
 TMP = Path(sys.argv[1])
 PYTHON = sys.executable
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SVG_ROOT = "{http://www.w3.org/2000/svg}svg"
-results_log = []
-
-
-def check(name):
-    def wrap(fn):
-        try:
-            fn()
-            results_log.append((name, None))
-            print(f"ok   {name}")
-        except Exception as error:  # one failing check must not hide the others
-            results_log.append((name, error))
-            print(f"FAIL {name}: {error!r}")
-            traceback.print_exc()
-        return fn
-    return wrap
 
 
 def run_figures(results_dir, out_dir):
@@ -269,8 +250,5 @@ def _():
     assert set(drawn) == set(ALL_NAMES), set(ALL_NAMES) ^ set(drawn)
 
 
-passed = sum(1 for _, e in results_log if e is None)
-failed = len(results_log) - passed
-print(f"check_figures: {passed} passed, {failed} failed")
-sys.exit(1 if failed else 0)
+checks.finish("check_figures")
 PY

@@ -16,14 +16,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-VENV="${FIGURES_VENV:-.venv-figures}"
-STAMP="$VENV/.requirements.txt"
-if [ ! -x "$VENV/bin/python" ] || ! cmp -s scripts/requirements.txt "$STAMP"; then
-    echo "check_reproduction: installing $VENV from scripts/requirements.txt" >&2
-    python3 -m venv "$VENV"
-    "$VENV/bin/pip" install --quiet --disable-pip-version-check -r scripts/requirements.txt
-    cp scripts/requirements.txt "$STAMP"
-fi
+source scripts/lib/figures_venv.sh
+ensure_figures_venv check_reproduction
 
 TMP="$(mktemp -d)"
 trap 'rm -rf "$TMP"' EXIT
@@ -40,37 +34,23 @@ import re
 import subprocess
 import sys
 import tomllib
-import traceback
 from pathlib import Path
 
 import pandas as pd
 import pyarrow.parquet as pq
 
 sys.path.insert(0, "scripts")
+sys.path.insert(0, "scripts/lib")
 import reproduction as rp
 import synthetic_results
+import checks
+from checks import check
 
 TMP, ANALYSIS, TRAINER = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
 PYTHON = sys.executable
 STUDY = tomllib.loads(Path("docs/study_numbers.toml").read_text())
 SWEEP_KS = (0.0, 0.05, 0.1, 0.2)  # the reduced sweep's noise levels (configs/sweeps/reduced.toml)
 SYNTHETIC_CAP = 1000  # synthetic "done" runs have 21 validations, every 50 updates: last update 1000
-results_log = []
-
-
-def check(name):
-    def wrap(fn):
-        try:
-            fn()
-            results_log.append((name, None))
-            print(f"ok   {name}")
-        except Exception as error:  # one failing check must not hide the others
-            results_log.append((name, error))
-            print(f"FAIL {name}: {error!r}")
-            traceback.print_exc()
-        return fn
-
-    return wrap
 
 
 def run(cmd):
@@ -478,8 +458,5 @@ def _():
     assert not found, f"study numbers typed in reproduction.py's text: {found}"
 
 
-passed = sum(1 for _, e in results_log if e is None)
-failed = len(results_log) - passed
-print(f"check_reproduction: {passed} passed, {failed} failed")
-sys.exit(1 if failed else 0)
+checks.finish("check_reproduction")
 PY
