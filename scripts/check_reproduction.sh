@@ -8,7 +8,8 @@
 #   3. each report exists, names every ordering with a verdict, contains no "nan", and a rerun gives
 #      identical bytes; B's links resolve; B's headline SR, core-hours and status counts equal an
 #      independent pandas computation from the Parquet files; the study's numbers appear as typed;
-#   4. hand-computed cases of the verdict rules, the stale-table and significance guards, the run
+#   4. a partial set (monolithic runs only, as a running sweep early on) still gives a report;
+#      hand-computed cases of the verdict rules, the stale-table and significance guards, the run
 #      list of the real `trainer sweep --list` (configs/sweeps/reduced.toml: 96 runs, cap 2000), and
 #      that reproduction.py types no number (only 0, 1, 2 and named module constants; no study number).
 # Prints one line per check and "check_reproduction: N passed, N failed"; exits non-zero on a failure.
@@ -37,6 +38,7 @@ import tomllib
 from pathlib import Path
 
 import pandas as pd
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 sys.path.insert(0, "scripts")
@@ -217,6 +219,20 @@ def _():
     # the finished runs' total is unchanged
     total = curves.groupby("run_id")["wall_seconds"].max().sum() / 3600
     assert f"**{total:.2f} core-hours**" in text
+
+
+@check("a sweep that has finished only monolithic runs (as the reduced sweep early on): a report, bilateral columns n/a")
+def _():
+    m = TMP / "mono_only"
+    m.mkdir()
+    for name in ("metrics", "curves"):  # filtered with pyarrow: the file's schema is kept as is
+        rows = pq.read_table(str(B / f"{name}.parquet"), use_threads=False)
+        pq.write_table(rows.filter(pc.equal(rows["model"], "monolithic")), str(m / f"{name}.parquet"))
+    code, _, err = run([ANALYSIS, "table", m])
+    assert code == 0, f"analysis table {m}: {err}"
+    text = report(m, DOCS / "mono_only.md")
+    assert "| Bi w/ CC, d>0 | " in text and "n/a ± n/a" in text
+    assert "**inconclusive**" in text and "nan" not in text.lower().replace("n/a", "")
 
 
 @check("B: the study's CI/DDI numbers appear as typed in docs/study_numbers.toml")

@@ -342,6 +342,8 @@ def check_table1_matches_metrics(inputs: Inputs) -> None:
     for column in fg.STUDY_COLUMNS:
         values = fg.column_values(inputs.metrics, column)
         row = table_row(table, "success_rate", column.label)
+        if row is not None and int(row["n"]) == 0:
+            row = None  # `analysis table` lists every column; one without runs has n = 0
         if values.empty and row is None:
             continue
         if values.empty or row is None:
