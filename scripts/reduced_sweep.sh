@@ -3,8 +3,11 @@
 # working sessions, and the collection of its results into results/reduced/.
 #
 #   scripts/reduced_sweep.sh start     # snapshot the release binaries, then run/resume the sweep in the background
+#   scripts/reduced_sweep.sh stop [WHY] # stop it (runs keep their checkpoints), logged in sessions.log
 #   scripts/reduced_sweep.sh status    # runs per status, time used so far
 #   scripts/reduced_sweep.sh collect   # merge into results/reduced, tables, figures, docs/reproduction.md
+#   scripts/reduced_sweep.sh preview [DIR]  # the same from the runs finished so far, into DIR
+#                                      # (default /tmp/reduced-preview), nothing in the checkout
 #
 # The sweep lives outside the checkout (SWEEP_DIR, default /work/sweeps/reduced), so a new checkout
 # of the repository does not lose it, and it always runs the binary snapshotted at its first start
@@ -17,6 +20,19 @@ root=$(pwd)
 sweep_dir=${SWEEP_DIR:-/work/sweeps/reduced}
 config=configs/sweeps/reduced.toml
 jobs=${JOBS:-2}
+
+# collect_into OUT DOC: merge the sweep's runs into OUT, the tables, the figures, the report DOC.
+collect_into() {
+    local out=$1 doc=$2
+    mkdir -p "$out"
+    "$sweep_dir/bin/analysis" merge "$sweep_dir/runs" --out "$out" --sweep "$sweep_dir/reduced.toml"
+    "$sweep_dir/bin/analysis" table "$out" --sweep "$sweep_dir/reduced.toml"
+    cp "$sweep_dir/runs.tsv" "$out/runs.tsv"
+    local python=${PYTHON:-$root/.venv-figures/bin/python}
+    "$python" scripts/figures.py --results "$out"
+    "$python" scripts/reproduction.py --results "$out" --out "$doc" \
+        --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures"
+}
 
 case "${1:-}" in
 start)
@@ -39,6 +55,15 @@ start)
         >> "$sweep_dir/sweep.log" 2>&1 &
     echo "sweep running in the background (pid $!); log: $sweep_dir/sweep.log"
     ;;
+stop)
+    # SIGTERM to the sweep and its workers: each run keeps its last checkpoint; `start` resumes.
+    if pkill -TERM -f "$sweep_dir/bin/trainer sweep|\./bin/trainer sweep --config reduced.toml"; then
+        echo "$(date -u +%FT%TZ) stopped (${2:-by hand})" >> "$sweep_dir/sessions.log"
+        echo "sweep stopped"
+    else
+        echo "no sweep running"
+    fi
+    ;;
 status)
     total=$(wc -l < "$sweep_dir/runs.tsv")
     echo "runs in the sweep: $total"
@@ -51,18 +76,13 @@ status)
     cat "$sweep_dir/sessions.log" 2>/dev/null || true
     ;;
 collect)
-    out=$root/results/reduced
-    mkdir -p "$out"
-    "$sweep_dir/bin/analysis" merge "$sweep_dir/runs" --out "$out" --sweep "$sweep_dir/reduced.toml"
-    "$sweep_dir/bin/analysis" table "$out" --sweep "$sweep_dir/reduced.toml"
-    cp "$sweep_dir/runs.tsv" "$out/runs.tsv"
-    python=${PYTHON:-$root/.venv-figures/bin/python}
-    "$python" scripts/figures.py --results "$out"
-    "$python" scripts/reproduction.py --results "$out" --out docs/reproduction.md \
-        --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures"
+    collect_into "$root/results/reduced" docs/reproduction.md
+    ;;
+preview)
+    collect_into "${2:-/tmp/reduced-preview}" "${2:-/tmp/reduced-preview}/reproduction.md"
     ;;
 *)
-    sed -n '2,14p' "$0"
+    sed -n '2,17p' "$0"
     exit 2
     ;;
 esac
