@@ -17,15 +17,17 @@
 # Limits, from runs measured on this project's 2-core development machine (shared, load ~5, so
 # wall times are about 2x CPU times), release build, one thread, PROTOCOL defaults (batch 128,
 # 100-step reach and hold trials, 256 validation trials per task):
-#   peak RSS (GNU time, 20 updates + 3 validations + the full evaluation):
-#     monolithic 344 MB, bilateral 309 MB, bilateral_cc (delay 20) 330 MB;
-#     the smoke sweep's runs (batch 16, 50-step trials): 105 MB.
-#   wall time per update including validations (curves.parquet wall_seconds, updates 0-20):
-#     monolithic 0.72 s, bilateral 0.50 s, bilateral_cc (delay 20) 0.65 s;
-#     smoke sweep: 0.08 s per update (0.47 s for 6 updates), too small a batch to extrapolate from.
-#   extrapolated to max_updates = 5000: 5000 x 0.72 s = 3600 s = 1.0 h, plus about 3 s of evaluation.
-# Hence 1 CPU, 1 GiB (3x the peak) and 3 h (3x; early-stopped runs finish sooner). On slower nodes
-# the USR1 requeue carries a run across allocations instead of losing it.
+#   peak RSS (GNU time, 20 updates + 3 validations + the full evaluation; `trainer --config
+#   configs/M.toml --set max_updates=20 --set validate_every=10`, commit 9b7d9dd):
+#     monolithic 80 MiB, bilateral 210 MiB, bilateral_cc (delay 20) 218 MiB (the bilateral models'
+#     peak is their evaluation's lesion rollouts; training alone needs 70-90 MiB).
+#   wall time per update including validations (curves.parquet wall_seconds, updates 0-20, the
+#   other core busy): monolithic 0.31 s, bilateral 0.24 s, bilateral_cc (delay 20) 0.36 s
+#     (0.72, 0.50 and 0.65 s with the code of the first SLURM test, before issue 7's speed-ups).
+#   extrapolated to max_updates = 5000: 5000 x 0.36 s = 1800 s = 0.5 h, plus about 2 s of evaluation.
+# Hence 1 CPU, 1 GiB (4x the peak) and 3 h (6x, for slower nodes; early-stopped runs finish
+# sooner). On still slower nodes the USR1 requeue carries a run across allocations instead of
+# losing it.
 #
 #SBATCH --job-name=bilateral-sweep
 #SBATCH --array=0-959
