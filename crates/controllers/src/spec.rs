@@ -31,8 +31,10 @@ pub const OUTPUT_BIAS_INIT: f64 = -5.0;
 /// training uses.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Kernels {
-    /// Fused CPU custom ops with hand-written backwards: the affine maps of `linear.rs`
-    /// ([`crate::GruCell::step`], readouts, channel) and the GRU gate kernel.
+    /// Fused CPU custom ops with hand-written backwards: the whole GRU step
+    /// ([`crate::GruCell::step`], `gru_step.rs`), the affine maps of readouts and channel
+    /// (`linear.rs`), σ(v + b) and the motor-noise clip. Differentiate with [`crate::backward`]
+    /// (the GRU step's weight gradients exist only through it).
     #[default]
     Fused,
     /// The readable composed candle ops: [`crate::GruCell::step_reference`] (per-gate matmuls,
