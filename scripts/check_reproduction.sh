@@ -104,7 +104,8 @@ SWEEP.write_text(
 DOCS = TMP / "docs"
 REPORT_A = DOCS / "reproduction_a.md"
 REPORT_B = DOCS / "reproduction_b.md"
-OPTIONS_B = ["--runs", RUNS, "--sweep", SWEEP, "--figures", B / "figures"]
+TRAINED_BY = "0123abc"  # a made-up commit hash for --trained-by
+OPTIONS_B = ["--runs", RUNS, "--sweep", SWEEP, "--figures", B / "figures", "--trained-by", TRAINED_BY]
 text_a = report(A, REPORT_A)
 text_b = report(B, REPORT_B, *OPTIONS_B)
 TITLES = {
@@ -233,6 +234,16 @@ def _():
     text = report(m, DOCS / "mono_only.md")
     assert "| Bi w/ CC, d>0 | " in text and "n/a ± n/a" in text
     assert "**inconclusive**" in text and "nan" not in text.lower().replace("n/a", "")
+
+
+@check("--trained-by: B states the commit and repeats it in its regenerate command; a non-hash is refused")
+def _():
+    assert f"trained by one build, of commit `{TRAINED_BY}`" in text_b
+    assert f"--trained-by {TRAINED_BY}" in text_b
+    code, _, err = run(
+        [PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--trained-by", "main"]
+    )
+    assert code == 2 and "--trained-by" in err, err
 
 
 @check("B: the study's CI/DDI numbers appear as typed in docs/study_numbers.toml")

@@ -31,7 +31,8 @@ collect_into() {
     local python=${PYTHON:-$root/.venv-figures/bin/python}
     "$python" scripts/figures.py --results "$out"
     "$python" scripts/reproduction.py --results "$out" --out "$doc" \
-        --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures"
+        --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
+        --trained-by "$(cat "$sweep_dir/COMMIT")"
 }
 
 case "${1:-}" in

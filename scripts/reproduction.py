@@ -240,6 +240,7 @@ class Inputs:
     sweep_path: Path | None
     sweep_cap: tuple[int, str] | None  # (cap, where it came from)
     files: list[Path]
+    trained_by: str | None = None  # the commit whose build trained every run (--trained-by)
 
 
 def read_run_list(path: Path) -> pd.DataFrame:
@@ -693,6 +694,12 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
         "in table1:"
     )
     lines.append("")
+    if inputs.trained_by is not None:
+        lines.insert(
+            2,
+            f"Every run was trained by one build, of commit `{inputs.trained_by}` (the sweep's binary "
+            "snapshot), so no run mixes code versions.\n",
+        )
     table1 = inputs.tables["table1"]
     rows = []
     for column in fg.STUDY_COLUMNS:
@@ -1148,6 +1155,8 @@ def render(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) ->
         command += f" --sweep {rel(inputs.sweep_path, cwd)}"
     if figures_arg is not None:
         command += f" --figures {rel(figures_arg, cwd)}"
+    if inputs.trained_by is not None:
+        command += f" --trained-by {inputs.trained_by}"
     header = [
         "# Reproduction: our reduced sweep beside the study",
         "",
@@ -1205,10 +1214,17 @@ def main(argv: list[str] | None = None) -> int:
         "--figures", type=Path, default=None, help="figures directory (default RESULTS/figures)"
     )
     parser.add_argument("--study", type=Path, default=DEFAULT_STUDY, help="the study's numbers (TOML)")
+    parser.add_argument(
+        "--trained-by", default=None, help="the git commit whose build trained every run (stated in the report)"
+    )
     args = parser.parse_args(argv)
     try:
         study = load_study(args.study)
         inputs = load_inputs(args.results, args.runs, args.sweep, study)
+        if args.trained_by is not None:
+            if not re.fullmatch(r"[0-9a-f]{7,40}", args.trained_by):
+                raise ReportError(f"--trained-by {args.trained_by!r}: expected a git commit hash (7-40 hex digits)")
+            inputs.trained_by = args.trained_by
         text = render(inputs, study, args.out, args.figures)
     except (ReportError, fg.SchemaError, OSError, tomllib.TOMLDecodeError) as error:
         print(f"error: {error}", file=sys.stderr)
