@@ -40,6 +40,7 @@ pub mod muscle;
 mod muscle_fused;
 pub mod params;
 pub mod sensory;
+mod sensory_kernel;
 pub mod skeleton;
 mod step_fused;
 mod step_kernel;

@@ -13,6 +13,11 @@
 //! Each delay d is a queue of d + 1 states filled with s_0 at construction; [`Sensory::push`] after
 //! every step appends s_{t+1} and drops the oldest, so the front is always s_{max(t−d, 0)}.
 //! Pushing is O(1): it builds the (B, ·) sensory tensors of the new state and moves no others.
+//!
+//! With [`StepPath::Fused`] (on the CPU, f32/f64) the per-step sampling and the assembly of x are
+//! two ops with hand-written backwards (`sensory_kernel.rs`; 2 graph nodes per step instead of
+//! 12), and both queues hold each state's whole (B, 28) sample; with [`StepPath::Reference`] they
+//! are the composed ops below. The values are bit-identical.
 
 use std::collections::VecDeque;
 
@@ -21,6 +26,7 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
+use crate::arm::StepPath;
 use crate::bimanual::BimanualState;
 use crate::checks;
 use crate::error::{PlantError, Result};
@@ -28,6 +34,7 @@ use crate::params::{
     L_CE_OPT_M, MUSCLES, PROPRIO_DELAY_STEPS, SENSORY_NOISE_STD, SENSORY_SIZE, VISION_DELAY_STEPS,
     V_MAX_PER_L_CE_PER_S,
 };
+use crate::sensory_kernel;
 
 /// Vision values per trial: [vision_L, vision_R].
 const VISION_SIZE: usize = 4;
@@ -84,9 +91,14 @@ pub struct Sensory {
     dtype: DType,
     /// (1, 12): [l_ce (6), v_max (6)].
     proprio_scale: Tensor,
-    /// d_vision + 1 tensors (B, 4), front = oldest.
+    /// The same scale as host values, for the fused ops.
+    proprio_scale_values: [f64; 2 * MUSCLES],
+    /// Whether the fused sensory ops run (the state's [`StepPath::Fused`] on the CPU in f32/f64):
+    /// then both queues hold the whole (B, 28) sample of each state (`sensory_kernel.rs`).
+    fused: bool,
+    /// d_vision + 1 tensors (B, 4), or (B, 28) samples when fused; front = oldest.
     vision: VecDeque<Tensor>,
-    /// d_proprio + 1 tensors (B, 24), front = oldest.
+    /// d_proprio + 1 tensors (B, 24), or (B, 28) samples when fused; front = oldest.
     proprio: VecDeque<Tensor>,
 }
 
@@ -97,18 +109,27 @@ impl Sensory {
     /// [`PlantError::Parameter`] for invalid settings, candle errors.
     pub fn new(initial: &BimanualState, settings: SensorySettings) -> Result<Self> {
         settings.check()?;
-        let scale: Vec<f64> = L_CE_OPT_M
-            .iter()
-            .copied()
-            .chain(L_CE_OPT_M.iter().map(|l| V_MAX_PER_L_CE_PER_S * l))
-            .collect();
-        let proprio_scale =
-            checks::constant(&scale, &[1, 2 * MUSCLES], initial.device(), initial.dtype())?;
+        let mut proprio_scale_values = [0.0; 2 * MUSCLES];
+        for (i, &l) in L_CE_OPT_M.iter().enumerate() {
+            proprio_scale_values[i] = l;
+            proprio_scale_values[MUSCLES + i] = V_MAX_PER_L_CE_PER_S * l;
+        }
+        let proprio_scale = checks::constant(
+            &proprio_scale_values,
+            &[1, 2 * MUSCLES],
+            initial.device(),
+            initial.dtype(),
+        )?;
+        let fused = initial.arms.path() == StepPath::Fused
+            && initial.device().is_cpu()
+            && matches!(initial.dtype(), DType::F32 | DType::F64);
         let mut s = Self {
             settings,
             batch: initial.batch(),
             dtype: initial.dtype(),
             proprio_scale,
+            proprio_scale_values,
+            fused,
             vision: VecDeque::with_capacity(settings.vision_delay_steps + 2),
             proprio: VecDeque::with_capacity(settings.proprio_delay_steps + 2),
         };
@@ -125,7 +146,8 @@ impl Sensory {
         &self.settings
     }
 
-    /// Vision and proprioception of one state, (B, 4) and (B, 24).
+    /// Vision and proprioception of one state, (B, 4) and (B, 24); when fused, the one (B, 28)
+    /// sample twice.
     fn sample(&self, state: &BimanualState) -> Result<(Tensor, Tensor)> {
         checks::shape(
             "Sensory::push",
@@ -133,6 +155,16 @@ impl Sensory {
             state.hand_world_m(),
             &[2 * self.batch, 2],
         )?;
+        if self.fused {
+            let m = &state.arms.muscle;
+            let sample = sensory_kernel::sample(
+                state.hand_world_m(),
+                &m.length_m,
+                &m.velocity_m_s,
+                self.proprio_scale_values,
+            )?;
+            return Ok((sample.clone(), sample));
+        }
         let b = self.batch;
         let side_by_side = |t: &Tensor| -> Result<Tensor> {
             Ok(Tensor::cat(&[t.narrow(0, 0, b)?, t.narrow(0, b, b)?], 1)?)
@@ -158,13 +190,29 @@ impl Sensory {
     }
 
     /// Delayed vision [vision_L, vision_R] (m, world frame), (B, 4), without noise.
-    pub fn vision(&self) -> &Tensor {
-        &self.vision[0]
+    ///
+    /// # Errors
+    /// candle errors.
+    pub fn vision(&self) -> Result<Tensor> {
+        let front = &self.vision[0];
+        Ok(if self.fused {
+            front.narrow(1, 0, VISION_SIZE)?
+        } else {
+            front.clone()
+        })
     }
 
     /// Delayed proprioception [proprio_L, proprio_R] (1), (B, 24), without noise.
-    pub fn proprio(&self) -> &Tensor {
-        &self.proprio[0]
+    ///
+    /// # Errors
+    /// candle errors.
+    pub fn proprio(&self) -> Result<Tensor> {
+        let front = &self.proprio[0];
+        Ok(if self.fused {
+            front.narrow(1, VISION_SIZE, PROPRIO_SIZE)?
+        } else {
+            front.clone()
+        })
     }
 
     /// x(t), (B, 34), in the order of the module doc, from the world goals `goal_left_m`,
@@ -193,26 +241,47 @@ impl Sensory {
             checks::shape(OP, name, t, &[b, 2])?;
             checks::dtype(OP, name, t, self.dtype)?;
         }
-        let x = if self.settings.noise_std > 0.0 {
+        let noisy = self.settings.noise_std > 0.0;
+        let noise = if noisy {
             let std = self.settings.noise_std;
             let noise: Vec<f64> = (0..b * NOISY_SIZE)
                 .map(|_| std * rng.sample::<f64, _>(StandardNormal))
                 .collect();
-            let noise =
-                checks::constant(&noise, &[b, NOISY_SIZE], goal_left_m.device(), self.dtype)?;
-            let noisy = (Tensor::cat(&[self.vision(), self.proprio()], 1)? + noise)?;
-            Tensor::cat(&[goal_left_m, goal_right_m, &noisy, context], 1)?
+            Some(checks::constant(
+                &noise,
+                &[b, NOISY_SIZE],
+                goal_left_m.device(),
+                self.dtype,
+            )?)
         } else {
-            Tensor::cat(
-                &[
-                    goal_left_m,
-                    goal_right_m,
-                    self.vision(),
-                    self.proprio(),
-                    context,
-                ],
-                1,
-            )?
+            None
+        };
+        let x = if self.fused {
+            // The constant columns (goals, noise or zeros, context) in one untracked tensor; the
+            // op places the delayed samples' values on them.
+            let sensed = match &noise {
+                Some(n) => n.clone(),
+                None => Tensor::zeros((b, NOISY_SIZE), self.dtype, goal_left_m.device())?,
+            };
+            let base = Tensor::cat(&[goal_left_m, goal_right_m, &sensed, context], 1)?.detach();
+            sensory_kernel::observe(&self.vision[0], &self.proprio[0], &base, noisy)?
+        } else {
+            match noise {
+                Some(noise) => {
+                    let noisy = (Tensor::cat(&[self.vision()?, self.proprio()?], 1)? + noise)?;
+                    Tensor::cat(&[goal_left_m, goal_right_m, &noisy, context], 1)?
+                }
+                None => Tensor::cat(
+                    &[
+                        goal_left_m,
+                        goal_right_m,
+                        &self.vision()?,
+                        &self.proprio()?,
+                        context,
+                    ],
+                    1,
+                )?,
+            }
         };
         debug_assert_eq!(x.dims(), &[b, SENSORY_SIZE]);
         Ok(x)

@@ -1,0 +1,550 @@
+//! The sensory input's two per-step operations as candle ops with hand-written backwards, for
+//! [`crate::StepPath::Fused`] (`sensory.rs` keeps the composed ops as [`crate::StepPath::Reference`]).
+//!
+//! - [`sample`]: one state's sensed values, (B, 28) per trial
+//!   `[hand_L (2), hand_R (2), len_L/l_opt (6), v_L/(v_max l_opt) (6), len_R/l_opt (6),
+//!   v_R/(v_max l_opt) (6)]` from the hand positions (2B, 2) and the muscle lengths and velocities
+//!   (2B, 6), rows [left arm b, right arm b] (world hand positions, m; lengths m, velocities m/s).
+//!   Replaces nine composed ops (narrows, concatenations, a broadcast division) per step.
+//! - [`observe`]: x (B, 34) = `[goal_L, goal_R, vision, proprio, context]` from the vision columns
+//!   of the sample taken `vision_delay` steps ago, the proprioceptive columns of the one taken
+//!   `proprio_delay` steps ago, and a constant (B, 34) holding the goals, the context and the
+//!   sensory noise (zero in the sensed columns when there is none). Replaces three ops.
+//!
+//! Same arithmetic as the composed ops (a division by the same rounded scale, noise + value), so
+//! the values are bit-identical; the tests compare values and gradients with the reference path
+//! and check the gradients against central finite differences.
+
+use candle_core::backend::BackendStorage;
+use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
+
+use crate::params::MUSCLES;
+
+/// Columns of a sample: hands (4), then per arm lengths and velocities (2 · 2 · 6).
+pub(crate) const SAMPLE_COLUMNS: usize = 4 + 4 * MUSCLES;
+/// Columns of x (PROTOCOL §1.6): goals (4), sample (28), context (2).
+const X_COLUMNS: usize = 4 + SAMPLE_COLUMNS + 2;
+/// The first sensed column of x.
+const SENSED_START: usize = 4;
+
+fn error(op: &str, message: String) -> candle_core::Error {
+    candle_core::Error::Msg(format!("{op}: {message}")).bt()
+}
+
+fn contiguous<'a, T: WithDType>(
+    op: &str,
+    storage: &'a CpuStorage,
+    layout: &Layout,
+) -> candle_core::Result<&'a [T]> {
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| error(op, "contiguous inputs required".into()))?;
+    Ok(&storage.as_slice::<T>()?[start..end])
+}
+
+/// The sensed values of one state (module docs): hand (2B, 2), length and velocity (2B, 6) →
+/// (B, 28). `scale` holds l_opt (6) then v_max · l_opt (6), already rounded to the dtype as the
+/// reference's constant tensor is.
+pub(crate) fn sample(
+    hand: &Tensor,
+    length: &Tensor,
+    velocity: &Tensor,
+    scale: [f64; 2 * MUSCLES],
+) -> candle_core::Result<Tensor> {
+    hand.contiguous()?.apply_op3(
+        &length.contiguous()?,
+        &velocity.contiguous()?,
+        Sample { scale },
+    )
+}
+
+/// x (B, 34) from the delayed samples and the constant columns (module docs). `noisy` says
+/// whether `base` holds noise in the sensed columns (added) or zeros (the values are copied, as
+/// the reference concatenates them).
+pub(crate) fn observe(
+    vision_sample: &Tensor,
+    proprio_sample: &Tensor,
+    base: &Tensor,
+    noisy: bool,
+) -> candle_core::Result<Tensor> {
+    vision_sample.contiguous()?.apply_op3(
+        &proprio_sample.contiguous()?,
+        &base.contiguous()?,
+        Observe { noisy },
+    )
+}
+
+struct Sample {
+    scale: [f64; 2 * MUSCLES],
+}
+
+impl Sample {
+    fn forward<T: WithDType>(
+        &self,
+        hand: &[T],
+        length: &[T],
+        velocity: &[T],
+        batch: usize,
+    ) -> Vec<T> {
+        let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
+        let (len_scale, vel_scale) = scale.split_at(MUSCLES);
+        let mut out = Vec::with_capacity(batch * SAMPLE_COLUMNS);
+        for b in 0..batch {
+            for arm_row in [b, batch + b] {
+                out.extend_from_slice(&hand[2 * arm_row..2 * arm_row + 2]);
+            }
+            for arm_row in [b, batch + b] {
+                let row = MUSCLES * arm_row..MUSCLES * (arm_row + 1);
+                out.extend(
+                    length[row.clone()]
+                        .iter()
+                        .zip(len_scale)
+                        .map(|(&l, &s)| l / s),
+                );
+                out.extend(velocity[row].iter().zip(vel_scale).map(|(&v, &s)| v / s));
+            }
+        }
+        out
+    }
+
+    /// (∂hand, ∂length, ∂velocity) from ∂sample (B, 28).
+    fn backward<T: WithDType>(&self, grad: &[T], batch: usize) -> [Vec<T>; 3] {
+        let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
+        let (len_scale, vel_scale) = scale.split_at(MUSCLES);
+        let mut d_hand = vec![T::zero(); 2 * batch * 2];
+        let mut d_length = vec![T::zero(); 2 * batch * MUSCLES];
+        let mut d_velocity = vec![T::zero(); 2 * batch * MUSCLES];
+        for (b, g) in grad.chunks_exact(SAMPLE_COLUMNS).enumerate() {
+            for (side, arm_row) in [b, batch + b].into_iter().enumerate() {
+                d_hand[2 * arm_row..2 * arm_row + 2].copy_from_slice(&g[2 * side..2 * side + 2]);
+                let base = 4 + side * 2 * MUSCLES;
+                let row = MUSCLES * arm_row..MUSCLES * (arm_row + 1);
+                for ((d, &gv), &s) in d_length[row.clone()]
+                    .iter_mut()
+                    .zip(&g[base..base + MUSCLES])
+                    .zip(len_scale)
+                {
+                    *d = gv / s;
+                }
+                for ((d, &gv), &s) in d_velocity[row]
+                    .iter_mut()
+                    .zip(&g[base + MUSCLES..base + 2 * MUSCLES])
+                    .zip(vel_scale)
+                {
+                    *d = gv / s;
+                }
+            }
+        }
+        [d_hand, d_length, d_velocity]
+    }
+}
+
+impl CustomOp3 for Sample {
+    fn name(&self) -> &'static str {
+        "sensory-sample"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        const OP: &str = "sensory-sample";
+        let (rows, two) = l1.shape().dims2()?;
+        if two != 2
+            || rows % 2 != 0
+            || l2.shape().dims2()? != (rows, MUSCLES)
+            || l3.shape().dims2()? != (rows, MUSCLES)
+        {
+            return Err(error(
+                OP,
+                format!(
+                    "expected hand (2B, 2), length and velocity (2B, {MUSCLES}); got {:?}, {:?}, {:?}",
+                    l1.dims(),
+                    l2.dims(),
+                    l3.dims()
+                ),
+            ));
+        }
+        let batch = rows / 2;
+        let out = match (s1, s2, s3) {
+            (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
+                CpuStorage::F32(self.forward::<f32>(
+                    contiguous(OP, s1, l1)?,
+                    contiguous(OP, s2, l2)?,
+                    contiguous(OP, s3, l3)?,
+                    batch,
+                ))
+            }
+            (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
+                CpuStorage::F64(self.forward::<f64>(
+                    contiguous(OP, s1, l1)?,
+                    contiguous(OP, s2, l2)?,
+                    contiguous(OP, s3, l3)?,
+                    batch,
+                ))
+            }
+            _ => {
+                return Err(error(
+                    OP,
+                    format!(
+                        "F32 or F64 inputs of one dtype required, got {:?}",
+                        s1.dtype()
+                    ),
+                ))
+            }
+        };
+        Ok((out, Shape::from((batch, SAMPLE_COLUMNS))))
+    }
+
+    fn bwd(
+        &self,
+        hand: &Tensor,
+        length: &Tensor,
+        velocity: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let batch = hand.dim(0)? / 2;
+        let grad = grad.contiguous()?;
+        let (storage, layout) = grad.storage_and_layout();
+        let candle_core::Storage::Cpu(cpu) = &*storage else {
+            return Err(error("sensory-sample", "CPU tensors required".into()));
+        };
+        let dev = hand.device();
+        let [d_hand, d_length, d_velocity] = match grad.dtype() {
+            DType::F32 => self
+                .backward::<f32>(contiguous("sensory-sample", cpu, layout)?, batch)
+                .map(|v| {
+                    let n = v.len();
+                    Tensor::from_vec(v, n, dev)
+                }),
+            DType::F64 => self
+                .backward::<f64>(contiguous("sensory-sample", cpu, layout)?, batch)
+                .map(|v| {
+                    let n = v.len();
+                    Tensor::from_vec(v, n, dev)
+                }),
+            other => {
+                return Err(error(
+                    "sensory-sample",
+                    format!("unsupported dtype {other:?}"),
+                ))
+            }
+        };
+        let keep = |t: &Tensor,
+                    g: candle_core::Result<Tensor>,
+                    cols: usize|
+         -> candle_core::Result<Option<Tensor>> {
+            if t.track_op() {
+                Ok(Some(g?.reshape((2 * batch, cols))?))
+            } else {
+                Ok(None)
+            }
+        };
+        Ok((
+            keep(hand, d_hand, 2)?,
+            keep(length, d_length, MUSCLES)?,
+            keep(velocity, d_velocity, MUSCLES)?,
+        ))
+    }
+}
+
+struct Observe {
+    noisy: bool,
+}
+
+impl Observe {
+    fn forward<T: WithDType>(&self, vision: &[T], proprio: &[T], base: &[T]) -> Vec<T> {
+        let mut x = base.to_vec();
+        for ((row, v), p) in x
+            .chunks_exact_mut(X_COLUMNS)
+            .zip(vision.chunks_exact(SAMPLE_COLUMNS))
+            .zip(proprio.chunks_exact(SAMPLE_COLUMNS))
+        {
+            let sensed = &mut row[SENSED_START..SENSED_START + SAMPLE_COLUMNS];
+            let sources = v[..4].iter().chain(&p[4..]);
+            if self.noisy {
+                for (xv, &s) in sensed.iter_mut().zip(sources) {
+                    *xv += s;
+                }
+            } else {
+                for (xv, &s) in sensed.iter_mut().zip(sources) {
+                    *xv = s;
+                }
+            }
+        }
+        x
+    }
+
+    /// (∂vision sample, ∂proprio sample) from ∂x.
+    fn backward<T: WithDType>(grad: &[T]) -> [Vec<T>; 2] {
+        let rows = grad.len() / X_COLUMNS;
+        let mut d_vision = vec![T::zero(); rows * SAMPLE_COLUMNS];
+        let mut d_proprio = vec![T::zero(); rows * SAMPLE_COLUMNS];
+        for ((g, dv), dp) in grad
+            .chunks_exact(X_COLUMNS)
+            .zip(d_vision.chunks_exact_mut(SAMPLE_COLUMNS))
+            .zip(d_proprio.chunks_exact_mut(SAMPLE_COLUMNS))
+        {
+            let sensed = &g[SENSED_START..SENSED_START + SAMPLE_COLUMNS];
+            dv[..4].copy_from_slice(&sensed[..4]);
+            dp[4..].copy_from_slice(&sensed[4..]);
+        }
+        [d_vision, d_proprio]
+    }
+}
+
+impl CustomOp3 for Observe {
+    fn name(&self) -> &'static str {
+        "sensory-observe"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        const OP: &str = "sensory-observe";
+        let (batch, cols) = l1.shape().dims2()?;
+        if cols != SAMPLE_COLUMNS
+            || l2.shape().dims2()? != (batch, SAMPLE_COLUMNS)
+            || l3.shape().dims2()? != (batch, X_COLUMNS)
+        {
+            return Err(error(
+                OP,
+                format!(
+                    "expected samples (B, {SAMPLE_COLUMNS}) and base (B, {X_COLUMNS}); got {:?}, {:?}, {:?}",
+                    l1.dims(),
+                    l2.dims(),
+                    l3.dims()
+                ),
+            ));
+        }
+        let out = match (s1, s2, s3) {
+            (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
+                CpuStorage::F32(self.forward::<f32>(
+                    contiguous(OP, s1, l1)?,
+                    contiguous(OP, s2, l2)?,
+                    contiguous(OP, s3, l3)?,
+                ))
+            }
+            (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
+                CpuStorage::F64(self.forward::<f64>(
+                    contiguous(OP, s1, l1)?,
+                    contiguous(OP, s2, l2)?,
+                    contiguous(OP, s3, l3)?,
+                ))
+            }
+            _ => {
+                return Err(error(
+                    OP,
+                    format!(
+                        "F32 or F64 inputs of one dtype required, got {:?}",
+                        s1.dtype()
+                    ),
+                ))
+            }
+        };
+        Ok((out, Shape::from((batch, X_COLUMNS))))
+    }
+
+    fn bwd(
+        &self,
+        vision: &Tensor,
+        proprio: &Tensor,
+        _base: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let batch = vision.dim(0)?;
+        let grad = grad.contiguous()?;
+        let (storage, layout) = grad.storage_and_layout();
+        let candle_core::Storage::Cpu(cpu) = &*storage else {
+            return Err(error("sensory-observe", "CPU tensors required".into()));
+        };
+        let dev = vision.device();
+        let shape = (batch, SAMPLE_COLUMNS);
+        let [dv, dp] = match grad.dtype() {
+            DType::F32 => Self::backward::<f32>(contiguous("sensory-observe", cpu, layout)?)
+                .map(|v| Tensor::from_vec(v, shape, dev)),
+            DType::F64 => Self::backward::<f64>(contiguous("sensory-observe", cpu, layout)?)
+                .map(|v| Tensor::from_vec(v, shape, dev)),
+            other => {
+                return Err(error(
+                    "sensory-observe",
+                    format!("unsupported dtype {other:?}"),
+                ))
+            }
+        };
+        // The same sample may feed both inputs (vision and proprioception delays equal): candle
+        // adds the two gradients into its slot.
+        Ok((
+            if vision.track_op() { Some(dv?) } else { None },
+            if proprio.track_op() { Some(dp?) } else { None },
+            None,
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::{Device, Var};
+
+    const B: usize = 3;
+
+    fn values(t: &Tensor) -> Vec<f64> {
+        t.flatten_all().unwrap().to_vec1::<f64>().unwrap()
+    }
+
+    fn filled(rows: usize, cols: usize, phase: f64) -> Var {
+        let v: Vec<f64> = (0..rows * cols)
+            .map(|i| (i as f64 * 0.731 + phase).sin())
+            .collect();
+        Var::from_vec(v, (rows, cols), &Device::Cpu).unwrap()
+    }
+
+    fn scale() -> [f64; 2 * MUSCLES] {
+        let mut s = [0.0; 2 * MUSCLES];
+        for (i, v) in s.iter_mut().enumerate() {
+            *v = 0.05 + 0.01 * i as f64;
+        }
+        s
+    }
+
+    /// The finite-difference step. Both ops are linear and the test losses quadratic, so central
+    /// differences are exact at any step; a large one keeps the loss's rounding (~1e-14 of ~70)
+    /// small against the difference.
+    const STEP: f64 = 1e-3;
+
+    /// Central differences of `loss` with respect to every entry of `var` against the analytic
+    /// gradient `grad` (f64).
+    fn check_gradient(var: &Var, grad: &Tensor, loss: &dyn Fn() -> f64) {
+        let analytic = values(grad);
+        let base = values(var.as_tensor());
+        for i in 0..base.len() {
+            let at = |d: f64| {
+                let mut v = base.clone();
+                v[i] += d;
+                var.set(&Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap())
+                    .unwrap();
+                loss()
+            };
+            let numeric = (at(STEP) - at(-STEP)) / (2.0 * STEP);
+            at(0.0);
+            assert!(
+                (numeric - analytic[i]).abs() < 1e-8 * (1.0 + numeric.abs()),
+                "entry {i}: analytic {} vs numeric {numeric}",
+                analytic[i]
+            );
+        }
+    }
+
+    /// The sample's layout written out by hand, and its gradients against central differences.
+    #[test]
+    fn sample_values_and_gradients() {
+        let (hand, length, velocity) = (
+            filled(2 * B, 2, 0.1),
+            filled(2 * B, MUSCLES, 0.7),
+            filled(2 * B, MUSCLES, 1.3),
+        );
+        let out = sample(&hand, &length, &velocity, scale()).unwrap();
+        let (h, l, v, o) = (
+            values(&hand),
+            values(&length),
+            values(&velocity),
+            values(&out),
+        );
+        let s = scale();
+        for b in 0..B {
+            let row = &o[b * SAMPLE_COLUMNS..(b + 1) * SAMPLE_COLUMNS];
+            let mut want = vec![h[2 * b], h[2 * b + 1], h[2 * (B + b)], h[2 * (B + b) + 1]];
+            for arm in [b, B + b] {
+                want.extend((0..MUSCLES).map(|i| l[arm * MUSCLES + i] / s[i]));
+                want.extend((0..MUSCLES).map(|i| v[arm * MUSCLES + i] / s[MUSCLES + i]));
+            }
+            assert_eq!(row, want.as_slice(), "trial {b}");
+        }
+        let weights = filled(B, SAMPLE_COLUMNS, 2.9);
+        let loss = || -> f64 {
+            let y = sample(&hand, &length, &velocity, scale()).unwrap();
+            (y.sqr().unwrap() * weights.as_tensor())
+                .unwrap()
+                .sum_all()
+                .unwrap()
+                .to_scalar::<f64>()
+                .unwrap()
+        };
+        let y = sample(&hand, &length, &velocity, scale()).unwrap();
+        let grads = (y.sqr().unwrap() * weights.as_tensor())
+            .unwrap()
+            .sum_all()
+            .unwrap()
+            .backward()
+            .unwrap();
+        for var in [&hand, &length, &velocity] {
+            check_gradient(var, grads.get(var).unwrap(), &loss);
+        }
+    }
+
+    /// x = base with the vision columns of one sample and the proprioceptive columns of another
+    /// placed (added with noise, copied without); gradients against central differences.
+    #[test]
+    fn observe_values_and_gradients() {
+        let (vision, proprio) = (
+            filled(B, SAMPLE_COLUMNS, 0.3),
+            filled(B, SAMPLE_COLUMNS, 1.9),
+        );
+        let base = filled(B, X_COLUMNS, 4.1);
+        for noisy in [true, false] {
+            let x = values(&observe(&vision, &proprio, &base, noisy).unwrap());
+            let (v, p, c) = (values(&vision), values(&proprio), values(&base));
+            for b in 0..B {
+                for j in 0..X_COLUMNS {
+                    let sensed = match j {
+                        4..8 => Some(v[b * SAMPLE_COLUMNS + j - 4]),
+                        8..32 => Some(p[b * SAMPLE_COLUMNS + j - 4]),
+                        _ => None,
+                    };
+                    let want = match (sensed, noisy) {
+                        (Some(s), true) => c[b * X_COLUMNS + j] + s,
+                        (Some(s), false) => s,
+                        (None, _) => c[b * X_COLUMNS + j],
+                    };
+                    assert_eq!(x[b * X_COLUMNS + j], want, "trial {b} column {j}");
+                }
+            }
+        }
+        let weights = filled(B, X_COLUMNS, 0.5);
+        let loss_of = |x: Tensor| {
+            (x.sqr().unwrap() * weights.as_tensor())
+                .unwrap()
+                .sum_all()
+                .unwrap()
+        };
+        let grads = loss_of(observe(&vision, &proprio, base.as_tensor(), true).unwrap())
+            .backward()
+            .unwrap();
+        assert!(
+            grads.get(&base).is_none(),
+            "the constant columns get no gradient"
+        );
+        let loss = || -> f64 {
+            loss_of(observe(&vision, &proprio, base.as_tensor(), true).unwrap())
+                .to_scalar::<f64>()
+                .unwrap()
+        };
+        for var in [&vision, &proprio] {
+            check_gradient(var, grads.get(var).unwrap(), &loss);
+        }
+    }
+}
