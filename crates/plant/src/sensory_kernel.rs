@@ -42,6 +42,47 @@ fn contiguous<'a, T: WithDType>(
     Ok(&storage.as_slice::<T>()?[start..end])
 }
 
+/// An op's forward over three contiguous inputs of one float dtype.
+trait Forward3 {
+    const NAME: &'static str;
+    fn forward<T: WithDType>(&self, a: &[T], b: &[T], c: &[T]) -> Vec<T>;
+}
+
+/// [`Forward3::forward`] on the storages' dtype (F32 or F64, all three the same).
+fn forward3<K: Forward3>(
+    kernel: &K,
+    (s1, l1): (&CpuStorage, &Layout),
+    (s2, l2): (&CpuStorage, &Layout),
+    (s3, l3): (&CpuStorage, &Layout),
+) -> candle_core::Result<CpuStorage> {
+    let op = K::NAME;
+    Ok(match (s1, s2, s3) {
+        (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
+            CpuStorage::F32(kernel.forward::<f32>(
+                contiguous(op, s1, l1)?,
+                contiguous(op, s2, l2)?,
+                contiguous(op, s3, l3)?,
+            ))
+        }
+        (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
+            CpuStorage::F64(kernel.forward::<f64>(
+                contiguous(op, s1, l1)?,
+                contiguous(op, s2, l2)?,
+                contiguous(op, s3, l3)?,
+            ))
+        }
+        _ => {
+            return Err(error(
+                op,
+                format!(
+                    "F32 or F64 inputs of one dtype required, got {:?}",
+                    s1.dtype()
+                ),
+            ))
+        }
+    })
+}
+
 /// The sensed values of one state (module docs): hand (2B, 2), length and velocity (2B, 6) →
 /// (B, 28). `scale` holds l_opt (6) then v_max · l_opt (6), already rounded to the dtype as the
 /// reference's constant tensor is.
@@ -78,14 +119,12 @@ struct Sample {
     scale: [f64; 2 * MUSCLES],
 }
 
-impl Sample {
-    fn forward<T: WithDType>(
-        &self,
-        hand: &[T],
-        length: &[T],
-        velocity: &[T],
-        batch: usize,
-    ) -> Vec<T> {
+impl Forward3 for Sample {
+    const NAME: &'static str = "sensory-sample";
+
+    /// hand (2B, 2), length and velocity (2B, 6) → the (B, 28) samples.
+    fn forward<T: WithDType>(&self, hand: &[T], length: &[T], velocity: &[T]) -> Vec<T> {
+        let batch = hand.len() / 4;
         let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
         let (len_scale, vel_scale) = scale.split_at(MUSCLES);
         let mut out = Vec::with_capacity(batch * SAMPLE_COLUMNS);
@@ -106,7 +145,9 @@ impl Sample {
         }
         out
     }
+}
 
+impl Sample {
     /// (∂hand, ∂length, ∂velocity) from ∂sample (B, 28).
     fn backward<T: WithDType>(&self, grad: &[T], batch: usize) -> [Vec<T>; 3] {
         let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
@@ -141,7 +182,7 @@ impl Sample {
 
 impl CustomOp3 for Sample {
     fn name(&self) -> &'static str {
-        "sensory-sample"
+        Self::NAME
     }
 
     fn cpu_fwd(
@@ -153,7 +194,7 @@ impl CustomOp3 for Sample {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        const OP: &str = "sensory-sample";
+        const OP: &str = Sample::NAME;
         let (rows, two) = l1.shape().dims2()?;
         if two != 2
             || rows % 2 != 0
@@ -171,33 +212,7 @@ impl CustomOp3 for Sample {
             ));
         }
         let batch = rows / 2;
-        let out = match (s1, s2, s3) {
-            (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
-                CpuStorage::F32(self.forward::<f32>(
-                    contiguous(OP, s1, l1)?,
-                    contiguous(OP, s2, l2)?,
-                    contiguous(OP, s3, l3)?,
-                    batch,
-                ))
-            }
-            (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
-                CpuStorage::F64(self.forward::<f64>(
-                    contiguous(OP, s1, l1)?,
-                    contiguous(OP, s2, l2)?,
-                    contiguous(OP, s3, l3)?,
-                    batch,
-                ))
-            }
-            _ => {
-                return Err(error(
-                    OP,
-                    format!(
-                        "F32 or F64 inputs of one dtype required, got {:?}",
-                        s1.dtype()
-                    ),
-                ))
-            }
-        };
+        let out = forward3(self, (s1, l1), (s2, l2), (s3, l3))?;
         Ok((out, Shape::from((batch, SAMPLE_COLUMNS))))
     }
 
@@ -213,28 +228,23 @@ impl CustomOp3 for Sample {
         let grad = grad.contiguous()?;
         let (storage, layout) = grad.storage_and_layout();
         let candle_core::Storage::Cpu(cpu) = &*storage else {
-            return Err(error("sensory-sample", "CPU tensors required".into()));
+            return Err(error(Sample::NAME, "CPU tensors required".into()));
         };
         let dev = hand.device();
         let [d_hand, d_length, d_velocity] = match grad.dtype() {
             DType::F32 => self
-                .backward::<f32>(contiguous("sensory-sample", cpu, layout)?, batch)
+                .backward::<f32>(contiguous(Sample::NAME, cpu, layout)?, batch)
                 .map(|v| {
                     let n = v.len();
                     Tensor::from_vec(v, n, dev)
                 }),
             DType::F64 => self
-                .backward::<f64>(contiguous("sensory-sample", cpu, layout)?, batch)
+                .backward::<f64>(contiguous(Sample::NAME, cpu, layout)?, batch)
                 .map(|v| {
                     let n = v.len();
                     Tensor::from_vec(v, n, dev)
                 }),
-            other => {
-                return Err(error(
-                    "sensory-sample",
-                    format!("unsupported dtype {other:?}"),
-                ))
-            }
+            other => return Err(error(Sample::NAME, format!("unsupported dtype {other:?}"))),
         };
         let keep = |t: &Tensor,
                     g: candle_core::Result<Tensor>,
@@ -258,7 +268,10 @@ struct Observe {
     noisy: bool,
 }
 
-impl Observe {
+impl Forward3 for Observe {
+    const NAME: &'static str = "sensory-observe";
+
+    /// The delayed samples (B, 28) twice and base (B, 34) → x (B, 34).
     fn forward<T: WithDType>(&self, vision: &[T], proprio: &[T], base: &[T]) -> Vec<T> {
         let mut x = base.to_vec();
         for ((row, v), p) in x
@@ -280,7 +293,9 @@ impl Observe {
         }
         x
     }
+}
 
+impl Observe {
     /// (∂vision sample, ∂proprio sample) from ∂x.
     fn backward<T: WithDType>(grad: &[T]) -> [Vec<T>; 2] {
         let rows = grad.len() / X_COLUMNS;
@@ -301,7 +316,7 @@ impl Observe {
 
 impl CustomOp3 for Observe {
     fn name(&self) -> &'static str {
-        "sensory-observe"
+        Self::NAME
     }
 
     fn cpu_fwd(
@@ -313,7 +328,7 @@ impl CustomOp3 for Observe {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        const OP: &str = "sensory-observe";
+        const OP: &str = Observe::NAME;
         let (batch, cols) = l1.shape().dims2()?;
         if cols != SAMPLE_COLUMNS
             || l2.shape().dims2()? != (batch, SAMPLE_COLUMNS)
@@ -329,31 +344,7 @@ impl CustomOp3 for Observe {
                 ),
             ));
         }
-        let out = match (s1, s2, s3) {
-            (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
-                CpuStorage::F32(self.forward::<f32>(
-                    contiguous(OP, s1, l1)?,
-                    contiguous(OP, s2, l2)?,
-                    contiguous(OP, s3, l3)?,
-                ))
-            }
-            (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
-                CpuStorage::F64(self.forward::<f64>(
-                    contiguous(OP, s1, l1)?,
-                    contiguous(OP, s2, l2)?,
-                    contiguous(OP, s3, l3)?,
-                ))
-            }
-            _ => {
-                return Err(error(
-                    OP,
-                    format!(
-                        "F32 or F64 inputs of one dtype required, got {:?}",
-                        s1.dtype()
-                    ),
-                ))
-            }
-        };
+        let out = forward3(self, (s1, l1), (s2, l2), (s3, l3))?;
         Ok((out, Shape::from((batch, X_COLUMNS))))
     }
 
@@ -369,21 +360,16 @@ impl CustomOp3 for Observe {
         let grad = grad.contiguous()?;
         let (storage, layout) = grad.storage_and_layout();
         let candle_core::Storage::Cpu(cpu) = &*storage else {
-            return Err(error("sensory-observe", "CPU tensors required".into()));
+            return Err(error(Observe::NAME, "CPU tensors required".into()));
         };
         let dev = vision.device();
         let shape = (batch, SAMPLE_COLUMNS);
         let [dv, dp] = match grad.dtype() {
-            DType::F32 => Self::backward::<f32>(contiguous("sensory-observe", cpu, layout)?)
+            DType::F32 => Self::backward::<f32>(contiguous(Observe::NAME, cpu, layout)?)
                 .map(|v| Tensor::from_vec(v, shape, dev)),
-            DType::F64 => Self::backward::<f64>(contiguous("sensory-observe", cpu, layout)?)
+            DType::F64 => Self::backward::<f64>(contiguous(Observe::NAME, cpu, layout)?)
                 .map(|v| Tensor::from_vec(v, shape, dev)),
-            other => {
-                return Err(error(
-                    "sensory-observe",
-                    format!("unsupported dtype {other:?}"),
-                ))
-            }
+            other => return Err(error(Observe::NAME, format!("unsupported dtype {other:?}"))),
         };
         // The same sample may feed both inputs (vision and proprioception delays equal): candle
         // adds the two gradients into its slot.
