@@ -42,14 +42,55 @@ fn contiguous<'a, T: WithDType>(
     Ok(&storage.as_slice::<T>()?[start..end])
 }
 
-/// An op's forward over three contiguous inputs of one float dtype.
-trait Forward3 {
+/// The arithmetic of a three-input op on contiguous slices of one float dtype.
+trait Kernel3 {
     const NAME: &'static str;
+    /// The output from the three inputs.
     fn forward<T: WithDType>(&self, a: &[T], b: &[T], c: &[T]) -> Vec<T>;
+    /// The gradients of the inputs that have one, flat, in input order, from ∂output.
+    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>>;
 }
 
-/// [`Forward3::forward`] on the storages' dtype (F32 or F64, all three the same).
-fn forward3<K: Forward3>(
+/// [`Kernel3::backward`] on `grad`'s dtype, each gradient a flat tensor.
+fn input_gradients<K: Kernel3>(kernel: &K, grad: &Tensor) -> candle_core::Result<Vec<Tensor>> {
+    let grad = grad.contiguous()?;
+    let (storage, layout) = grad.storage_and_layout();
+    let candle_core::Storage::Cpu(cpu) = &*storage else {
+        return Err(error(K::NAME, "CPU tensors required".into()));
+    };
+    let device = grad.device();
+    match grad.dtype() {
+        DType::F32 => kernel
+            .backward::<f32>(contiguous(K::NAME, cpu, layout)?)
+            .into_iter()
+            .map(|v| {
+                let n = v.len();
+                Tensor::from_vec(v, n, device)
+            })
+            .collect(),
+        DType::F64 => kernel
+            .backward::<f64>(contiguous(K::NAME, cpu, layout)?)
+            .into_iter()
+            .map(|v| {
+                let n = v.len();
+                Tensor::from_vec(v, n, device)
+            })
+            .collect(),
+        other => Err(error(K::NAME, format!("unsupported dtype {other:?}"))),
+    }
+}
+
+/// `gradient` reshaped to `dims` for a tracked `input`, `None` for an untracked one.
+fn tracked(input: &Tensor, gradient: &Tensor) -> candle_core::Result<Option<Tensor>> {
+    Ok(if input.track_op() {
+        Some(gradient.reshape(input.dims())?)
+    } else {
+        None
+    })
+}
+
+/// [`Kernel3::forward`] on the storages' dtype (F32 or F64, all three the same).
+fn forward3<K: Kernel3>(
     kernel: &K,
     (s1, l1): (&CpuStorage, &Layout),
     (s2, l2): (&CpuStorage, &Layout),
@@ -119,7 +160,7 @@ struct Sample {
     scale: [f64; 2 * MUSCLES],
 }
 
-impl Forward3 for Sample {
+impl Kernel3 for Sample {
     const NAME: &'static str = "sensory-sample";
 
     /// hand (2B, 2), length and velocity (2B, 6) → the (B, 28) samples.
@@ -145,11 +186,10 @@ impl Forward3 for Sample {
         }
         out
     }
-}
 
-impl Sample {
     /// (∂hand, ∂length, ∂velocity) from ∂sample (B, 28).
-    fn backward<T: WithDType>(&self, grad: &[T], batch: usize) -> [Vec<T>; 3] {
+    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
+        let batch = grad.len() / SAMPLE_COLUMNS;
         let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
         let (len_scale, vel_scale) = scale.split_at(MUSCLES);
         let mut d_hand = vec![T::zero(); 2 * batch * 2];
@@ -176,7 +216,7 @@ impl Sample {
                 }
             }
         }
-        [d_hand, d_length, d_velocity]
+        vec![d_hand, d_length, d_velocity]
     }
 }
 
@@ -224,42 +264,11 @@ impl CustomOp3 for Sample {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let batch = hand.dim(0)? / 2;
-        let grad = grad.contiguous()?;
-        let (storage, layout) = grad.storage_and_layout();
-        let candle_core::Storage::Cpu(cpu) = &*storage else {
-            return Err(error(Sample::NAME, "CPU tensors required".into()));
-        };
-        let dev = hand.device();
-        let [d_hand, d_length, d_velocity] = match grad.dtype() {
-            DType::F32 => self
-                .backward::<f32>(contiguous(Sample::NAME, cpu, layout)?, batch)
-                .map(|v| {
-                    let n = v.len();
-                    Tensor::from_vec(v, n, dev)
-                }),
-            DType::F64 => self
-                .backward::<f64>(contiguous(Sample::NAME, cpu, layout)?, batch)
-                .map(|v| {
-                    let n = v.len();
-                    Tensor::from_vec(v, n, dev)
-                }),
-            other => return Err(error(Sample::NAME, format!("unsupported dtype {other:?}"))),
-        };
-        let keep = |t: &Tensor,
-                    g: candle_core::Result<Tensor>,
-                    cols: usize|
-         -> candle_core::Result<Option<Tensor>> {
-            if t.track_op() {
-                Ok(Some(g?.reshape((2 * batch, cols))?))
-            } else {
-                Ok(None)
-            }
-        };
+        let gradients = input_gradients(self, grad)?;
         Ok((
-            keep(hand, d_hand, 2)?,
-            keep(length, d_length, MUSCLES)?,
-            keep(velocity, d_velocity, MUSCLES)?,
+            tracked(hand, &gradients[0])?,
+            tracked(length, &gradients[1])?,
+            tracked(velocity, &gradients[2])?,
         ))
     }
 }
@@ -268,7 +277,7 @@ struct Observe {
     noisy: bool,
 }
 
-impl Forward3 for Observe {
+impl Kernel3 for Observe {
     const NAME: &'static str = "sensory-observe";
 
     /// The delayed samples (B, 28) twice and base (B, 34) → x (B, 34).
@@ -293,11 +302,9 @@ impl Forward3 for Observe {
         }
         x
     }
-}
 
-impl Observe {
-    /// (∂vision sample, ∂proprio sample) from ∂x.
-    fn backward<T: WithDType>(grad: &[T]) -> [Vec<T>; 2] {
+    /// (∂vision sample, ∂proprio sample) from ∂x; the constant columns get none.
+    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
         let rows = grad.len() / X_COLUMNS;
         let mut d_vision = vec![T::zero(); rows * SAMPLE_COLUMNS];
         let mut d_proprio = vec![T::zero(); rows * SAMPLE_COLUMNS];
@@ -310,7 +317,7 @@ impl Observe {
             dv[..4].copy_from_slice(&sensed[..4]);
             dp[4..].copy_from_slice(&sensed[4..]);
         }
-        [d_vision, d_proprio]
+        vec![d_vision, d_proprio]
     }
 }
 
@@ -356,26 +363,12 @@ impl CustomOp3 for Observe {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let batch = vision.dim(0)?;
-        let grad = grad.contiguous()?;
-        let (storage, layout) = grad.storage_and_layout();
-        let candle_core::Storage::Cpu(cpu) = &*storage else {
-            return Err(error(Observe::NAME, "CPU tensors required".into()));
-        };
-        let dev = vision.device();
-        let shape = (batch, SAMPLE_COLUMNS);
-        let [dv, dp] = match grad.dtype() {
-            DType::F32 => Self::backward::<f32>(contiguous(Observe::NAME, cpu, layout)?)
-                .map(|v| Tensor::from_vec(v, shape, dev)),
-            DType::F64 => Self::backward::<f64>(contiguous(Observe::NAME, cpu, layout)?)
-                .map(|v| Tensor::from_vec(v, shape, dev)),
-            other => return Err(error(Observe::NAME, format!("unsupported dtype {other:?}"))),
-        };
+        let gradients = input_gradients(self, grad)?;
         // The same sample may feed both inputs (vision and proprioception delays equal): candle
         // adds the two gradients into its slot.
         Ok((
-            if vision.track_op() { Some(dv?) } else { None },
-            if proprio.track_op() { Some(dp?) } else { None },
+            tracked(vision, &gradients[0])?,
+            tracked(proprio, &gradients[1])?,
             None,
         ))
     }
