@@ -1,5 +1,6 @@
-//! The affine map y = x Wᵀ (+ b) of every projection in the controllers, as one candle custom op
-//! with a hand-written backward, and its composed-op reference.
+//! The affine map y = x Wᵀ (+ b) of the readouts and channel maps (the GRU's projections are
+//! inside its fused step, `gru_step.rs`), as one candle custom op with a hand-written backward,
+//! and its composed-op reference.
 //!
 //! Shapes: x (B, in), W (out, in) in PyTorch's `Linear` layout, b (out), y (B, out).
 //! Backward, with g = ∂L/∂y (B, out):
@@ -18,8 +19,8 @@
 //! layout, so the accumulation over steps is a vectorised add; gradients are only computed for
 //! inputs that are tracked (a detached hidden state at a truncation boundary gets none, a
 //! parameter always does). Inside [`crate::backward`] the weight and bias gradients are not
-//! formed per call: the pair (g, x) goes to the deferred tape, which sums them over a chunk of
-//! steps in one product (`deferred.rs`). [`linear_reference`] is the plainest composed form
+//! formed per call: the pair (g, x) goes to the deferred tape, which accumulates gᵀ x into one
+//! buffer per weight in place (`deferred.rs`). [`linear_reference`] is the plainest composed form
 //! (`x.matmul(&w.t())`, `broadcast_add`), the one the tests compare against.
 //!
 //! CPU, F32/F64 only; on another device [`linear`] falls back to the composed ops. The tests
