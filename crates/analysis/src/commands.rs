@@ -171,14 +171,14 @@ pub fn merge(
         path: dst.to_path_buf(),
         source,
     })?;
-    let (mf, mr, runs) = merge_kind::<MetricsRow>(src, dst, |r| &r.run_id, true)?;
-    let (cf, cr, curve_runs) = merge_kind::<CurveRow>(src, dst, |r| &r.run_id, true)?;
-    let (tf, tr, _) = merge_kind::<TrajectoryRow>(src, dst, |r| &r.run_id, false)?;
+    let (mf, mr, runs) = merge_kind::<MetricsRow>(src, dst, |r| &r.key.run_id, true)?;
+    let (cf, cr, curve_runs) = merge_kind::<CurveRow>(src, dst, |r| &r.key.run_id, true)?;
+    let (tf, tr, _) = merge_kind::<TrajectoryRow>(src, dst, |r| &r.key.run_id, false)?;
     let merged: Vec<MetricsRow> = read_parquet(&dst.join(MetricsRow::FILE_NAME))?;
     let mut diverged: Vec<String> = merged
         .iter()
         .filter(|r| r.status == RunStatus::Diverged)
-        .map(|r| r.run_id.clone())
+        .map(|r| r.key.run_id.clone())
         .collect();
     diverged.dedup();
     let missing = expected.map(|e| {

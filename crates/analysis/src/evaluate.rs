@@ -273,12 +273,7 @@ fn trajectory_rows(
                 let shoulder = side.shoulder_world_m();
                 let elbow = side.to_world_m([L1_M * theta1.cos(), L1_M * theta1.sin()]);
                 rows.push(TrajectoryRow {
-                    run_id: key.run_id.clone(),
-                    model: key.model,
-                    delay_steps: key.delay_steps,
-                    energy_lambda: key.energy_lambda,
-                    noise_k: key.noise_k,
-                    seed: key.seed,
+                    key: key.clone(),
                     task,
                     trial: b as u32,
                     left_active: trials.left_active[b],

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 use analysis::commands::{load_metrics, merge, write_tables};
 use analysis::{
     read_parquet, write_parquet, CommandError, Condition, CurveRow, Lesion, MetricsRow, ModelKind,
-    RunStatus,
+    RunKey, RunStatus,
 };
 
 fn tmp(name: &str) -> PathBuf {
@@ -25,12 +25,14 @@ fn run_rows(
 ) -> Vec<MetricsRow> {
     let id = format!("{}-d{delay:?}-seed{seed}", model.as_str());
     let base = MetricsRow {
-        run_id: id,
-        model,
-        delay_steps: delay,
-        energy_lambda: 1e-3,
-        noise_k: 0.1,
-        seed,
+        key: RunKey {
+            run_id: id,
+            model,
+            delay_steps: delay,
+            energy_lambda: 1e-3,
+            noise_k: 0.1,
+            seed,
+        },
         condition: Condition::Id,
         lesion: Lesion::None,
         status,
@@ -69,16 +71,11 @@ fn run_rows(
 }
 
 fn write_run(root: &Path, rows: &[MetricsRow]) -> String {
-    let id = rows[0].run_id.clone();
+    let id = rows[0].key.run_id.clone();
     let dir = root.join("runs").join(&id);
     write_parquet(&dir.join("metrics.parquet"), rows).unwrap();
     let curve = CurveRow {
-        run_id: id.clone(),
-        model: rows[0].model,
-        delay_steps: rows[0].delay_steps,
-        energy_lambda: rows[0].energy_lambda,
-        noise_k: rows[0].noise_k,
-        seed: rows[0].seed,
+        key: rows[0].key.clone(),
         update: 0,
         train_reach_loss: None,
         train_hold_loss: None,
@@ -125,7 +122,9 @@ fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
     assert!(report.without_curves.is_empty());
     // Merged rows are sorted by run id, each run's rows in file order.
     let merged: Vec<MetricsRow> = read_parquet(&out.join("metrics.parquet")).unwrap();
-    assert!(merged.windows(2).all(|w| w[0].run_id <= w[1].run_id));
+    assert!(merged
+        .windows(2)
+        .all(|w| w[0].key.run_id <= w[1].key.run_id));
     assert_eq!(
         read_parquet::<analysis::TrajectoryRow>(&out.join("trajectories.parquet")).unwrap(),
         []

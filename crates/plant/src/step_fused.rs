@@ -44,7 +44,7 @@ use crate::geometry::Geometry;
 use crate::muscle::MuscleState;
 use crate::params::{JOINTS, MUSCLES, SHOULDER_LEFT_WORLD_M, SHOULDER_RIGHT_WORLD_M};
 use crate::skeleton::JointState;
-use crate::step_rows::{self, Float};
+use crate::step_rows::{self, Float, StepInputs};
 
 /// Block of θ, ω and the hand position.
 pub(crate) const JOINT: usize = 0;
@@ -226,19 +226,11 @@ impl CustomOp3 for FusedStep {
         check_io(self.layout, n, l2.dims(), l3.dims())?;
         let shape = Shape::from((BLOCKS, n, W));
         let storage = match s1 {
-            CpuStorage::F32(_) => f32::storage(step_rows::forward_dispatch::<f32>(
-                self.layout,
-                elements(s1, l1, "state")?,
-                l1.dims(),
-                elements(s2, l2, "command")?,
-                elements(s3, l3, "load")?,
+            CpuStorage::F32(_) => f32::storage(step_rows::forward_dispatch(
+                self.inputs::<f32>(s1, l1, s2, l2, s3, l3)?,
             )),
-            CpuStorage::F64(_) => f64::storage(step_rows::forward_dispatch::<f64>(
-                self.layout,
-                elements(s1, l1, "state")?,
-                l1.dims(),
-                elements(s2, l2, "command")?,
-                elements(s3, l3, "load")?,
+            CpuStorage::F64(_) => f64::storage(step_rows::forward_dispatch(
+                self.inputs::<f64>(s1, l1, s2, l2, s3, l3)?,
             )),
             _ => return Err(op_error("only f32 and f64".into())),
         };
@@ -270,35 +262,57 @@ impl CustomOp3 for FusedStep {
         else {
             return Err(op_error("backward needs CPU tensors".into()));
         };
+        let storages = [(ss, sl), (cs, cl), (ls, ll), (rs, rl), (gs, gl)];
+        let inputs = [state, command, load];
         match ss {
-            CpuStorage::F32(_) => {
-                let (a, b, c) = step_rows::backward_dispatch::<f32>(
-                    self.layout,
-                    elements(ss, sl, "state")?,
-                    sl.dims(),
-                    elements(cs, cl, "command")?,
-                    elements(ls, ll, "load")?,
-                    elements(rs, rl, "result")?,
-                    elements(gs, gl, "grad")?,
-                    want,
-                );
-                Ok((make(a, state)?, make(b, command)?, make(c, load)?))
-            }
-            CpuStorage::F64(_) => {
-                let (a, b, c) = step_rows::backward_dispatch::<f64>(
-                    self.layout,
-                    elements(ss, sl, "state")?,
-                    sl.dims(),
-                    elements(cs, cl, "command")?,
-                    elements(ls, ll, "load")?,
-                    elements(rs, rl, "result")?,
-                    elements(gs, gl, "grad")?,
-                    want,
-                );
-                Ok((make(a, state)?, make(b, command)?, make(c, load)?))
-            }
+            CpuStorage::F32(_) => self.gradients::<f32>(storages, want, inputs),
+            CpuStorage::F64(_) => self.gradients::<f64>(storages, want, inputs),
             _ => Err(op_error("only f32 and f64".into())),
         }
+    }
+}
+
+impl FusedStep {
+    /// The row kernels' view of the op's three inputs (state, command, load).
+    fn inputs<'a, T: Float>(
+        &self,
+        state: &'a CpuStorage,
+        state_layout: &'a Layout,
+        command: &'a CpuStorage,
+        command_layout: &Layout,
+        load: &'a CpuStorage,
+        load_layout: &Layout,
+    ) -> candle_core::Result<StepInputs<'a, T>> {
+        Ok(StepInputs {
+            layout: self.layout,
+            state: elements(state, state_layout, "state")?,
+            state_dims: state_layout.dims(),
+            command: elements(command, command_layout, "command")?,
+            load: elements(load, load_layout, "load")?,
+        })
+    }
+
+    /// The gradients of the op's inputs (state, command, load; `None` where `want` is false),
+    /// from the storages of (state, command, load, result, output gradient), in dtype `T`.
+    fn gradients<T: Float + WithDType>(
+        &self,
+        storages: [(&CpuStorage, &Layout); 5],
+        want: [bool; 3],
+        inputs: [&Tensor; 3],
+    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let [(ss, sl), (cs, cl), (ls, ll), (rs, rl), (gs, gl)] = storages;
+        let (g_state, g_command, g_load) = step_rows::backward_dispatch(
+            self.inputs::<T>(ss, sl, cs, cl, ls, ll)?,
+            elements(rs, rl, "result")?,
+            elements(gs, gl, "grad")?,
+            want,
+        );
+        let [state, command, load] = inputs;
+        Ok((
+            make(g_state, state)?,
+            make(g_command, command)?,
+            make(g_load, load)?,
+        ))
     }
 }
 

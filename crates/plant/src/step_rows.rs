@@ -69,20 +69,47 @@ impl Float for f64 {
     }
 }
 
+/// The inputs of the row kernels: the packed state (K, N, 6) with K = 3 or 14 (row-major,
+/// `state_dims` = [K, N, 6]) and the command and load laid out as `layout` says.
+#[derive(Clone, Copy)]
+pub(crate) struct StepInputs<'a, T> {
+    /// How rows map to arms, commands and loads.
+    pub(crate) layout: RowLayout,
+    /// The packed state, [K, N, 6] row-major.
+    pub(crate) state: &'a [T],
+    /// [K, N, 6].
+    pub(crate) state_dims: &'a [usize],
+    /// Excitations in [0, 1], per `layout.command_dims(N)`.
+    pub(crate) command: &'a [T],
+    /// External hand loads (N), per `layout.load_dims(N)`.
+    pub(crate) load: &'a [T],
+}
+
+impl<T> StepInputs<'_, T> {
+    /// N, the rows (arms) of the batch.
+    fn rows(&self) -> usize {
+        self.state_dims[1]
+    }
+
+    /// Whether the state holds all 14 blocks (trig and paths included), not just the 3 of a reset.
+    fn has_derived_blocks(&self) -> bool {
+        self.state_dims[0] == BLOCKS
+    }
+}
+
 /// Reads row `r`'s inputs.
 #[inline(always)]
-fn row_in<T: Float>(
-    state: &[T],
-    full: bool,
-    n: usize,
-    command: &[T],
-    load: &[T],
-    io: &RowIo,
-    r: usize,
-) -> RowIn {
+fn row_in<T: Float>(inputs: StepInputs<'_, T>, io: &RowIo, r: usize) -> RowIn {
+    let StepInputs {
+        state,
+        command,
+        load,
+        ..
+    } = inputs;
+    let n = inputs.rows();
     let at = |k: usize, c: usize| state[(k * n + r) * W + c].get();
     let th = [at(JOINT, 0), at(JOINT, 1)];
-    let trig = if full {
+    let trig = if inputs.has_derived_blocks() {
         Trig::from_array(std::array::from_fn(|c| at(TRIG, c)))
     } else {
         Trig::of(th)
@@ -137,22 +164,15 @@ impl MuscleInputs {
 }
 
 #[inline(always)]
-fn forward<T: Float>(
-    layout: RowLayout,
-    state: &[T],
-    state_dims: &[usize],
-    command: &[T],
-    load: &[T],
-) -> Vec<T> {
-    let n = state_dims[1];
-    let full = state_dims[0] == BLOCKS;
+fn forward<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
+    let n = inputs.rows();
     let bounds = Bounds::new(T::PRECISION);
     let mut out = vec![T::put(0.0); BLOCKS * n * W];
     let mut mi = MuscleInputs::new(n);
     // Stages 1, 2, 4, 5 per row.
     for r in 0..n {
-        let io = layout.row(r, n);
-        let x = row_in(state, full, n, command, load, &io, r);
+        let io = inputs.layout.row(r, n);
+        let x = row_in(inputs, &io, r);
         let t = step_kernel::forward(&x, &bounds, T::PRECISION);
         mi.set(n, r, &t);
         let d = step_kernel::derived(&t);
@@ -224,32 +244,26 @@ fn forward<T: Float>(
 /// Gradients of (state, command, load), each `None` when not wanted.
 pub(crate) type Grads<T> = (Option<Vec<T>>, Option<Vec<T>>, Option<Vec<T>>);
 
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn backward<T: Float>(
-    layout: RowLayout,
-    state: &[T],
-    state_dims: &[usize],
-    command: &[T],
-    load: &[T],
+    inputs: StepInputs<'_, T>,
     res: &[T],
     grad: &[T],
     want: [bool; 3],
 ) -> Grads<T> {
-    let n = state_dims[1];
-    let full = state_dims[0] == BLOCKS;
+    let n = inputs.rows();
     let bounds = Bounds::new(T::PRECISION);
     let zero = T::put(0.0);
-    let mut g_state = want[0].then(|| vec![zero; state.len()]);
-    let mut g_command = want[1].then(|| vec![zero; command.len()]);
-    let mut g_load = want[2].then(|| vec![zero; load.len()]);
+    let mut g_state = want[0].then(|| vec![zero; inputs.state.len()]);
+    let mut g_command = want[1].then(|| vec![zero; inputs.command.len()]);
+    let mut g_load = want[2].then(|| vec![zero; inputs.load.len()]);
     let g_at = |k: usize, r: usize, c: usize| grad[(k * n + r) * W + c].get();
     // Forward stages 1–4 again, per row, for the muscle's inputs (the tapes are recomputed
     // below rather than stored: cheaper than moving ~1 kB per row through memory).
     let mut mi = MuscleInputs::new(n);
     for r in 0..n {
-        let io = layout.row(r, n);
-        let x = row_in(state, full, n, command, load, &io, r);
+        let io = inputs.layout.row(r, n);
+        let x = row_in(inputs, &io, r);
         let t = step_kernel::forward(&x, &bounds, T::PRECISION);
         mi.set(n, r, &t);
     }
@@ -293,8 +307,8 @@ fn backward<T: Float>(
     }
     // Everything else in reverse, per row.
     for r in 0..n {
-        let io = layout.row(r, n);
-        let x = &row_in(state, full, n, command, load, &io, r);
+        let io = inputs.layout.row(r, n);
+        let x = &row_in(inputs, &io, r);
         let t = &step_kernel::forward(x, &bounds, T::PRECISION);
         let trig_new = Trig::from_array(std::array::from_fn(|c| res[(TRIG * n + r) * W + c].get()));
         let blk = |k: usize| -> [f64; W] { std::array::from_fn(|c| g_at(k, r, c)) };
@@ -342,41 +356,24 @@ fn backward<T: Float>(
 
 /// [`forward`], compiled for AVX2 + FMA when the CPU has them (same arithmetic: no contraction
 /// into fused multiply-adds, so the results are bit-identical to the baseline build).
-pub(crate) fn forward_dispatch<T: Float>(
-    layout: RowLayout,
-    state: &[T],
-    state_dims: &[usize],
-    command: &[T],
-    load: &[T],
-) -> Vec<T> {
+pub(crate) fn forward_dispatch<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         // SAFETY: the target features were detected at run time.
-        return unsafe { forward_avx2(layout, state, state_dims, command, load) };
+        return unsafe { forward_avx2(inputs) };
     }
-    forward(layout, state, state_dims, command, load)
+    forward(inputs)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-unsafe fn forward_avx2<T: Float>(
-    layout: RowLayout,
-    state: &[T],
-    state_dims: &[usize],
-    command: &[T],
-    load: &[T],
-) -> Vec<T> {
-    forward(layout, state, state_dims, command, load)
+unsafe fn forward_avx2<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
+    forward(inputs)
 }
 
 /// [`backward`], compiled for AVX2 + FMA when the CPU has them (as [`forward_dispatch`]).
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn backward_dispatch<T: Float>(
-    layout: RowLayout,
-    state: &[T],
-    state_dims: &[usize],
-    command: &[T],
-    load: &[T],
+    inputs: StepInputs<'_, T>,
     res: &[T],
     grad: &[T],
     want: [bool; 3],
@@ -384,25 +381,20 @@ pub(crate) fn backward_dispatch<T: Float>(
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
         // SAFETY: the target features were detected at run time.
-        return unsafe { backward_avx2(layout, state, state_dims, command, load, res, grad, want) };
+        return unsafe { backward_avx2(inputs, res, grad, want) };
     }
-    backward(layout, state, state_dims, command, load, res, grad, want)
+    backward(inputs, res, grad, want)
 }
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
 unsafe fn backward_avx2<T: Float>(
-    layout: RowLayout,
-    state: &[T],
-    state_dims: &[usize],
-    command: &[T],
-    load: &[T],
+    inputs: StepInputs<'_, T>,
     res: &[T],
     grad: &[T],
     want: [bool; 3],
 ) -> Grads<T> {
-    backward(layout, state, state_dims, command, load, res, grad, want)
+    backward(inputs, res, grad, want)
 }
 
 #[cfg(test)]
@@ -444,27 +436,19 @@ mod tests {
             }
             best
         };
-        let res = forward_dispatch(RowLayout::Bimanual, &state, &dims, &command, &load);
+        let inputs = StepInputs {
+            layout: RowLayout::Bimanual,
+            state: &state,
+            state_dims: &dims,
+            command: &command,
+            load: &load,
+        };
+        let res = forward_dispatch(inputs);
         let f = time(&mut || {
-            std::hint::black_box(forward_dispatch(
-                RowLayout::Bimanual,
-                &state,
-                &dims,
-                &command,
-                &load,
-            ));
+            std::hint::black_box(forward_dispatch(inputs));
         });
         let b = time(&mut || {
-            std::hint::black_box(backward_dispatch(
-                RowLayout::Bimanual,
-                &state,
-                &dims,
-                &command,
-                &load,
-                &res,
-                &grad,
-                [true, true, false],
-            ));
+            std::hint::black_box(backward_dispatch(inputs, &res, &grad, [true, true, false]));
         });
         println!(
             "fused step kernel, {n} rows f32: forward {:.1} us, backward {:.1} us (minimum of 300)",

@@ -20,12 +20,7 @@ pub fn write_curves(
     let rows: Vec<CurveRow> = curve
         .iter()
         .map(|p| CurveRow {
-            run_id: key.run_id.clone(),
-            model: key.model,
-            delay_steps: key.delay_steps,
-            energy_lambda: key.energy_lambda,
-            noise_k: key.noise_k,
-            seed: key.seed,
+            key: key.clone(),
             update: p.update as u32,
             train_reach_loss: p.train_reach_loss,
             train_hold_loss: p.train_hold_loss,

@@ -407,7 +407,7 @@ fn ulps(a: f64, b: f64) -> u64 {
 fn assert_curves_agree(resumed: &[CurveRow], one_go: &[CurveRow], max_ulps: u64) {
     assert_eq!(resumed.len(), one_go.len(), "curve lengths");
     for (a, b) in resumed.iter().zip(one_go) {
-        assert_eq!(a.run_key(), b.run_key());
+        assert_eq!(a.key, b.key);
         assert_eq!(a.update, b.update);
         let pairs = [
             ("train_reach_loss", a.train_reach_loss, b.train_reach_loss),
@@ -535,7 +535,7 @@ fn interrupted_local_sweep_completes_every_run_exactly_once() {
         assert!(!metrics.is_empty(), "{id}: no metrics rows");
         assert!(metrics
             .iter()
-            .all(|r| &r.run_id == id && r.status == RunStatus::Done));
+            .all(|r| &r.key.run_id == id && r.status == RunStatus::Done));
         let updates: Vec<u32> = read_parquet::<CurveRow>(&p.curves())
             .unwrap()
             .iter()

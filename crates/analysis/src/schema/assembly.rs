@@ -204,14 +204,8 @@ fn metrics_of(
     } else {
         None
     };
-    let k = &run.key;
     Ok(MetricsRow {
-        run_id: k.run_id.clone(),
-        model: k.model,
-        delay_steps: k.delay_steps,
-        energy_lambda: k.energy_lambda,
-        noise_k: k.noise_k,
-        seed: k.seed,
+        key: run.key.clone(),
         condition,
         lesion,
         status: run.status,

@@ -8,7 +8,7 @@ use arrow_schema::{Schema, SchemaRef};
 
 use super::column::{float64, int64, opt_f64_array, run_key_arrays, run_key_fields, Columns};
 use super::io::ParquetTable;
-use super::{ModelKind, RunKey};
+use super::RunKey;
 use crate::error::SchemaError;
 
 /// One row of `curves.parquet`: columns `run_id, model, delay_steps, energy_lambda, noise_k, seed,
@@ -18,18 +18,8 @@ use crate::error::SchemaError;
 /// (e.g. no training loss at update 0, no validation between validations).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CurveRow {
-    /// The run's id.
-    pub run_id: String,
-    /// Controller family.
-    pub model: ModelKind,
-    /// Channel delay δ (steps) for `bilateral_cc`, null otherwise.
-    pub delay_steps: Option<usize>,
-    /// Energy cost weight λ.
-    pub energy_lambda: f64,
-    /// Motor-noise gain k.
-    pub noise_k: f64,
-    /// The run's seed.
-    pub seed: u64,
+    /// The run's identity columns (the file's first six).
+    pub key: RunKey,
     /// Number of updates applied before this row's values (0 = untrained).
     pub update: u32,
     /// L_reach of the update's training batch.
@@ -62,18 +52,6 @@ const CURVE_VALUE_COLUMNS: [&str; 7] = [
 ];
 
 impl CurveRow {
-    /// The identity columns of this row.
-    pub fn run_key(&self) -> RunKey {
-        RunKey {
-            run_id: self.run_id.clone(),
-            model: self.model,
-            delay_steps: self.delay_steps,
-            energy_lambda: self.energy_lambda,
-            noise_k: self.noise_k,
-            seed: self.seed,
-        }
-    }
-
     fn values(&self) -> [Option<f64>; 7] {
         [
             self.train_reach_loss,
@@ -99,8 +77,7 @@ impl ParquetTable for CurveRow {
     }
 
     fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let keys: Vec<RunKey> = rows.iter().map(CurveRow::run_key).collect();
-        let mut cols = run_key_arrays(keys.iter());
+        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
         cols.push(Arc::new(Int64Array::from_iter_values(
             rows.iter().map(|r| i64::from(r.update)),
         )));
@@ -129,12 +106,7 @@ impl ParquetTable for CurveRow {
             .into_iter()
             .enumerate()
             .map(|(i, k)| CurveRow {
-                run_id: k.run_id,
-                model: k.model,
-                delay_steps: k.delay_steps,
-                energy_lambda: k.energy_lambda,
-                noise_k: k.noise_k,
-                seed: k.seed,
+                key: k,
                 update: update[i],
                 train_reach_loss: values[0][i],
                 train_hold_loss: values[1][i],

@@ -8,30 +8,20 @@ use arrow_schema::{Schema, SchemaRef};
 
 use super::column::{float64, opt_f64_array, run_key_arrays, run_key_fields, utf8, Columns};
 use super::io::ParquetTable;
-use super::{Condition, Lesion, ModelKind, RunKey, RunStatus};
+use super::{Condition, Lesion, RunKey, RunStatus};
 use crate::error::SchemaError;
 
 macro_rules! metrics_row {
     ($( $(#[$doc:meta])* $field:ident ),* $(,)?) => {
         /// One row of `metrics.parquet`; the fields are the file's columns in order.
         ///
-        /// `delay_steps` is null for models other than `bilateral_cc`. Every metric column is
+        /// `key.delay_steps` is null for models other than `bilateral_cc`. Every metric column is
         /// nullable: null where the value is undefined (never NaN), and `ci`, `ddi` null except
         /// on the (`id`, `none`) row of a bilateral model. Rates are fractions in 0..1.
         #[derive(Debug, Clone, PartialEq)]
         pub struct MetricsRow {
-            /// The run's id.
-            pub run_id: String,
-            /// Controller family (`monolithic`, `bilateral`, `bilateral_cc`).
-            pub model: ModelKind,
-            /// Channel delay δ (steps of 10 ms) for `bilateral_cc`, null otherwise.
-            pub delay_steps: Option<usize>,
-            /// Energy cost weight λ.
-            pub energy_lambda: f64,
-            /// Motor-noise gain k.
-            pub noise_k: f64,
-            /// The run's seed.
-            pub seed: u64,
+            /// The run's identity columns (the file's first six).
+            pub key: RunKey,
             /// Evaluation condition (`id`, `reach16`, `hold1.5`, `hold2`, `hold4`).
             pub condition: Condition,
             /// Lesion (`none`, `left`, `right`).
@@ -59,12 +49,7 @@ macro_rules! metrics_row {
                     .into_iter()
                     .enumerate()
                     .map(|(i, k)| MetricsRow {
-                        run_id: k.run_id,
-                        model: k.model,
-                        delay_steps: k.delay_steps,
-                        energy_lambda: k.energy_lambda,
-                        noise_k: k.noise_k,
-                        seed: k.seed,
+                        key: k,
                         condition: condition[i],
                         lesion: lesion[i],
                         status: status[i],
@@ -113,20 +98,6 @@ metrics_row! {
     rest_drift_hold_m,
 }
 
-impl MetricsRow {
-    /// The identity columns of this row.
-    pub fn run_key(&self) -> RunKey {
-        RunKey {
-            run_id: self.run_id.clone(),
-            model: self.model,
-            delay_steps: self.delay_steps,
-            energy_lambda: self.energy_lambda,
-            noise_k: self.noise_k,
-            seed: self.seed,
-        }
-    }
-}
-
 impl ParquetTable for MetricsRow {
     const FILE_NAME: &'static str = "metrics.parquet";
 
@@ -140,8 +111,7 @@ impl ParquetTable for MetricsRow {
     }
 
     fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let keys: Vec<RunKey> = rows.iter().map(MetricsRow::run_key).collect();
-        let mut cols = run_key_arrays(keys.iter());
+        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
         let strings = |f: fn(&MetricsRow) -> &'static str| -> ArrayRef {
             Arc::new(StringArray::from_iter_values(rows.iter().map(f)))
         };

@@ -17,12 +17,14 @@ fn key(model: ModelKind, delay: Option<usize>) -> RunKey {
 
 fn metrics_row(i: usize) -> MetricsRow {
     MetricsRow {
-        run_id: format!("run{i}"),
-        model: ModelKind::BilateralCc,
-        delay_steps: Some(5),
-        energy_lambda: 1e-4,
-        noise_k: 0.05,
-        seed: i as u64,
+        key: RunKey {
+            run_id: format!("run{i}"),
+            model: ModelKind::BilateralCc,
+            delay_steps: Some(5),
+            energy_lambda: 1e-4,
+            noise_k: 0.05,
+            seed: i as u64,
+        },
         condition: Condition::ALL[i % 5],
         lesion: Lesion::ALL[i % 3],
         status: [
@@ -113,8 +115,8 @@ fn metrics_round_trip_nan_to_null_and_identical_bytes() {
     let mut rows: Vec<MetricsRow> = (0..7).map(metrics_row).collect();
     rows[1].cci = Some(f64::NAN);
     rows[2].energy = Some(f64::INFINITY);
-    rows[3].model = ModelKind::Monolithic;
-    rows[3].delay_steps = None;
+    rows[3].key.model = ModelKind::Monolithic;
+    rows[3].key.delay_steps = None;
     let a = dir.join("a/metrics.parquet");
     let b = dir.join("b/c/metrics.parquet");
     write_parquet(&a, &rows).unwrap();
@@ -145,12 +147,14 @@ fn curves_and_trajectories_round_trip() {
     let k = key(ModelKind::Bilateral, None);
     let curves = vec![
         CurveRow {
-            run_id: k.run_id.clone(),
-            model: k.model,
-            delay_steps: None,
-            energy_lambda: 0.0,
-            noise_k: 0.2,
-            seed: 3,
+            key: RunKey {
+                run_id: k.run_id.clone(),
+                model: k.model,
+                delay_steps: None,
+                energy_lambda: 0.0,
+                noise_k: 0.2,
+                seed: 3,
+            },
             update: 0,
             train_reach_loss: None,
             train_hold_loss: None,
@@ -171,12 +175,14 @@ fn curves_and_trajectories_round_trip() {
             val_success_rate: None,
             energy: Some(0.01),
             wall_seconds: 2.5,
-            run_id: k.run_id.clone(),
-            model: k.model,
-            delay_steps: None,
-            energy_lambda: 0.0,
-            noise_k: 0.2,
-            seed: 3,
+            key: RunKey {
+                run_id: k.run_id.clone(),
+                model: k.model,
+                delay_steps: None,
+                energy_lambda: 0.0,
+                noise_k: 0.2,
+                seed: 3,
+            },
         },
     ];
     let p = dir.join("curves.parquet");
@@ -185,12 +191,14 @@ fn curves_and_trajectories_round_trip() {
 
     let traj: Vec<TrajectoryRow> = (0..4)
         .map(|i| TrajectoryRow {
-            run_id: "r".into(),
-            model: ModelKind::BilateralCc,
-            delay_steps: Some(20),
-            energy_lambda: 1e-2,
-            noise_k: 0.0,
-            seed: 9,
+            key: RunKey {
+                run_id: "r".into(),
+                model: ModelKind::BilateralCc,
+                delay_steps: Some(20),
+                energy_lambda: 1e-2,
+                noise_k: 0.0,
+                seed: 9,
+            },
             task: if i < 2 { Task::Reach } else { Task::Hold },
             trial: i,
             left_active: i % 2 == 0,
@@ -343,7 +351,7 @@ fn rows_take_reach_and_hold_columns_from_the_rollouts_section5_names() {
     for (row, (c, l, reach_code, hold_code)) in rows.iter().zip(want) {
         assert_eq!((row.condition.as_str(), row.lesion.as_str()), (c, l));
         assert_eq!(row.status, RunStatus::Diverged);
-        assert_eq!(row.delay_steps, Some(10));
+        assert_eq!(row.key.delay_steps, Some(10));
         // Endpoint error: mean of c and c² mm; trajectory error half of it (s_1 on the line).
         let ep = 0.5 * (reach_code + reach_code * reach_code) * 1e-3;
         close(row.endpoint_error_m, ep);
@@ -408,7 +416,7 @@ fn monolithic_rows_have_no_lesions_ci_or_ddi() {
     );
     assert!(rows
         .iter()
-        .all(|r| r.ci.is_none() && r.ddi.is_none() && r.delay_steps.is_none()));
+        .all(|r| r.ci.is_none() && r.ddi.is_none() && r.key.delay_steps.is_none()));
     assert!(rows.iter().all(|r| r.e_arm_left.is_some()));
 }
 

@@ -8,7 +8,7 @@ use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
 use super::column::{float64, int64, run_key_arrays, run_key_fields, utf8, Columns};
 use super::io::ParquetTable;
-use super::{ModelKind, RunKey};
+use super::RunKey;
 use crate::error::SchemaError;
 use crate::record::Task;
 
@@ -50,18 +50,8 @@ fn parse_task(s: &str) -> Option<Task> {
 /// all positions in the world frame (m).
 #[derive(Debug, Clone, PartialEq)]
 pub struct TrajectoryRow {
-    /// The run's id.
-    pub run_id: String,
-    /// Controller family.
-    pub model: ModelKind,
-    /// Channel delay δ (steps) for `bilateral_cc`, null otherwise.
-    pub delay_steps: Option<usize>,
-    /// Energy cost weight λ.
-    pub energy_lambda: f64,
-    /// Motor-noise gain k.
-    pub noise_k: f64,
-    /// The run's seed.
-    pub seed: u64,
+    /// The run's identity columns (the file's first six).
+    pub key: RunKey,
     /// `"reach"` or `"hold"`.
     pub task: Task,
     /// Trial index b within the rollout.
@@ -105,18 +95,6 @@ const POSITION_COLUMNS: [&str; 8] = [
 ];
 
 impl TrajectoryRow {
-    /// The identity columns of this row.
-    pub fn run_key(&self) -> RunKey {
-        RunKey {
-            run_id: self.run_id.clone(),
-            model: self.model,
-            delay_steps: self.delay_steps,
-            energy_lambda: self.energy_lambda,
-            noise_k: self.noise_k,
-            seed: self.seed,
-        }
-    }
-
     fn positions(&self) -> [f64; 8] {
         [
             self.shoulder_x_m,
@@ -147,8 +125,7 @@ impl ParquetTable for TrajectoryRow {
     }
 
     fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let keys: Vec<RunKey> = rows.iter().map(TrajectoryRow::run_key).collect();
-        let mut cols = run_key_arrays(keys.iter());
+        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
         cols.push(Arc::new(StringArray::from_iter_values(
             rows.iter().map(|r| r.task.as_str()),
         )));
@@ -205,12 +182,7 @@ impl ParquetTable for TrajectoryRow {
                     })
                     .transpose()?;
                 Ok(TrajectoryRow {
-                    run_id: k.run_id,
-                    model: k.model,
-                    delay_steps: k.delay_steps,
-                    energy_lambda: k.energy_lambda,
-                    noise_k: k.noise_k,
-                    seed: k.seed,
+                    key: k,
                     task: task[i],
                     trial: trial[i],
                     left_active: left_active[i],

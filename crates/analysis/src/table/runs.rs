@@ -100,28 +100,29 @@ impl RunSet {
         let mut seen = std::collections::BTreeSet::new();
         for row in rows {
             let lesion_pos = Lesion::ALL.iter().position(|&l| l == row.lesion);
-            if !seen.insert((row.run_id.clone(), row.condition, lesion_pos)) {
+            if !seen.insert((row.key.run_id.clone(), row.condition, lesion_pos)) {
                 return Err(TableError::DuplicateRow {
-                    run_id: row.run_id,
+                    run_id: row.key.run_id,
                     condition: row.condition.as_str(),
                     lesion: row.lesion.as_str(),
                 });
             }
-            let key = row.run_key();
-            let entry = runs.entry(row.run_id.clone()).or_insert_with(|| RunEntry {
-                key: key.clone(),
-                status: row.status,
-                headline: None,
-            });
-            if entry.key != key {
+            let entry = runs
+                .entry(row.key.run_id.clone())
+                .or_insert_with(|| RunEntry {
+                    key: row.key.clone(),
+                    status: row.status,
+                    headline: None,
+                });
+            if entry.key != row.key {
                 return Err(TableError::InconsistentRun {
-                    run_id: row.run_id,
+                    run_id: row.key.run_id,
                     column: "run identity (model, delay_steps, energy_lambda, noise_k, seed)",
                 });
             }
             if entry.status != row.status {
                 return Err(TableError::InconsistentRun {
-                    run_id: row.run_id,
+                    run_id: row.key.run_id,
                     column: "status",
                 });
             }
@@ -275,8 +276,8 @@ impl RunSet {
                 return Err(TableError::DuplicateCell {
                     column: kind.label(),
                     setting: Setting::of(k).to_string(),
-                    first: other.run_id.clone(),
-                    second: row.run_id.clone(),
+                    first: other.key.run_id.clone(),
+                    second: row.key.run_id.clone(),
                 });
             }
             cell.push((delay, row));

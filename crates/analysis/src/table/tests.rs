@@ -2,7 +2,7 @@
 
 use super::render::format_number;
 use super::*;
-use crate::schema::{read_parquet, write_parquet, Condition, Lesion, ModelKind, RunStatus};
+use crate::schema::{read_parquet, write_parquet, Condition, Lesion, ModelKind, RunKey, RunStatus};
 
 const N_SETTINGS: usize = 20;
 
@@ -54,12 +54,14 @@ fn headline(model: ModelKind, delay: Option<usize>, i: usize) -> MetricsRow {
         _ => None,
     };
     MetricsRow {
-        run_id: format!("{}-d{delay:?}-s{i}", model.as_str()),
-        model,
-        delay_steps: delay,
-        energy_lambda,
-        noise_k,
-        seed,
+        key: RunKey {
+            run_id: format!("{}-d{delay:?}-s{i}", model.as_str()),
+            model,
+            delay_steps: delay,
+            energy_lambda,
+            noise_k,
+            seed,
+        },
         condition: Condition::Id,
         lesion: Lesion::None,
         status: RunStatus::EarlyStopped,
@@ -101,7 +103,7 @@ fn synthetic() -> (Vec<MetricsRow>, Vec<String>) {
     for i in 0..N_SETTINGS {
         for (model, delay) in COLUMNS {
             let mut r = headline(model, delay, i);
-            expected.push(r.run_id.clone());
+            expected.push(r.key.run_id.clone());
             if (delay == Some(10) && i == 3) || (model == ModelKind::Monolithic && i == 7) {
                 continue;
             }
@@ -314,7 +316,7 @@ fn duplicates_are_errors() {
     let err = RunSet::from_rows(vec![r.clone(), r.clone()], None).unwrap_err();
     assert!(matches!(err, crate::error::TableError::DuplicateRow { .. }));
     let mut other = r.clone();
-    other.run_id = "other".into();
+    other.key.run_id = "other".into();
     let runs = RunSet::from_rows(vec![r, other], None).unwrap();
     assert!(matches!(
         table1(&runs),
