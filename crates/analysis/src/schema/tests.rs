@@ -144,17 +144,15 @@ fn metrics_round_trip_nan_to_null_and_identical_bytes() {
 #[test]
 fn curves_and_trajectories_round_trip() {
     let dir = tmp_dir("curves");
-    let k = key(ModelKind::Bilateral, None);
+    let k = RunKey {
+        energy_lambda: 0.0,
+        noise_k: 0.2,
+        seed: 3,
+        ..key(ModelKind::Bilateral, None)
+    };
     let curves = vec![
         CurveRow {
-            key: RunKey {
-                run_id: k.run_id.clone(),
-                model: k.model,
-                delay_steps: None,
-                energy_lambda: 0.0,
-                noise_k: 0.2,
-                seed: 3,
-            },
+            key: k.clone(),
             update: 0,
             train_reach_loss: None,
             train_hold_loss: None,
@@ -175,14 +173,7 @@ fn curves_and_trajectories_round_trip() {
             val_success_rate: None,
             energy: Some(0.01),
             wall_seconds: 2.5,
-            key: RunKey {
-                run_id: k.run_id.clone(),
-                model: k.model,
-                delay_steps: None,
-                energy_lambda: 0.0,
-                noise_k: 0.2,
-                seed: 3,
-            },
+            key: k.clone(),
         },
     ];
     let p = dir.join("curves.parquet");
