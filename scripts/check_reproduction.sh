@@ -6,8 +6,9 @@
 #   2. scripts/reproduction.py on A (bare) and on B (with a run list naming two runs without
 #      results, a sweep file with its update cap, the figures);
 #   3. each report exists, names every ordering with a verdict, contains no "nan", and a rerun gives
-#      identical bytes; B's links resolve; B's headline SR, core-hours and status counts equal an
-#      independent pandas computation from the Parquet files; the study's numbers appear as typed;
+#      identical bytes; B's links resolve; B's headline SR, core-hours, status counts and late-training
+#      validation SR (third and last quarter of the updates) equal an independent pandas computation
+#      from the Parquet files; the study's numbers appear as typed;
 #   4. a partial set (monolithic runs only, as a running sweep early on) still gives a report;
 #      hand-computed cases of the verdict rules, the stale-table and significance guards, the run
 #      list of the real `trainer sweep --list` (configs/sweeps/reduced.toml: 96 runs, cap 2000), and
@@ -201,6 +202,30 @@ def _():
     curves = read(B / "curves.parquet")
     hours = curves.groupby("run_id")["wall_seconds"].max().sum() / 3600
     assert f"{hours:.2f} core-hours" in text_b, f"{hours:.2f}"
+
+
+@check("B: mean validation SR over the third and the last quarter of the updates, per variant and for the capped runs")
+def _():
+    curves = read(B / "curves.parquet").dropna(subset=["val_success_rate"])
+    last = curves.groupby("run_id")["update"].transform("max")
+    frac = curves["update"] / last
+    curves["window"] = None
+    curves.loc[(frac > 0.5) & (frac <= 0.75), "window"] = "q3"
+    curves.loc[frac > 0.75, "window"] = "q4"
+    per_run = curves.dropna(subset=["window"]).groupby(["run_id", "window"])["val_success_rate"].mean().unstack()
+    runs = metrics_b.drop_duplicates("run_id").set_index("run_id")
+    mono = per_run.loc[runs.index[runs["model"] == "monolithic"]]
+    # the row of the per-variant updates table (its 8 columns), not the headline table's
+    rows = [r.split(" | ") for r in re.findall(r"^\| Monolithic \| (.*) \|$", text_b, re.M)]
+    (row,) = [r for r in rows if len(r) == 7]
+    assert row[4:6] == [f"{100 * mono['q3'].mean():.1f} %", f"{100 * mono['q4'].mean():.1f} %"], row
+    done = per_run.loc[runs.index[runs["status"] == "done"]]
+    sentence = (
+        f"Their mean validation SR was {100 * done['q3'].mean():.1f} % over the third quarter of their "
+        f"updates and {100 * done['q4'].mean():.1f} % over the last (higher in "
+        f"{int((done['q4'] > done['q3']).sum())} of {len(done)} runs)"
+    )
+    assert sentence in text_b, sentence
 
 
 @check("a run with curves but no results is reported apart as unfinished, with its core-hours")

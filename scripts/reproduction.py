@@ -70,6 +70,11 @@ PERCENT = 100  # fraction to percent
 CONSISTENCY_REL_TOLERANCE = 1e-9  # table1 means vs means recomputed from metrics.parquet (float rounding)
 HASH_HEX_DIGITS = 16  # length of the input-file fingerprints printed in the report
 RUN_LIST_FIELDS = 3  # index, run_id, overrides: one line of `trainer sweep --list`
+QUARTERS = 4  # a run's updates in quarters: the late-training windows are its third and its last
+LATE_WINDOWS = {  # (from, to] as fractions of the run's last update
+    "val_sr_q3": ((QUARTERS - 2) / QUARTERS, (QUARTERS - 1) / QUARTERS),
+    "val_sr_q4": ((QUARTERS - 1) / QUARTERS, 1),
+}
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_STUDY = REPO_ROOT / "docs" / "study_numbers.toml"
@@ -653,11 +658,14 @@ def variant_of(model: str, delay) -> str:
 
 def run_summary(inputs: Inputs) -> pd.DataFrame:
     """One row per run with results: variant, setting, status, and from the curves its last update,
-    best update (lowest val_loss, first on ties), wall seconds (max over its rows)."""
+    best update (lowest val_loss, first on ties), wall seconds (max over its rows), and the mean
+    validation SR over the third and over the last quarter of its updates (`val_sr_q3`, `val_sr_q4`:
+    validations with update in (½, ¾] and (¾, 1] of its last update; their difference says whether
+    a run was still learning when it stopped)."""
     runs = inputs.metrics.drop_duplicates("run_id")[[*fg.RUN_KEYS, "status"]].copy()
     runs["variant"] = [variant_of(m, d) for m, d in zip(runs["model"], runs["delay_steps"], strict=True)]
     runs = runs.sort_values("run_id").set_index("run_id")
-    for name in ("last_update", "best_update", "wall_seconds", "best_val_sr"):
+    for name in ("last_update", "best_update", "wall_seconds", "best_val_sr", *LATE_WINDOWS):
         runs[name] = math.nan
     if inputs.curves is not None:
         for run_id, rows in inputs.curves.groupby("run_id", sort=True):
@@ -671,6 +679,12 @@ def run_summary(inputs: Inputs) -> pd.DataFrame:
                 best = rows.loc[losses.idxmin()]
                 runs.at[run_id, "best_update"] = float(best["update"])
                 runs.at[run_id, "best_val_sr"] = float(best["val_success_rate"])
+            last = float(rows["update"].max())
+            validated = rows.dropna(subset=["val_success_rate"])
+            for name, (lo, hi) in LATE_WINDOWS.items():
+                window = validated[(validated["update"] > lo * last) & (validated["update"] <= hi * last)]
+                if len(window):
+                    runs.at[run_id, name] = float(window["val_success_rate"].mean())
     return runs
 
 
@@ -871,7 +885,16 @@ def _count_by_variant(frame: pd.DataFrame) -> list[tuple[str, int]]:
 
 
 def _updates_table(runs: pd.DataFrame) -> str:
-    headers = ["variant", "runs", "mean updates", "mean best update", "mean val SR at best", "core-hours"]
+    headers = [
+        "variant",
+        "runs",
+        "mean updates",
+        "mean best update",
+        "mean val SR at best",
+        "mean val SR, 3rd quarter",
+        "mean val SR, last quarter",
+        "core-hours",
+    ]
     rows = []
     for variant in [*variant_order(), "all"]:
         sel = runs if variant == "all" else runs[runs["variant"] == variant]
@@ -884,12 +907,34 @@ def _updates_table(runs: pd.DataFrame) -> str:
                 num(sel["last_update"].mean(), ".0f"),
                 num(sel["best_update"].mean(), ".0f"),
                 pct(sel["best_val_sr"].mean(), ".1f"),
+                pct(sel["val_sr_q3"].mean(), ".1f"),
+                pct(sel["val_sr_q4"].mean(), ".1f"),
                 num(sel["wall_seconds"].sum(min_count=1) / SECONDS_PER_HOUR, ".2f"),
             ]
         )
     return (
         "Per variant, from curves.parquet (updates trained; the update with the lowest validation loss, "
-        "whose parameters were evaluated; the validation SR there):\n\n" + md_table(headers, rows)
+        "whose parameters were evaluated; the validation SR there; the mean validation SR over the third "
+        "and over the last quarter of each run's updates):\n\n" + md_table(headers, rows)
+    )
+
+
+def _still_learning(runs: pd.DataFrame) -> str:
+    """A sentence on whether the runs stopped by the cap were still learning, from their mean
+    validation SR over the third and the last quarter of their updates; empty without curves."""
+    done = runs[runs["status"] == "done"].dropna(subset=["val_sr_q3", "val_sr_q4"])
+    if done.empty:
+        return ""
+    q3, q4 = done["val_sr_q3"].mean(), done["val_sr_q4"].mean()
+    rising = int((done["val_sr_q4"] > done["val_sr_q3"]).sum())
+    verdict = (
+        "so they were still learning when stopped, and a higher cap could change the orderings"
+        if q4 > q3
+        else "so, by this measure, they had stopped improving"
+    )
+    return (
+        f" Their mean validation SR was {pct(q3, '.1f')} over the third quarter of their updates and "
+        f"{pct(q4, '.1f')} over the last (higher in {rising} of {len(done)} runs), {verdict}."
     )
 
 
@@ -1114,7 +1159,7 @@ def section_differences(inputs: Inputs, study: Study, runs: pd.DataFrame) -> str
         (
             f"- Update cap: {cap_text} here; the protocol's default is {study.max_updates_default} "
             "(PROTOCOL §3, this project's choice). Runs stopped by the cap were evaluated with the best "
-            "parameters found until then."
+            "parameters found until then." + _still_learning(runs)
         ),
         (
             "- Hardware: CPUs here, single-threaded runs in float32 (candle); the study trained on "
