@@ -105,8 +105,14 @@ SWEEP.write_text(
 DOCS = TMP / "docs"
 REPORT_A = DOCS / "reproduction_a.md"
 REPORT_B = DOCS / "reproduction_b.md"
-TRAINED_BY = "0123abc"  # a made-up commit hash for --trained-by
-OPTIONS_B = ["--runs", RUNS, "--sweep", SWEEP, "--figures", B / "figures", "--trained-by", TRAINED_BY]
+# A build ledger for B: two made-up commits, the monolithic runs by the first, the others by the second.
+BUILDS = ("0123abc", "4567def")
+runs_b = metrics_b.drop_duplicates("run_id").set_index("run_id")
+LEDGER = TMP / "trained_by.tsv"
+LEDGER.write_text(
+    "".join(f"{rid}\t{BUILDS[0] if runs_b.at[rid, 'model'] == 'monolithic' else BUILDS[1]}\n" for rid in run_ids_b)
+)
+OPTIONS_B = ["--runs", RUNS, "--sweep", SWEEP, "--figures", B / "figures", "--trained-by", LEDGER]
 text_a = report(A, REPORT_A)
 text_b = report(B, REPORT_B, *OPTIONS_B)
 TITLES = {
@@ -261,14 +267,30 @@ def _():
     assert "**inconclusive**" in text and "nan" not in text.lower().replace("n/a", "")
 
 
-@check("--trained-by: B states the commit and repeats it in its regenerate command; a non-hash is refused")
+@check(
+    "--trained-by: B's runs per build (table, ledger order) and the ledger in its regenerate command; one "
+    "build → one sentence; a run missing from the ledger is named; a bad line or a run listed twice is refused"
+)
 def _():
-    assert f"trained by one build, of commit `{TRAINED_BY}`" in text_b
-    assert f"--trained-by {TRAINED_BY}" in text_b
-    code, _, err = run(
-        [PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--trained-by", "main"]
-    )
-    assert code == 2 and "--trained-by" in err, err
+    n_mono = int((runs_b["model"] == "monolithic").sum())
+    assert f"| `{BUILDS[0]}` | {n_mono} | Monolithic: {n_mono} |" in text_b
+    assert re.search(rf"^\| `{BUILDS[1]}` \| {len(runs_b) - n_mono} \| Bi w/ CC", text_b, re.M)
+    assert "2 builds trained these runs" in text_b
+    assert re.search(r"^\.venv-figures/bin/python scripts/reproduction\.py .* --trained-by \S*/trained_by\.tsv$", text_b, re.M)
+    one = TMP / "one_build.tsv"
+    one.write_text("".join(f"{rid}\t{BUILDS[0]}\n" for rid in run_ids_b[1:]))
+    text = report(B, DOCS / "one.md", "--trained-by", one)
+    assert f"trained by one build, of commit `{BUILDS[0]}`" not in text  # one run is missing from it
+    assert f"1 run(s) with results are not in the build ledger: `{run_ids_b[0]}`" in text
+    one.write_text("".join(f"{rid}\t{BUILDS[0]}\n" for rid in run_ids_b))
+    text = report(B, DOCS / "one.md", "--trained-by", one)
+    assert f"Every run was trained by one build, of commit `{BUILDS[0]}`" in text
+    for bad in (f"{run_ids_b[0]}\tmain\n", f"{run_ids_b[0]}\t{BUILDS[0]}\n{run_ids_b[0]}\t{BUILDS[1]}\n"):
+        one.write_text(bad)
+        code, _, err = run(
+            [PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--trained-by", one]
+        )
+        assert code == 2 and ("run_id<TAB>commit" in err or "listed twice" in err), err
 
 
 @check("B: the study's CI/DDI numbers appear as typed in docs/study_numbers.toml")

@@ -8,12 +8,20 @@
 #   scripts/reduced_sweep.sh collect   # merge into results/reduced, tables, figures, docs/reproduction.md
 #   scripts/reduced_sweep.sh preview [DIR]  # the same from the runs finished so far, into DIR
 #                                      # (default /tmp/reduced-preview), nothing in the checkout
+#   scripts/reduced_sweep.sh rebuild WHY  # (sweep stopped) train the rest with a new snapshot of
+#                                      # the current checkout; see below
 #
 # The sweep lives outside the checkout (SWEEP_DIR, default /work/sweeps/reduced), so a new checkout
-# of the repository does not lose it, and it always runs the binary snapshotted at its first start
-# (SWEEP_DIR/bin, commit in SWEEP_DIR/COMMIT), so every run of the sweep is trained by the same
-# code. `start` again after an interruption resumes: finished runs are skipped, unfinished ones
-# continue from their checkpoints. Delete SWEEP_DIR/bin to re-snapshot from the current checkout.
+# of the repository does not lose it, and it runs the binary snapshotted at its start (SWEEP_DIR/bin,
+# commit in SWEEP_DIR/COMMIT). `start` again after an interruption resumes: finished runs are
+# skipped, unfinished ones continue from their checkpoints, with the same binary.
+#
+# Every run is trained by exactly one build, recorded in SWEEP_DIR/trained_by.tsv (run id, commit;
+# copied into the results by `collect`). `rebuild` switches the rest of the sweep to a new build (a
+# faster one, say) without mixing builds within a run: it records each finished run with the
+# commit that trained it, deletes the unfinished runs (named in sessions.log; they are trained
+# again from the start), keeps the old binary as SWEEP_DIR/bin-<commit>, and snapshots the current
+# checkout, which must be committed and clean.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
@@ -28,11 +36,33 @@ collect_into() {
     "$sweep_dir/bin/analysis" merge "$sweep_dir/runs" --out "$out" --sweep "$sweep_dir/reduced.toml"
     "$sweep_dir/bin/analysis" table "$out" --sweep "$sweep_dir/reduced.toml"
     cp "$sweep_dir/runs.tsv" "$out/runs.tsv"
+    record_finished
+    cp "$sweep_dir/trained_by.tsv" "$out/trained_by.tsv"
     local python=${PYTHON:-$root/.venv-figures/bin/python}
     "$python" scripts/figures.py --results "$out"
     "$python" scripts/reproduction.py --results "$out" --out "$doc" \
         --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
-        --trained-by "$(cat "$sweep_dir/COMMIT")"
+        --trained-by "$out/trained_by.tsv"
+}
+
+# The sweep's workers (and its parent), by command line.
+sweep_pattern="$sweep_dir/bin/trainer sweep|\./bin/trainer sweep --config reduced.toml"
+
+# record_finished: append every finished run not yet in trained_by.tsv, with the current build.
+record_finished() {
+    local ledger="$sweep_dir/trained_by.tsv" commit status dir id
+    commit=$(cat "$sweep_dir/COMMIT")
+    touch "$ledger"
+    for status in "$sweep_dir"/runs/*/status; do
+        [ -e "$status" ] || continue
+        case "$(cat "$status")" in
+        done | early_stopped | diverged) ;;
+        *) continue ;;
+        esac
+        dir=$(dirname "$status")
+        id=$(basename "$dir")
+        grep -q "^$id	" "$ledger" || printf '%s\t%s\n' "$id" "$commit" >> "$ledger"
+    done
 }
 
 case "${1:-}" in
@@ -42,8 +72,8 @@ start)
         cargo build --release -p trainer -p analysis
         cp target/release/trainer target/release/analysis "$sweep_dir/bin/"
         git rev-parse HEAD > "$sweep_dir/COMMIT"
-        cp "$config" "$sweep_dir/reduced.toml"
-        date -u +%s > "$sweep_dir/started_epoch"
+        [ -e "$sweep_dir/reduced.toml" ] || cp "$config" "$sweep_dir/reduced.toml"
+        [ -e "$sweep_dir/started_epoch" ] || date -u +%s > "$sweep_dir/started_epoch"
     fi
     if ! cmp -s "$config" "$sweep_dir/reduced.toml"; then
         echo "error: $config differs from the sweep's snapshot $sweep_dir/reduced.toml" >&2
@@ -58,7 +88,7 @@ start)
     ;;
 stop)
     # SIGTERM to the sweep and its workers: each run keeps its last checkpoint; `start` resumes.
-    if pkill -TERM -f "$sweep_dir/bin/trainer sweep|\./bin/trainer sweep --config reduced.toml"; then
+    if pkill -TERM -f "$sweep_pattern"; then
         echo "$(date -u +%FT%TZ) stopped (${2:-by hand})" >> "$sweep_dir/sessions.log"
         echo "sweep stopped"
     else
@@ -76,6 +106,30 @@ status)
     echo "  not started: $((total - started))"
     cat "$sweep_dir/sessions.log" 2>/dev/null || true
     ;;
+rebuild)
+    if pgrep -f "$sweep_pattern" > /dev/null; then
+        echo "error: the sweep is running; stop it first ($0 stop)" >&2
+        exit 2
+    fi
+    if [ -n "$(git status --porcelain)" ]; then
+        echo "error: the checkout has uncommitted changes; the new build must be a commit" >&2
+        exit 2
+    fi
+    record_finished
+    old=$(cat "$sweep_dir/COMMIT")
+    discarded=""
+    for dir in "$sweep_dir"/runs/*/; do
+        id=$(basename "$dir")
+        if ! grep -q "^$id	" "$sweep_dir/trained_by.tsv"; then
+            rm -rf "$dir"
+            discarded="$discarded $id"
+        fi
+    done
+    mv "$sweep_dir/bin" "$sweep_dir/bin-${old:0:12}"
+    finished=$(wc -l < "$sweep_dir/trained_by.tsv")
+    echo "$(date -u +%FT%TZ) rebuild (${2:-by hand}): $finished finished runs recorded in trained_by.tsv (build $old, kept in bin-${old:0:12}); unfinished runs deleted, to be trained again by the new build:${discarded:- none}" >> "$sweep_dir/sessions.log"
+    echo "recorded $finished finished runs; deleted:${discarded:- none}; now run: $0 start"
+    ;;
 collect)
     collect_into "$root/results/reduced" docs/reproduction.md
     ;;
@@ -83,7 +137,7 @@ preview)
     collect_into "${2:-/tmp/reduced-preview}" "${2:-/tmp/reduced-preview}/reproduction.md"
     ;;
 *)
-    sed -n '2,17p' "$0"
+    sed -n '2,/^set -euo/p' "$0" | sed '$d'
     exit 2
     ;;
 esac

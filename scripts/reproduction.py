@@ -70,6 +70,7 @@ PERCENT = 100  # fraction to percent
 CONSISTENCY_REL_TOLERANCE = 1e-9  # table1 means vs means recomputed from metrics.parquet (float rounding)
 HASH_HEX_DIGITS = 16  # length of the input-file fingerprints printed in the report
 RUN_LIST_FIELDS = 3  # index, run_id, overrides: one line of `trainer sweep --list`
+LEDGER_FIELDS = ("run_id", "commit")  # one line of the build ledger (--trained-by)
 QUARTERS = 4  # a run's updates in quarters: the late-training windows are its third and its last
 LATE_WINDOWS = {  # (from, to] as fractions of the run's last update
     "val_sr_q3": ((QUARTERS - 2) / QUARTERS, (QUARTERS - 1) / QUARTERS),
@@ -245,7 +246,8 @@ class Inputs:
     sweep_path: Path | None
     sweep_cap: tuple[int, str] | None  # (cap, where it came from)
     files: list[Path]
-    trained_by: str | None = None  # the commit whose build trained every run (--trained-by)
+    trained_by: pd.DataFrame | None = None  # run_id, commit: the build that trained each run (--trained-by)
+    trained_by_path: Path | None = None
 
 
 def read_run_list(path: Path) -> pd.DataFrame:
@@ -275,6 +277,23 @@ def read_run_list(path: Path) -> pd.DataFrame:
         raise ReportError(
             f"{path}: duplicate run ids {sorted(frame.loc[frame['run_id'].duplicated(), 'run_id'])}"
         )
+    return frame
+
+
+def read_trained_by(path: Path) -> pd.DataFrame:
+    """Parse a build ledger: ``run_id<TAB>commit`` per line (``reduced_sweep.sh`` writes it), one
+    line per run, commits as git hashes."""
+    rows = []
+    for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+        if not line.strip():
+            continue
+        parts = line.split("\t")
+        if len(parts) != len(LEDGER_FIELDS) or not re.fullmatch(r"[0-9a-f]{7,40}", parts[1]):
+            raise ReportError(f"{path}:{number}: expected run_id<TAB>commit (a git hash), got {line!r}")
+        rows.append(dict(zip(LEDGER_FIELDS, parts, strict=True)))
+    frame = pd.DataFrame(rows, columns=list(LEDGER_FIELDS))
+    if frame["run_id"].duplicated().any():
+        raise ReportError(f"{path}: runs listed twice {sorted(frame.loc[frame['run_id'].duplicated(), 'run_id'])}")
     return frame
 
 
@@ -709,11 +728,7 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
     )
     lines.append("")
     if inputs.trained_by is not None:
-        lines.insert(
-            2,
-            f"Every run was trained by one build, of commit `{inputs.trained_by}` (the sweep's binary "
-            "snapshot), so no run mixes code versions.\n",
-        )
+        lines.insert(2, _builds_text(inputs, runs, out_dir))
     table1 = inputs.tables["table1"]
     rows = []
     for column in fg.STUDY_COLUMNS:
@@ -857,6 +872,40 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
             )
     lines.append("")
     return "\n".join(lines)
+
+
+def _builds_text(inputs: Inputs, runs: pd.DataFrame, out_dir: Path) -> str:
+    """Which build trained which runs, from the ledger; runs with results but no entry are named."""
+    ledger = inputs.trained_by.set_index("run_id")["commit"]
+    known = runs[runs.index.isin(ledger.index)].copy()
+    known["commit"] = ledger.reindex(known.index)
+    unlisted = sorted(runs.index[~runs.index.isin(ledger.index)])
+    commits = list(dict.fromkeys(ledger[ledger.index.isin(runs.index)]))  # ledger order
+    ledger_rel = rel(inputs.trained_by_path, out_dir)
+    if len(commits) == 1 and not unlisted:
+        text = (
+            f"Every run was trained by one build, of commit `{commits[0]}` (`{ledger_rel}`), so no run "
+            "mixes code versions.\n"
+        )
+    else:
+        rows = []
+        for commit in commits:
+            sel = known[known["commit"] == commit]
+            by_variant = ", ".join(f"{v}: {n}" for v, n in _count_by_variant(sel))
+            rows.append([f"`{commit}`", str(len(sel)), by_variant])
+        text = (
+            f"{len(commits)} builds trained these runs, each run one build from its first update to its "
+            f"last (`{ledger_rel}`). Builds of this project that differ only in speed compute the same "
+            "training up to the order of float32 sums (docs/performance.md), so their runs are "
+            "exchangeable, not bit-identical.\n\n" + md_table(["commit", "runs", "per variant"], rows) + "\n"
+        )
+    if unlisted:
+        text += (
+            f"\n{len(unlisted)} run(s) with results are not in the build ledger: "
+            + ", ".join(f"`{r}`" for r in unlisted)
+            + "\n"
+        )
+    return text
 
 
 def update_cap(inputs: Inputs, runs: pd.DataFrame) -> tuple[int | None, str]:
@@ -1200,8 +1249,8 @@ def render(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) ->
         command += f" --sweep {rel(inputs.sweep_path, cwd)}"
     if figures_arg is not None:
         command += f" --figures {rel(figures_arg, cwd)}"
-    if inputs.trained_by is not None:
-        command += f" --trained-by {inputs.trained_by}"
+    if inputs.trained_by_path is not None:
+        command += f" --trained-by {rel(inputs.trained_by_path, cwd)}"
     header = [
         "# Reproduction: our reduced sweep beside the study",
         "",
@@ -1260,16 +1309,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--study", type=Path, default=DEFAULT_STUDY, help="the study's numbers (TOML)")
     parser.add_argument(
-        "--trained-by", default=None, help="the git commit whose build trained every run (stated in the report)"
+        "--trained-by",
+        type=Path,
+        default=None,
+        help="build ledger: run_id<TAB>commit per line, the build that trained each run (stated in the report)",
     )
     args = parser.parse_args(argv)
     try:
         study = load_study(args.study)
         inputs = load_inputs(args.results, args.runs, args.sweep, study)
         if args.trained_by is not None:
-            if not re.fullmatch(r"[0-9a-f]{7,40}", args.trained_by):
-                raise ReportError(f"--trained-by {args.trained_by!r}: expected a git commit hash (7-40 hex digits)")
-            inputs.trained_by = args.trained_by
+            inputs.trained_by = read_trained_by(args.trained_by)
+            inputs.trained_by_path = args.trained_by
+            inputs.files.append(args.trained_by)
         text = render(inputs, study, args.out, args.figures)
     except (ReportError, fg.SchemaError, OSError, tomllib.TOMLDecodeError) as error:
         print(f"error: {error}", file=sys.stderr)
