@@ -7,7 +7,9 @@
 #      that nothing else was written and that nothing was skipped on the complete set;
 #   4. the same on a degraded set (no trajectories, no monolithic runs, one partial d>0 setting):
 #      no crash, the dependent figures skipped with a note, the rest still promised and written;
-#   5. hand-computed cases of the aggregation (the d>0 average, partial flags, cell means, sd),
+#   5. scripts/trim_trajectories.py on a copy: only the figures' runs remain, their rows unchanged,
+#      the same hand-path picks and start posture, every figure still promised and written;
+#   6. hand-computed cases of the aggregation (the d>0 average, partial flags, cell means, sd),
 #      the generator's schema rules and determinism, a schema error, and the notebook (valid nbformat 4
 #      JSON without outputs, whose code cells run headless against the synthetic set).
 # Prints one line per check and "N passed, N failed"; exits non-zero if any check failed.
@@ -33,6 +35,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
 import pyarrow.parquet as pq
 from PIL import Image
 
@@ -218,6 +221,43 @@ def _():
     assert "no " + str(degraded / "trajectories.parquet") in stderr
     values = figures.column_values(figures.read_parquet(degraded / "metrics.parquet"), figures.CC_DPOS)
     assert int(values.partial.sum()) == 1
+
+
+@check("trim_trajectories.py keeps only the figures' runs: same picks, same rows, same figures promised")
+def _():
+    trimmed = TMP / "trimmed"
+    shutil.copytree(FULL, trimmed, ignore=shutil.ignore_patterns("figures"))
+    # the synthetic set's trajectories are all drawn: add two runs no figure picks (a later seed)
+    table = pq.read_table(FULL / "trajectories.parquet")
+    extras = [table]
+    for n in range(2):
+        extra = table.to_pandas()
+        extra["run_id"] = extra["run_id"] + f"-extra{n}"
+        extra["seed"] = extra["seed"] + 100 + n
+        extras.append(pa.Table.from_pandas(extra, schema=table.schema, preserve_index=False))
+    pq.write_table(pa.concat_tables(extras), trimmed / "trajectories.parquet")
+    full = figures.read_parquet(trimmed / "trajectories.parquet")
+    proc = subprocess.run([PYTHON, "scripts/trim_trajectories.py", "--results", str(trimmed)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    keep = figures.figure_trajectory_runs(full)
+    assert proc.stdout.split() == keep
+    assert 0 < len(keep) < full["run_id"].nunique(), (len(keep), full["run_id"].nunique())
+    small = figures.read_parquet(trimmed / "trajectories.parquet")
+    assert sorted(small["run_id"].unique()) == keep
+    expected = full[full["run_id"].isin(keep)].reset_index(drop=True)
+    pd.testing.assert_frame_equal(small.reset_index(drop=True), expected)
+    assert pq.read_schema(trimmed / "trajectories.parquet").names == pq.read_schema(FULL / "trajectories.parquet").names
+    for columns in (figures.STUDY_COLUMNS, figures.PER_DELTA_COLUMNS):
+        picks = [(c.label, r) for c, r in figures.hand_path_runs(full, columns)]
+        assert [(c.label, r) for c, r in figures.hand_path_runs(small, columns)] == picks
+    pd.testing.assert_frame_equal(figures._start_rows(small).reset_index(drop=True),
+                                  figures._start_rows(full).reset_index(drop=True))
+    stderr = check_output(trimmed, trimmed / "figures", ALL_NAMES)
+    assert "skipping" not in stderr, stderr
+    missing = subprocess.run([PYTHON, "scripts/trim_trajectories.py", "--results", str(TMP / "nowhere")],
+                             capture_output=True, text=True)
+    assert missing.returncode == 2 and "trajectories.parquet" in missing.stderr, missing.stderr
 
 
 @check("figures.py on metrics lacking a column: exit 2 naming the column")

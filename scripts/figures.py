@@ -372,6 +372,18 @@ def hand_path_runs(trajectories: pd.DataFrame, columns: Sequence[Column]) -> lis
     return picked
 
 
+def figure_trajectory_runs(trajectories: pd.DataFrame) -> list[str]:
+    """The runs whose trajectories a figure draws: the first run (the task layout's start posture)
+    and every study and per-δ column's hand-path run. Drawn from these runs' rows alone, every figure
+    is the one drawn from all rows (``scripts/trim_trajectories.py`` keeps just them)."""
+    if trajectories.empty:
+        return []
+    runs = {str(min(trajectories["run_id"].unique()))}
+    for columns in (STUDY_COLUMNS, PER_DELTA_COLUMNS):
+        runs.update(run for _, run in hand_path_runs(trajectories, columns))
+    return sorted(runs)
+
+
 def fig_hand_paths(trajectories: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS) -> Figure:
     """Hand paths of one trained run per column (figure columns) and arm (rows: left hand, right
     hand): every reach trial in which that hand is active, coloured by target index, with the

@@ -30,15 +30,21 @@ config=configs/sweeps/reduced.toml
 jobs=${JOBS:-2}
 
 # collect_into OUT DOC: merge the sweep's runs into OUT, the tables, the figures, the report DOC.
+# Merging and tables use the checkout's analysis (not the sweep's snapshot), and the tables are made
+# exactly as `cargo run --release -p analysis -- table OUT` makes them, so that command regenerates
+# them byte for byte (the merge, given the sweep, prints the runs it misses).
 collect_into() {
     local out=$1 doc=$2
     mkdir -p "$out"
-    "$sweep_dir/bin/analysis" merge "$sweep_dir/runs" --out "$out" --sweep "$sweep_dir/reduced.toml"
-    "$sweep_dir/bin/analysis" table "$out" --sweep "$sweep_dir/reduced.toml"
+    cargo build --release --quiet -p analysis
+    target/release/analysis merge "$sweep_dir/runs" --out "$out" --sweep "$sweep_dir/reduced.toml"
+    target/release/analysis table "$out"
     cp "$sweep_dir/runs.tsv" "$out/runs.tsv"
     record_finished
     cp "$sweep_dir/trained_by.tsv" "$out/trained_by.tsv"
     local python=${PYTHON:-$root/.venv-figures/bin/python}
+    # every run's evaluation trials are ~12 MB in all; keep the few runs the figures draw
+    "$python" scripts/trim_trajectories.py --results "$out"
     "$python" scripts/figures.py --results "$out"
     "$python" scripts/reproduction.py --results "$out" --out "$doc" \
         --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
