@@ -1,0 +1,109 @@
+//! The configuration's named choices: the enums behind `model`, `truncate`, `loss_normalization`
+//! and `hold_force_sampling`, with their config spellings.
+
+use std::fmt;
+use std::str::FromStr;
+
+use crate::error::ConfigError;
+
+/// The controller family of PROTOCOL §2 (config key `model`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum ModelKind {
+    /// One GRU of 128 units.
+    Monolithic,
+    /// Two GRUs of 64 units, no communication channel.
+    Bilateral,
+    /// Two GRUs of 64 units joined by a learned, delayed channel.
+    BilateralCc,
+}
+
+/// What is detached at every 10-step chunk boundary (config key `truncate`, PROTOCOL §3).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Truncation {
+    /// The controller's recurrent state only (GRU hidden states and the channel's delay buffer).
+    Controller,
+    /// Also the plant state and the sensory delay buffers (the literal reading).
+    All,
+}
+
+/// How the two task losses are scaled before they are summed (config key `loss_normalization`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum LossNormalization {
+    /// Each task loss is its per-step, per-trial mean; the two are summed unscaled.
+    Mean,
+    /// Each task loss is divided by the untrained controller's loss on one batch.
+    Initial,
+    /// Each task loss is divided by an exponential moving average (decay 0.9) of its own value.
+    Running,
+}
+
+/// How the hold task's endpoint force is drawn (config key `hold_force_sampling`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum HoldForceSampling {
+    /// A new force every step.
+    PerStep,
+    /// One constant force per trial.
+    PerTrial,
+}
+
+macro_rules! named_enum {
+    ($ty:ty, $key:literal, { $($variant:path => $name:literal),+ $(,)? }) => {
+        impl $ty {
+            /// The config spelling of every variant, in order.
+            pub const NAMES: &'static [&'static str] = &[$($name),+];
+
+            /// The config spelling of this variant.
+            pub fn as_str(self) -> &'static str {
+                match self { $($variant => $name),+ }
+            }
+        }
+
+        impl fmt::Display for $ty {
+            fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+                f.write_str(self.as_str())
+            }
+        }
+
+        impl FromStr for $ty {
+            type Err = ConfigError;
+
+            fn from_str(text: &str) -> Result<Self, ConfigError> {
+                match text {
+                    $($name => Ok($variant),)+
+                    other => Err(ConfigError::OutOfRange {
+                        key: $key.to_string(),
+                        value: format!("{other:?}"),
+                        allowed: quoted_list(Self::NAMES),
+                    }),
+                }
+            }
+        }
+    };
+}
+
+named_enum!(ModelKind, "model", {
+    ModelKind::Monolithic => "monolithic",
+    ModelKind::Bilateral => "bilateral",
+    ModelKind::BilateralCc => "bilateral_cc",
+});
+named_enum!(Truncation, "truncate", {
+    Truncation::Controller => "controller",
+    Truncation::All => "all",
+});
+named_enum!(LossNormalization, "loss_normalization", {
+    LossNormalization::Mean => "mean",
+    LossNormalization::Initial => "initial",
+    LossNormalization::Running => "running",
+});
+named_enum!(HoldForceSampling, "hold_force_sampling", {
+    HoldForceSampling::PerStep => "per_step",
+    HoldForceSampling::PerTrial => "per_trial",
+});
+
+pub(super) fn quoted_list(names: &[&str]) -> String {
+    names
+        .iter()
+        .map(|n| format!("\"{n}\""))
+        .collect::<Vec<_>>()
+        .join(", ")
+}

@@ -1,0 +1,130 @@
+//! Tests of the run configuration: defaults, ranges, overrides and the TOML round trip.
+
+use super::*;
+
+fn parse(text: &str) -> Result<RunConfig, ConfigError> {
+    RunConfig::from_toml_str(text, "test")
+}
+
+#[test]
+fn defaults_are_the_protocols() {
+    let c = parse("model = \"bilateral_cc\"").unwrap();
+    assert_eq!(c, RunConfig::default());
+    assert_eq!(c.delay_steps, Some(5));
+    assert_eq!(c.channel_lag_steps(), Some(5));
+    let c = parse("model = \"bilateral_cc\"\ndelay_steps = 0").unwrap();
+    assert_eq!(c.channel_lag_steps(), Some(1));
+    let m = parse("model = \"monolithic\"").unwrap();
+    assert_eq!(m.delay_steps, None);
+    assert_eq!(m.energy_lambda, 1e-3);
+    assert_eq!(m.noise_k, 0.1);
+}
+
+#[test]
+fn resolved_toml_round_trips() {
+    let mut c = RunConfig {
+        energy_lambda: 1e-4,
+        noise_k: 0.05,
+        seed: 7,
+        truncate: Truncation::All,
+        loss_normalization: LossNormalization::Running,
+        hold_force_sampling: HoldForceSampling::PerTrial,
+        sensory_noise_std: 0.001,
+        ..RunConfig::default()
+    };
+    let text = c.to_toml_string();
+    assert!(text.starts_with("model = \"bilateral_cc\"\n"), "{text}");
+    assert_eq!(parse(&text).unwrap(), c);
+    c.model = ModelKind::Bilateral;
+    c.delay_steps = None;
+    let text = c.to_toml_string();
+    assert!(
+        !text.lines().any(|l| l.starts_with("delay_steps")),
+        "{text}"
+    );
+    assert_eq!(parse(&text).unwrap(), c);
+}
+
+#[test]
+fn errors_name_the_key_and_range() {
+    let cases = [
+        ("model = \"transformer\"", "`model`", "\"monolithic\""),
+        (
+            "model = \"bilateral\"\nnoise_k = -0.1",
+            "`noise_k`",
+            "[0, 5]",
+        ),
+        (
+            "model = \"monolithic\"\ndelay_steps = 5",
+            "`delay_steps`",
+            "bilateral_cc",
+        ),
+        (
+            "model = \"bilateral\"\nnoise_kk = 0.1",
+            "`noise_kk`",
+            "noise_k",
+        ),
+        (
+            "model = \"bilateral\"\nbatch_size = 7",
+            "`batch_size`",
+            "multiple of 2",
+        ),
+        (
+            "model = \"bilateral\"\nseed = \"zero\"",
+            "`seed`",
+            "an integer",
+        ),
+        (
+            "model = \"bilateral\"\ntruncate = \"none\"",
+            "`truncate`",
+            "\"controller\"",
+        ),
+        (
+            "model = \"bilateral\"\nvalidation_trials = 100",
+            "`validation_trials`",
+            "16",
+        ),
+        (
+            "model = \"bilateral\"\ngrad_clip_norm = 0",
+            "`grad_clip_norm`",
+            "(0, ",
+        ),
+        ("noise_k = 0.1", "`model`", "required"),
+    ];
+    for (text, key, allowed) in cases {
+        let message = parse(text).unwrap_err().to_string();
+        assert!(message.contains(key), "{text:?} gave {message:?}");
+        assert!(message.contains(allowed), "{text:?} gave {message:?}");
+    }
+    let message = parse("model = [").unwrap_err().to_string();
+    assert!(message.contains("not valid TOML"), "{message}");
+}
+
+#[test]
+fn overrides_apply_before_validation() {
+    let mut table = parse_table("model = \"bilateral_cc\"", "test").unwrap();
+    apply_override(&mut table, "noise_k=0.2").unwrap();
+    apply_override(&mut table, "truncate = \"all\"").unwrap();
+    apply_override(&mut table, "model=bilateral_cc").unwrap();
+    apply_override(&mut table, "delay_steps=10").unwrap();
+    let c = RunConfig::from_table(&table, "test").unwrap();
+    assert_eq!(c.noise_k, 0.2);
+    assert_eq!(c.truncate, Truncation::All);
+    assert_eq!(c.delay_steps, Some(10));
+    assert!(matches!(
+        apply_override(&mut table, "noise_k"),
+        Err(ConfigError::BadOverride { .. })
+    ));
+    apply_override(&mut table, "bogus=1").unwrap();
+    let message = RunConfig::from_table(&table, "test")
+        .unwrap_err()
+        .to_string();
+    assert!(message.contains("`bogus`"), "{message}");
+}
+
+#[test]
+fn integers_are_accepted_for_float_keys() {
+    let c = parse("model = \"bilateral\"\nenergy_lambda = 0\nrest_hand_weight = 2").unwrap();
+    assert_eq!(c.energy_lambda, 0.0);
+    assert_eq!(c.rest_hand_weight, 2.0);
+}
