@@ -81,8 +81,10 @@ start)
         [ -e "$sweep_dir/reduced.toml" ] || cp "$config" "$sweep_dir/reduced.toml"
         [ -e "$sweep_dir/started_epoch" ] || date -u +%s > "$sweep_dir/started_epoch"
     fi
-    if ! cmp -s "$config" "$sweep_dir/reduced.toml"; then
-        echo "error: $config differs from the sweep's snapshot $sweep_dir/reduced.toml" >&2
+    # The checkout's sweep file must name the same runs as the sweep's copy (comments may differ).
+    if ! cmp -s <("$sweep_dir/bin/trainer" sweep --config "$config" --list 2> /dev/null) \
+        <("$sweep_dir/bin/trainer" sweep --config "$sweep_dir/reduced.toml" --list 2> /dev/null); then
+        echo "error: $config names other runs than the sweep's copy $sweep_dir/reduced.toml" >&2
         exit 2
     fi
     "$sweep_dir/bin/trainer" sweep --config "$sweep_dir/reduced.toml" --list > "$sweep_dir/runs.tsv" 2>/dev/null
