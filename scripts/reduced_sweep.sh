@@ -88,15 +88,26 @@ start)
         exit 2
     fi
     "$sweep_dir/bin/trainer" sweep --config "$sweep_dir/reduced.toml" --list > "$sweep_dir/runs.tsv" 2>/dev/null
+    # A sweep killed from outside (a working session's end) logs nothing; its last heartbeat says
+    # when it was last alive, so sessions.log keeps every interval the sweep ran.
+    if [ -s "$sweep_dir/last_alive" ]; then
+        echo "$(cat "$sweep_dir/last_alive") last alive (heartbeat; the run before this start ended then)" \
+            >> "$sweep_dir/sessions.log"
+        rm -f "$sweep_dir/last_alive"
+    fi
     echo "$(date -u +%FT%TZ) start (commit $(cat "$sweep_dir/COMMIT"))" >> "$sweep_dir/sessions.log"
     cd "$sweep_dir"
     nohup ./bin/trainer sweep --config reduced.toml --jobs "$jobs" --out "$sweep_dir/runs" \
         >> "$sweep_dir/sweep.log" 2>&1 &
-    echo "sweep running in the background (pid $!); log: $sweep_dir/sweep.log"
+    pid=$!
+    nohup bash -c "while kill -0 $pid 2> /dev/null; do date -u +%FT%TZ > '$sweep_dir/last_alive'; sleep 60; done" \
+        > /dev/null 2>&1 &
+    echo "sweep running in the background (pid $pid); log: $sweep_dir/sweep.log"
     ;;
 stop)
     # SIGTERM to the sweep and its workers: each run keeps its last checkpoint; `start` resumes.
     if pkill -TERM -f "$sweep_pattern"; then
+        rm -f "$sweep_dir/last_alive"
         echo "$(date -u +%FT%TZ) stopped (${2:-by hand})" >> "$sweep_dir/sessions.log"
         echo "sweep stopped"
     else
