@@ -118,6 +118,11 @@ impl RunPaths {
     pub fn trajectories(&self) -> PathBuf {
         self.dir.join("trajectories.parquet")
     }
+    /// `extended_from`: for a run that continued a shorter run's training (`--extend-from`), that
+    /// run's directory and the update it had reached.
+    pub fn extended_from(&self) -> PathBuf {
+        self.dir.join("extended_from")
+    }
 
     /// The status on disk; `Ok(None)` when the run has no status file yet.
     ///

@@ -50,6 +50,9 @@ pub enum TrainError {
         existing: String,
         requested: String,
     },
+    /// A shorter run cannot be extended to this config (`--extend-from`).
+    #[error("cannot extend {from}: {reason}")]
+    CannotExtend { from: String, reason: String },
     /// A saved state is malformed.
     #[error("corrupt saved state: {0}")]
     Corrupt(String),

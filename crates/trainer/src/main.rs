@@ -1,8 +1,10 @@
 //! `trainer`: train and evaluate one configuration, or the runs of a sweep.
 //!
 //! ```text
-//! trainer [--config FILE] [--out DIR] [--seed N] [--set KEY=VALUE]... [--dry-run] [--force] [--threads T]
+//! trainer [--config FILE] [--out DIR] [--seed N] [--set KEY=VALUE]... [--dry-run] [--force]
+//!         [--extend-from DIR] [--threads T]
 //! trainer sweep --config FILE (--list | --index N | --jobs J | --shard I/N) [--out DIR] [--force]
+//!         [--extend-from DIR]
 //! ```
 //! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in).
 
@@ -53,6 +55,10 @@ struct RunArgs {
     /// Start the run over even if it exists (finished or not).
     #[arg(long)]
     force: bool,
+    /// A directory of run directories holding this run trained with a lower max_updates: a new
+    /// run continues from there (the same results as training it from the start).
+    #[arg(long, value_name = "DIR")]
+    extend_from: Option<PathBuf>,
     /// CPU threads for tensor ops (results are bit-identical for a given count).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
@@ -88,6 +94,10 @@ struct SweepArgs {
     /// Start runs over even if they exist.
     #[arg(long)]
     force: bool,
+    /// A directory of run directories holding these runs trained with a lower max_updates: new
+    /// runs continue from there (the same results as training them from the start).
+    #[arg(long, value_name = "DIR")]
+    extend_from: Option<PathBuf>,
     /// CPU threads per run.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
@@ -131,6 +141,7 @@ fn main_run(args: RunArgs) -> Result<ExitCode> {
         out: args.out.clone(),
         force: args.force,
         progress: ProgressMode::Auto,
+        extend_from: args.extend_from.clone(),
     };
     let dir = args.out.join(config.run_id());
     match run(&config, &options)? {
@@ -160,6 +171,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         out: args.out.clone(),
         force: args.force,
         progress: ProgressMode::Lines,
+        extend_from: args.extend_from.clone(),
     };
     if let Some(index) = args.index {
         sweep::exit_with_parent();
@@ -187,7 +199,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     let Some(jobs) = args.jobs else {
         bail!("one of --list, --index, --jobs, --shard is required");
     };
-    let summary = sweep::run_local(&args.config, &spec, &args.out, jobs.into(), args.force)
+    let summary = sweep::run_local(&args.config, &spec, &options, jobs.into())
         .with_context(|| format!("sweep {}", args.config.display()))?;
     let counts = sweep::status_counts(&args.out, &runs);
     let described: Vec<String> = counts

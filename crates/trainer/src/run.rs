@@ -34,6 +34,11 @@ pub struct RunOptions {
     pub force: bool,
     /// How progress is shown.
     pub progress: ProgressMode,
+    /// A directory of run directories (as `out`) where this run may exist trained with a lower
+    /// `max_updates`: a fresh run then continues from that run's last checkpoint (see
+    /// [`Trainer::resume`]) instead of from the start. A run without such a counterpart trains
+    /// from the start.
+    pub extend_from: Option<PathBuf>,
 }
 
 /// How training progress is shown.
@@ -88,6 +93,17 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
         .write_status(RunStatus::Running)
         .map_err(|source| io(&paths.status(), source))?;
 
+    if let (Some(root), false) = (&options.extend_from, paths.checkpoint().exists()) {
+        match seed_from_shorter_run(root, config, &paths)? {
+            Some(note) if options.progress != ProgressMode::Quiet => eprintln!("{run_id}: {note}"),
+            Some(_) => {}
+            None if options.progress != ProgressMode::Quiet => eprintln!(
+                "{run_id}: no shorter run of this config under {}; training from the start",
+                root.display()
+            ),
+            None => {}
+        }
+    }
     let device = Device::Cpu;
     let dtype = DType::F32;
     let mut trainer = if paths.checkpoint().exists() {
@@ -160,6 +176,89 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
         .write_status(status)
         .map_err(|source| io(&paths.status(), source))?;
     Ok(RunOutcome::Finished(status))
+}
+
+/// Seeds the fresh run directory `paths` from the finished run under `root` that has `config`
+/// with the highest lower `max_updates`: copies its best parameters, then its checkpoint, and
+/// records where they came from (`extended_from`). Returns a note saying so, or `None` when
+/// `root` holds no such run.
+///
+/// # Errors
+/// [`TrainError::CannotExtend`] when that run is unfinished or its cap is not a multiple of
+/// `validate_every`; I/O failures.
+fn seed_from_shorter_run(
+    root: &Path,
+    config: &RunConfig,
+    paths: &RunPaths,
+) -> Result<Option<String>, TrainError> {
+    let run_id = config.run_id();
+    // The id's readable part (model, δ, λ, k, seed) is shared by every cap; the hash is not.
+    let readable = &run_id[..run_id.rfind('-').map_or(run_id.len(), |i| i + 1)];
+    let entries = std::fs::read_dir(root).map_err(|source| io(root, source))?;
+    let mut best: Option<(usize, RunPaths)> = None;
+    for entry in entries {
+        let entry = entry.map_err(|source| io(root, source))?;
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !name.starts_with(readable) || name == run_id {
+            continue;
+        }
+        let candidate = RunPaths::new(root, &name);
+        let Some(text) = read_optional(&candidate.config())? else {
+            continue;
+        };
+        let Ok(other) = RunConfig::from_toml_str(&text, &candidate.config().display().to_string())
+        else {
+            continue;
+        };
+        let same_otherwise = RunConfig {
+            max_updates: config.max_updates,
+            ..other.clone()
+        } == *config;
+        if same_otherwise
+            && other.max_updates < config.max_updates
+            && best
+                .as_ref()
+                .is_none_or(|(cap, _)| other.max_updates > *cap)
+        {
+            best = Some((other.max_updates, candidate));
+        }
+    }
+    let Some((cap, source)) = best else {
+        return Ok(None);
+    };
+    let from = source.dir.display().to_string();
+    let status = source.read_status().map_err(TrainError::Corrupt)?;
+    if !status.is_some_and(RunStatus::is_finished) {
+        let status = status.map_or("no status".to_string(), |s| s.to_string());
+        return Err(TrainError::CannotExtend {
+            from,
+            reason: format!("it is not finished ({status}); finish it first"),
+        });
+    }
+    if !cap.is_multiple_of(config.validate_every) {
+        return Err(TrainError::CannotExtend {
+            from,
+            reason: crate::train::not_a_validation_update(cap, config.validate_every),
+        });
+    }
+    // The checkpoint last: it alone decides where the run continues.
+    for (from_path, to_path) in [
+        (source.best(), paths.best()),
+        (source.checkpoint(), paths.checkpoint()),
+    ] {
+        let bytes = std::fs::read(&from_path).map_err(|source| io(&from_path, source))?;
+        write(&to_path, &bytes)?;
+    }
+    let note = format!(
+        "extending {from} (max_updates = {cap}, finished {}) to max_updates = {}",
+        status.map_or_else(String::new, |s| s.to_string()),
+        config.max_updates
+    );
+    write(
+        &paths.extended_from(),
+        format!("{from}\nmax_updates = {cap}\n").as_bytes(),
+    )?;
+    Ok(Some(note))
 }
 
 /// Writes the curve, the best parameters (when `best_changed`), then the checkpoint.

@@ -129,17 +129,18 @@ pub struct LocalSummary {
 }
 
 /// Runs every unfinished run of the sweep in `config` on `jobs` worker processes of this binary
-/// (`trainer sweep --config FILE --index N --out DIR --threads 1`), each single-threaded.
+/// (`trainer sweep --config FILE --index N --out DIR --threads 1`, plus `--force` and
+/// `--extend-from DIR` as in `options`), each single-threaded.
 ///
 /// # Errors
 /// A sweep that cannot be expanded or a worker that cannot be started.
 pub fn run_local(
     config: &Path,
     spec: &SweepSpec,
-    out: &Path,
+    options: &RunOptions,
     jobs: usize,
-    force: bool,
 ) -> Result<LocalSummary, TrainError> {
+    let (out, force) = (options.out.as_path(), options.force);
     let runs = spec.runs()?;
     let mut summary = LocalSummary::default();
     let mut queue: VecDeque<&SweepRun> = VecDeque::new();
@@ -186,6 +187,9 @@ pub fn run_local(
                 .env("RAYON_NUM_THREADS", "1");
             if force {
                 command.arg("--force");
+            }
+            if let Some(root) = &options.extend_from {
+                command.arg("--extend-from").arg(root);
             }
             let child = command.spawn().map_err(|source| TrainError::Io {
                 path: exe.clone(),

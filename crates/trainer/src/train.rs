@@ -157,10 +157,17 @@ impl Trainer {
         })
     }
 
-    /// A run restored from a checkpoint of the same resolved config.
+    /// A run restored from a checkpoint of the same resolved config, or of the same config with a
+    /// lower `max_updates` (a shorter run being extended, `--extend-from`): then the progress is
+    /// relabelled with this config and a run that had stopped at its cap (`done`) trains on. Since
+    /// the cap only decides where training stops (and a validation at the cap, so it must be a
+    /// multiple of `validate_every`), the extended run equals one trained with the higher cap from
+    /// the start.
     ///
     /// # Errors
-    /// [`TrainError::ConfigMismatch`] when the checkpoint belongs to another config; load failures.
+    /// [`TrainError::ConfigMismatch`] when the checkpoint belongs to another config,
+    /// [`TrainError::CannotExtend`] when its lower cap is not a multiple of `validate_every`; load
+    /// failures.
     pub fn resume(
         config: &RunConfig,
         checkpoint: Checkpoint,
@@ -168,11 +175,20 @@ impl Trainer {
         dtype: DType,
     ) -> Result<Self, TrainError> {
         let mut trainer = Self::new(config, device, dtype)?;
-        if checkpoint.progress.config_toml != trainer.progress.config_toml {
-            return Err(TrainError::ConfigMismatch {
-                expected: trainer.progress.config_toml.clone(),
-                found: checkpoint.progress.config_toml.clone(),
-            });
+        let extending = checkpoint.progress.config_toml != trainer.progress.config_toml;
+        if extending {
+            let Some(lower_cap) = lower_cap_of(&checkpoint.progress.config_toml, config) else {
+                return Err(TrainError::ConfigMismatch {
+                    expected: trainer.progress.config_toml.clone(),
+                    found: checkpoint.progress.config_toml.clone(),
+                });
+            };
+            if !lower_cap.is_multiple_of(config.validate_every) {
+                return Err(TrainError::CannotExtend {
+                    from: format!("a checkpoint of max_updates = {lower_cap}"),
+                    reason: not_a_validation_update(lower_cap, config.validate_every),
+                });
+            }
         }
         let values: Vec<Tensor> = checkpoint.params.into_iter().map(|(_, t)| t).collect();
         trainer.controller.parameters().restore(&values)?;
@@ -186,7 +202,14 @@ impl Trainer {
             .restore()
             .ok_or_else(|| TrainError::Corrupt("training generator state".to_string()))?;
         trainer.best = checkpoint.best;
+        let config_toml = std::mem::take(&mut trainer.progress.config_toml);
         trainer.progress = checkpoint.progress;
+        if extending {
+            trainer.progress.config_toml = config_toml;
+            if trainer.training_status() == RunStatus::Done {
+                trainer.progress.training_status = RunStatus::Running.to_string();
+            }
+        }
         Ok(trainer)
     }
 
@@ -537,4 +560,23 @@ pub fn scalar(t: &Tensor) -> candle_core::Result<f64> {
 /// Seconds since `start`.
 pub fn seconds_since(start: Instant) -> f64 {
     start.elapsed().as_secs_f64()
+}
+
+/// Why a run capped at `cap` cannot be extended when `cap` is not a multiple of `validate_every`.
+pub(crate) fn not_a_validation_update(cap: usize, validate_every: usize) -> String {
+    format!(
+        "its cap max_updates = {cap} is not a multiple of validate_every = {validate_every}, so it \
+         validated at its cap where a longer run does not (the two would differ)"
+    )
+}
+
+/// The cap of `found` (a resolved config's TOML) when it is `config` with a lower `max_updates`,
+/// else `None`.
+fn lower_cap_of(found: &str, config: &RunConfig) -> Option<usize> {
+    let found = RunConfig::from_toml_str(found, "a checkpoint's config").ok()?;
+    let same_otherwise = RunConfig {
+        max_updates: config.max_updates,
+        ..found.clone()
+    } == *config;
+    (same_otherwise && found.max_updates < config.max_updates).then_some(found.max_updates)
 }

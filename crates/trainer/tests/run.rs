@@ -330,3 +330,120 @@ fn dry_run_prints_the_parameter_count_and_writes_nothing() {
     }
     assert!(!out.exists());
 }
+
+/// `--extend-from`: a run capped at 4 updates, extended to 8, equals a run trained with the cap of
+/// 8 from the start (metrics and best parameters byte for byte, curves but for the wall clock); a
+/// run with no shorter counterpart trains from the start; an unfinished counterpart, or one whose
+/// cap is not a multiple of `validate_every`, is refused and nothing is trained.
+#[test]
+fn extend_from_a_shorter_run_equals_training_with_the_higher_cap() {
+    let (short, extended, whole) = (
+        scratch("ext-short"),
+        scratch("ext-long"),
+        scratch("ext-whole"),
+    );
+    let config = configs().join("bilateral.toml");
+    let config = config.to_str().unwrap();
+    let args = |out: &Path, cap: &'static str, extra: &[&str]| -> Output {
+        let mut args = vec!["--config", config, "--out", out.to_str().unwrap()];
+        args.extend_from_slice(TINY);
+        args.extend_from_slice(&["--set", cap]);
+        args.extend_from_slice(extra);
+        trainer(&args)
+    };
+    let ok = |output: Output| {
+        assert!(
+            output.status.success(),
+            "{}",
+            String::from_utf8_lossy(&output.stderr)
+        );
+        String::from_utf8_lossy(&output.stderr).into_owned()
+    };
+    ok(args(&short, "max_updates=4", &[]));
+    let short_dir = run_dir(&short);
+    let short_files: Vec<Vec<u8>> = [
+        "metrics.parquet",
+        "checkpoint.safetensors",
+        "best.safetensors",
+    ]
+    .iter()
+    .map(|f| bytes(&short_dir.join(f)))
+    .collect();
+    let from = short.to_str().unwrap();
+    let stderr = ok(args(&extended, "max_updates=8", &["--extend-from", from]));
+    assert!(
+        stderr.contains("extending") && stderr.contains("resuming at update 4"),
+        "{stderr}"
+    );
+    ok(args(&whole, "max_updates=8", &[]));
+    let (e, w) = (run_dir(&extended), run_dir(&whole));
+    assert_eq!(e.file_name(), w.file_name());
+    assert_ne!(e.file_name(), short_dir.file_name());
+    for file in [
+        "metrics.parquet",
+        "best.safetensors",
+        "trajectories.parquet",
+    ] {
+        assert!(
+            bytes(&e.join(file)) == bytes(&w.join(file)),
+            "{file} differs"
+        );
+    }
+    assert_eq!(curve_values(&e), curve_values(&w));
+    assert_eq!(curve(&e).last().unwrap().update, 8);
+    let marker = std::fs::read_to_string(e.join("extended_from")).unwrap();
+    assert!(
+        marker.contains(from) && marker.contains("max_updates = 4"),
+        "{marker}"
+    );
+    // the shorter run is left as it was
+    for (f, before) in [
+        "metrics.parquet",
+        "checkpoint.safetensors",
+        "best.safetensors",
+    ]
+    .iter()
+    .zip(&short_files)
+    {
+        assert!(
+            bytes(&short_dir.join(f)) == *before,
+            "{f} of the source changed"
+        );
+    }
+
+    // No shorter run of another seed: trained from the start, with a note.
+    let other = scratch("ext-other");
+    let stderr = ok(args(
+        &other,
+        "max_updates=8",
+        &["--extend-from", from, "--seed", "5"],
+    ));
+    assert!(stderr.contains("training from the start"), "{stderr}");
+    assert!(!run_dir(&other).join("extended_from").exists());
+
+    // A cap that is not a multiple of validate_every (2): refused, nothing trained.
+    let odd = scratch("ext-odd");
+    ok(args(&odd, "max_updates=3", &[]));
+    let refused = scratch("ext-refused");
+    let odd_from = odd.to_str().unwrap();
+    let output = args(&refused, "max_updates=8", &["--extend-from", odd_from]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success() && stderr.contains("validate_every"),
+        "{stderr}"
+    );
+    assert!(!run_dir(&refused).join("checkpoint.safetensors").exists());
+
+    // An unfinished shorter run: refused.
+    std::fs::write(short_dir.join("status"), "running\n").unwrap();
+    let again = scratch("ext-again");
+    let output = args(&again, "max_updates=8", &["--extend-from", from]);
+    let stderr = String::from_utf8_lossy(&output.stderr);
+    assert!(
+        !output.status.success() && stderr.contains("not finished"),
+        "{stderr}"
+    );
+    for d in [short, extended, whole, other, odd, refused, again] {
+        let _ = std::fs::remove_dir_all(d);
+    }
+}
