@@ -210,17 +210,10 @@ fn seed_from_shorter_run(
         else {
             continue;
         };
-        let same_otherwise = RunConfig {
-            max_updates: config.max_updates,
-            ..other.clone()
-        } == *config;
-        if same_otherwise
-            && other.max_updates < config.max_updates
-            && best
-                .as_ref()
-                .is_none_or(|(cap, _)| other.max_updates > *cap)
-        {
-            best = Some((other.max_updates, candidate));
+        if let Some(cap) = crate::train::lower_cap(&other, config) {
+            if best.as_ref().is_none_or(|(best_cap, _)| cap > *best_cap) {
+                best = Some((cap, candidate));
+            }
         }
     }
     let Some((cap, source)) = best else {

@@ -573,10 +573,18 @@ pub(crate) fn not_a_validation_update(cap: usize, validate_every: usize) -> Stri
 /// The cap of `found` (a resolved config's TOML) when it is `config` with a lower `max_updates`,
 /// else `None`.
 fn lower_cap_of(found: &str, config: &RunConfig) -> Option<usize> {
-    let found = RunConfig::from_toml_str(found, "a checkpoint's config").ok()?;
+    lower_cap(
+        &RunConfig::from_toml_str(found, "a checkpoint's config").ok()?,
+        config,
+    )
+}
+
+/// `other`'s cap when `other` is `config` with a lower `max_updates` (a shorter run of it), else
+/// `None`.
+pub(crate) fn lower_cap(other: &RunConfig, config: &RunConfig) -> Option<usize> {
     let same_otherwise = RunConfig {
         max_updates: config.max_updates,
-        ..found.clone()
+        ..other.clone()
     } == *config;
-    (same_otherwise && found.max_updates < config.max_updates).then_some(found.max_updates)
+    (same_otherwise && other.max_updates < config.max_updates).then_some(other.max_updates)
 }
