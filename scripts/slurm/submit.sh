@@ -14,6 +14,8 @@
 #   PYTHON          the Python for figures (default .venv-figures/bin/python if present, else python3)
 #   SBATCH_ARGS     extra sbatch options for both jobs, e.g. "--partition=cpu --account=mylab"
 #   AGGREGATE_MEM, AGGREGATE_TIME   the aggregation job's limits (default 4G, 01:00:00)
+#   EXTEND_FROM     run directories of this sweep trained with a lower max_updates: each new run
+#                   continues from its counterpart there (`trainer --extend-from`)
 #
 # Prints the job ids as `array_job=ID` and `aggregate_job=ID` (last two lines of stdout).
 # Resubmitting the same CONFIG and OUT is safe: finished runs are skipped by their tasks, unfinished
@@ -21,7 +23,7 @@
 set -euo pipefail
 
 if [ $# -lt 1 ] || [ $# -gt 2 ]; then
-    sed -n '2,20p' "$0" | sed 's/^# \{0,1\}//' >&2
+    sed -n '2,/^set -euo/p' "$0" | sed '$d' | sed 's/^# \{0,1\}//' >&2
     exit 2
 fi
 
@@ -71,7 +73,8 @@ array_job=$(sbatch --parsable "${extra[@]}" \
     --job-name="bm-$name" \
     --array="0-$((runs - 1))%$cap" \
     --output="$logs/%x_%A_%a.out" \
-    "$repo/scripts/slurm/sweep.sbatch" "$config" "$out" "$bin/trainer")
+    "$repo/scripts/slurm/sweep.sbatch" "$config" "$out" "$bin/trainer" \
+    ${EXTEND_FROM:+"$(abspath "$EXTEND_FROM")"})
 array_job=${array_job%%;*}
 
 # 5. The aggregation, after every task has ended however it ended (merge reports missing runs).

@@ -3,10 +3,12 @@
 # `trainer sweep --config CONFIG --list` (0-based, SLURM_ARRAY_TASK_ID), single-threaded.
 #
 # Usage (submit.sh does this, sizing the array and snapshotting the binary):
-#   sbatch [--array=0-959%100] scripts/slurm/sweep.sbatch CONFIG OUT TRAINER
+#   sbatch [--array=0-959%100] scripts/slurm/sweep.sbatch CONFIG OUT TRAINER [EXTEND_FROM]
 #     CONFIG   the sweep file (absolute path: tasks may start in another directory)
 #     OUT      the directory holding the run directories (OUT/<run_id>/...)
 #     TRAINER  the release `trainer` binary, built once before submitting
+#     EXTEND_FROM  optional: run directories of the same sweep with a lower max_updates; a new run
+#              continues from its counterpart there (`trainer --extend-from`)
 #
 # Requeue-safe: a task that is preempted, requeued (`scontrol requeue`) or stopped near its time
 # limit starts the same run again, and the trainer resumes it from its last checkpoint (written at
@@ -42,13 +44,15 @@
 
 set -euo pipefail
 
-if [ $# -ne 3 ]; then
-    echo "usage: sbatch sweep.sbatch CONFIG OUT TRAINER" >&2
+if [ $# -lt 3 ] || [ $# -gt 4 ]; then
+    echo "usage: sbatch sweep.sbatch CONFIG OUT TRAINER [EXTEND_FROM]" >&2
     exit 2
 fi
 config=$1
 out=$2
 trainer=$3
+extend=()
+if [ $# -eq 4 ]; then extend=(--extend-from "$4"); fi
 index=${SLURM_ARRAY_TASK_ID:?sweep.sbatch runs as a SLURM array task (SLURM_ARRAY_TASK_ID unset)}
 task="${SLURM_ARRAY_JOB_ID:-?}_${index}"
 
@@ -62,7 +66,7 @@ requeue() {
 trap requeue USR1
 
 export RAYON_NUM_THREADS=1
-"$trainer" sweep --config "$config" --index "$index" --out "$out" --threads 1 &
+"$trainer" sweep --config "$config" --index "$index" --out "$out" --threads 1 ${extend[@]+"${extend[@]}"} &
 pid=$!
 # `wait` returns early when a trapped signal arrives; wait again until the trainer has exited.
 status=0

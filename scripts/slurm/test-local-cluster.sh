@@ -8,6 +8,8 @@
 #      and the aggregation, and check that every run of the sweep has a final status, metrics.parquet,
 #      curves.parquet, no lock or temporary file, every task ended COMPLETED with exit code 0, and the
 #      merged results (metrics.parquet, curves.parquet, table1.md) exist;
+#   3b. the same sweep with max_updates 12 and EXTEND_FROM=the first sweep's runs: every run
+#      continues from its 6-update counterpart (extended_from, "resuming at update 6", no update 0);
 #   4. requeue: submit a 2-run sweep of longer runs, and while each is training, stop task 0 the way
 #      its time limit would (SIGUSR1 to the batch script, whose trap requeues it) and requeue task 1
 #      as a preemption would (scontrol requeue); check both tasks ran twice, resumed from their
@@ -227,6 +229,36 @@ done
 agg_log=$(ls "$runs_dir"/slurm/logs/bm-smoke-aggregate_*.out 2>/dev/null | head -1 || true)
 check "merge found all $n_runs runs, none missing" \
     grep -q "^missing runs (expected by the sweep): 0" "$agg_log"
+
+# 3b. A higher cap through submit.sh with EXTEND_FROM: the smoke sweep at 12 updates continues each
+#     run from its 6-update counterpart instead of training it again.
+longer_sweep="$work/longer.toml"
+sed 's/^max_updates = 6$/max_updates = 12/' "$smoke" >"$longer_sweep"
+longer_runs="$work/longer/runs"
+log "submitting $longer_sweep with EXTEND_FROM=$runs_dir"
+submitted=$(RESULTS="$work/longer/results" EXTEND_FROM="$runs_dir" MAX_CONCURRENT="${MAX_CONCURRENT:-$cpus}" \
+    bash "$repo/scripts/slurm/submit.sh" "$longer_sweep" "$longer_runs")
+longer_job=$(sed -n 's/^array_job=//p' <<<"$submitted")
+longer_aggregate=$(sed -n 's/^aggregate_job=//p' <<<"$submitted")
+check "the extended sweep (max_updates 12) and its aggregation left the queue within ${timeout}s" \
+    wait_jobs "$longer_job,$longer_aggregate"
+check "every extended run has a final status, results, no lock or .tmp" check_runs "$longer_sweep" "$longer_runs"
+extended_all() {
+    local id bad=0
+    for id in $("$longer_runs/slurm/bin/trainer" sweep --config "$longer_sweep" --list 2>/dev/null | cut -f2); do
+        [ -s "$longer_runs/$id/extended_from" ] || { echo "  $id: no extended_from"; bad=1; }
+    done
+    return "$bad"
+}
+check "every extended run names its 6-update source (extended_from)" extended_all
+resumed_at_6() {
+    local logs resumed
+    logs=$(cat "$longer_runs"/slurm/logs/bm-longer_"$longer_job"_*.out)
+    resumed=$(grep -c ': resuming at update 6$' <<<"$logs" || true)
+    echo "  $resumed of $n_runs runs resumed at update 6"
+    [ "$resumed" = "$n_runs" ] && ! grep -q ': update 0 val' <<<"$logs"
+}
+check "the extended runs resumed at update 6 and none trained from update 0" resumed_at_6
 
 # 4. Requeue: two longer runs, one stopped as by its time limit, one requeued as by preemption.
 requeue_sweep="$work/requeue.toml"
