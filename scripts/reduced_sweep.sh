@@ -125,6 +125,27 @@ status)
     done
     started=$( (ls -d "$sweep_dir"/runs/*/ 2>/dev/null || true) | wc -l)
     echo "  not started: $((total - started))"
+    # Time left at the running runs' recent pace: their "update U ... S s" log lines over the last
+    # ~500 updates give seconds per update; the updates left are the running runs' rest plus a full
+    # cap per run not started.
+    cap=$(sed -n 's/^max_updates = \([0-9]*\)$/\1/p' "$sweep_dir/reduced.toml")
+    running=$( (grep -lx running "$sweep_dir"/runs/*/status 2>/dev/null || true) | xargs -r -n1 dirname | xargs -r -n1 basename)
+    awk -v cap="$cap" -v jobs="$jobs" -v not_started="$((total - started))" -v running="$running" '
+        BEGIN { n = split(running, ids, "\n"); for (i = 1; i <= n; i++) if (ids[i] != "") want[ids[i] ":"] = 1 }
+        $1 in want && $2 == "update" && $NF == "s" {
+            m = ++count[$1]; u[$1, m] = $3; t[$1, m] = $(NF - 1)
+        }
+        END {
+            left = not_started * cap; rate = 0; k = 0
+            for (id in count) {
+                m = count[id]; first = (m > 10) ? m - 10 : 1
+                if (m < 2 || u[id, m] <= u[id, first]) continue
+                left += cap - u[id, m]; rate += (t[id, m] - t[id, first]) / (u[id, m] - u[id, first]); k++
+            }
+            if (k == 0) { print "  time left: unknown (no run is training)"; exit }
+            rate /= k
+            printf "  time left: ~%.1f h at %.3f s per update on %d job(s) (%d updates)\n", left * rate / jobs / 3600, rate, jobs, left
+        }' "$sweep_dir/sweep.log"
     cat "$sweep_dir/sessions.log" 2>/dev/null || true
     ;;
 rebuild)
