@@ -977,7 +977,8 @@ def _still_learning(runs: pd.DataFrame) -> str:
     q3, q4 = done["val_sr_q3"].mean(), done["val_sr_q4"].mean()
     rising = int((done["val_sr_q4"] > done["val_sr_q3"]).sum())
     verdict = (
-        "so they were still learning when stopped, and a higher cap could change the orderings"
+        "so they were still learning when stopped, and a higher cap could change the orderings "
+        "(`trainer sweep --extend-from` continues these runs to a higher cap instead of training them again)"
         if q4 > q3
         else "so, by this measure, they had stopped improving"
     )
