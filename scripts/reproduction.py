@@ -897,7 +897,7 @@ def _builds_text(inputs: Inputs, runs: pd.DataFrame, out_dir: Path) -> str:
             f"{len(commits)} builds trained these runs, each run one build from its first update to its "
             f"last (`{ledger_rel}`). Builds of this project that differ only in speed compute the same "
             "training up to the order of float32 sums (docs/performance.md), so their runs are "
-            "exchangeable, not bit-identical.\n\n" + md_table(["commit", "runs", "per variant"], rows) + "\n"
+            "exchangeable, not bit-identical.\n\n" + md_table(["commit", "runs", "per variant"], rows, "lrl") + "\n"
         )
     if unlisted:
         text += (
