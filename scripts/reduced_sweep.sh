@@ -73,6 +73,42 @@ record_finished() {
     done
 }
 
+# log_last_alive: a sweep killed from outside (a working session's end) logs nothing; its last
+# heartbeat says when it was last alive, so sessions.log keeps every interval the sweep ran.
+log_last_alive() {
+    if [ -s "$sweep_dir/last_alive" ] && ! pgrep -f "$sweep_pattern" > /dev/null; then
+        echo "$(cat "$sweep_dir/last_alive") last alive (heartbeat; the sweep ended then)" \
+            >> "$sweep_dir/sessions.log"
+        rm -f "$sweep_dir/last_alive"
+    fi
+}
+
+# running_time: the hours the sweep has run, summed over the intervals in sessions.log. An interval
+# opens at "start" and closes at "stopped", "exited", "last alive" or the next "start" (then the
+# sweep was killed at an unlogged time, before the heartbeat existed, and the sum is an upper
+# bound); pauses (SIGSTOP) are subtracted; an interval still open ends now, or at the last heartbeat.
+running_time() {
+    local end
+    if pgrep -f "$sweep_pattern" > /dev/null; then
+        end=$(date -u +%FT%TZ)
+    else
+        end=$(cat "$sweep_dir/last_alive" 2> /dev/null || true)
+    fi
+    { cat "$sweep_dir/sessions.log"; [ -n "$end" ] && echo "$end end"; } | while read -r stamp event _; do
+        echo "$(date -u -d "$stamp" +%s) $event"
+    done | awk '
+        $2 == "start" { if (open) { total += $1 - opened; unclosed++ } open = 1; opened = $1; first = first ? first : $1 }
+        $2 == "stopped" || $2 == "exited" || $2 == "last" || $2 == "end" { if (open) total += $1 - opened; open = 0; last = $1 }
+        $2 == "paused" { paused_at = $1 }
+        $2 == "resumed" { total -= $1 - paused_at }
+        END {
+            bound = unclosed ? "at most " : ""
+            printf "  the sweep has run %s%.2f h since its first start, %.2f h ago", bound, total / 3600, (last - first) / 3600
+            if (unclosed) printf " (%d interval(s) end at an unlogged time, taken up to the next start)", unclosed
+            printf "\n"
+        }'
+}
+
 case "${1:-}" in
 start)
     mkdir -p "$sweep_dir/bin"
@@ -90,20 +126,18 @@ start)
         exit 2
     fi
     "$sweep_dir/bin/trainer" sweep --config "$sweep_dir/reduced.toml" --list > "$sweep_dir/runs.tsv" 2>/dev/null
-    # A sweep killed from outside (a working session's end) logs nothing; its last heartbeat says
-    # when it was last alive, so sessions.log keeps every interval the sweep ran.
-    if [ -s "$sweep_dir/last_alive" ]; then
-        echo "$(cat "$sweep_dir/last_alive") last alive (heartbeat; the run before this start ended then)" \
-            >> "$sweep_dir/sessions.log"
-        rm -f "$sweep_dir/last_alive"
-    fi
+    log_last_alive
     echo "$(date -u +%FT%TZ) start (commit $(cat "$sweep_dir/COMMIT"))" >> "$sweep_dir/sessions.log"
     cd "$sweep_dir"
     nohup ./bin/trainer sweep --config reduced.toml --jobs "$jobs" --out "$sweep_dir/runs" \
         >> "$sweep_dir/sweep.log" 2>&1 &
     pid=$!
-    nohup bash -c "while kill -0 $pid 2> /dev/null; do date -u +%FT%TZ > '$sweep_dir/last_alive'; sleep 60; done" \
-        > /dev/null 2>&1 &
+    # The heartbeat; when the sweep exits on its own (all runs finished), it logs the exit.
+    nohup bash -c "while kill -0 $pid 2> /dev/null; do date -u +%FT%TZ > '$sweep_dir/last_alive'; sleep 60; done
+        if [ -e '$sweep_dir/last_alive' ]; then
+            echo \"\$(date -u +%FT%TZ) exited (the sweep process ended by itself)\" >> '$sweep_dir/sessions.log'
+            rm -f '$sweep_dir/last_alive'
+        fi" > /dev/null 2>&1 &
     echo "sweep running in the background (pid $pid); log: $sweep_dir/sweep.log"
     ;;
 stop)
@@ -146,6 +180,7 @@ status)
             rate /= k
             printf "  time left: ~%.1f h at %.3f s per update on %d job(s) (%d updates)\n", left * rate / jobs / 3600, rate, jobs, left
         }' "$sweep_dir/sweep.log"
+    running_time
     cat "$sweep_dir/sessions.log" 2>/dev/null || true
     ;;
 rebuild)
@@ -173,6 +208,7 @@ rebuild)
     echo "recorded $finished finished runs; deleted:${discarded:- none}; now run: $0 start"
     ;;
 collect)
+    log_last_alive
     collect_into "$root/results/reduced" docs/reproduction.md
     ;;
 verify)
