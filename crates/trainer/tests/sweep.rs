@@ -27,13 +27,16 @@ use experiment::{RunPaths, RunStatus};
 /// The binary under test (built by cargo for integration tests).
 const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
 
-/// Updates per run in the interrupt test's sweep (`max_updates`).
-const INTERRUPT_MAX_UPDATES: u32 = 80;
+/// Updates per run in the interrupt test's sweep (`max_updates`). A tiny run trains ~200 updates
+/// a second on an idle core, and a worker notices its parent's death up to a second late, so the
+/// run must be several seconds long to be still training then (at 80 updates the whole run could
+/// finish first, and the test failed on an idle machine).
+const INTERRUPT_MAX_UPDATES: u32 = 1000;
 /// Updates between validations in the interrupt test's sweep (`validate_every`).
-const INTERRUPT_VALIDATE_EVERY: u32 = 5;
+const INTERRUPT_VALIDATE_EVERY: u32 = 25;
 /// The sweep's parent is killed once some run has checkpointed a validation in 1..=this update, so
 /// that the run is still training when its worker notices (within about a second).
-const INTERRUPT_BY_UPDATE: u32 = 20;
+const INTERRUPT_BY_UPDATE: u32 = 50;
 /// How long any one phase of a test may take before it is declared hung.
 const PHASE_TIMEOUT: Duration = Duration::from_secs(180);
 /// How long workers may outlive their killed parent (they check for it every second).
