@@ -40,9 +40,8 @@ check() { # check NAME CONDITION-EXIT-CODE
 }
 
 # 1. The tables.
-cargo build --release --quiet -p analysis
 cp -r "$results" "$TMP/reduced"
-target/release/analysis table "$TMP/reduced" > /dev/null
+cargo run --release --quiet -p analysis -- table "$TMP/reduced" > /dev/null
 for table in table1 table_delta table_ci_ddi; do
     for ext in md parquet; do
         status=0
