@@ -3,7 +3,7 @@
 //!
 //! The Wilcoxon test is written here (no external statistics crate), from the textbook definition,
 //! and checked against SciPy 1.17's `scipy.stats.wilcoxon` p-values in
-//! `../shared/golden/wilcoxon_scipy.json` by the test `wilcoxon` (tests/wilcoxon.rs).
+//! `tests/data/wilcoxon_scipy.json` by the test `wilcoxon` (tests/wilcoxon.rs).
 
 use crate::error::StatError;
 

@@ -1,7 +1,7 @@
 //! The paired Wilcoxon signed-rank test against SciPy's p-values under PROTOCOL §6's method rule.
 //!
-//! Reads the file named by `GOLDEN_WILCOXON`, else `../shared/golden/wilcoxon_scipy.json` beside
-//! the checkout (found from `CARGO_MANIFEST_DIR`). Fails on a missing file or zero cases.
+//! Reads the file named by `GOLDEN_WILCOXON`, else `tests/data/wilcoxon_scipy.json` in this crate (a
+//! copy of SciPy's output; `tests/data/README.md` says how it was produced). Fails on a missing file or zero cases.
 //! Run as `cargo test --release -p analysis wilcoxon -- --nocapture`.
 
 use std::path::PathBuf;
@@ -15,7 +15,7 @@ fn golden_path() -> PathBuf {
     match std::env::var_os("GOLDEN_WILCOXON") {
         Some(p) => PathBuf::from(p),
         None => PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/golden/wilcoxon_scipy.json"),
+            .join("tests/data/wilcoxon_scipy.json"),
     }
 }
 

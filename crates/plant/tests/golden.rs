@@ -3,7 +3,8 @@
 //! compares every recorded state (joint, cartesian, muscle 7 × 6, geometry 4 × 6) after reset and
 //! after every step, within 1e-4 absolute or 1e-4 relative.
 //!
-//! File: `$GOLDEN_ARM26` if set, else `$CARGO_MANIFEST_DIR/../../../shared/golden/arm26_motornet.json`.
+//! File: `$GOLDEN_ARM26` if set, else `tests/data/arm26_motornet.json` in this crate (a copy of
+//! MotorNet's output; `tests/data/README.md` says how it was produced).
 //! Run: `cargo test --release -p plant golden -- --nocapture`.
 
 use std::collections::BTreeMap;
@@ -48,7 +49,7 @@ fn golden_path() -> PathBuf {
     match std::env::var_os("GOLDEN_ARM26") {
         Some(p) => PathBuf::from(p),
         None => PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("../../../shared/golden/arm26_motornet.json"),
+            .join("tests/data/arm26_motornet.json"),
     }
 }
 
