@@ -281,7 +281,7 @@ def read_run_list(path: Path) -> pd.DataFrame:
 
 
 def read_trained_by(path: Path) -> pd.DataFrame:
-    """Parse a build ledger: ``run_id<TAB>commit`` per line (``reduced_sweep.sh`` writes it), one
+    """Parse a build ledger: ``run_id<TAB>commit`` per line (``scripts/long_sweep.sh`` writes it), one
     line per run, commits as git hashes."""
     rows = []
     for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):

@@ -69,3 +69,26 @@ fn reduced_sweep_is_96_runs_of_six_variants() {
     assert_eq!(variants.len(), 6);
     assert!(runs.iter().all(|r| r.config.batch_size == 128));
 }
+
+#[test]
+fn converged_sweep_is_the_reduced_sweep_at_the_protocols_cap() {
+    let load = |name: &str| {
+        SweepSpec::load(&configs_dir().join(format!("sweeps/{name}.toml")))
+            .unwrap()
+            .runs()
+            .unwrap()
+    };
+    let (capped, converged) = (load("reduced"), load("reduced_5000"));
+    assert_eq!(converged.len(), 96);
+    assert!(converged
+        .iter()
+        .all(|r| r.config.max_updates == RunConfig::default().max_updates));
+    // Run for run, the same config but the cap (so --extend-from finds each counterpart).
+    for (short, long) in capped.iter().zip(&converged) {
+        let relabelled = RunConfig {
+            max_updates: long.config.max_updates,
+            ..short.config.clone()
+        };
+        assert_eq!(relabelled, long.config, "run {}", long.index);
+    }
+}

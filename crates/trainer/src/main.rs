@@ -3,7 +3,7 @@
 //! ```text
 //! trainer [--config FILE] [--out DIR] [--seed N] [--set KEY=VALUE]... [--dry-run] [--force]
 //!         [--extend-from DIR] [--threads T]
-//! trainer sweep --config FILE (--list | --index N | --jobs J | --shard I/N) [--out DIR] [--force]
+//! trainer sweep --config FILE (--list | --status | --index N | --jobs J | --shard I/N) [--out DIR] [--force]
 //!         [--extend-from DIR]
 //! ```
 //! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in).
@@ -71,7 +71,7 @@ enum Command {
 }
 
 #[derive(Args, Debug)]
-#[command(group(clap::ArgGroup::new("mode").required(true).args(["list", "index", "jobs", "shard"])))]
+#[command(group(clap::ArgGroup::new("mode").required(true).args(["list", "status", "index", "jobs", "shard"])))]
 struct SweepArgs {
     /// The sweep file.
     #[arg(long, value_name = "FILE")]
@@ -79,6 +79,11 @@ struct SweepArgs {
     /// Print one line per run (index, run id, overrides) on stdout.
     #[arg(long)]
     list: bool,
+    /// Print one line per run (index, run id, what a start would do with it: finished, resumes
+    /// from its checkpoint, not started, …) for the run directories under --out, then a summary
+    /// on stderr. Writes nothing.
+    #[arg(long)]
+    status: bool,
     /// Run the N-th run (0-based, as SLURM_ARRAY_TASK_ID).
     #[arg(long, value_name = "N")]
     index: Option<usize>,
@@ -167,6 +172,27 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         eprintln!("{}: {} runs", args.config.display(), runs.len());
         return Ok(ExitCode::SUCCESS);
     }
+    if args.status {
+        let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
+        for r in &runs {
+            let state = sweep::run_state(&args.out, r);
+            println!("{}", sweep::status_line(r, &state));
+            let kind = match &state {
+                sweep::RunState::Finished(_) => "finished".to_string(),
+                other => other.to_string(),
+            };
+            *counts.entry(kind).or_default() += 1;
+        }
+        let summary: Vec<String> = counts.iter().map(|(k, n)| format!("{n} {k}")).collect();
+        eprintln!(
+            "{} under {}: {} runs: {}",
+            args.config.display(),
+            args.out.display(),
+            runs.len(),
+            summary.join(", ")
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     let options = RunOptions {
         out: args.out.clone(),
         force: args.force,
@@ -197,7 +223,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         });
     }
     let Some(jobs) = args.jobs else {
-        bail!("one of --list, --index, --jobs, --shard is required");
+        bail!("one of --list, --status, --index, --jobs, --shard is required");
     };
     let summary = sweep::run_local(&args.config, &spec, &options, jobs.into())
         .with_context(|| format!("sweep {}", args.config.display()))?;

@@ -51,6 +51,72 @@ pub fn list_line(run: &SweepRun) -> String {
     format!("{}\t{}\t{}", run.index, run.run_id, overrides.join(" "))
 }
 
+/// Where one run of a sweep stands under an output directory, as `trainer sweep --status`
+/// reports it: what a start of the sweep would do with it.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum RunState {
+    /// Final status and `metrics.parquet` present: skipped by every mode.
+    Finished(RunStatus),
+    /// A final status without `metrics.parquet` (an interrupted or damaged run directory).
+    Incomplete(RunStatus),
+    /// Unfinished, with a checkpoint: continues from it.
+    Resumable,
+    /// A run directory without a checkpoint: trains from update 0.
+    NoCheckpoint,
+    /// No run directory.
+    NotStarted,
+    /// The directory's `config.toml` is another config (every mode refuses the run).
+    Conflict,
+    /// The status file cannot be read or names no status.
+    Unreadable(String),
+}
+
+impl std::fmt::Display for RunState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            RunState::Finished(status) => write!(f, "finished ({status})"),
+            RunState::Incomplete(status) => {
+                write!(f, "incomplete (status {status} but no metrics.parquet)")
+            }
+            RunState::Resumable => write!(f, "resumes from its checkpoint"),
+            RunState::NoCheckpoint => write!(f, "started, no checkpoint: trains from update 0"),
+            RunState::NotStarted => write!(f, "not started"),
+            RunState::Conflict => write!(f, "conflict: its directory holds another config"),
+            RunState::Unreadable(why) => write!(f, "unreadable status: {why}"),
+        }
+    }
+}
+
+/// The state of `run` under `out` (reads the run directory, writes nothing).
+pub fn run_state(out: &Path, run: &SweepRun) -> RunState {
+    let paths = RunPaths::new(out, &run.run_id);
+    if !paths.dir.is_dir() {
+        return RunState::NotStarted;
+    }
+    match std::fs::read_to_string(paths.config()) {
+        Ok(existing) if existing != run.config.to_toml_string() => return RunState::Conflict,
+        Ok(_) => {}
+        Err(_) if !paths.status().exists() && !paths.checkpoint().exists() => {
+            return RunState::NotStarted
+        }
+        Err(_) => {}
+    }
+    match paths.read_status() {
+        Err(why) => RunState::Unreadable(why),
+        Ok(Some(status)) if status.is_finished() && paths.metrics().exists() => {
+            RunState::Finished(status)
+        }
+        Ok(Some(status)) if status.is_finished() => RunState::Incomplete(status),
+        Ok(_) if paths.checkpoint().exists() => RunState::Resumable,
+        Ok(_) => RunState::NoCheckpoint,
+    }
+}
+
+/// One line of `--status`: the run's index, id and [`RunState`].
+pub fn status_line(run: &SweepRun, state: &RunState) -> String {
+    format!("{}\t{}\t{state}", run.index, run.run_id)
+}
+
 /// Whether a run's results exist (its status is final).
 pub fn is_finished(out: &Path, run: &SweepRun) -> bool {
     matches!(

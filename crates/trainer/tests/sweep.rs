@@ -4,7 +4,8 @@
 //!    PROTOCOL.md §4 on stdout, one line each, with distinct run ids, and nothing else there; the set
 //!    of settings is compared with the grid written out by hand below.
 //! 2. `sweep --index N` trains the run named on the N-th `--list` line (and nothing else), and an index
-//!    past the end is refused.
+//!    past the end is refused; `sweep --status` says of each run what a start would do with it
+//!    (finished, resumes, trains from 0, not started, conflict) and writes nothing.
 //! 3. A local `sweep --jobs 2` whose parent is killed mid-run, then restarted, completes every run
 //!    exactly once: every run ends with a final status, metrics and a complete learning curve; no run
 //!    validates "update 0" twice (which a second start from scratch would do: the logs of both sweeps
@@ -331,6 +332,86 @@ fn index_runs_the_run_of_the_same_list_line() {
         "{stderr}"
     );
     assert_eq!(subdirectories(&out).len(), 2);
+}
+
+/// `sweep --status` over `out`: the state column of each run line, by index.
+fn status_of(sweep: &Path, out: &Path) -> (Vec<String>, String) {
+    let output = run_to_end(trainer(&[
+        "sweep",
+        "--config",
+        sweep.to_str().unwrap(),
+        "--status",
+        "--out",
+        out.to_str().unwrap(),
+    ]));
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let states = text(&output.stdout)
+        .lines()
+        .enumerate()
+        .map(|(n, line)| {
+            let fields: Vec<&str> = line.split('\t').collect();
+            assert_eq!(fields.len(), 3, "{line}");
+            assert_eq!(fields[0], n.to_string(), "{line}");
+            fields[2].to_string()
+        })
+        .collect();
+    (states, text(&output.stderr))
+}
+
+/// Every file under `dir` with its bytes, for "writes nothing" checks.
+fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
+    files_named(dir, |_| true)
+        .into_iter()
+        .map(|p| {
+            let bytes = std::fs::read(&p).unwrap();
+            (p, bytes)
+        })
+        .collect()
+}
+
+#[test]
+fn status_reports_what_a_start_would_do_and_writes_nothing() {
+    let scratch = Scratch::new("status");
+    let sweep = scratch.path("tiny.toml");
+    write_tiny_sweep(&sweep, 2, 1, "[0.0, 0.1]");
+    let (lines, _) = list(&sweep);
+    let out = scratch.path("runs");
+    let (states, summary) = status_of(&sweep, &out);
+    assert_eq!(states, vec!["not started"; 8]);
+    assert!(summary.contains("8 runs: 8 not started"), "{summary}");
+    for n in [1, 2, 3, 4] {
+        let output = run_to_end(trainer(&[
+            "sweep",
+            "--config",
+            sweep.to_str().unwrap(),
+            "--index",
+            &n.to_string(),
+            "--out",
+            out.to_str().unwrap(),
+        ]));
+        assert!(output.status.success(), "{}", text(&output.stderr));
+    }
+    let paths = |n: usize| RunPaths::new(&out, &lines[n].run_id);
+    // 2: its metrics lost; 3: back to running with its checkpoint; 4: its checkpoint lost too;
+    // 5: a directory holding another config.
+    std::fs::remove_file(paths(2).metrics()).unwrap();
+    paths(3).write_status(RunStatus::Running).unwrap();
+    paths(4).write_status(RunStatus::Running).unwrap();
+    std::fs::remove_file(paths(4).checkpoint()).unwrap();
+    std::fs::create_dir_all(&paths(5).dir).unwrap();
+    std::fs::write(paths(5).config(), "model = \"monolithic\"\n").unwrap();
+    let before = snapshot(&out);
+    let (states, summary) = status_of(&sweep, &out);
+    assert_eq!(states[0], "not started");
+    assert_eq!(states[1], "finished (done)");
+    assert_eq!(states[2], "incomplete (status done but no metrics.parquet)");
+    assert_eq!(states[3], "resumes from its checkpoint");
+    assert_eq!(states[4], "started, no checkpoint: trains from update 0");
+    assert_eq!(states[5], "conflict: its directory holds another config");
+    assert!(summary.contains("8 runs: "), "{summary}");
+    assert!(summary.contains("1 finished"), "{summary}");
+    assert!(summary.contains("3 not started"), "{summary}");
+    assert_eq!(snapshot(&out), before, "--status changed a file");
 }
 
 fn wait_bounded(child: &mut Child, what: &str) -> ExitStatus {
