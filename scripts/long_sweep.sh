@@ -56,6 +56,7 @@ config=configs/sweeps/$name.toml
 sweep_dir=${SWEEP_DIR:-/work/sweeps/$name}
 landed=results/$name
 jobs=${JOBS:-2}
+target=${CARGO_TARGET_DIR:-$root/target}
 # The sweep's workers (and its parent), by command line.
 sweep_pattern="$sweep_dir/bin/trainer sweep"
 
@@ -127,9 +128,12 @@ seed_from_landed() {
 build_binaries() {
     local commit src
     commit=$(cat "$sweep_dir/COMMIT")
-    if [ "$(git rev-parse HEAD)" = "$commit" ] && [ -z "$(git status --porcelain -- crates Cargo.toml Cargo.lock)" ]; then
+    # The checkout builds the same binaries when its crates are those of the commit (landing
+    # commits touch results/ only); otherwise the commit's tree is built on its own.
+    if git diff --quiet "$commit" HEAD -- crates Cargo.toml Cargo.lock &&
+        [ -z "$(git status --porcelain -- crates Cargo.toml Cargo.lock)" ]; then
         cargo build --release -p trainer -p analysis
-        cp target/release/trainer target/release/analysis "$sweep_dir/bin/"
+        cp "$target/release/trainer" "$target/release/analysis" "$sweep_dir/bin/"
     else
         src="$sweep_dir/src-${commit:0:12}"
         rm -rf "$src"
@@ -208,9 +212,9 @@ collect_into() {
     local out=$1 doc=$2 src=$landed/runs
     [ "$out" = "$root/$landed" ] || { rm -rf "$out"; mkdir -p "$out"; }
     cargo build --release --quiet -p analysis -p trainer
-    target/release/analysis merge "$src" --out "$out" --sweep "$config"
-    target/release/analysis table "$out"
-    target/release/trainer sweep --config "$config" --list > "$out/runs.tsv" 2> /dev/null
+    "$target/release/analysis" merge "$src" --out "$out" --sweep "$config"
+    "$target/release/analysis" table "$out"
+    "$target/release/trainer" sweep --config "$config" --list > "$out/runs.tsv" 2> /dev/null
     [ "$out" = "$root/$landed" ] || cp "$landed/trained_by.tsv" "$out/trained_by.tsv"
     local python=${PYTHON:-$root/.venv-figures/bin/python}
     "$python" scripts/trim_trajectories.py --results "$out"
