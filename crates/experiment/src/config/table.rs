@@ -5,6 +5,7 @@ use std::path::Path;
 
 use toml::{Table, Value};
 
+use super::key::key_names;
 use crate::error::ConfigError;
 
 /// Reads a TOML file into a table (no validation yet).
@@ -33,10 +34,12 @@ pub fn parse_table(text: &str, origin: &str) -> Result<Table, ConfigError> {
 
 /// Applies a command-line override `key=value` to a raw config table. The value is read as a TOML
 /// value (`noise_k=0.2`, `truncate="all"`); a bare word that is not TOML is taken as a string
-/// (`model=bilateral`). The key is checked later, by [`RunConfig::from_table`].
+/// (`model=bilateral`). The key must be a config key (so a typo is blamed on the override, not
+/// on the file it overrides); its value is checked later, by [`RunConfig::from_table`].
 ///
 /// # Errors
-/// [`ConfigError::BadOverride`] when the text has no `=` or an empty key.
+/// [`ConfigError::BadOverride`] when the text has no `=` or an empty key;
+/// [`ConfigError::UnknownKey`] (origin: the override) for a key that is not a config key.
 pub fn apply_override(table: &mut Table, text: &str) -> Result<(), ConfigError> {
     let (key, raw) = text
         .split_once('=')
@@ -45,6 +48,13 @@ pub fn apply_override(table: &mut Table, text: &str) -> Result<(), ConfigError> 
         .ok_or_else(|| ConfigError::BadOverride {
             text: text.to_string(),
         })?;
+    if !key_names().any(|known| known == key) {
+        return Err(ConfigError::UnknownKey {
+            key: key.to_string(),
+            origin: format!("the override --set {text}"),
+            allowed: key_names().collect::<Vec<_>>().join(", "),
+        });
+    }
     let value = format!("value = {raw}")
         .parse::<Table>()
         .ok()

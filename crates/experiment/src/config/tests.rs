@@ -115,11 +115,23 @@ fn overrides_apply_before_validation() {
         apply_override(&mut table, "noise_k"),
         Err(ConfigError::BadOverride { .. })
     ));
-    apply_override(&mut table, "bogus=1").unwrap();
+    // A misspelt key is blamed on the override, not on the file it overrides, and not applied.
+    let message = apply_override(&mut table, "nosie_k=0.2")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        message
+            .starts_with("unknown key `nosie_k` in the override --set nosie_k=0.2; allowed keys: "),
+        "{message}"
+    );
+    assert!(message.contains("noise_k"), "{message}");
+    assert!(!table.contains_key("nosie_k"));
+    // A key unknown in the file itself is still named with the file.
+    table.insert("bogus".to_string(), toml::Value::Integer(1));
     let message = RunConfig::from_table(&table, "test")
         .unwrap_err()
         .to_string();
-    assert!(message.contains("`bogus`"), "{message}");
+    assert!(message.contains("`bogus` in test"), "{message}");
 }
 
 #[test]
