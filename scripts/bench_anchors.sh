@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Times one training update (PROTOCOL.md §3: reach + hold batch of 128, 100 steps each, 10-step
+# Times one training update (docs/protocol.md §3: reach + hold batch of 128, 100 steps each, 10-step
 # truncated BPTT, clipping, Adam) of ours and of both anchors side by side, on one pinned core, for
 # all three models, and prints the table with the ratios (issue 7, docs/performance.md).
 #

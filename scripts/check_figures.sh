@@ -96,7 +96,7 @@ FULL = TMP / "synthetic"
 synthetic_results.write_synthetic(FULL, seed=0)
 
 
-@check("catalogue: 24 figures, the 14 of issue 6 and PROTOCOL §6 plus 10 per-delta variants")
+@check("catalogue: 24 figures, the 14 of issue 6 and docs/protocol.md §6 plus 10 per-delta variants")
 def _():
     required = {"task_layout", "hand_paths", "sr_box", "sr_heatmap_id", "sr_heatmap_hold1.5", "sr_heatmap_hold4",
                 "bars_by_k", "bars_by_lambda", "ood_bars", "mono_reach_hold_by_k", "mono_energy_vs_hold_variance",
@@ -136,7 +136,8 @@ def _():
     assert set(m["condition"]) == {"id", "reach16", "hold1.5", "hold2", "hold4"}
     on_ci_row = (m["condition"] == "id") & (m["lesion"] == "none") & (m["model"] != "monolithic")
     assert (m["ci"].notna() == on_ci_row).all() and (m["ddi"].notna() == on_ci_row).all()
-    # SR = 1/2 (p_reach^L p_hold^R + p_reach^R p_hold^L), PROTOCOL §5, recomputed on every row.
+    # SR = 1/2 (p_reach^L p_hold^R + p_reach^R p_hold^L), docs/protocol.md §5, recomputed on every
+    # row.
     sr = 0.5 * (m.p_reach_left * m.p_hold_right + m.p_reach_right * m.p_hold_left)
     assert (sr - m.success_rate).abs().max() < 1e-12
     # reach16 rows take their hold rates from id; hold rows their reach rates from id.
@@ -146,7 +147,8 @@ def _():
     h4 = m[m.condition == "hold4"].set_index(key).loc[ident.index]
     assert (r16.p_hold_left == ident.p_hold_left).all() and (h4.p_reach_right == ident.p_reach_right).all()
     assert set(m.drop_duplicates("run_id").status) == {"done", "early_stopped", "diverged"}
-    # trajectories: step 0 is the start posture; right hand at (0.1830, 0.4540) m (PROTOCOL §1.5)
+    # trajectories: step 0 is the start posture; right hand at (0.1830, 0.4540) m
+    # (docs/protocol.md §1.5)
     start = t[(t.step == 0) & (t.hand == "right")]
     assert (start.hand_x_m - 0.1830).abs().max() < 5e-5 and (start.hand_y_m - 0.4540).abs().max() < 5e-5
     reach = t[(t.task == "reach") & (t.step == 0) & (t.hand == "left") & t.left_active]

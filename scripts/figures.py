@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The study's figures (PROTOCOL.md §6, issue 6) from the merged results.
+"""The study's figures (docs/protocol.md §6, issue 6) from the merged results.
 
 Reads, from one results directory (default ``results/``):
 
@@ -13,7 +13,7 @@ pyplot state), so ``notebooks/figures.ipynb`` calls the same code. :func:`manife
 files :func:`make_figures` promises for a given results set; a figure whose inputs are missing
 (no trajectories, a model absent, no rows at a condition) is left out of both, with a printed note.
 
-The study's columns (PROTOCOL §6), on the (``id``, ``none``) rows unless a figure says otherwise:
+The study's columns (docs/protocol.md §6), on the (``id``, ``none``) rows unless a figure says otherwise:
 
 * ``Bi w/ CC, d>0``: bilateral_cc averaged over delta in {5, 10, 20} steps within each matched
   setting (energy_lambda, noise_k, seed), over the deltas present (a setting with fewer than three
@@ -46,14 +46,14 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
 # ---- published constants used by the drawings --------------------------------------------------
-TARGET_RADIUS_M = 0.08  # reach targets 0.08 m from the start [paper, PROTOCOL §3]
-OOD_TARGET_RADIUS_M = 0.16  # reach16 condition: targets at 0.16 m [PROTOCOL §5]
-N_TARGETS = 8  # eight targets evenly spaced on the circle [paper, PROTOCOL §3]
-REACH_TOLERANCE_M = 0.02  # reach success: final distance < 0.02 m [paper, PROTOCOL §5]
-HOLD_VARIANCE_THRESHOLD_M2 = 2.5e-5  # hold success: Var_t(x) + Var_t(y) < 2.5e-5 m² [PROTOCOL §5]
+TARGET_RADIUS_M = 0.08  # reach targets 0.08 m from the start [paper, docs/protocol.md §3]
+OOD_TARGET_RADIUS_M = 0.16  # reach16 condition: targets at 0.16 m [docs/protocol.md §5]
+N_TARGETS = 8  # eight targets evenly spaced on the circle [paper, docs/protocol.md §3]
+REACH_TOLERANCE_M = 0.02  # reach success: final distance < 0.02 m [paper, docs/protocol.md §5]
+HOLD_VARIANCE_THRESHOLD_M2 = 2.5e-5  # hold success: Var_t(x) + Var_t(y) < 2.5e-5 m² [docs/protocol.md §5]
 DELTAS_POSITIVE = (5, 10, 20)  # delays averaged into "Bi w/ CC, d>0" (steps of 10 ms) [paper]
-ALL_DELTAS = (0, 5, 10, 20)  # delays of the sweep (steps of 10 ms) [paper, PROTOCOL §4]
-STEP_MS = 10  # one step is dt = 0.01 s [PROTOCOL §1]
+ALL_DELTAS = (0, 5, 10, 20)  # delays of the sweep (steps of 10 ms) [paper, docs/protocol.md §4]
+STEP_MS = 10  # one step is dt = 0.01 s [docs/protocol.md §1]
 
 FIGURE_FORMATS = ("png", "svg")
 PNG_DPI = 130
@@ -166,7 +166,7 @@ BILATERAL = Column("Bi w/o CC", "bilateral", None, "#1f77b4")
 CC_D0 = Column("Bi w/ CC, d=0", "bilateral_cc", (0,), "#ff7f0e")
 CC_DPOS = Column("Bi w/ CC, d>0", "bilateral_cc", DELTAS_POSITIVE, "#2ca02c")
 STUDY_COLUMNS = (CC_DPOS, CC_D0, BILATERAL, MONOLITHIC)
-"""The study's four columns, in the study's order (PROTOCOL §6)."""
+"""The study's four columns, in the study's order (docs/protocol.md §6)."""
 
 _DELTA_COLORS = {0: "#ff7f0e", 5: "#2ca02c", 10: "#17becf", 20: "#9467bd"}
 PER_DELTA_COLUMNS = tuple(
@@ -260,7 +260,7 @@ def cell_means(values: pd.DataFrame, metric: str = "success_rate") -> pd.DataFra
 
 
 def mean_sd(values: pd.Series) -> tuple[float, float]:
-    """Mean and sample standard deviation (n − 1, PROTOCOL §6); nulls skipped; sd NaN if n < 2."""
+    """Mean and sample standard deviation (n − 1, docs/protocol.md §6); nulls skipped; sd NaN if n < 2."""
     v = values.dropna().astype(float)
     if v.empty:
         return math.nan, math.nan
@@ -751,7 +751,7 @@ def fig_mono_sr_maps(metrics: pd.DataFrame) -> Figure:
 
 # ---- figures: lateralisation -------------------------------------------------------------------
 def fig_ci_ddi(metrics: pd.DataFrame, columns: Sequence[Column] = (CC_D0, BILATERAL)) -> Figure:
-    """CI and DDI per column (default: δ = 0 w/ CC vs w/o CC, PROTOCOL §6), from the (id, none)
+    """CI and DDI per column (default: δ = 0 w/ CC vs w/o CC, docs/protocol.md §6), from the (id, none)
     rows: box plot, one dot per matched setting, mean ± sd in the label."""
     present = [
         c
@@ -907,7 +907,7 @@ def _need_curves(columns: Sequence[Column]):
 
 
 def catalogue() -> list[FigureSpec]:
-    """Every figure of issue 6 / PROTOCOL §6, in drawing order; names are file stems."""
+    """Every figure of issue 6 / docs/protocol.md §6, in drawing order; names are file stems."""
     specs = [FigureSpec("task_layout", _need_trajectories(), lambda r: fig_task_layout(r.trajectories))]
     bilateral_per_delta = [c for c in PER_DELTA_COLUMNS if c.model != "monolithic"]
     for suffix, cols in (("", STUDY_COLUMNS), ("_per_delta", PER_DELTA_COLUMNS)):

@@ -80,7 +80,7 @@ LATE_WINDOWS = {  # (from, to] as fractions of the run's last update
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_STUDY = REPO_ROOT / "docs" / "study_numbers.toml"
 TABLE_FILES = ("table1", "table_delta", "table_ci_ddi")
-STATUSES = ("done", "early_stopped", "diverged", "running")  # PROTOCOL §3 run statuses, report order
+STATUSES = ("done", "early_stopped", "diverged", "running")  # docs/protocol.md §3 run statuses, report order
 MONOLITHIC_LABEL = fg.MONOLITHIC.label
 DPOS_LABEL = fg.CC_DPOS.label
 MODULAR_COLUMNS = tuple(c for c in fg.STUDY_COLUMNS if c.model != "monolithic")
@@ -797,7 +797,7 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
     if diverged:
         lines.append("")
         lines.append(
-            f"Diverged runs ({len(diverged)}; evaluated with their best parameters and kept, PROTOCOL §5): "
+            f"Diverged runs ({len(diverged)}; evaluated with their best parameters and kept, docs/protocol.md §5): "
             + ", ".join(f"`{r}`" for r in diverged)
         )
     lines.append("")
@@ -810,7 +810,7 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
     cap, cap_text = update_cap(inputs, runs)
     n_stopped = int((runs["status"] == "early_stopped").sum())
     n_diverged = int((runs["status"] == "diverged").sum())
-    lines.append(f"- Cap: {cap_text}; the protocol's default is {study.max_updates_default} (PROTOCOL §3).")
+    lines.append(f"- Cap: {cap_text}; the protocol's default is {study.max_updates_default} (docs/protocol.md §3).")
     lines.append(
         f"- Of {len(runs)} runs, {len(done)} reached the cap (`done`), {n_stopped} stopped early "
         f"(patience exhausted) and {n_diverged} diverged."
@@ -993,7 +993,7 @@ def section_headline(inputs: Inputs, study: Study, results_rel: str) -> str:
     table1 = inputs.tables["table1"]
     lines = ["## The study's headline numbers beside ours", ""]
     lines.append(
-        "Success rate SR (PROTOCOL §5), mean ± sample sd over matched settings (λ, k, seed), (id, none) "
+        "Success rate SR (docs/protocol.md §5), mean ± sample sd over matched settings (λ, k, seed), (id, none) "
         f"rows; {DPOS_LABEL} averages δ ∈ {_klist(fg.DELTAS_POSITIVE)} within each setting. Ours from "
         f"`table1.parquet`; the study's from `{study.path.name}` "
         f"({study.design['matched_settings_per_column']} settings per column). p: our paired Wilcoxon "
@@ -1057,7 +1057,7 @@ def section_headline(inputs: Inputs, study: Study, results_rel: str) -> str:
             ]
         )
     lines.append(
-        "CI and DDI at δ = 0 (PROTOCOL §5), mean ± sd over matched settings; ours from "
+        "CI and DDI at δ = 0 (docs/protocol.md §5), mean ± sd over matched settings; ours from "
         f"`table_ci_ddi.parquet`, p: paired Wilcoxon {fg.CC_D0.label} vs {fg.BILATERAL.label}."
     )
     lines.append("")
@@ -1208,7 +1208,7 @@ def section_differences(inputs: Inputs, study: Study, runs: pd.DataFrame) -> str
         ),
         (
             f"- Update cap: {cap_text} here; the protocol's default is {study.max_updates_default} "
-            "(PROTOCOL §3, this project's choice). Runs stopped by the cap were evaluated with the best "
+            "(docs/protocol.md §3, this project's choice). Runs stopped by the cap were evaluated with the best "
             "parameters found until then." + _still_learning(runs)
         ),
         (
@@ -1216,8 +1216,8 @@ def section_differences(inputs: Inputs, study: Study, runs: pd.DataFrame) -> str
             f"{study.source['hardware']}."
         ),
         (
-            "- Where the study is silent, this project's documented choices apply (PROTOCOL.md, marked "
-            "[choice]): trial lengths, hold-force sampling, sensory delays, the resting hand's loss term, "
+            "- Where the study is silent, this project's documented choices apply (docs/protocol.md, marked "
+            "**choice**): trial lengths, hold-force sampling, sensory delays, the resting hand's loss term, "
             "loss normalisation, gradient clipping, truncation at the controller, early-stopping values, "
             "the δ = 0 lag of one step."
         ),

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Write a small, seeded, synthetic results set in the merged-results schemas.
 
-The three files are the ones ``analysis merge`` and the trainer write (PROTOCOL.md §5-§6, issue 6):
+The three files are the ones ``analysis merge`` and the trainer write (docs/protocol.md §5-§6, issue 6):
 
 * ``metrics.parquet``: one row per (run, condition, lesion);
 * ``curves.parquet``: one row per validation of a run;
@@ -19,7 +19,7 @@ The numbers are made up (no training happens) but obey the protocol's structure,
   reach16 rows take their hold rates from id, hold-condition rows their reach rates from id;
 * ``ci`` and ``ddi`` only on the (id, none) rows of the bilateral models, null elsewhere;
   ``delay_steps`` null unless bilateral_cc; a few other metrics null, as the real ones can be;
-* trajectories come from the arm's forward kinematics (PROTOCOL §1.1, §1.5): shoulders at
+* trajectories come from the arm's forward kinematics (docs/protocol.md §1.1, §1.5): shoulders at
   (-0.2, 0) m and (0.2, 0) m, start posture theta = (pi/4, pi/2), joint angles moving with a
   minimum-jerk profile from the start to the inverse-kinematics solution of each target.
 
@@ -42,7 +42,7 @@ import pyarrow.parquet as pq
 
 from figures import CURVES_COLUMNS, METRICS_COLUMNS, RUN_KEYS
 
-# ---- plant geometry, PROTOCOL.md §1.1 and §1.5 -------------------------------------------------
+# ---- plant geometry, docs/protocol.md §1.1 and §1.5 ----------------------------------------------
 UPPER_ARM_M = 0.309  # L1, upper-arm length (m) [paper, MotorNet RigidTendonArm26]
 FOREARM_M = 0.333  # L2, forearm length (m) [paper, MotorNet RigidTendonArm26]
 SHOULDER_X_M = 0.2  # shoulders at (-0.2, 0) m and (+0.2, 0) m [paper: 0.4 m apart]
@@ -155,7 +155,7 @@ def run_id(model: str, delay: int | None, lam: float, k: float, seed: int) -> st
 
 
 def sr_formula(p_reach_l: float, p_reach_r: float, p_hold_l: float, p_hold_r: float) -> float:
-    """PROTOCOL §5: SR = 1/2 (p_reach^L p_hold^R + p_reach^R p_hold^L)."""
+    """docs/protocol.md §5: SR = 1/2 (p_reach^L p_hold^R + p_reach^R p_hold^L)."""
     return 0.5 * (p_reach_l * p_hold_r + p_reach_r * p_hold_l)
 
 
@@ -246,7 +246,8 @@ def _metric_rows(rng: np.random.Generator) -> list[dict]:
                                 "rest_drift_reach_m": 0.002 + abs(rng.normal(0.0, 0.001)),
                                 "rest_drift_hold_m": 0.001 + abs(rng.normal(0.0, 0.0005)),
                             }
-                            # Metrics are never NaN: an undefined value is null (PROTOCOL §5).
+                            # Metrics are never NaN: an undefined value is null
+                            # (docs/protocol.md §5).
                             if status == "diverged":
                                 row["movement_variance"] = None
                             rows.append(row)
@@ -290,7 +291,7 @@ def _curve_rows(rng: np.random.Generator, metric_rows: list[dict]) -> list[dict]
 
 
 def _forward_kinematics(theta1: np.ndarray, theta2: np.ndarray, side: str):
-    """World (elbow, hand) positions (m) of one arm, PROTOCOL §1.1 and §1.5.
+    """World (elbow, hand) positions (m) of one arm, docs/protocol.md §1.1 and §1.5.
 
     In the arm's own shoulder frame the elbow is L1 (cos t1, sin t1) and the hand adds
     L2 (cos(t1 + t2), sin(t1 + t2)); the right arm maps to the world by x + 0.2, the mirrored left

@@ -17,8 +17,8 @@
 # longer than one allocation still completes.
 #
 # Limits, from runs measured on this project's 2-core development machine (shared, load ~5, so
-# wall times are about 2x CPU times), release build, one thread, PROTOCOL defaults (batch 128,
-# 100-step reach and hold trials, 256 validation trials per task):
+# wall times are about 2x CPU times), release build, one thread, docs/protocol.md defaults (batch
+# 128, 100-step reach and hold trials, 256 validation trials per task):
 #   peak RSS (GNU time, 20 updates + 3 validations + the full evaluation; `trainer --config
 #   configs/M.toml --set max_updates=20 --set validate_every=10`, commit 9b7d9dd):
 #     monolithic 80 MiB, bilateral 210 MiB, bilateral_cc (delay 20) 218 MiB (the bilateral models'

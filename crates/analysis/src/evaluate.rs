@@ -1,6 +1,6 @@
-//! The evaluation of a trained controller (PROTOCOL.md §5): every rollout [`required_rollouts`]
-//! lists, run without gradients on the fixed evaluation sets, turned into [`RolloutRecord`]s, and
-//! a few trials kept as [`TrajectoryRow`]s for figures.
+//! The evaluation of a trained controller (docs/protocol.md §5): every rollout
+//! [`required_rollouts`] lists, run without gradients on the fixed evaluation sets, turned into
+//! [`RolloutRecord`]s, and a few trials kept as [`TrajectoryRow`]s for figures.
 //!
 //! Common random numbers: every reach rollout (each condition, each lesion) starts from the same
 //! state of the run's `EvaluationReach` stream, and every hold rollout from the same state of its
@@ -311,9 +311,10 @@ mod tests {
         }
     }
 
-    /// Common random numbers (PROTOCOL §5): every hold condition sees the same standard-normal
-    /// force draws scaled by its σ, and its noise stream continues from the same state; every
-    /// reach condition starts its noise from the same state; all of it depends on the seed only.
+    /// Common random numbers (docs/protocol.md §5): every hold condition sees the same
+    /// standard-normal force draws scaled by its σ, and its noise stream continues from the same
+    /// state; every reach condition starts its noise from the same state; all of it depends on the
+    /// seed only.
     #[test]
     fn conditions_share_their_draws() {
         let (device, dtype) = (Device::Cpu, DType::F64);

@@ -1,5 +1,5 @@
 //! Evaluation metrics, the metrics / curves / trajectories Parquet schemas, statistics and the
-//! study's tables (PROTOCOL.md §5–§6).
+//! study's tables (docs/protocol.md §5–§6).
 //!
 //! The evaluation rollouts themselves (running a controller on the plant) are not in this crate
 //! yet; they fill [`RolloutRecord`]s, from which [`assemble_rows`] builds a run's

@@ -1,5 +1,5 @@
 //! The plain-data record of one evaluation rollout, filled step by step by the rollout code and
-//! read by every metric (PROTOCOL.md §5).
+//! read by every metric (docs/protocol.md §5).
 //!
 //! # Layout
 //! A rollout has `trials` B trials of `steps` T steps. Per-trial vectors have length B, index `b`.
@@ -15,17 +15,18 @@
 
 use crate::error::RecordError;
 
-/// Number of muscles of the two arms, in u's order: [left arm's 6, right arm's 6] (PROTOCOL §2).
+/// Number of muscles of the two arms, in u's order: [left arm's 6, right arm's 6]
+/// (docs/protocol.md §2).
 pub const COMMAND_DIM: usize = 12;
-/// Muscles per arm, in order SF, SE, EF, EE, BF, BE (PROTOCOL §1.2).
+/// Muscles per arm, in order SF, SE, EF, EE, BF, BE (docs/protocol.md §1.2).
 pub const MUSCLES_PER_ARM: usize = 6;
 
 /// Which task a rollout ran.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Task {
-    /// Point-to-point reach to one of eight targets (PROTOCOL §3).
+    /// Point-to-point reach to one of eight targets (docs/protocol.md §3).
     Reach,
-    /// Posture hold under random endpoint forces (PROTOCOL §3).
+    /// Posture hold under random endpoint forces (docs/protocol.md §3).
     Hold,
 }
 
@@ -54,7 +55,8 @@ pub struct TrialLayout {
     pub rest_start_m: Vec<[f64; 2]>,
 }
 
-/// Contribution taps of the two hemispheres, for the contralaterality index (PROTOCOL §2, §5).
+/// Contribution taps of the two hemispheres, for the contralaterality index (docs/protocol.md §2,
+/// §5).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Taps {
     /// v_L = W_L h_L per step and trial, length T·B, index `t·B + b`, 12 muscles in u's order.

@@ -1,6 +1,6 @@
-//! The closed loop of PROTOCOL.md §1–§3, shared by training and evaluation: at every step t the
-//! controller reads x(t) from the delayed senses, emits u(t), motor noise makes ũ(t), and the plant
-//! moves from s_t to s_{t+1} under the trial's endpoint loads.
+//! The closed loop of docs/protocol.md §1–§3, shared by training and evaluation: at every step t
+//! the controller reads x(t) from the delayed senses, emits u(t), motor noise makes ũ(t), and the
+//! plant moves from s_t to s_{t+1} under the trial's endpoint loads.
 //!
 //! Training runs it with gradients ([`Gradients::Truncated`]: the controller's recurrent state, and
 //! with `truncate = "all"` also the plant and the sensory buffers, detached every
@@ -11,7 +11,7 @@
 //! positive), then motor noise ε (B × 12, row-major). The trial's loads were drawn when the trial
 //! was made. Rollouts that start from equal generator states and have the same batch and length
 //! therefore see the same noise whatever the controller, lesion or condition (common random
-//! numbers, PROTOCOL §5).
+//! numbers, docs/protocol.md §5).
 
 use candle_core::{Result as CandleResult, Tensor};
 use controllers::{apply_motor_noise, draw_motor_noise, Controller, Lesion};

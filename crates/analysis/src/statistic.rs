@@ -1,4 +1,4 @@
-//! Statistics of PROTOCOL.md §6: the two-sided paired Wilcoxon signed-rank test under the
+//! Statistics of docs/protocol.md §6: the two-sided paired Wilcoxon signed-rank test under the
 //! project's method rule, Bonferroni correction, mean and sample standard deviation.
 //!
 //! The Wilcoxon test is written here (no external statistics crate), from the textbook definition,
@@ -7,7 +7,7 @@
 
 use crate::error::StatError;
 
-/// Largest number of pairs for which the exact null distribution is used (PROTOCOL §6).
+/// Largest number of pairs for which the exact null distribution is used (docs/protocol.md §6).
 pub const WILCOXON_EXACT_MAX_N: usize = 50;
 
 /// How a Wilcoxon p-value was computed.
@@ -34,7 +34,7 @@ pub struct Wilcoxon {
     pub method: WilcoxonMethod,
 }
 
-/// Two-sided paired Wilcoxon signed-rank test of d = x − y (PROTOCOL §6).
+/// Two-sided paired Wilcoxon signed-rank test of d = x − y (docs/protocol.md §6).
 ///
 /// Method rule: when n ≤ [`WILCOXON_EXACT_MAX_N`] and the |d| have no ties and no d is zero, the
 /// exact null distribution of R+ (each of the 2ⁿ sign patterns equally likely) gives

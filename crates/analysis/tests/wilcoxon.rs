@@ -1,4 +1,5 @@
-//! The paired Wilcoxon signed-rank test against SciPy's p-values under PROTOCOL §6's method rule.
+//! The paired Wilcoxon signed-rank test against SciPy's p-values under docs/protocol.md §6's method
+//! rule.
 //!
 //! Reads the file named by `GOLDEN_WILCOXON`, else `tests/data/wilcoxon_scipy.json` in this crate (a
 //! copy of SciPy's output; `tests/data/README.md` says how it was produced). Fails on a missing file or zero cases.

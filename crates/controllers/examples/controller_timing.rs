@@ -1,5 +1,5 @@
 //! Times 100 controller steps forward + backward at B = 128 in f32 for each model (the shape
-//! of half a training update: PROTOCOL.md §3 runs 200 steps per update), with the recurrent
+//! of half a training update: docs/protocol.md §3 runs 200 steps per update), with the recurrent
 //! state detached every 10 steps as in training and a loss of mean u² (the energy term).
 //!
 //! Run on one thread for comparable numbers:

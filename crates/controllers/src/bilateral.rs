@@ -1,5 +1,5 @@
-//! The bilateral controllers (PROTOCOL.md §2): two GRUs of 64 units (left L, right R), both fed
-//! x(t), and the shared readout u = σ(W_L h_L + W_R h_R + b). With the channel
+//! The bilateral controllers (docs/protocol.md §2): two GRUs of 64 units (left L, right R), both
+//! fed x(t), and the shared readout u = σ(W_L h_L + W_R h_R + b). With the channel
 //! ([`ModelSpec::BilateralCc`]) each GRU's input is [x(t); c(t)], with
 //! c_L(t) = W_{R→L} h_R(t − ℓ) and c_R(t) = W_{L→R} h_L(t − ℓ), ℓ = max(δ, 1)
 //! (see [`crate::channel`]); without it ([`ModelSpec::Bilateral`]) the input is x(t) alone.

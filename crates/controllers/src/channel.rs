@@ -1,4 +1,4 @@
-//! The delayed communication channel between the hemispheres (PROTOCOL.md §2, "Bilateral w/
+//! The delayed communication channel between the hemispheres (docs/protocol.md §2, "Bilateral w/
 //! CC"): a [`DelayLine`] of each hemisphere's recent hidden states and the bias-free learned maps
 //! W_{R→L}, W_{L→R} of the [`Channel`].
 //!

@@ -1,4 +1,4 @@
-//! Seeded initialisers (PROTOCOL.md §2 "Init", MotorNet's GRU policy), drawn on the CPU in f64
+//! Seeded initialisers (docs/protocol.md §2 "Init", MotorNet's GRU policy), drawn on the CPU in f64
 //! from a caller-owned [`ChaCha8Rng`] and only then turned into tensors of the model's dtype.
 //!
 //! Draw order (part of the reproducibility contract): every initialiser consumes the generator

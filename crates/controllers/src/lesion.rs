@@ -1,4 +1,4 @@
-//! Hemisphere lesions for evaluation (PROTOCOL.md §2, "Lesion").
+//! Hemisphere lesions for evaluation (docs/protocol.md §2, "Lesion").
 //!
 //! A lesion is a runtime mask, not a change to the weights: lesioning L multiplies by zero both
 //! L's outgoing communication (the message W_{L→R} h_L reaching R) and L's motor contribution

@@ -1,4 +1,4 @@
-//! The controller zoo of PROTOCOL.md §2: a monolithic GRU and two bilateral GRU controllers,
+//! The controller zoo of docs/protocol.md §2: a monolithic GRU and two bilateral GRU controllers,
 //! with and without a delayed learned communication channel, behind one [`Controller`] trait.
 //!
 //! - [`build`] makes any of them from a [`ModelSpec`], initialised from a seeded

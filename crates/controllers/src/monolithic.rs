@@ -1,4 +1,4 @@
-//! The monolithic controller (PROTOCOL.md §2): one GRU of 128 units fed x(t), readout
+//! The monolithic controller (docs/protocol.md §2): one GRU of 128 units fed x(t), readout
 //! u = σ(W h + b). It has no hemispheres, so lesions other than `none` and contribution taps
 //! are rejected with typed errors.
 

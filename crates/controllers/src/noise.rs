@@ -1,4 +1,4 @@
-//! Signal-dependent motor noise (PROTOCOL.md §2): ũ_i = clip(u_i (1 + k ε_i), 0, 1),
+//! Signal-dependent motor noise (docs/protocol.md §2): ũ_i = clip(u_i (1 + k ε_i), 0, 1),
 //! ε ~ N(0, 1) i.i.d., applied after the sigmoid in training and evaluation; ũ drives the plant.
 //!
 //! The draws are separate from their use so that evaluation can reuse the same ε across lesions

@@ -1,4 +1,4 @@
-//! The motor readout u = σ(Σ_k W_k h_k + b) (PROTOCOL.md §2): one bias-free weight per hidden
+//! The motor readout u = σ(Σ_k W_k h_k + b) (docs/protocol.md §2): one bias-free weight per hidden
 //! state (one for the monolithic model, W_L and W_R for the bilateral ones) and a single shared
 //! bias b. u is ordered [left arm's 6 muscles, right arm's 6 muscles].
 

@@ -1,5 +1,5 @@
-//! Which controller to build ([`ModelSpec`]), the architecture constants of PROTOCOL.md §2, and
-//! [`build`].
+//! Which controller to build ([`ModelSpec`]), the architecture constants of docs/protocol.md §2,
+//! and [`build`].
 
 use std::fmt;
 
@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::monolithic::Monolithic;
 use crate::Controller;
 
-/// Number of sensory inputs x(t) (PROTOCOL.md §1.6: goals 4, vision 4, proprioception 24,
+/// Number of sensory inputs x(t) (docs/protocol.md §1.6: goals 4, vision 4, proprioception 24,
 /// context 2).
 pub const SENSORY_INPUTS: usize = 34;
 /// Muscles per arm (MotorNet `RigidTendonArm26`).
@@ -42,7 +42,7 @@ pub enum Kernels {
     Reference,
 }
 
-/// The three controller families of PROTOCOL.md §2.
+/// The three controller families of docs/protocol.md §2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ModelSpec {
     /// One GRU of 128 units, u = σ(W h + b).
@@ -131,7 +131,7 @@ impl fmt::Display for ModelSpec {
     }
 }
 
-/// Builds and initialises a controller (PROTOCOL.md §2 init), drawing every initial value from
+/// Builds and initialises a controller (docs/protocol.md §2 init), drawing every initial value from
 /// `rng` in the documented parameter order (see [`crate::Parameters`]).
 ///
 /// `inputs` is the sensory input width ([`SENSORY_INPUTS`] = 34 in this project).

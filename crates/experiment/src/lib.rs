@@ -1,4 +1,4 @@
-//! The run configuration of PROTOCOL.md (every key, its default and allowed range), run ids,
+//! The run configuration of docs/protocol.md (every key, its default and allowed range), run ids,
 //! sweep files, the run's seeded generators, and a run's directory layout with atomic writes. Shared by `trainer` (which trains a run) and `analysis` (which must know which runs
 //! a sweep expects), so neither owns the other's vocabulary.
 

@@ -1,6 +1,6 @@
 //! The run's random generators: one ChaCha8 stream per purpose, all derived from the run's `seed`,
-//! and their saveable state (PROTOCOL.md §3: every draw comes from seeded generators owned by the
-//! run and saved in its checkpoint).
+//! and their saveable state (docs/protocol.md §3: every draw comes from seeded generators owned by
+//! the run and saved in its checkpoint).
 //!
 //! Streams separate purposes so that, e.g., the validation and evaluation draws depend only on the
 //! seed, never on how many numbers training consumed, the model, λ, k or δ (paired tests compare
@@ -21,7 +21,8 @@ pub enum RngStream {
     ValidationReach = 2,
     /// The fixed validation hold set's forces and noise.
     ValidationHold = 3,
-    /// The evaluation reach rollouts' noise (PROTOCOL §5), shared by every condition and lesion.
+    /// The evaluation reach rollouts' noise (docs/protocol.md §5), shared by every condition and
+    /// lesion.
     EvaluationReach = 4,
     /// The evaluation hold rollouts' forces (standard normal, scaled by each condition's σ) and
     /// noise, shared by every condition and lesion.

@@ -1,5 +1,5 @@
 //! The configs shipped in `configs/` parse, hold what their names promise, and the paper sweep is the
-//! study's 960 distinct runs (PROTOCOL.md §4).
+//! study's 960 distinct runs (docs/protocol.md §4).
 
 use std::collections::BTreeSet;
 use std::path::PathBuf;

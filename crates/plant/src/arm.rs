@@ -1,5 +1,5 @@
 //! One arm: MotorNet's `RigidTendonArm26` effector, composing the skeleton, the muscle geometry
-//! and the muscles, and owning the integrator (PROTOCOL.md §1.4).
+//! and the muscles, and owning the integrator (docs/protocol.md §1.4).
 
 use std::sync::Arc;
 
@@ -219,7 +219,7 @@ impl ArmState {
     }
 }
 
-/// Reset to the joint state `joint` (PROTOCOL §1.4): the joint state as given (including a
+/// Reset to the joint state `joint` (docs/protocol.md §1.4): the joint state as given (including a
 /// non-zero velocity), the geometry (and musculotendon velocity) from it, activation a_min and the
 /// muscle forces of that geometry. Builds the constants for the joint's dtype and device; the
 /// state takes the [`StepPath::Fused`] path.
@@ -281,8 +281,8 @@ pub fn reset_using(
     })
 }
 
-/// One step of dt of N arms (PROTOCOL §1.4), from `state` under `excitation` (N, 6, in [0, 1];
-/// clipped to [a_min, 1]) and the endpoint load `load_n` (N, 2) in the arm's own frame (N).
+/// One step of dt of N arms (docs/protocol.md §1.4), from `state` under `excitation` (N, 6, in [0,
+/// 1]; clipped to [a_min, 1]) and the endpoint load `load_n` (N, 2) in the arm's own frame (N).
 ///
 /// Stages, in this order (the order matters for the match with MotorNet):
 /// 1. activation rate ȧ from the current activation and the clipped excitation;

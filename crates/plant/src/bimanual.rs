@@ -1,4 +1,4 @@
-//! Two mirrored arms in one world (PROTOCOL.md §1.5), simulated as one batch of 2B rows.
+//! Two mirrored arms in one world (docs/protocol.md §1.5), simulated as one batch of 2B rows.
 //!
 //! Rows 0..B are the left arm, each in its own mirrored frame; rows B..2B are the right arm.
 //! Both run the same dynamics in their own frames, so every operation of a step runs once for

@@ -1,4 +1,4 @@
-//! Muscle paths of PROTOCOL.md §1.2 (MotorNet's `RigidTendonArm26` polynomial geometry):
+//! Muscle paths of docs/protocol.md §1.2 (MotorNet's `RigidTendonArm26` polynomial geometry):
 //! musculotendon lengths, velocities and moment arms from the joint state.
 //!
 //! With φ = θ − (π/2, 0), for muscle i and joint j:

@@ -1,4 +1,4 @@
-//! The bimanual musculoskeletal plant of PROTOCOL.md §1 as differentiable candle operations.
+//! The bimanual musculoskeletal plant of docs/protocol.md §1 as differentiable candle operations.
 //!
 //! Two MotorNet `RigidTendonArm26` arms (two-link skeleton, six rigid-tendon Hill muscles,
 //! explicit Euler at dt = 0.01 s), simulated as one batch of 2B rows so every operation of a

@@ -1,4 +1,4 @@
-//! The rigid-tendon Hill muscle of PROTOCOL.md §1.3 (MotorNet's `RigidTendonHillMuscle`,
+//! The rigid-tendon Hill muscle of docs/protocol.md §1.3 (MotorNet's `RigidTendonHillMuscle`,
 //! after Kistemaker, Wong & Gribble 2010): first-order activation dynamics and the force of the
 //! contractile and parallel elastic elements.
 //!
@@ -119,7 +119,7 @@ pub fn next_activation(activation: &Tensor, rate: &Tensor) -> Result<Tensor> {
 }
 
 /// The muscle state for activation `activation` at musculotendon length `mt_length_m` (m) and
-/// velocity `mt_velocity_m_s` (m/s), all (N, 6), per PROTOCOL §1.3 (formulas at
+/// velocity `mt_velocity_m_s` (m/s), all (N, 6), per docs/protocol.md §1.3 (formulas at
 /// [`contraction_reference`]).
 ///
 /// On the CPU in f32 or f64 this runs the fused kernel of `muscle_fused` (one custom op forward
@@ -160,7 +160,7 @@ pub fn contraction(
 }
 
 /// The muscle state for activation `activation` at musculotendon length `mt_length_m` (m) and
-/// velocity `mt_velocity_m_s` (m/s), all (N, 6), per PROTOCOL §1.3, as composed tensor
+/// velocity `mt_velocity_m_s` (m/s), all (N, 6), per docs/protocol.md §1.3, as composed tensor
 /// operations (the readable reference of the fused kernel, used off the CPU):
 ///
 /// len = max(ℓ − l_se, 0), len_n = len / l_ce, vel_n = v / v_max,
@@ -342,7 +342,7 @@ mod tests {
         let m = contraction(&c, &row([a; MUSCLES]), &mt_length_at(1.0), &vel).unwrap();
         let want = (-0.2 * a * 0.41 + a * 5.2) / 5.4;
         assert!(vec(&m.active).iter().all(|f| (f - want).abs() < 1e-12));
-        // Lengthening at +0.1 v_max: d0 = a (1 + 0.41) / 5.2, p's as in PROTOCOL §1.3.
+        // Lengthening at +0.1 v_max: d0 = a (1 + 0.41) / 5.2, p's as in docs/protocol.md §1.3.
         let vel = row(std::array::from_fn(|i| 0.1 * v_max[i]));
         let m = contraction(&c, &row([a; MUSCLES]), &mt_length_at(1.0), &vel).unwrap();
         let (fa, d0) = (a, a * 1.41 / 5.2);

@@ -65,10 +65,10 @@ const INV_V_MAX: [f64; MUSCLES] = {
 /// 1 / 0.66² of the force–length parabola (1).
 const INV_FL_WIDTH_SQ: f64 = 1.0 / (FL_WIDTH * FL_WIDTH);
 
-/// The Hill model of PROTOCOL §1.3 for muscle `m` at activation `a`, musculotendon length `l`
-/// (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand), on one value
-/// or on [`crate::lanes::LANES`] values of the same muscle at once (the same IEEE operations per
-/// lane). Every branch is a select of both sides.
+/// The Hill model of docs/protocol.md §1.3 for muscle `m` at activation `a`, musculotendon length
+/// `l` (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand), on one
+/// value or on [`crate::lanes::LANES`] values of the same muscle at once (the same IEEE operations
+/// per lane). Every branch is a select of both sides.
 #[inline(always)]
 pub(crate) fn element<T: Num>(m: usize, a: T, l: T, v: T) -> Element<T> {
     let c = T::splat;

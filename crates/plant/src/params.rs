@@ -1,9 +1,10 @@
-//! The published constants of the plant (PROTOCOL.md §1), each named once with its unit and source.
+//! The published constants of the plant (docs/protocol.md §1), each named once with its unit and
+//! source.
 //!
 //! Sources: "MotorNet" is MotorNet 0.3.0's `RigidTendonArm26` / `RigidTendonHillMuscle`
 //! (Codol et al. 2024), whose muscle model follows Kistemaker, Wong & Gribble (2010),
 //! J Neurophysiol 104:2985; "paper" is the study this project reproduces; "choice" is a
-//! documented project choice of PROTOCOL.md. Muscle order everywhere: pectoralis (SF),
+//! documented project choice of docs/protocol.md. Muscle order everywhere: pectoralis (SF),
 //! deltoid (SE), brachioradialis (EF), triceps lateral (EE), biceps (BF), triceps long (BE).
 
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
@@ -15,7 +16,7 @@ pub const JOINTS: usize = 2;
 
 // ---------------------------------------------------------------- integration
 
-/// Integration time step (s); explicit Euler, one ministep (MotorNet default, PROTOCOL §1).
+/// Integration time step (s); explicit Euler, one ministep (MotorNet default, docs/protocol.md §1).
 pub const DT_S: f64 = 0.01;
 
 // ---------------------------------------------------------------- skeleton (§1.1, MotorNet)

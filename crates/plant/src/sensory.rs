@@ -1,4 +1,4 @@
-//! Delayed sensory input shared by both hemispheres (PROTOCOL.md §1.6).
+//! Delayed sensory input shared by both hemispheres (docs/protocol.md §1.6).
 //!
 //! x(t), 34 values per trial in this order:
 //! goal_L (2), goal_R (2) (world target of each hand);

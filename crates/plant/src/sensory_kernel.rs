@@ -22,7 +22,7 @@ use crate::params::MUSCLES;
 
 /// Columns of a sample: hands (4), then per arm lengths and velocities (2 · 2 · 6).
 pub(crate) const SAMPLE_COLUMNS: usize = 4 + 4 * MUSCLES;
-/// Columns of x (PROTOCOL §1.6): goals (4), sample (28), context (2).
+/// Columns of x (docs/protocol.md §1.6): goals (4), sample (28), context (2).
 const X_COLUMNS: usize = 4 + SAMPLE_COLUMNS + 2;
 /// The first sensed column of x.
 const SENSED_START: usize = 4;

@@ -1,4 +1,4 @@
-//! The two-link planar skeleton of PROTOCOL.md §1.1 (MotorNet's `TwoDofArm`): rigid-body
+//! The two-link planar skeleton of docs/protocol.md §1.1 (MotorNet's `TwoDofArm`): rigid-body
 //! dynamics, joint limits, explicit Euler integration and the hand's forward kinematics.
 //!
 //! The skeleton knows joint angles, joint torques and endpoint forces; it never sees a muscle.
@@ -224,8 +224,8 @@ pub fn acceleration(
     Ok(adj_rhs.broadcast_div(&det)?)
 }
 
-/// One explicit Euler step with joint limits (PROTOCOL §1.1), from `joint` and its acceleration
-/// `acceleration_rad_s2` (N, 2):
+/// One explicit Euler step with joint limits (docs/protocol.md §1.1), from `joint` and its
+/// acceleration `acceleration_rad_s2` (N, 2):
 ///
 /// 1. ω' = ω + α dt, θ' = θ + ω dt (the *old* velocity);
 /// 2. ω' clipped to ±[`JOINT_VELOCITY_LIMIT_RAD_S`];

@@ -1,6 +1,6 @@
 //! The arithmetic of one fused arm step for one row, forward and reverse, in f64.
 //!
-//! This is [`crate::arm::step`] (PROTOCOL.md §1.4) written out per arm instead of as tensor
+//! This is [`crate::arm::step`] (docs/protocol.md §1.4) written out per arm instead of as tensor
 //! operations: [`forward`] records every intermediate value in a [`Tape`], [`backward`] replays the
 //! chain rule through it by hand (reverse mode). The custom op of `step_fused` calls both over the
 //! rows of a batch. Formulas, branch conditions and gradient conventions at the kinks are those of

@@ -1,4 +1,4 @@
-//! The reach and hold trials of PROTOCOL.md §3 and §5, one definition shared by training,
+//! The reach and hold trials of docs/protocol.md §3 and §5, one definition shared by training,
 //! validation and evaluation.
 //!
 //! A batch of B trials (B even): trials 0..B/2 have the left hand active, B/2..B the right.

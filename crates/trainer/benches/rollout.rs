@@ -11,8 +11,8 @@
 //! - `closed loop`: [`analysis::rollout::run`] on the 256-trial reach evaluation set
 //!   (100 steps), `record_details = false`;
 //! - `evaluate_run`: the whole evaluation of a run ([`analysis::evaluate::evaluate_run`]: every
-//!   condition × lesion rollout of PROTOCOL §5 with details, records and trajectory rows), as
-//!   trials per second summed over its rollouts.
+//!   condition × lesion rollout of docs/protocol.md §5 with details, records and trajectory rows),
+//!   as trials per second summed over its rollouts.
 //!
 //! After one untimed warm-up of each it prints every repeat and the medians, the line
 //! `model=… delay=… threads=… trials_per_s=<median closed loop> eval_trials_per_s=<median

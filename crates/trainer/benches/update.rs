@@ -1,5 +1,5 @@
-//! Time of one training update (PROTOCOL.md §3) at the protocol's full size, the counterpart of
-//! `../shared/anchors/torch_reference.py` and `jax_reference.py` (issue 7).
+//! Time of one training update (docs/protocol.md §3) at the protocol's full size, the counterpart
+//! of `../shared/anchors/torch_reference.py` and `jax_reference.py` (issue 7).
 //!
 //! ```text
 //! cargo bench -p trainer --bench update -- --model M --delay D --updates N --threads T

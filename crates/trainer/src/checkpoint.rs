@@ -76,7 +76,7 @@ pub struct CurvePoint {
     pub val_hold_loss: f64,
     /// L_reach + L_hold on the validation set (what early stopping watches).
     pub val_loss: f64,
-    /// SR of PROTOCOL §5 on the validation set.
+    /// SR of docs/protocol.md §5 on the validation set.
     pub val_success_rate: f64,
     /// Energy E on the validation set, mean of the reach and hold rollouts.
     pub energy: f64,

@@ -1,4 +1,4 @@
-//! Early stopping on the validation loss (PROTOCOL.md §3).
+//! Early stopping on the validation loss (docs/protocol.md §3).
 //!
 //! Best parameters are those with the lowest validation loss so far. Patience counts validations
 //! since the loss last fell below 0.99 × the loss at the previous reset; training stops when the

@@ -1,4 +1,4 @@
-//! Training of one run (PROTOCOL.md §3): losses, truncated BPTT, Adam with clipping, early
+//! Training of one run (docs/protocol.md §3): losses, truncated BPTT, Adam with clipping, early
 //! stopping, checkpoints and resume. The binary (`main.rs`) is the thin entry point that joins
 //! this with `analysis` and writes each run's results.
 

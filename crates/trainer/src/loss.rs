@@ -1,4 +1,4 @@
-//! The task losses of PROTOCOL.md §3, on a whole recorded trial (stacked over steps).
+//! The task losses of docs/protocol.md §3, on a whole recorded trial (stacked over steps).
 //!
 //! With T steps, B trials, p the active hand, r the resting hand (world frame, m):
 //! - positional term: (1/T) Σ_t mean_b (‖p − target‖ + w_rest ‖r − start_rest‖), distances
@@ -138,8 +138,8 @@ pub struct LossWeights {
     pub rest_hand_weight: f64,
 }
 
-/// The loss of one recorded trial batch (PROTOCOL §3). `active`, `rest`: (T, B, 2) world hand
-/// positions over s_1 … s_T; `goal`, `rest_goal`: (B, 2); `commands`: (T, B, 12) before noise.
+/// The loss of one recorded trial batch (docs/protocol.md §3). `active`, `rest`: (T, B, 2) world
+/// hand positions over s_1 … s_T; `goal`, `rest_goal`: (B, 2); `commands`: (T, B, 12) before noise.
 ///
 /// # Errors
 /// Shape mismatches.

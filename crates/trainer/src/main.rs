@@ -25,7 +25,7 @@ const EMBEDDED_ORIGIN: &str = "the embedded default config (configs/smoke.toml)"
 #[command(
     name = "trainer",
     version,
-    about = "Train and evaluate bilateral and monolithic motor controllers (PROTOCOL.md).",
+    about = "Train and evaluate bilateral and monolithic motor controllers (docs/protocol.md).",
     args_conflicts_with_subcommands = true
 )]
 struct Cli {

@@ -1,4 +1,4 @@
-//! Adam and global-norm gradient clipping, as PyTorch defines them (PROTOCOL.md §3).
+//! Adam and global-norm gradient clipping, as PyTorch defines them (docs/protocol.md §3).
 //!
 //! Written here rather than taken from `candle_nn::AdamW` because a resumed run must restore the
 //! moment estimates, which candle keeps private. With the same gradients it computes what
@@ -6,11 +6,11 @@
 
 use candle_core::{Result, Tensor, Var};
 
-/// Learning rate of Adam (PROTOCOL §3, **[paper]**).
+/// Learning rate of Adam (docs/protocol.md §3, **[paper]**).
 pub const LEARNING_RATE: f64 = 1e-3;
-/// Adam's β1 and β2 (PROTOCOL §3).
+/// Adam's β1 and β2 (docs/protocol.md §3).
 pub const BETAS: (f64, f64) = (0.9, 0.999);
-/// Adam's ε, added to √v̂ (PROTOCOL §3).
+/// Adam's ε, added to √v̂ (docs/protocol.md §3).
 pub const EPSILON: f64 = 1e-8;
 /// Added to the gradient norm in the clipping scale, as `torch.nn.utils.clip_grad_norm_` does.
 pub const CLIP_NORM_EPSILON: f64 = 1e-6;

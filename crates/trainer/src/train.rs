@@ -1,7 +1,7 @@
-//! The training loop of PROTOCOL.md §3: one update = one reach batch + one hold batch through the
-//! closed loop with 10-step truncated BPTT, gradients accumulated over both, global-norm clipping,
-//! one Adam step; validation on a fixed set every `validate_every` updates (and at update 0),
-//! early stopping, best parameters kept, non-finite losses or gradients stop the run as
+//! The training loop of docs/protocol.md §3: one update = one reach batch + one hold batch through
+//! the closed loop with 10-step truncated BPTT, gradients accumulated over both, global-norm
+//! clipping, one Adam step; validation on a fixed set every `validate_every` updates (and at update
+//! 0), early stopping, best parameters kept, non-finite losses or gradients stop the run as
 //! `diverged`.
 
 use std::time::Instant;

@@ -1,7 +1,7 @@
 //! The sweep proofs of issue 6, run against the `trainer` binary itself:
 //!
 //! 1. `sweep --list` of the paper sweep (configs/sweeps/paper.toml) prints exactly the 960 runs of
-//!    PROTOCOL.md §4 on stdout, one line each, with distinct run ids, and nothing else there; the set
+//!    docs/protocol.md §4 on stdout, one line each, with distinct run ids, and nothing else there; the set
 //!    of settings is compared with the grid written out by hand below.
 //! 2. `sweep --index N` trains the run named on the N-th `--list` line (and nothing else), and an index
 //!    past the end is refused; `sweep --status` says of each run what a start would do with it
@@ -148,7 +148,7 @@ fn paper_sweep_lists_960_distinct_runs_on_stdout_only() {
     assert_eq!(
         lines.len(),
         960,
-        "PROTOCOL.md §4: 4 λ × 4 k × 10 seeds × 6 variants"
+        "docs/protocol.md §4: 4 λ × 4 k × 10 seeds × 6 variants"
     );
     for (i, line) in lines.iter().enumerate() {
         assert_eq!(line.index, i, "lines are numbered 0.. in order");
@@ -156,7 +156,8 @@ fn paper_sweep_lists_960_distinct_runs_on_stdout_only() {
     let ids: BTreeSet<&str> = lines.iter().map(|l| l.run_id.as_str()).collect();
     assert_eq!(ids.len(), 960, "run ids are distinct");
 
-    // The grid of PROTOCOL.md §4, written out independently of the sweep file (TOML spellings).
+    // The grid of docs/protocol.md §4, written out independently of the sweep file (TOML
+    // spellings).
     let variants: [(&str, Option<u32>); 6] = [
         ("monolithic", None),
         ("bilateral", None),

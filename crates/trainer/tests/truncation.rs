@@ -1,4 +1,4 @@
-//! Truncated BPTT (PROTOCOL.md §3) against an independent computation.
+//! Truncated BPTT (docs/protocol.md §3) against an independent computation.
 //!
 //! The gradient the training path computes (the closed loop of `analysis::rollout` with
 //! `Gradients::Truncated`, the task loss, one backward) must equal central finite differences of

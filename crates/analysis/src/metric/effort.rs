@@ -5,12 +5,12 @@ use crate::error::MetricError;
 use crate::record::{RolloutRecord, COMMAND_DIM, MUSCLES_PER_ARM};
 
 /// Antagonist pairs within one arm's 6 muscles (SF, SE, EF, EE, BF, BE): (SF, SE), (EF, EE),
-/// (BF, BE) [choice, PROTOCOL §5].
+/// (BF, BE) [choice, docs/protocol.md §5].
 pub const ANTAGONIST_PAIRS: [(usize, usize); 3] = [(0, 1), (2, 3), (4, 5)];
 
 /// Energetic cost of one rollout (dimensionless, excitation²): (1/BT) Σ_b Σ_t Σ_{i=1..12} u_i²,
-/// the sum over the 12 muscles, mean over steps and trials [paper, PROTOCOL §5]. A metrics row
-/// averages this over its reach and its hold rollout.
+/// the sum over the 12 muscles, mean over steps and trials [paper, docs/protocol.md §5]. A metrics
+/// row averages this over its reach and its hold rollout.
 ///
 /// # Errors
 /// Record shape errors.
@@ -40,7 +40,7 @@ pub fn cci_of_command(u: &[f64; COMMAND_DIM]) -> f64 {
 
 /// Co-contraction index CCI (0..1): [`cci_of_command`] averaged over the 6 pairs, the steps and the
 /// trials of all the given rollouts, pooled (a metrics row passes its reach and its hold rollout;
-/// with equal T·B this is the mean of the two rollouts' CCIs) [choice, PROTOCOL §5].
+/// with equal T·B this is the mean of the two rollouts' CCIs) [choice, docs/protocol.md §5].
 /// `None` for an empty list.
 ///
 /// # Errors

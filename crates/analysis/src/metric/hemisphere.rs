@@ -1,13 +1,13 @@
 //! Hemispheric indices: the contralaterality index CI from the contribution taps, the per-arm
-//! error e_arm and the double-dissociation index DDI from lesions (PROTOCOL §5).
+//! error e_arm and the double-dissociation index DDI from lesions (docs/protocol.md §5).
 
 use super::{distance, expect_task, side_mean, PerSide, RATIO_EPS};
 use crate::error::MetricError;
 use crate::record::{RolloutRecord, Task, COMMAND_DIM, MUSCLES_PER_ARM};
 
-/// Reach-error scale of e_arm (m): e_final is divided by it [choice, PROTOCOL §5].
+/// Reach-error scale of e_arm (m): e_final is divided by it [choice, docs/protocol.md §5].
 pub const E_ARM_REACH_SCALE_M: f64 = 0.02;
-/// Hold-error scale of e_arm (m): e_hold is divided by it [choice, PROTOCOL §5].
+/// Hold-error scale of e_arm (m): e_hold is divided by it [choice, docs/protocol.md §5].
 pub const E_ARM_HOLD_SCALE_M: f64 = 0.005;
 
 /// (C − I) / (C + I + 1e−8) of pooled mean contributions.
@@ -59,8 +59,8 @@ pub fn contralaterality_index(records: &[&RolloutRecord]) -> Result<Option<f64>,
 /// Per-arm error e_arm (dimensionless) of one lesion condition: for each arm,
 /// ½ (e_final / 0.02 m + e_hold / 0.005 m), with e_final the mean final reach error ‖p(s_T) −
 /// target‖ over the reach trials where that arm is active, and e_hold the mean over s_1 … s_T of
-/// ‖p − start‖ over the hold trials where it is active [choice, PROTOCOL §5]. `None` for an arm
-/// with no active trial in either rollout.
+/// ‖p − start‖ over the hold trials where it is active [choice, docs/protocol.md §5]. `None` for an
+/// arm with no active trial in either rollout.
 ///
 /// # Errors
 /// [`MetricError::WrongTask`] unless `reach` is a reach and `hold` a hold rollout; shape errors.
@@ -92,7 +92,7 @@ pub fn arm_error(reach: &RolloutRecord, hold: &RolloutRecord) -> Result<PerSide,
 }
 
 /// Double-dissociation index DDI (−1..1) from the e_arm of the unlesioned and the two lesioned
-/// conditions [choice, PROTOCOL §5]:
+/// conditions [choice, docs/protocol.md §5]:
 /// Δ^L_contra = e_R(left) − e_R(none), Δ^L_ipsi = e_L(left) − e_L(none),
 /// DDI_L = (Δ_contra − Δ_ipsi)/(|Δ_contra| + |Δ_ipsi| + 1e−8); DDI_R mirrored (lesion `right`,
 /// contra = the left arm); DDI = (DDI_L + DDI_R)/2. `None` if any e_arm is undefined.

@@ -1,4 +1,5 @@
-//! Kinematic metrics of the active and the resting hand (PROTOCOL §5), averaged over trials.
+//! Kinematic metrics of the active and the resting hand (docs/protocol.md §5), averaged over
+//! trials.
 
 use super::{distance, expect_task, mean, planar_variance, trial_series, MOVEMENT_VARIANCE_SCALE};
 use crate::error::MetricError;
@@ -28,7 +29,7 @@ pub fn distance_to_line_m(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 
 /// Trajectory error (m): the perpendicular distance of the active hand from the infinite line
 /// through its start and its target, mean over the samples s_1 … s_T of a trial, then over all
-/// reach trials [choice: line, all samples; PROTOCOL §5].
+/// reach trials [choice: line, all samples; docs/protocol.md §5].
 ///
 /// # Errors
 /// [`MetricError::DegenerateLine`] if a trial's target is at its start;

@@ -1,4 +1,4 @@
-//! The metrics of PROTOCOL.md §5, each a small function of one or more [`RolloutRecord`]s.
+//! The metrics of docs/protocol.md §5, each a small function of one or more [`RolloutRecord`]s.
 //!
 //! Conventions: every variance is the population variance over the samples s_1 … s_T of a trial
 //! (divide by T); "final" is s_T; per-trial values are averaged over trials (or over a side's
@@ -18,9 +18,11 @@ pub mod success;
 use crate::error::MetricError;
 use crate::record::{RolloutRecord, Task};
 
-/// Reach success threshold on the final endpoint error ‖p(T) − target‖ (m) [paper, PROTOCOL §5].
+/// Reach success threshold on the final endpoint error ‖p(T) − target‖ (m) [paper,
+/// docs/protocol.md §5].
 pub const REACH_TOLERANCE_M: f64 = 0.02;
-/// Hold success threshold on Var_t(x) + Var_t(y) of the active hand (m²) [paper, PROTOCOL §5].
+/// Hold success threshold on Var_t(x) + Var_t(y) of the active hand (m²) [paper,
+/// docs/protocol.md §5].
 pub const HOLD_VARIANCE_THRESHOLD_M2: f64 = 2.5e-5;
 /// Default `movement_variance_scale` multiplying Var_t(vx) + Var_t(vy) (dimensionless) [paper, §5].
 pub const MOVEMENT_VARIANCE_SCALE: f64 = 0.1;

@@ -1,4 +1,4 @@
-//! Success rates per side and the factorised success rate SR (PROTOCOL §5).
+//! Success rates per side and the factorised success rate SR (docs/protocol.md §5).
 
 use super::{
     distance, expect_task, planar_variance, side_mean, trial_series, PerSide,
@@ -45,8 +45,9 @@ pub fn hold_success_rate_per_side(rec: &RolloutRecord) -> Result<PerSide, Metric
     })
 }
 
-/// SR = ½ (p_reach^L p_hold^R + p_reach^R p_hold^L) (0..1) [paper, PROTOCOL §5]: a left reach is
-/// paired with the right hand's hold and vice versa. `None` if any of the four rates is undefined.
+/// SR = ½ (p_reach^L p_hold^R + p_reach^R p_hold^L) (0..1) [paper, docs/protocol.md §5]: a left
+/// reach is paired with the right hand's hold and vice versa. `None` if any of the four rates is
+/// undefined.
 pub fn success_rate(reach: PerSide, hold: PerSide) -> Option<f64> {
     Some(0.5 * (reach.left? * hold.right? + reach.right? * hold.left?))
 }

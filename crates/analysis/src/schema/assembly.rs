@@ -1,4 +1,4 @@
-//! A run's `metrics.parquet` rows from its evaluation rollouts, by PROTOCOL §5's rules.
+//! A run's `metrics.parquet` rows from its evaluation rollouts, by docs/protocol.md §5's rules.
 
 use std::collections::BTreeMap;
 
@@ -83,7 +83,7 @@ fn finite(v: Option<f64>) -> Option<f64> {
 }
 
 /// Builds the run's rows, one per (condition, lesion) in [`Condition::ALL`] × [`Lesion::for_model`]
-/// order, by PROTOCOL §5:
+/// order, by docs/protocol.md §5:
 /// - reach columns (`p_reach_*`, `endpoint_error_m`, `trajectory_error_m`, `movement_variance`,
 ///   `rest_drift_reach_m`) from the row's reach rollout, hold columns (`p_hold_*`,
 ///   `hold_variance_m2`, `rest_drift_hold_m`) from its hold rollout, both under the row's lesion;
@@ -94,7 +94,7 @@ fn finite(v: Option<f64>) -> Option<f64> {
 ///   lesions) on the (`id`, `none`) row of bilateral models only, null elsewhere;
 /// - every undefined or non-finite value null.
 ///
-/// `movement_variance_scale` is the config's scale (PROTOCOL default 0.1).
+/// `movement_variance_scale` is the config's scale (docs/protocol.md default 0.1).
 ///
 /// # Errors
 /// [`AssemblyError::DelaySteps`] if `delay_steps` is set for a non-CC model or unset for

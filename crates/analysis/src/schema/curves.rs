@@ -14,8 +14,8 @@ use crate::error::SchemaError;
 /// One row of `curves.parquet`: columns `run_id, model, delay_steps, energy_lambda, noise_k, seed,
 /// update, train_reach_loss, train_hold_loss, val_reach_loss, val_hold_loss, val_loss,
 /// val_success_rate, energy, wall_seconds`. Losses are the un-normalised task losses (m per step
-/// plus the weighted terms, PROTOCOL §3); a column is null where the update has no such value
-/// (e.g. no training loss at update 0, no validation between validations).
+/// plus the weighted terms, docs/protocol.md §3); a column is null where the update has no such
+/// value (e.g. no training loss at update 0, no validation between validations).
 #[derive(Debug, Clone, PartialEq)]
 pub struct CurveRow {
     /// The run's identity columns (the file's first six).

@@ -1,5 +1,5 @@
 //! The Parquet outputs and their schemas: `metrics.parquet` (one row per run × condition ×
-//! lesion, PROTOCOL §5), `curves.parquet` (the trainer's learning curves) and
+//! lesion, docs/protocol.md §5), `curves.parquet` (the trainer's learning curves) and
 //! `trajectories.parquet` (hand paths for figures), with deterministic atomic writes and reads,
 //! and the assembly of a run's metrics rows from its rollout records.
 //!
@@ -39,9 +39,9 @@ pub use trajectories::{Hand, TrajectoryRow};
 
 /// The in-distribution reach radius (m) and hold force std (N), defined once in the plant crate.
 pub use plant::params::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
-/// Reach target radius of the `reach16` condition (m) [PROTOCOL §5].
+/// Reach target radius of the `reach16` condition (m) [docs/protocol.md §5].
 pub const REACH16_RADIUS_M: f64 = 0.16;
-/// Hold endpoint-force std of `hold1.5`, `hold2`, `hold4` (N) [PROTOCOL §5].
+/// Hold endpoint-force std of `hold1.5`, `hold2`, `hold4` (N) [docs/protocol.md §5].
 pub const HOLD_OOD_FORCE_STD_N: [f64; 3] = [1.5, 2.0, 4.0];
 
 pub use controllers::Lesion;
@@ -70,7 +70,7 @@ pub(crate) fn lesion_index(lesion: Lesion) -> usize {
         .expect("Lesion::ALL lists every lesion")
 }
 
-/// Evaluation condition, column `condition` (PROTOCOL §5).
+/// Evaluation condition, column `condition` (docs/protocol.md §5).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Condition {
     /// In distribution: reach radius 0.08 m, hold σ 0.5 N; both rollouts. `"id"`.

@@ -1,4 +1,4 @@
-//! The study's tables from many runs' `metrics.parquet` rows (PROTOCOL.md §6).
+//! The study's tables from many runs' `metrics.parquet` rows (docs/protocol.md §6).
 //!
 //! - [`table1`]: columns Bi w/ CC d>0 (per matched setting (λ, k, seed) the mean over the
 //!   δ ∈ {5, 10, 20} present; a setting with fewer is a flagged partial cell), Bi w/ CC d=0,
@@ -28,11 +28,11 @@ use crate::schema::MetricsRow;
 use crate::statistic::{bonferroni, mean, sample_sd, wilcoxon_signed_rank};
 use runs::Cell;
 
-/// Significance level on the Bonferroni-adjusted p-value (PROTOCOL §6).
+/// Significance level on the Bonferroni-adjusted p-value (docs/protocol.md §6).
 pub const SIGNIFICANCE_LEVEL: f64 = 0.05;
-/// The channel delays averaged into "Bi w/ CC, d>0" (steps) [paper, PROTOCOL §6].
+/// The channel delays averaged into "Bi w/ CC, d>0" (steps) [paper, docs/protocol.md §6].
 pub const POSITIVE_DELAYS: [usize; 3] = [5, 10, 20];
-/// All channel delays of the sweep (steps) [paper, PROTOCOL §2].
+/// All channel delays of the sweep (steps) [paper, docs/protocol.md §2].
 pub const ALL_DELAYS: [usize; 4] = [0, 5, 10, 20];
 
 /// A metric of the tables: its column name and how it is read from a row.
@@ -364,7 +364,7 @@ fn mark_best_mean(row: &mut [CellStats], higher_is_better: bool) {
     }
 }
 
-/// Table 1 (PROTOCOL §6): Bi w/ CC d>0 (reference), Bi w/ CC d=0, Bi w/o CC, Monolithic;
+/// Table 1 (docs/protocol.md §6): Bi w/ CC d>0 (reference), Bi w/ CC d=0, Bi w/o CC, Monolithic;
 /// Bonferroni ×3.
 ///
 /// # Errors

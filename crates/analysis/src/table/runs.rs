@@ -7,7 +7,7 @@ use super::{ColumnKind, MetricSpec, ALL_DELAYS, POSITIVE_DELAYS};
 use crate::error::TableError;
 use crate::schema::{Condition, Lesion, MetricsRow, ModelKind, RunKey, RunStatus};
 
-/// A matched setting (λ, k, seed) (PROTOCOL §6), ordered by λ, then k, then seed.
+/// A matched setting (λ, k, seed) (docs/protocol.md §6), ordered by λ, then k, then seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Setting {
     /// Energy cost weight λ.

@@ -6,7 +6,7 @@ use std::str::FromStr;
 
 use crate::error::ConfigError;
 
-/// The controller family of PROTOCOL §2 (config key `model`).
+/// The controller family of docs/protocol.md §2 (config key `model`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum ModelKind {
     /// One GRU of 128 units.
@@ -17,7 +17,7 @@ pub enum ModelKind {
     BilateralCc,
 }
 
-/// What is detached at every 10-step chunk boundary (config key `truncate`, PROTOCOL §3).
+/// What is detached at every 10-step chunk boundary (config key `truncate`, docs/protocol.md §3).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum Truncation {
     /// The controller's recurrent state only (GRU hidden states and the channel's delay buffer).

@@ -1,5 +1,5 @@
-//! The configuration of one training run: every key PROTOCOL.md names, its default (the protocol's
-//! value), its allowed range, and the checked [`RunConfig`] built from a TOML table.
+//! The configuration of one training run: every key docs/protocol.md names, its default (the
+//! protocol's value), its allowed range, and the checked [`RunConfig`] built from a TOML table.
 //!
 //! Loading is two-staged so that command-line overrides can be applied to the raw table before
 //! validation: [`load_table`] (file → TOML table), [`apply_override`] (`key=value`), then
@@ -28,11 +28,12 @@ use key::{get_choice, get_float, get_int, get_usize};
 
 use crate::error::ConfigError;
 
-/// The inter-hemispheric delay of the shipped `bilateral_cc` config, in steps (PROTOCOL §4).
+/// The inter-hemispheric delay of the shipped `bilateral_cc` config, in steps
+/// (docs/protocol.md §4).
 pub const DEFAULT_DELAY_STEPS: usize = 5;
 
-/// One checked run configuration. `Default` is the protocol's single-run default (PROTOCOL §3–§4):
-/// bilateral w/ CC, δ = 5, λ = 1e−3, k = 0.1, seed 0.
+/// One checked run configuration. `Default` is the protocol's single-run default
+/// (docs/protocol.md §3–§4): bilateral w/ CC, δ = 5, λ = 1e−3, k = 0.1, seed 0.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunConfig {
     /// Controller family (`model`).
@@ -191,8 +192,8 @@ impl RunConfig {
         Self::from_table(&load_table(path)?, &path.display().to_string())
     }
 
-    /// The lag of the communication channel in steps, `max(δ, 1)` (PROTOCOL §2); `None` without a
-    /// channel.
+    /// The lag of the communication channel in steps, `max(δ, 1)` (docs/protocol.md §2); `None`
+    /// without a channel.
     pub fn channel_lag_steps(&self) -> Option<usize> {
         self.delay_steps.map(|d| d.max(1))
     }
