@@ -271,6 +271,32 @@ def _():
     assert code == 2 and "success_rate" in stderr and not written, (code, stderr)
 
 
+@check("figures.py on a missing --results directory and on one without Parquet files: exit 2, nothing written")
+def _():
+    code, written, stderr = run_figures(TMP / "no-such-dir", TMP / "no-such-dir-figures")
+    assert code == 2 and "no such directory" in stderr and not written, (code, stderr)
+    empty = TMP / "empty"
+    empty.mkdir()
+    code, written, stderr = run_figures(empty, empty / "figures")
+    assert code == 2 and "metrics.parquet" in stderr and not written, (code, stderr)
+    assert not (empty / "figures").exists() or not any((empty / "figures").iterdir())
+
+
+@check("rate axes stay on [0, 1] when every SR is 0 (learning curves, energy/CCI/SR bars)")
+def _():
+    import matplotlib.pyplot as plt
+
+    results = figures.load_results(FULL)
+    curves = results.curves.assign(val_success_rate=0.0)
+    metrics = results.metrics.assign(success_rate=0.0)
+    for fig, axis in (
+        (figures.fig_learning_curves(curves), 0),
+        (figures.fig_metric_bars(metrics), 2),
+    ):
+        assert fig.axes[axis].get_ylim() == (0.0, 1.05), fig.axes[axis].get_ylim()
+        plt.close(fig)
+
+
 @check("notebook: nbformat 4 JSON, no outputs, its code cells run headless on the synthetic set")
 def _():
     nb = json.loads(Path("notebooks/figures.ipynb").read_text())

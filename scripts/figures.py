@@ -225,6 +225,19 @@ def load_results(directory: str | Path) -> Results:
     return Results(tables["metrics"], tables["curves"], tables["trajectories"], notes)
 
 
+# Metrics that are fractions of trials: their axes always span [0, 1] (plus a little headroom for
+# error bars), so a figure of all-zero rates does not zoom into ±0.04.
+RATE_METRICS = frozenset(
+    {"success_rate", "val_success_rate", "p_reach_left", "p_reach_right", "p_hold_left", "p_hold_right"}
+)
+
+
+def keep_rate_on_unit_interval(ax, metric: str) -> None:
+    """Set the y-axis of a rate metric (:data:`RATE_METRICS`) to [0, 1.05]; others are left alone."""
+    if metric in RATE_METRICS:
+        ax.set_ylim(0.0, 1.05)
+
+
 # ---- aggregation (pure functions, checked by hand-computed cases in check_figures.sh) ----------
 def column_values(
     metrics: pd.DataFrame,
@@ -576,6 +589,7 @@ def fig_metric_bars(
             )
         ax.set_ylabel(LABELS[name])
         ax.grid(axis="y", alpha=0.3)
+        keep_rate_on_unit_interval(ax, name)
     axes[-1].set_xticks(range(len(levels)), [format_number(v) for v in levels])
     axes[-1].set_xlabel(LABELS[factor])
     fig.legend(
@@ -826,6 +840,7 @@ def fig_learning_curves(curves: pd.DataFrame, columns: Sequence[Column] = STUDY_
             )
         ax.set_ylabel(LABELS[name])
         ax.grid(alpha=0.3)
+        keep_rate_on_unit_interval(ax, name)
     axes[1].set_yscale("log")
     axes[1].set_xlabel(LABELS["update"])
     axes[0].legend(fontsize=8)
@@ -1048,10 +1063,21 @@ def main(argv: list[str] | None = None) -> int:
     )
     args = parser.parse_args(argv)
     out = args.out if args.out is not None else args.results / "figures"
+    if not args.results.is_dir():
+        print(f"error: --results {args.results}: no such directory", file=sys.stderr)
+        return 2
     try:
         results = load_results(args.results)
     except SchemaError as error:
         print(f"error: {error}", file=sys.stderr)
+        return 2
+    if all(frame is None for frame in (results.metrics, results.curves, results.trajectories)):
+        print(
+            f"error: {args.results} holds none of "
+            + ", ".join(f"{name}.parquet" for name in SCHEMAS)
+            + " (merge a sweep's runs into it first: analysis merge RUNS --out DIR)",
+            file=sys.stderr,
+        )
         return 2
     if args.manifest:
         for path in manifest(results, out):
@@ -1063,6 +1089,9 @@ def main(argv: list[str] | None = None) -> int:
         print(path)
     if errors:
         print(f"error: {len(errors)} figure(s) failed: {errors}", file=sys.stderr)
+        return 1
+    if not written:
+        print(f"error: no figure could be drawn from {args.results}: {'; '.join(results.notes)}", file=sys.stderr)
         return 1
     return 0
 
