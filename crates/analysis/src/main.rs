@@ -64,7 +64,7 @@ fn main() -> anyhow::Result<()> {
             let tables = write_tables(&dir, rows, expected.as_deref())?;
             for t in &tables {
                 println!("\n{}: {}", t.name, t.title);
-                for note in &t.notes {
+                for note in t.summarised_notes() {
                     println!("  {note}");
                 }
                 println!(

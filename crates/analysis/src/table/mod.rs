@@ -164,12 +164,43 @@ pub struct Table {
     pub mark_best: bool,
     /// Header lines: run census, partial cells, exclusions.
     pub notes: Vec<String>,
+    /// Every exclusion note's parts: the metric and which settings of which columns.
+    exclusions: Vec<(&'static str, String)>,
 }
 
 impl Table {
     /// Every note that names a setting excluded from a test (for printing).
     pub fn exclusion_notes(&self) -> impl Iterator<Item = &String> {
         self.notes.iter().filter(|n| n.starts_with("excluded"))
+    }
+
+    /// The notes for a terminal: as [`Table::notes`], but the exclusions that name the same
+    /// settings of the same two columns for several metrics said once, with those metrics.
+    pub fn summarised_notes(&self) -> Vec<String> {
+        let mut lines: Vec<String> = self
+            .notes
+            .iter()
+            .filter(|n| !n.starts_with("excluded"))
+            .cloned()
+            .collect();
+        let mut groups: Vec<(&str, Vec<&str>)> = Vec::new();
+        for (metric, which) in &self.exclusions {
+            match groups.iter_mut().find(|(w, _)| w == which) {
+                Some((_, metrics)) => metrics.push(metric),
+                None => groups.push((which, vec![metric])),
+            }
+        }
+        for (which, metrics) in groups {
+            let named: Vec<String> = metrics.iter().map(|m| format!("`{m}`")).collect();
+            lines.push(match named.len() {
+                1 => format!("excluded from the test of {}, {which}", named[0]),
+                n => format!(
+                    "excluded from the tests of {n} metrics ({}), {which}",
+                    named.join(", ")
+                ),
+            });
+        }
+        lines
     }
 }
 
@@ -220,6 +251,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
     }
 
     let mut cells = Vec::with_capacity(metrics.len());
+    let mut exclusions = Vec::new();
     for (mi, metric) in metrics.iter().enumerate() {
         let values: Vec<std::collections::BTreeMap<Setting, f64>> = cells_by_column
             .iter()
@@ -251,14 +283,18 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
                         .iter()
                         .map(|s| format!("{s} (no {})", missing(s)))
                         .collect();
-                    notes.push(format!(
-                        "excluded from the test of `{}`, {} vs {}: {} matched setting(s): {}",
-                        metric.name,
+                    let which = format!(
+                        "{} vs {}: {} matched setting(s): {}",
                         labels[j],
                         labels[reference],
                         t.excluded.len(),
                         list.join("; ")
+                    );
+                    notes.push(format!(
+                        "excluded from the test of `{}`, {which}",
+                        metric.name
                     ));
+                    exclusions.push((metric.name, which));
                 }
             }
             row.push(CellStats {
@@ -297,6 +333,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
         cells,
         mark_best,
         notes,
+        exclusions,
     })
 }
 

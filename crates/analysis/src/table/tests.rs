@@ -245,6 +245,37 @@ fn table1_asterisks_exactly_where_constructed() {
     assert!(excl.iter().any(|n| n.contains("`success_rate`, Monolithic vs Bi w/ CC, d>0: 1 matched setting(s): λ=0, k=0.1, seed=2 (no Monolithic)")), "{excl:#?}");
     // Null metrics produce no tests and hence no exclusions.
     assert!(!excl.iter().any(|n| n.contains("`energy`")));
+    // For a terminal, one line per (columns, settings) naming its metrics; the other notes kept.
+    let summary = t.summarised_notes();
+    let grouped: Vec<&String> = summary
+        .iter()
+        .filter(|n| n.starts_with("excluded"))
+        .collect();
+    let monolithic =
+        ", Monolithic vs Bi w/ CC, d>0: 1 matched setting(s): λ=0, k=0.1, seed=2 (no Monolithic)";
+    let line = grouped
+        .iter()
+        .find(|n| n.ends_with(monolithic))
+        .unwrap_or_else(|| panic!("{grouped:#?}"));
+    let same: Vec<&&String> = excl.iter().filter(|n| n.ends_with(monolithic)).collect();
+    assert!(same.len() > 1, "{excl:#?}");
+    assert!(
+        line.starts_with(&format!(
+            "excluded from the tests of {} metrics (`success_rate`, ",
+            same.len()
+        )),
+        "{line}"
+    );
+    assert_eq!(
+        grouped.iter().filter(|n| n.ends_with(monolithic)).count(),
+        1
+    );
+    assert!(grouped.len() < excl.len());
+    assert_eq!(
+        summary.len() - grouped.len(),
+        t.notes.len() - excl.len(),
+        "the other notes are kept"
+    );
 }
 
 #[test]
