@@ -4,11 +4,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::error::CommandError;
+use crate::schema::Condition;
 use crate::schema::{
     find_files, read_parquet, CurveRow, MetricsRow, ParquetSink, ParquetTable, RunStatus,
     TrajectoryRow,
 };
-use crate::table::{table1, table_ci_ddi, table_delta, RunSet, Table};
+use crate::table::{table1, table_ci_ddi, table_delta, table_lambda, table_ood, RunSet, Table};
 
 /// The run ids a sweep file expects, in sweep order.
 ///
@@ -52,9 +53,11 @@ fn write_text(path: &Path, text: &str) -> Result<(), CommandError> {
     })
 }
 
-/// Builds Table 1, the per-δ table and the CI/DDI table from `rows` and writes
-/// `dir/table1.{md,parquet}`, `dir/table_delta.{md,parquet}`, `dir/table_ci_ddi.{md,parquet}`
-/// (atomic writes; the same rows give the same bytes). `expected` is the sweep's run ids, if known.
+/// Builds Table 1, the per-δ table, the CI/DDI table, Table 1 at reach16 and at hold2, and the λ
+/// table from `rows` and writes `dir/table1.{md,parquet}`, `dir/table_delta.{md,parquet}`,
+/// `dir/table_ci_ddi.{md,parquet}`, `dir/table_reach16.{md,parquet}`, `dir/table_hold2.{md,parquet}`
+/// and `dir/table_lambda.{md,parquet}` (atomic writes; the same rows give the same bytes).
+/// `expected` is the sweep's run ids, if known. Returns the tables but the λ table.
 ///
 /// # Errors
 /// Table construction or write errors.
@@ -64,11 +67,26 @@ pub fn write_tables(
     expected: Option<&[String]>,
 ) -> Result<Vec<Table>, CommandError> {
     let runs = RunSet::from_rows(rows, expected)?;
-    let tables = vec![table1(&runs)?, table_delta(&runs)?, table_ci_ddi(&runs)?];
+    let tables = vec![
+        table1(&runs)?,
+        table_delta(&runs)?,
+        table_ci_ddi(&runs)?,
+        table_ood(&runs, Condition::Reach16)?,
+        table_ood(&runs, Condition::Hold2)?,
+    ];
     for t in &tables {
         write_text(&dir.join(format!("{}.md", t.name)), &t.to_markdown())?;
         crate::schema::write_parquet(&dir.join(format!("{}.parquet", t.name)), &t.to_rows())?;
     }
+    let lambda = table_lambda(&runs)?;
+    write_text(
+        &dir.join(format!("{}.md", lambda.name)),
+        &lambda.to_markdown(),
+    )?;
+    crate::schema::write_parquet(
+        &dir.join(format!("{}.parquet", lambda.name)),
+        &lambda.to_rows(),
+    )?;
     Ok(tables)
 }
 

@@ -185,6 +185,9 @@ pub enum TableError {
     /// The paired test failed.
     #[error(transparent)]
     Stat(#[from] StatError),
+    /// An out-of-distribution table was asked for a condition that is not one.
+    #[error("no out-of-distribution table for condition {0} (only reach16 and hold2)")]
+    NotOod(&'static str),
 }
 
 /// The `table` and `merge` commands.

@@ -1,7 +1,8 @@
 //! `analysis`: the study's tables from runs' metrics, and the merge of many runs' outputs.
 //!
 //! ```text
-//! analysis table DIR [--sweep FILE]          # DIR/table1.{md,parquet}, table_delta.*, table_ci_ddi.*
+//! analysis table DIR [--sweep FILE]          # DIR/table1.{md,parquet}, table_delta.*, table_ci_ddi.*,
+//!                                            # table_reach16.*, table_hold2.*, table_lambda.*
 //! analysis merge SRC --out DST [--sweep FILE] # DST/metrics.parquet, curves.parquet, trajectories.parquet
 //! ```
 
@@ -23,8 +24,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Table 1, the per-δ table and the CI/DDI table from DIR/metrics.parquet (merged) or,
-    /// when absent, from every DIR/**/metrics.parquet.
+    /// Table 1, the per-δ table, the CI/DDI table, Table 1 at reach16 and hold2, and the λ table
+    /// from DIR/metrics.parquet (merged) or, when absent, from every DIR/**/metrics.parquet.
     Table {
         /// Results directory.
         dir: PathBuf,
@@ -73,6 +74,12 @@ fn main() -> anyhow::Result<()> {
                     dir.join(format!("{}.parquet", t.name)).display()
                 );
             }
+            let lambda = analysis::table::lambda::LAMBDA_TABLE_NAME;
+            println!(
+                "\n{lambda}: λ effect per variant\n  wrote {} and {}",
+                dir.join(format!("{lambda}.md")).display(),
+                dir.join(format!("{lambda}.parquet")).display()
+            );
         }
         Command::Merge { src, out, sweep } => {
             let expected = expected(sweep.as_deref())?;

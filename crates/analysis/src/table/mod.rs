@@ -6,25 +6,31 @@
 //! - [`table_delta`]: each δ ∈ {0, 5, 10, 20} its own column, tested against Bi w/o CC,
 //!   Bonferroni ×4.
 //! - [`table_ci_ddi`]: CI and DDI at δ = 0, Bi w/ CC against Bi w/o CC (one comparison).
+//! - [`table_ood`]: Table 1 at an out-of-distribution condition ([`OOD_CONDITIONS`]: `reach16`,
+//!   `hold2`), from the runs' (condition, `none`) rows: `table_reach16`, `table_hold2`.
+//! - [`table_lambda`]: per model variant, each energy cost λ > the lowest against the lowest
+//!   (λ = 0), paired by (k, seed): success rate and energy (module [`lambda`]).
 //!
-//! Every table uses the runs' (`id`, `none`) rows. A cell is mean ± sample sd over the matched
+//! Every table but the OOD ones uses the runs' (`id`, `none`) rows. A cell is mean ± sample sd over the matched
 //! settings with a value; the test of a column is the paired two-sided Wilcoxon signed-rank test
 //! over the settings where both it and the reference have a value; a setting missing from either
 //! is excluded from that test and named in the table's notes. `*` marks Bonferroni-adjusted
 //! p < 0.05; bold marks the best mean (highest `success_rate`, lowest otherwise). The header
 //! counts runs, diverged runs and (given the sweep's run ids) missing runs.
 
+pub mod lambda;
 mod render;
 mod runs;
 
 #[cfg(test)]
 mod tests;
 
+pub use lambda::{table_lambda, LambdaCellRow, LambdaTable, LAMBDA_CELL_COLUMNS, LAMBDA_METRICS};
 pub use render::{TableCellRow, TABLE_CELL_COLUMNS};
 pub use runs::{RunSet, Setting};
 
 use crate::error::TableError;
-use crate::schema::MetricsRow;
+use crate::schema::{Condition, MetricsRow};
 use crate::statistic::{bonferroni, mean, sample_sd, wilcoxon_signed_rank};
 use runs::Cell;
 
@@ -34,6 +40,8 @@ pub const SIGNIFICANCE_LEVEL: f64 = 0.05;
 pub const POSITIVE_DELAYS: [usize; 3] = [5, 10, 20];
 /// All channel delays of the sweep (steps) [paper, docs/protocol.md §2].
 pub const ALL_DELAYS: [usize; 4] = [0, 5, 10, 20];
+/// The out-of-distribution conditions of the study's OOD comparison (docs/protocol.md §5–§6).
+pub const OOD_CONDITIONS: [Condition; 2] = [Condition::Reach16, Condition::Hold2];
 
 /// A metric of the tables: its column name and how it is read from a row.
 #[derive(Clone, Copy)]
@@ -138,7 +146,7 @@ pub struct CellStats {
 /// A finished table: cells per metric and column, plus the notes its header prints.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Table {
-    /// File stem (`table1`, `table_delta`, `table_ci_ddi`).
+    /// File stem (`table1`, `table_delta`, `table_ci_ddi`, `table_reach16`, `table_hold2`).
     pub name: &'static str,
     /// Title line.
     pub title: String,
@@ -208,7 +216,9 @@ impl Table {
 /// against it with Bonferroni factor `comparisons`.
 struct TableSpec<'a> {
     name: &'static str,
-    title: &'static str,
+    title: String,
+    /// The condition whose (condition, `none`) rows fill the cells.
+    condition: Condition,
     columns: &'a [ColumnKind],
     reference: usize,
     comparisons: usize,
@@ -221,6 +231,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
     let TableSpec {
         name,
         title,
+        condition,
         columns,
         reference,
         comparisons,
@@ -229,10 +240,10 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
     } = spec;
     let cells_by_column: Vec<std::collections::BTreeMap<Setting, Cell>> = columns
         .iter()
-        .map(|&c| runs.column_cells(c, metrics))
+        .map(|&c| runs.column_cells(c, metrics, condition))
         .collect::<Result<_, _>>()?;
     let labels: Vec<String> = columns.iter().map(|c| c.label()).collect();
-    let mut notes = runs.census_notes();
+    let mut notes = runs.census_notes(condition);
     for (j, col) in cells_by_column.iter().enumerate() {
         let partial: Vec<String> = col
             .iter()
@@ -312,7 +323,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
     }
     Ok(Table {
         name,
-        title: title.to_string(),
+        title,
         columns: labels,
         column_settings: cells_by_column.iter().map(|c| c.len()).collect(),
         column_runs: cells_by_column
@@ -344,16 +355,16 @@ fn join(v: &[usize]) -> String {
         .join(", ")
 }
 
-/// The paired test of `column` against `reference` over their common settings.
-fn paired_test(
-    column: &std::collections::BTreeMap<Setting, f64>,
-    reference: &std::collections::BTreeMap<Setting, f64>,
-    comparisons: usize,
-) -> Result<PairedTest, TableError> {
+/// The values of `column` and `reference` at their common keys, in key order, and the keys
+/// present in only one of the two.
+pub(crate) fn pair_up<K: Ord + Copy>(
+    column: &std::collections::BTreeMap<K, f64>,
+    reference: &std::collections::BTreeMap<K, f64>,
+) -> (Vec<f64>, Vec<f64>, Vec<K>) {
     let mut x = Vec::new();
     let mut y = Vec::new();
     let mut excluded = Vec::new();
-    let all: std::collections::BTreeSet<&Setting> = column.keys().chain(reference.keys()).collect();
+    let all: std::collections::BTreeSet<&K> = column.keys().chain(reference.keys()).collect();
     for s in all {
         match (column.get(s), reference.get(s)) {
             (Some(a), Some(b)) => {
@@ -363,25 +374,44 @@ fn paired_test(
             _ => excluded.push(*s),
         }
     }
+    (x, y, excluded)
+}
+
+/// The two-sided paired Wilcoxon test of `x` against `y`, Bonferroni ×`comparisons`:
+/// (statistic, p, adjusted p, adjusted p < [`SIGNIFICANCE_LEVEL`]); `None` without pairs.
+pub(crate) fn wilcoxon_bonferroni(
+    x: &[f64],
+    y: &[f64],
+    comparisons: usize,
+) -> Result<Option<(f64, f64, f64, bool)>, TableError> {
     if x.is_empty() {
-        return Ok(PairedTest {
-            n_paired: 0,
-            excluded,
-            statistic: None,
-            p_value: None,
-            p_adjusted: None,
-            significant: false,
-        });
+        return Ok(None);
     }
-    let w = wilcoxon_signed_rank(&x, &y)?;
+    let w = wilcoxon_signed_rank(x, y)?;
     let p_adjusted = bonferroni(w.p_value, comparisons);
+    Ok(Some((
+        w.statistic,
+        w.p_value,
+        p_adjusted,
+        p_adjusted < SIGNIFICANCE_LEVEL,
+    )))
+}
+
+/// The paired test of `column` against `reference` over their common settings.
+fn paired_test(
+    column: &std::collections::BTreeMap<Setting, f64>,
+    reference: &std::collections::BTreeMap<Setting, f64>,
+    comparisons: usize,
+) -> Result<PairedTest, TableError> {
+    let (x, y, excluded) = pair_up(column, reference);
+    let test = wilcoxon_bonferroni(&x, &y, comparisons)?;
     Ok(PairedTest {
         n_paired: x.len(),
         excluded,
-        statistic: Some(w.statistic),
-        p_value: Some(w.p_value),
-        p_adjusted: Some(p_adjusted),
-        significant: p_adjusted < SIGNIFICANCE_LEVEL,
+        statistic: test.map(|t| t.0),
+        p_value: test.map(|t| t.1),
+        p_adjusted: test.map(|t| t.2),
+        significant: test.is_some_and(|t| t.3),
     })
 }
 
@@ -417,7 +447,8 @@ pub fn table1(runs: &RunSet) -> Result<Table, TableError> {
         runs,
         TableSpec {
             name: "table1",
-            title: "Table 1: matched-setting means ± sd, (id, none) rows; paired Wilcoxon vs Bi w/ CC, d>0, Bonferroni ×3",
+            title: "Table 1: matched-setting means ± sd, (id, none) rows; paired Wilcoxon vs Bi w/ CC, d>0, Bonferroni ×3".to_string(),
+            condition: Condition::Id,
             columns: &columns,
             reference: 0,
             comparisons: 3,
@@ -439,7 +470,8 @@ pub fn table_delta(runs: &RunSet) -> Result<Table, TableError> {
         runs,
         TableSpec {
             name: "table_delta",
-            title: "Per-δ table: matched-setting means ± sd, (id, none) rows; paired Wilcoxon vs Bi w/o CC, Bonferroni ×4",
+            title: "Per-δ table: matched-setting means ± sd, (id, none) rows; paired Wilcoxon vs Bi w/o CC, Bonferroni ×4".to_string(),
+            condition: Condition::Id,
             columns: &columns,
             reference: ALL_DELAYS.len(),
             comparisons: ALL_DELAYS.len(),
@@ -458,12 +490,49 @@ pub fn table_ci_ddi(runs: &RunSet) -> Result<Table, TableError> {
         runs,
         TableSpec {
             name: "table_ci_ddi",
-            title: "CI and DDI at δ = 0: matched-setting means ± sd, (id, none) rows; paired Wilcoxon, Bi w/ CC vs Bi w/o CC",
+            title: "CI and DDI at δ = 0: matched-setting means ± sd, (id, none) rows; paired Wilcoxon, Bi w/ CC vs Bi w/o CC".to_string(),
+            condition: Condition::Id,
             columns: &[ColumnKind::CcDelay(0), ColumnKind::Bilateral],
             reference: 1,
             comparisons: 1,
             metrics: &CI_DDI_METRICS,
             mark_best: false,
+        },
+    )
+}
+
+/// Table 1's columns, metrics, reference (Bi w/ CC, d>0) and Bonferroni ×3 at an
+/// out-of-distribution condition: the cells hold the runs' (`condition`, `none`) rows. File stem
+/// `table_reach16` or `table_hold2` ([`OOD_CONDITIONS`]).
+///
+/// # Errors
+/// As [`table1`]; [`TableError::NotOod`] for a condition outside [`OOD_CONDITIONS`].
+pub fn table_ood(runs: &RunSet, condition: Condition) -> Result<Table, TableError> {
+    let name = match condition {
+        Condition::Reach16 => "table_reach16",
+        Condition::Hold2 => "table_hold2",
+        other => return Err(TableError::NotOod(other.as_str())),
+    };
+    let columns = [
+        ColumnKind::CcPositiveDelay,
+        ColumnKind::CcDelay(0),
+        ColumnKind::Bilateral,
+        ColumnKind::Monolithic,
+    ];
+    let c = condition.as_str();
+    build(
+        runs,
+        TableSpec {
+            name,
+            title: format!(
+                "Table 1 at {c}: matched-setting means ± sd, ({c}, none) rows; paired Wilcoxon vs Bi w/ CC, d>0, Bonferroni ×3"
+            ),
+            condition,
+            columns: &columns,
+            reference: 0,
+            comparisons: 3,
+            metrics: &TABLE_METRICS,
+            mark_best: true,
         },
     )
 }

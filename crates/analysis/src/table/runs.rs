@@ -1,4 +1,5 @@
-//! The runs behind a table: one entry per run id, its (`id`, `none`) row, its matched setting.
+//! The runs behind a table: one entry per run id, its intact (`none`) row per condition, its
+//! matched setting.
 
 use std::collections::BTreeMap;
 use std::fmt;
@@ -60,7 +61,23 @@ impl Setting {
 struct RunEntry {
     key: RunKey,
     status: RunStatus,
-    headline: Option<MetricsRow>,
+    /// The run's rows with lesion `none`, by condition (index into [`Condition::ALL`]).
+    intact: BTreeMap<usize, MetricsRow>,
+}
+
+impl RunEntry {
+    /// The run's (`condition`, `none`) row, if it has one.
+    fn intact(&self, condition: Condition) -> Option<&MetricsRow> {
+        self.intact.get(&condition_index(condition))
+    }
+}
+
+/// The position of `condition` in [`Condition::ALL`] (the order rows are kept in).
+fn condition_index(condition: Condition) -> usize {
+    Condition::ALL
+        .iter()
+        .position(|&c| c == condition)
+        .expect("Condition::ALL lists every condition")
 }
 
 /// One cell of a column at one matched setting.
@@ -112,7 +129,7 @@ impl RunSet {
                 .or_insert_with(|| RunEntry {
                     key: row.key.clone(),
                     status: row.status,
-                    headline: None,
+                    intact: BTreeMap::new(),
                 });
             if entry.key != row.key {
                 return Err(TableError::InconsistentRun {
@@ -126,8 +143,8 @@ impl RunSet {
                     column: "status",
                 });
             }
-            if row.condition == Condition::Id && row.lesion == Lesion::None {
-                entry.headline = Some(row);
+            if row.lesion == Lesion::None {
+                entry.intact.insert(condition_index(row.condition), row);
             }
         }
         Ok(Self {
@@ -173,8 +190,9 @@ impl RunSet {
         })
     }
 
-    /// Header lines: run census by model, diverged, missing, runs no table uses.
-    pub(crate) fn census_notes(&self) -> Vec<String> {
+    /// Header lines: run census by model, diverged, missing, runs no table uses, and (for a
+    /// table of a condition other than `id`) the runs without a (`condition`, `none`) row.
+    pub(crate) fn census_notes(&self, condition: Condition) -> Vec<String> {
         let count = |m: ModelKind| self.runs.values().filter(|r| r.key.model == m).count();
         let mut notes = vec![format!(
             "runs: {} (bilateral_cc {}, bilateral {}, monolithic {})",
@@ -219,7 +237,7 @@ impl RunSet {
         let no_headline: Vec<&str> = self
             .runs
             .values()
-            .filter(|r| r.headline.is_none())
+            .filter(|r| r.intact(Condition::Id).is_none())
             .map(|r| r.key.run_id.as_str())
             .collect();
         if !no_headline.is_empty() {
@@ -227,6 +245,23 @@ impl RunSet {
                 "runs without an (id, none) row (in no table)",
                 &no_headline,
             ));
+        }
+        if condition != Condition::Id {
+            let absent: Vec<&str> = self
+                .runs
+                .values()
+                .filter(|r| r.intact(condition).is_none())
+                .map(|r| r.key.run_id.as_str())
+                .collect();
+            if !absent.is_empty() {
+                notes.push(listed(
+                    &format!(
+                        "runs without a ({}, none) row (in no cell of this table)",
+                        condition.as_str()
+                    ),
+                    &absent,
+                ));
+            }
         }
         let odd: Vec<&str> = self
             .runs
@@ -246,16 +281,28 @@ impl RunSet {
         notes
     }
 
-    /// The cells of one column: per matched setting, the metrics of its run(s).
+    /// The energy-cost weights λ of the runs, ascending, each once.
+    pub(crate) fn energy_lambdas(&self) -> Vec<f64> {
+        let mut lambdas: Vec<f64> = self.runs.values().map(|r| r.key.energy_lambda).collect();
+        lambdas.sort_by(f64::total_cmp);
+        lambdas.dedup();
+        lambdas
+    }
+
+    /// The cells of one column at one condition: per matched setting, the metrics of the
+    /// (`condition`, `none`) row of its run(s).
     pub(crate) fn column_cells(
         &self,
         kind: ColumnKind,
         metrics: &[MetricSpec],
+        condition: Condition,
     ) -> Result<BTreeMap<Setting, Cell>, TableError> {
         // Per setting: the (δ, row) of every member run.
         let mut members: BTreeMap<Setting, Vec<(usize, &MetricsRow)>> = BTreeMap::new();
         for entry in self.runs.values() {
-            let Some(row) = &entry.headline else { continue };
+            let Some(row) = entry.intact(condition) else {
+                continue;
+            };
             let k = &entry.key;
             let delay = k.delay_steps.unwrap_or(0);
             let belongs = match kind {

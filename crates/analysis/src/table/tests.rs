@@ -364,3 +364,216 @@ fn number_format() {
     assert_eq!(format_number(-0.0123456), "-0.01235");
     assert_eq!(format_number(0.0), "0");
 }
+
+/// A (`condition`, `none`) row of run (model, δ) at (λ, k, seed) with only SR and energy set.
+fn bare_row(
+    (model, delay): (ModelKind, Option<usize>),
+    (energy_lambda, noise_k, seed): (f64, f64, u64),
+    condition: Condition,
+    success_rate: f64,
+    energy: f64,
+) -> MetricsRow {
+    let mut r = headline(model, delay, 0);
+    r.key.run_id = format!(
+        "{}-d{delay:?}-lam{energy_lambda}-k{noise_k}-s{seed}",
+        model.as_str()
+    );
+    r.key.energy_lambda = energy_lambda;
+    r.key.noise_k = noise_k;
+    r.key.seed = seed;
+    MetricsRow {
+        condition,
+        success_rate: Some(success_rate),
+        energy: Some(energy),
+        ..r
+    }
+}
+
+/// The synthetic runs plus a (reach16, none) and a (hold2, none) row per run, whose SR is, at
+/// setting i, 0.9 − 0.01 i for every δ > 0 and 0.5 − 0.01 i − 0.001 (j + 1) i for the other
+/// columns j = 1, 2, 3 (d=0, Bi w/o CC, Monolithic): d>0 is above every other column at every
+/// setting, by distinct amounts. The Bi w/o CC run of setting 5 has no reach16 row.
+#[test]
+fn ood_tables_use_their_condition_rows() {
+    let (rows, expected) = synthetic();
+    let id_only = table1(&RunSet::from_rows(rows.clone(), Some(&expected)).unwrap()).unwrap();
+    let mut all = rows.clone();
+    for r in rows.iter().filter(|r| r.condition == Condition::Id) {
+        let i = (r.key.seed as usize)
+            + 5 * ((r.key.noise_k == 0.1) as usize)
+            + 10 * ((r.key.energy_lambda > 0.0) as usize);
+        let fi = i as f64;
+        let j = match (r.key.model, r.key.delay_steps) {
+            (ModelKind::BilateralCc, Some(d)) if d > 0 => 0.0,
+            (ModelKind::BilateralCc, _) => 1.0,
+            (ModelKind::Bilateral, _) => 2.0,
+            _ => 3.0,
+        };
+        let sr = if j == 0.0 {
+            0.9 - 0.01 * fi
+        } else {
+            0.5 - 0.01 * fi - 0.001 * (j + 1.0) * fi - 0.0001 * j
+        };
+        for condition in OOD_CONDITIONS {
+            if condition == Condition::Reach16 && r.key.model == ModelKind::Bilateral && i == 5 {
+                continue;
+            }
+            all.push(MetricsRow {
+                condition,
+                success_rate: Some(sr),
+                ..r.clone()
+            });
+        }
+    }
+    let runs = RunSet::from_rows(all, Some(&expected)).unwrap();
+    assert_eq!(
+        table1(&runs).unwrap(),
+        id_only,
+        "table1 reads the id rows only"
+    );
+    let reach = table_ood(&runs, Condition::Reach16).unwrap();
+    let hold = table_ood(&runs, Condition::Hold2).unwrap();
+    assert_eq!((reach.name, hold.name), ("table_reach16", "table_hold2"));
+    assert!(
+        reach.title.starts_with("Table 1 at reach16: "),
+        "{}",
+        reach.title
+    );
+    assert_eq!(reach.columns, id_only.columns);
+    assert_eq!(reach.comparisons, 3);
+    for t in [&reach, &hold] {
+        let sr = &t.cells[0];
+        assert_eq!(
+            sr.iter().map(|c| c.best).collect::<Vec<_>>(),
+            [true, false, false, false]
+        );
+        assert!((sr[0].mean.unwrap() - (0.9 - 0.01 * 9.5)).abs() < 1e-12);
+        // Every difference positive and distinct: the exact test, p = 2/2^n, ×3.
+        let d0 = sr[1].test.as_ref().unwrap();
+        assert_eq!(d0.n_paired, 20);
+        assert_eq!(d0.p_adjusted, Some(3.0 * 2.0 / 2f64.powi(20)));
+        let mono = sr[3].test.as_ref().unwrap();
+        assert_eq!(mono.n_paired, 19, "Monolithic lacks setting 7");
+        assert!(mono.significant);
+        assert_eq!(
+            star_columns(t, "success_rate"),
+            ["Bi w/ CC, d=0", "Bi w/o CC", "Monolithic"]
+        );
+    }
+    assert_eq!(reach.cells[0][2].test.as_ref().unwrap().n_paired, 19);
+    assert_eq!(hold.cells[0][2].test.as_ref().unwrap().n_paired, 20);
+    assert!(reach.notes.iter().any(|n| n
+        == "runs without a (reach16, none) row (in no cell of this table): 1: bilateral-dNone-s5"));
+    assert!(!hold.notes.iter().any(|n| n.starts_with("runs without a (")));
+    assert!(matches!(
+        table_ood(&runs, Condition::Hold4),
+        Err(crate::error::TableError::NotOod("hold4"))
+    ));
+}
+
+/// Monolithic runs at λ ∈ {0, 1e-3} × k ∈ {0.05, 0.1} × seeds 0–4 (pairs j = 0…9): energy at
+/// λ = 1e-3 lower by (j + 1)·1e-3, SR differing by (−1)^j (j + 1)·1e-3; one Bi w/o CC run at
+/// λ = 0 only. By hand: energy differences all negative and distinct → exact p = 2/2^10, ×6
+/// (6 variants × 1 λ tested) = 0.01171875, significant, mean difference −5.5e-3; SR: positive
+/// ranks 1, 3, 5, 7, 9 → R+ = 25, R− = 30, statistic 25, mean difference −5e-4.
+#[test]
+fn lambda_table_by_hand() {
+    let mut rows = Vec::new();
+    for (j, (k, seed)) in [0.05, 0.1]
+        .into_iter()
+        .flat_map(|k| (0..5u64).map(move |s| (k, s)))
+        .enumerate()
+    {
+        let fj = j as f64;
+        let (sr, energy) = (0.5 + 0.01 * fj, 0.05 + 0.001 * fj);
+        let mono = (ModelKind::Monolithic, None);
+        rows.push(bare_row(mono, (0.0, k, seed), Condition::Id, sr, energy));
+        let step = (fj + 1.0) * 1e-3;
+        rows.push(bare_row(
+            mono,
+            (1e-3, k, seed),
+            Condition::Id,
+            sr + alt(j) * step,
+            energy - step,
+        ));
+    }
+    let bilateral = (ModelKind::Bilateral, None);
+    rows.push(bare_row(
+        bilateral,
+        (0.0, 0.05, 0),
+        Condition::Id,
+        0.7,
+        0.02,
+    ));
+    // A hold2 row must not enter the table.
+    rows.push(bare_row(
+        bilateral,
+        (1e-3, 0.05, 0),
+        Condition::Hold2,
+        0.1,
+        9.0,
+    ));
+    let t = table_lambda(&RunSet::from_rows(rows, None).unwrap()).unwrap();
+    assert_eq!(t.lambdas, [0.0, 1e-3]);
+    assert_eq!(t.comparisons, 6);
+    assert_eq!(t.cells.len(), 2 * 6 * 2);
+    let cell = |metric: &str, variant: &str, lambda: f64| {
+        t.cells
+            .iter()
+            .find(|c| c.metric == metric && c.variant == variant && c.energy_lambda == lambda)
+            .unwrap()
+    };
+    let energy = cell("energy", "Monolithic", 1e-3).test.as_ref().unwrap();
+    assert_eq!(energy.n_paired, 10);
+    assert_eq!(energy.p_value, Some(2.0 / 1024.0));
+    assert_eq!(energy.p_adjusted, Some(0.011_718_75));
+    assert!(energy.significant);
+    assert!((energy.mean_difference.unwrap() + 5.5e-3).abs() < 1e-12);
+    let sr = cell("success_rate", "Monolithic", 1e-3)
+        .test
+        .as_ref()
+        .unwrap();
+    assert_eq!(sr.statistic, Some(25.0));
+    assert!(!sr.significant);
+    assert!((sr.mean_difference.unwrap() + 5e-4).abs() < 1e-12);
+    assert!(cell("energy", "Monolithic", 0.0).test.is_none());
+    assert!((cell("energy", "Monolithic", 0.0).mean.unwrap() - 0.0545).abs() < 1e-12);
+    // Bi w/o CC: one run at λ = 0, none at 1e-3: no pairs, one exclusion named.
+    let bil = cell("energy", "Bi w/o CC", 1e-3);
+    assert_eq!((bil.n, bil.mean), (0, None));
+    let test = bil.test.as_ref().unwrap();
+    assert_eq!(
+        (test.n_paired, test.statistic, test.excluded.len()),
+        (0, None, 1)
+    );
+    assert!(t.notes.iter().any(|n| n
+        == "excluded from the test of `energy`, Bi w/o CC λ=0.001 vs λ=0: 1 (k, seed) pair(s) with a run at only one λ: k=0.05, seed=0"));
+    assert_eq!(cell("energy", "Bi w/ CC, d=5", 0.0).n, 0);
+    // Markdown stars and Parquet round trip.
+    let md = t.to_markdown();
+    assert!(md.contains("| energy | Monolithic | 0.001 | 10 | "));
+    assert_eq!(
+        md.matches("\\*").count(),
+        2,
+        "one starred row and the legend: {md}"
+    );
+    let dir = std::env::temp_dir().join(format!("analysis-lambda-{}", std::process::id()));
+    let path = dir.join("table_lambda.parquet");
+    write_parquet(&path, &t.to_rows()).unwrap();
+    let back: Vec<LambdaCellRow> = read_parquet(&path).unwrap();
+    assert_eq!(back, t.to_rows());
+    assert!(back
+        .iter()
+        .all(|r| r.reference_lambda == 0.0 && r.comparisons == 6));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn lambda_table_with_one_lambda_tests_nothing() {
+    let mono = (ModelKind::Monolithic, None);
+    let rows = vec![bare_row(mono, (0.0, 0.1, 0), Condition::Id, 0.5, 0.01)];
+    let t = table_lambda(&RunSet::from_rows(rows, None).unwrap()).unwrap();
+    assert_eq!(t.comparisons, 0);
+    assert!(t.cells.iter().all(|c| c.test.is_none()));
+    assert_eq!(t.cells.len(), 2 * 6);
+}

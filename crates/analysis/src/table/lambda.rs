@@ -1,0 +1,519 @@
+//! The effect of the energy cost λ (issue 14): per model variant, each λ of the runs above the
+//! lowest one (the reference, λ = 0 in every sweep of this project) against the reference,
+//! paired by (k, seed) on the (`id`, `none`) rows.
+//!
+//! A cell is mean ± sample sd over the runs of one variant at one λ; the test of a λ is the
+//! two-sided paired Wilcoxon signed-rank test of its value against the reference λ's at the same
+//! (k, seed), Bonferroni × (variants × the λ tested) per metric; the mean difference is the mean
+//! over those pairs of value(λ) − value(reference λ), in the metric's unit (`success_rate` a
+//! fraction, `energy` the §5 energetic cost). A (k, seed) present at only one of the two λ is
+//! left out of that test and named in the notes. Written as `table_lambda.{md,parquet}`.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+
+use super::render::format_number;
+use super::{
+    pair_up, wilcoxon_bonferroni, ColumnKind, MetricSpec, RunSet, SIGNIFICANCE_LEVEL, TABLE_METRICS,
+};
+use crate::error::{SchemaError, TableError};
+use crate::schema::{Condition, ParquetTable};
+use crate::statistic::{mean, sample_sd};
+
+/// The table's file stem.
+pub const LAMBDA_TABLE_NAME: &str = "table_lambda";
+
+/// The metrics of the λ table: success rate and energy (Table 1's rows of those names).
+pub const LAMBDA_METRICS: [MetricSpec; 2] = [TABLE_METRICS[0], TABLE_METRICS[5]];
+
+/// The model variants, one row group each: Bi w/ CC at each δ, Bi w/o CC, Monolithic.
+pub const LAMBDA_VARIANTS: [ColumnKind; 6] = [
+    ColumnKind::CcDelay(0),
+    ColumnKind::CcDelay(5),
+    ColumnKind::CcDelay(10),
+    ColumnKind::CcDelay(20),
+    ColumnKind::Bilateral,
+    ColumnKind::Monolithic,
+];
+
+/// What a λ pairs on: the matched setting without λ, ordered by k, then seed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NoiseSeed {
+    /// Motor-noise gain k.
+    pub noise_k: f64,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Eq for NoiseSeed {}
+
+impl Ord for NoiseSeed {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.noise_k
+            .total_cmp(&other.noise_k)
+            .then(self.seed.cmp(&other.seed))
+    }
+}
+
+impl PartialOrd for NoiseSeed {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+/// The paired test of one λ against the reference λ, for one variant and metric.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LambdaTest {
+    /// (k, seed) with a value at both λ.
+    pub n_paired: usize,
+    /// (k, seed) with a value at only one of the two λ (left out of the test).
+    pub excluded: Vec<NoiseSeed>,
+    /// Mean over the pairs of value(λ) − value(reference λ); `None` without pairs.
+    pub mean_difference: Option<f64>,
+    /// Sample sd (n − 1) of those differences; `None` with fewer than two pairs.
+    pub sd_difference: Option<f64>,
+    /// Wilcoxon statistic min(R+, R−); `None` without pairs.
+    pub statistic: Option<f64>,
+    /// Two-sided p-value; `None` without pairs.
+    pub p_value: Option<f64>,
+    /// min(1, p · comparisons).
+    pub p_adjusted: Option<f64>,
+    /// `p_adjusted < 0.05`.
+    pub significant: bool,
+}
+
+/// One cell: a metric of one variant at one λ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LambdaCell {
+    /// The metric (a `metrics.parquet` column).
+    pub metric: &'static str,
+    /// The variant's label (as the other tables' column labels, e.g. `Bi w/ CC, d=5`).
+    pub variant: String,
+    /// This cell's λ.
+    pub energy_lambda: f64,
+    /// Runs with a value.
+    pub n: usize,
+    /// Mean over them.
+    pub mean: Option<f64>,
+    /// Sample sd over them.
+    pub sd: Option<f64>,
+    /// The test against the reference λ (`None` for the reference λ itself).
+    pub test: Option<LambdaTest>,
+}
+
+/// The finished λ table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LambdaTable {
+    /// File stem, [`LAMBDA_TABLE_NAME`].
+    pub name: &'static str,
+    /// Title line.
+    pub title: String,
+    /// The λ of the runs, ascending; the first is the reference (none if there are no runs).
+    pub lambdas: Vec<f64>,
+    /// Bonferroni factor per metric: variants × (λ − 1).
+    pub comparisons: usize,
+    /// Cells metric-major, then variant in [`LAMBDA_VARIANTS`] order, then λ ascending.
+    pub cells: Vec<LambdaCell>,
+    /// Header lines: run census and exclusions.
+    pub notes: Vec<String>,
+}
+
+/// Per (k, seed), the `metric` values of `variant`'s runs at λ = `lambda`.
+fn values_at(
+    cells: &BTreeMap<super::Setting, super::runs::Cell>,
+    metric: usize,
+    lambda: f64,
+) -> BTreeMap<NoiseSeed, f64> {
+    cells
+        .iter()
+        .filter(|(s, _)| s.energy_lambda.total_cmp(&lambda).is_eq())
+        .filter_map(|(s, c)| {
+            c.values[metric].map(|v| {
+                (
+                    NoiseSeed {
+                        noise_k: s.noise_k,
+                        seed: s.seed,
+                    },
+                    v,
+                )
+            })
+        })
+        .collect()
+}
+
+/// The test of `values` (at some λ) against `reference` (at the reference λ).
+fn lambda_test(
+    values: &BTreeMap<NoiseSeed, f64>,
+    reference: &BTreeMap<NoiseSeed, f64>,
+    comparisons: usize,
+) -> Result<LambdaTest, TableError> {
+    let (x, y, excluded) = pair_up(values, reference);
+    let differences: Vec<f64> = x.iter().zip(&y).map(|(a, b)| a - b).collect();
+    let test = wilcoxon_bonferroni(&x, &y, comparisons)?;
+    Ok(LambdaTest {
+        n_paired: x.len(),
+        excluded,
+        mean_difference: mean(&differences),
+        sd_difference: sample_sd(&differences),
+        statistic: test.map(|t| t.0),
+        p_value: test.map(|t| t.1),
+        p_adjusted: test.map(|t| t.2),
+        significant: test.is_some_and(|t| t.3),
+    })
+}
+
+/// The exclusion note of one test, or `None` when nothing was left out.
+fn exclusion_note(cell: &LambdaCell, reference_lambda: f64) -> Option<String> {
+    let test = cell.test.as_ref()?;
+    if test.excluded.is_empty() {
+        return None;
+    }
+    let list: Vec<String> = test
+        .excluded
+        .iter()
+        .map(|s| format!("k={}, seed={}", s.noise_k, s.seed))
+        .collect();
+    Some(format!(
+        "excluded from the test of `{}`, {} λ={} vs λ={}: {} (k, seed) pair(s) with a run at only one λ: {}",
+        cell.metric,
+        cell.variant,
+        cell.energy_lambda,
+        reference_lambda,
+        test.excluded.len(),
+        list.join("; ")
+    ))
+}
+
+/// The λ table (issue 14): per variant of [`LAMBDA_VARIANTS`] and metric of [`LAMBDA_METRICS`],
+/// each λ of the runs against the lowest, paired by (k, seed).
+///
+/// # Errors
+/// [`TableError::DuplicateCell`] for two runs of one variant at one setting; a failing test.
+pub fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
+    let lambdas = runs.energy_lambdas();
+    let comparisons = LAMBDA_VARIANTS.len() * lambdas.len().saturating_sub(1);
+    let by_variant: Vec<_> = LAMBDA_VARIANTS
+        .iter()
+        .map(|&v| runs.column_cells(v, &LAMBDA_METRICS, Condition::Id))
+        .collect::<Result<_, _>>()?;
+    let mut cells = Vec::new();
+    let mut notes = runs.census_notes(Condition::Id);
+    for (mi, metric) in LAMBDA_METRICS.iter().enumerate() {
+        for (variant, column) in LAMBDA_VARIANTS.iter().zip(&by_variant) {
+            let reference = lambdas.first().map(|&l| values_at(column, mi, l));
+            for (li, &lambda) in lambdas.iter().enumerate() {
+                let values = values_at(column, mi, lambda);
+                let v: Vec<f64> = values.values().copied().collect();
+                let test = match (&reference, li) {
+                    (Some(r), li) if li > 0 => Some(lambda_test(&values, r, comparisons)?),
+                    _ => None,
+                };
+                let cell = LambdaCell {
+                    metric: metric.name,
+                    variant: variant.label(),
+                    energy_lambda: lambda,
+                    n: v.len(),
+                    mean: mean(&v),
+                    sd: sample_sd(&v),
+                    test,
+                };
+                notes.extend(exclusion_note(&cell, lambdas[0]));
+                cells.push(cell);
+            }
+        }
+    }
+    let reference = lambdas
+        .first()
+        .map_or_else(|| "–".to_string(), |l| l.to_string());
+    Ok(LambdaTable {
+        name: LAMBDA_TABLE_NAME,
+        title: format!(
+            "λ table: per variant, each λ against λ = {reference} paired by (k, seed), (id, none) rows; \
+             paired Wilcoxon, Bonferroni ×{comparisons}"
+        ),
+        lambdas,
+        comparisons,
+        cells,
+        notes,
+    })
+}
+
+fn opt(x: Option<f64>) -> String {
+    x.map_or_else(|| "–".to_string(), format_number)
+}
+
+fn mean_sd(m: Option<f64>, sd: Option<f64>) -> String {
+    match (m, sd) {
+        (Some(m), Some(sd)) => format!("{} ± {}", format_number(m), format_number(sd)),
+        (Some(m), None) => format_number(m),
+        _ => "–".to_string(),
+    }
+}
+
+impl LambdaTable {
+    /// The reference λ (the lowest), if there are runs.
+    pub fn reference_lambda(&self) -> Option<f64> {
+        self.lambdas.first().copied()
+    }
+
+    /// The Markdown text: title, notes, one line per (metric, variant, λ) with the mean ± sd,
+    /// and for λ above the reference the pairs, the mean difference ± sd, the test and `\*`
+    /// where significant; then the legend.
+    pub fn to_markdown(&self) -> String {
+        let mut s = String::new();
+        let _ = writeln!(s, "# {}\n", self.title);
+        for note in &self.notes {
+            let _ = writeln!(s, "- {note}");
+        }
+        let _ = writeln!(
+            s,
+            "\n| metric | variant | λ | n | mean ± sd | pairs | mean difference ± sd | statistic | p | p ×{} |\n\
+             |:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|",
+            self.comparisons
+        );
+        for c in &self.cells {
+            let (pairs, diff, stat, p, padj) = match &c.test {
+                Some(t) => (
+                    t.n_paired.to_string(),
+                    format!(
+                        "{}{}",
+                        mean_sd(t.mean_difference, t.sd_difference),
+                        if t.significant { "\\*" } else { "" }
+                    ),
+                    opt(t.statistic),
+                    opt(t.p_value),
+                    opt(t.p_adjusted),
+                ),
+                None => (
+                    "reference".to_string(),
+                    String::new(),
+                    String::new(),
+                    String::new(),
+                    String::new(),
+                ),
+            };
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {pairs} | {diff} | {stat} | {p} | {padj} |",
+                c.metric,
+                c.variant,
+                c.energy_lambda,
+                c.n,
+                mean_sd(c.mean, c.sd)
+            );
+        }
+        let _ = writeln!(
+            s,
+            "\nMean ± sample sd (n − 1) over the runs of a variant at one λ. Mean difference: \
+             value at λ minus value at the reference λ of the same (k, seed), mean ± sample sd \
+             over those pairs. \\* two-sided paired Wilcoxon signed-rank test of the same pairs, \
+             Bonferroni ×{}, adjusted p < {SIGNIFICANCE_LEVEL}.",
+            self.comparisons
+        );
+        s
+    }
+
+    /// One [`LambdaCellRow`] per cell, in cell order.
+    pub fn to_rows(&self) -> Vec<LambdaCellRow> {
+        let reference = self.reference_lambda().unwrap_or(f64::NAN);
+        self.cells
+            .iter()
+            .map(|c| {
+                let t = c.test.as_ref();
+                LambdaCellRow {
+                    table: self.name.to_string(),
+                    metric: c.metric.to_string(),
+                    variant: c.variant.clone(),
+                    energy_lambda: c.energy_lambda,
+                    reference_lambda: reference,
+                    n: c.n as i64,
+                    mean: c.mean,
+                    sd: c.sd,
+                    n_paired: t.map(|t| t.n_paired as i64),
+                    n_excluded: t.map(|t| t.excluded.len() as i64),
+                    mean_difference: t.and_then(|t| t.mean_difference),
+                    sd_difference: t.and_then(|t| t.sd_difference),
+                    statistic: t.and_then(|t| t.statistic),
+                    p_value: t.and_then(|t| t.p_value),
+                    p_adjusted: t.and_then(|t| t.p_adjusted),
+                    significant: t.map(|t| t.significant),
+                    comparisons: self.comparisons as i64,
+                }
+            })
+            .collect()
+    }
+}
+
+/// One cell of the λ table as stored in `table_lambda.parquet`. Test columns are null at the
+/// reference λ.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LambdaCellRow {
+    /// `table_lambda`.
+    pub table: String,
+    /// The metric (`success_rate` or `energy`).
+    pub metric: String,
+    /// The variant's label.
+    pub variant: String,
+    /// This row's λ.
+    pub energy_lambda: f64,
+    /// The reference λ (the lowest of the runs).
+    pub reference_lambda: f64,
+    /// Runs with a value.
+    pub n: i64,
+    /// Mean over them.
+    pub mean: Option<f64>,
+    /// Sample sd over them.
+    pub sd: Option<f64>,
+    /// (k, seed) pairs in the test.
+    pub n_paired: Option<i64>,
+    /// (k, seed) left out of the test (a run at only one of the two λ).
+    pub n_excluded: Option<i64>,
+    /// Mean of value(λ) − value(reference λ) over the pairs, in the metric's unit.
+    pub mean_difference: Option<f64>,
+    /// Sample sd of those differences.
+    pub sd_difference: Option<f64>,
+    /// Wilcoxon statistic min(R+, R−).
+    pub statistic: Option<f64>,
+    /// Two-sided p-value.
+    pub p_value: Option<f64>,
+    /// Bonferroni-adjusted p-value.
+    pub p_adjusted: Option<f64>,
+    /// Adjusted p < 0.05.
+    pub significant: Option<bool>,
+    /// Bonferroni factor.
+    pub comparisons: i64,
+}
+
+/// The columns of `table_lambda.parquet`, in order.
+pub const LAMBDA_CELL_COLUMNS: [&str; 17] = [
+    "table",
+    "metric",
+    "variant",
+    "energy_lambda",
+    "reference_lambda",
+    "n",
+    "mean",
+    "sd",
+    "n_paired",
+    "n_excluded",
+    "mean_difference",
+    "sd_difference",
+    "statistic",
+    "p_value",
+    "p_adjusted",
+    "significant",
+    "comparisons",
+];
+
+impl ParquetTable for LambdaCellRow {
+    const FILE_NAME: &'static str = "table_lambda.parquet";
+
+    fn schema() -> SchemaRef {
+        let f =
+            |i: usize, t: DataType, nullable: bool| Field::new(LAMBDA_CELL_COLUMNS[i], t, nullable);
+        Arc::new(Schema::new(vec![
+            f(0, DataType::Utf8, false),
+            f(1, DataType::Utf8, false),
+            f(2, DataType::Utf8, false),
+            f(3, DataType::Float64, false),
+            f(4, DataType::Float64, false),
+            f(5, DataType::Int64, false),
+            f(6, DataType::Float64, true),
+            f(7, DataType::Float64, true),
+            f(8, DataType::Int64, true),
+            f(9, DataType::Int64, true),
+            f(10, DataType::Float64, true),
+            f(11, DataType::Float64, true),
+            f(12, DataType::Float64, true),
+            f(13, DataType::Float64, true),
+            f(14, DataType::Float64, true),
+            f(15, DataType::Boolean, true),
+            f(16, DataType::Int64, false),
+        ]))
+    }
+
+    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
+        let s = |g: fn(&LambdaCellRow) -> &str| -> ArrayRef {
+            Arc::new(StringArray::from_iter_values(rows.iter().map(g)))
+        };
+        let i = |g: fn(&LambdaCellRow) -> Option<i64>| -> ArrayRef {
+            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
+        };
+        let x = |g: fn(&LambdaCellRow) -> Option<f64>| -> ArrayRef {
+            Arc::new(Float64Array::from_iter(rows.iter().map(g)))
+        };
+        let b = |g: fn(&LambdaCellRow) -> Option<bool>| -> ArrayRef {
+            Arc::new(BooleanArray::from_iter(rows.iter().map(g)))
+        };
+        let cols = vec![
+            s(|r| &r.table),
+            s(|r| &r.metric),
+            s(|r| &r.variant),
+            x(|r| Some(r.energy_lambda)),
+            x(|r| Some(r.reference_lambda)),
+            i(|r| Some(r.n)),
+            x(|r| r.mean),
+            x(|r| r.sd),
+            i(|r| r.n_paired),
+            i(|r| r.n_excluded),
+            x(|r| r.mean_difference),
+            x(|r| r.sd_difference),
+            x(|r| r.statistic),
+            x(|r| r.p_value),
+            x(|r| r.p_adjusted),
+            b(|r| r.significant),
+            i(|r| Some(r.comparisons)),
+        ];
+        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
+            op: "lambda table batch",
+            source,
+        })
+    }
+
+    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
+        let c = crate::schema::column_access(batch, path);
+        let table = c.str("table")?;
+        let metric = c.str("metric")?;
+        let variant = c.str("variant")?;
+        let energy_lambda = c.f64("energy_lambda")?;
+        let reference_lambda = c.f64("reference_lambda")?;
+        let n = c.i64("n")?;
+        let mean = c.opt_f64("mean")?;
+        let sd = c.opt_f64("sd")?;
+        let n_paired = c.opt_i64("n_paired")?;
+        let n_excluded = c.opt_i64("n_excluded")?;
+        let mean_difference = c.opt_f64("mean_difference")?;
+        let sd_difference = c.opt_f64("sd_difference")?;
+        let statistic = c.opt_f64("statistic")?;
+        let p_value = c.opt_f64("p_value")?;
+        let p_adjusted = c.opt_f64("p_adjusted")?;
+        let significant = c.opt_bool("significant")?;
+        let comparisons = c.i64("comparisons")?;
+        Ok((0..batch.num_rows())
+            .map(|k| LambdaCellRow {
+                table: table[k].to_string(),
+                metric: metric[k].to_string(),
+                variant: variant[k].to_string(),
+                energy_lambda: energy_lambda[k],
+                reference_lambda: reference_lambda[k],
+                n: n[k],
+                mean: mean[k],
+                sd: sd[k],
+                n_paired: n_paired[k],
+                n_excluded: n_excluded[k],
+                mean_difference: mean_difference[k],
+                sd_difference: sd_difference[k],
+                statistic: statistic[k],
+                p_value: p_value[k],
+                p_adjusted: p_adjusted[k],
+                significant: significant[k],
+                comparisons: comparisons[k],
+            })
+            .collect())
+    }
+}
