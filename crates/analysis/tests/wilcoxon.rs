@@ -3,7 +3,7 @@
 //!
 //! Reads the file named by `GOLDEN_WILCOXON`, else `tests/data/wilcoxon_scipy.json` in this crate (a
 //! copy of SciPy's output; `tests/data/README.md` says how it was produced). Fails on a missing file or zero cases.
-//! Run as `cargo test --release -p analysis wilcoxon -- --nocapture`.
+//! Run as `cargo test --release --workspace --test wilcoxon -- --nocapture`.
 
 use std::path::PathBuf;
 

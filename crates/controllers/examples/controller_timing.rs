@@ -3,7 +3,7 @@
 //! state detached every 10 steps as in training and a loss of mean u² (the energy term).
 //!
 //! Run on one thread for comparable numbers:
-//! `RAYON_NUM_THREADS=1 cargo run --release -p controllers --example controller_timing`
+//! `RAYON_NUM_THREADS=1 cargo run --release --example controller_timing`
 //! Takes a few seconds. Besides wall time it reports the thread's on-CPU time from
 //! `/proc/thread-self/schedstat` (Linux), which is less disturbed by other processes on a shared
 //! machine.

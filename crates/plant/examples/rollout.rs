@@ -4,7 +4,7 @@
 //! The command is a mild co-contraction of all six muscles (6–10 % excitation), the same for
 //! both arms, so the two hands trace mirror-image paths (here a slow drift down and inwards).
 //!
-//! Run: `cargo run --release -p plant --example rollout`
+//! Run: `cargo run --release --example rollout`
 
 use candle_core::{DType, Device, Tensor};
 use plant::params::{DT_S, MUSCLES};

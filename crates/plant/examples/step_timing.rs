@@ -6,7 +6,7 @@
 //! `/proc/self/task/*/schedstat`, when readable; updated at scheduler ticks, so the step's is a
 //! mean over the 200 steps), which is steadier on a shared machine.
 //!
-//! Run: `RAYON_NUM_THREADS=1 cargo run --release -p plant --example step_timing`
+//! Run: `RAYON_NUM_THREADS=1 cargo run --release --example step_timing`
 //! (optional argument: `fused` or `reference` to time one path only).
 
 use std::time::Instant;

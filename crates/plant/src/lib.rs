@@ -26,8 +26,8 @@
 //! The muscle alone is also available fused ([`muscle::contraction`], used by the fused path's
 //! reset) beside its reference ([`muscle::contraction_reference`]).
 //!
-//! Examples: `cargo run --release -p plant --example rollout` (both arms, 1 s, hand paths) and
-//! `RAYON_NUM_THREADS=1 cargo run --release -p plant --example step_timing` (B = 128 timings of
+//! Examples: `cargo run --release --example rollout` (both arms, 1 s, hand paths) and
+//! `RAYON_NUM_THREADS=1 cargo run --release --example step_timing` (B = 128 timings of
 //! both paths).
 
 pub mod arm;

@@ -13,7 +13,7 @@
 //! compiled for AVX2 when the CPU has it (runtime detection). The backward recomputes the
 //! forward tape per row instead of storing it (measured faster: 75 vs 88 µs at 256 rows). At 256
 //! rows, f32, one thread: forward 29 µs, backward 75 µs
-//! (`cargo test --release -p plant kernel_timing -- --ignored --nocapture`). A version with every
+//! (`cargo test --release --workspace kernel_timing -- --ignored --nocapture`). A version with every
 //! per-row pass on four lanes as well was tried and was slower (45 / 116 µs: the four-lane tape
 //! spills); it is not kept.
 //!

@@ -402,7 +402,7 @@ mod tests {
     use super::*;
 
     /// Kernel-only timing at the trainer's size (256 rows, f32), minimum of 300 calls:
-    /// `cargo test --release -p plant kernel_timing -- --ignored --nocapture`.
+    /// `cargo test --release --workspace kernel_timing -- --ignored --nocapture`.
     #[test]
     #[ignore = "timing, not a check"]
     fn kernel_timing() {

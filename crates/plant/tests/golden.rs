@@ -5,7 +5,7 @@
 //!
 //! File: `$GOLDEN_ARM26` if set, else `tests/data/arm26_motornet.json` in this crate (a copy of
 //! MotorNet's output; `tests/data/README.md` says how it was produced).
-//! Run: `cargo test --release -p plant golden -- --nocapture`.
+//! Run: `cargo test --release --workspace --test golden -- --nocapture`.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
