@@ -26,17 +26,7 @@ trap 'rm -rf "$TMP"' EXIT
 git clone --quiet "$root" "$TMP/clone"
 cd "$TMP/clone"
 
-passed=0
-failed=0
-check() { # check NAME CONDITION-EXIT-CODE
-    if [ "$2" -eq 0 ]; then
-        echo "ok: $1"
-        passed=$((passed + 1))
-    else
-        echo "FAILED: $1"
-        failed=$((failed + 1))
-    fi
-}
+source "$root/scripts/lib/checks.sh"
 
 cargo build --release --quiet -p trainer
 trainer=$CARGO_TARGET_DIR/release/trainer
@@ -76,5 +66,4 @@ changes=$(git status --porcelain --untracked-files=all)
 [ -z "$changes" ] || { echo "$changes" | head; status=1; }
 check "no finished run was trained again, the clone is unchanged" "$status"
 
-echo "check_landed_sweep: $passed passed, $failed failed"
-[ "$failed" -eq 0 ]
+finish_checks check_landed_sweep

@@ -335,16 +335,17 @@ fn index_runs_the_run_of_the_same_list_line() {
     assert_eq!(subdirectories(&out).len(), 2);
 }
 
+/// `trainer sweep --config SWEEP MODE… --out OUT`, run to its end.
+fn sweep_mode(sweep: &Path, mode: &[&str], out: &Path) -> Output {
+    let mut args = vec!["sweep", "--config", sweep.to_str().unwrap()];
+    args.extend_from_slice(mode);
+    args.extend_from_slice(&["--out", out.to_str().unwrap()]);
+    run_to_end(trainer(&args))
+}
+
 /// `sweep --status` over `out`: the state column of each run line, by index.
 fn status_of(sweep: &Path, out: &Path) -> (Vec<String>, String) {
-    let output = run_to_end(trainer(&[
-        "sweep",
-        "--config",
-        sweep.to_str().unwrap(),
-        "--status",
-        "--out",
-        out.to_str().unwrap(),
-    ]));
+    let output = sweep_mode(sweep, &["--status"], out);
     assert!(output.status.success(), "{}", text(&output.stderr));
     let states = text(&output.stdout)
         .lines()
@@ -380,16 +381,8 @@ fn status_reports_what_a_start_would_do_and_writes_nothing() {
     let (states, summary) = status_of(&sweep, &out);
     assert_eq!(states, vec!["not started"; 8]);
     assert!(summary.contains("8 runs: 8 not started"), "{summary}");
-    for n in [1, 2, 3, 4] {
-        let output = run_to_end(trainer(&[
-            "sweep",
-            "--config",
-            sweep.to_str().unwrap(),
-            "--index",
-            &n.to_string(),
-            "--out",
-            out.to_str().unwrap(),
-        ]));
+    for n in ["1", "2", "3", "4"] {
+        let output = sweep_mode(&sweep, &["--index", n], &out);
         assert!(output.status.success(), "{}", text(&output.stderr));
     }
     let paths = |n: usize| RunPaths::new(&out, &lines[n].run_id);
