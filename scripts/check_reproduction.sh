@@ -10,6 +10,11 @@
 #      validation SR (third and last quarter of the updates) equal an independent pandas computation
 #      from the Parquet files; the study's numbers appear as typed;
 #   4. a partial set (monolithic runs only, as a running sweep early on) still gives a report;
+#   5. issue 14: B's capped companion (synthetic_results.write_capped_companion, the same runs at a
+#      lower cap) gives "What the cap changed", whose pairs, means and updates equal pandas', also
+#      for a partial converged set; table_lambda, table_reach16 and the energy range equal pandas
+#      computations from metrics.parquet; the ten further claims (Table 1 rows, contribution 2, OOD)
+#      each have a verdict, and hand-made tables send each claim each way;
 #      hand-computed cases of the verdict rules, the stale-table and significance guards, the run
 #      list of the real `trainer sweep --list` (configs/sweeps/reduced.toml: 96 runs, cap 2000), and
 #      that reproduction.py types no number (only 0, 1, 2 and named module constants; no study number).
@@ -39,6 +44,7 @@ import tomllib
 from pathlib import Path
 
 import pandas as pd
+import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
@@ -72,10 +78,12 @@ def read(path):
 
 
 # ---- inputs ------------------------------------------------------------------------------------
-A, B = TMP / "a", TMP / "b"
+A, B, BC = TMP / "a", TMP / "b", TMP / "b_capped"
+CAP_LOWER = 500  # B's companion: the same runs cut at this many updates
 synthetic_results.write_synthetic(A, seed=0)
 synthetic_results.NOISE_KS = SWEEP_KS  # the generator reads its grid at call time
 synthetic_results.write_synthetic(B, seed=1)
+synthetic_results.write_capped_companion(B, BC, CAP_LOWER, seed=3)
 for d in (A, B):
     code, _, err = run([ANALYSIS, "table", d])
     assert code == 0, f"analysis table {d}: {err}"
@@ -112,7 +120,7 @@ LEDGER = TMP / "trained_by.tsv"
 LEDGER.write_text(
     "".join(f"{rid}\t{BUILDS[0] if runs_b.at[rid, 'model'] == 'monolithic' else BUILDS[1]}\n" for rid in run_ids_b)
 )
-OPTIONS_B = ["--runs", RUNS, "--sweep", SWEEP, "--figures", B / "figures", "--trained-by", LEDGER]
+OPTIONS_B = ["--runs", RUNS, "--sweep", SWEEP, "--figures", B / "figures", "--trained-by", LEDGER, "--capped", BC]
 text_a = report(A, REPORT_A)
 text_b = report(B, REPORT_B, *OPTIONS_B)
 TITLES = {
@@ -123,13 +131,19 @@ TITLES = {
     4: "Bi w/ CC, d>0 has the lowest co-contraction (CCI)",
     5: "CI and DDI are larger with the channel at δ = 0",
 }
+# The further claims (issue 14), numbered after the five orderings, from the study file's lists.
+for metric in STUDY["table1"]["metrics"]:
+    TITLES[len(TITLES) + 1] = f"Table 1, {metric}: Bi w/ CC, d>0 is best, with asterisks where significant"
+TITLES[len(TITLES) + 1] = "Contribution 2: Bi w/ CC, d>0 beats Bi w/ CC, d=0 on every row of Table 1"
+for condition in STUDY["ood"]["conditions"]:
+    TITLES[len(TITLES) + 1] = f"Out of distribution, {condition}: Bi w/ CC, d>0 is best"
 VERDICT = r"(reproduced|not reproduced|inconclusive)"
 
 
 # ---- the reports -------------------------------------------------------------------------------
 for label, text in (("A", text_a), ("B", text_b)):
 
-    @check(f"report {label}: every ordering has a heading with a verdict, a summary row and a criterion")
+    @check(f"report {label}: every ordering and claim ({len(TITLES)}) has a heading with a verdict, a summary row and a criterion")
     def _(text=text):
         for n, title in TITLES.items():
             assert re.search(rf"^### \({n}\) {re.escape(title)}: {VERDICT}$", text, re.M), f"no heading ({n})"
@@ -144,7 +158,7 @@ for label, text in (("A", text_a), ("B", text_b)):
         assert not re.search(r"\binf\b", text, re.I)
 
 
-@check("rerun gives identical bytes (A bare, B with run list, sweep file and figures)")
+@check("rerun gives identical bytes (A bare, B with run list, sweep file, figures, ledger and --capped)")
 def _():
     first_a, first_b = REPORT_A.read_bytes(), REPORT_B.read_bytes()
     report(A, REPORT_A)
@@ -238,7 +252,7 @@ def _():
 def _():
     c = TMP / "c"
     c.mkdir()
-    for name in ("metrics", "table1", "table_delta", "table_ci_ddi"):
+    for name in ("metrics", *rp.TABLE_FILES):
         (c / f"{name}.parquet").write_bytes((B / f"{name}.parquet").read_bytes())
     curves = read(B / "curves.parquet")
     extra = curves[curves["run_id"] == curves["run_id"].iloc[0]].copy()
@@ -276,7 +290,7 @@ def _():
     assert f"| `{BUILDS[0]}` | {n_mono} | Monolithic: {n_mono} |" in text_b
     assert re.search(rf"^\| `{BUILDS[1]}` \| {len(runs_b) - n_mono} \| Bi w/ CC", text_b, re.M)
     assert "2 builds trained these runs" in text_b
-    assert re.search(r"^\.venv-figures/bin/python scripts/reproduction\.py .* --trained-by \S*/trained_by\.tsv$", text_b, re.M)
+    assert re.search(r"^\.venv-figures/bin/python scripts/reproduction\.py .* --trained-by \S*/trained_by\.tsv( |$)", text_b, re.M)
     one = TMP / "one_build.tsv"
     one.write_text("".join(f"{rid}\t{BUILDS[0]}\n" for rid in run_ids_b[1:]))
     text = report(B, DOCS / "one.md", "--trained-by", one)
@@ -530,6 +544,250 @@ def _():
     typed = sorted({repr(v) for v in numbers(STUDY)} | {f"{v:g}" for v in numbers(STUDY)})
     found = [(t, s) for t in typed for s in strings if re.search(rf"(?<![\w.§]){re.escape(t)}(?![\w])", s)]
     assert not found, f"study numbers typed in reproduction.py's text: {found}"
+
+
+# ---- issue 14: the new tables, energy and λ, the cap, the further claims -------------------------
+RUST_VARIANT = {("bilateral_cc", d): f"Bi w/ CC, d={d}" for d in (0, 5, 10, 20)}
+RUST_VARIANT |= {("bilateral", None): "Bi w/o CC", ("monolithic", None): "Monolithic"}
+
+
+def headline(frame, condition="id"):
+    rows = frame[(frame["condition"] == condition) & (frame["lesion"] == "none")].copy()
+    rows["variant"] = [
+        RUST_VARIANT[(m, None if pd.isna(d) else int(d))] for m, d in zip(rows["model"], rows["delay_steps"])
+    ]
+    return rows
+
+
+@check("A and B: `analysis table` wrote table_reach16, table_hold2 and table_lambda (.md and .parquet)")
+def _():
+    for d in (A, B):
+        for name in ("table_reach16", "table_hold2", "table_lambda"):
+            for ext in ("md", "parquet"):
+                assert (d / f"{name}.{ext}").is_file(), d / f"{name}.{ext}"
+
+
+@check("B: table_lambda's runs, means and mean paired differences (λ = 1e-3 − λ = 0, same k and seed) equal pandas'")
+def _():
+    table = read(B / "table_lambda.parquet")
+    rows = headline(metrics_b)
+    assert set(table["comparisons"]) == {6}, set(table["comparisons"])
+    for metric in ("success_rate", "energy"):
+        for variant, sel in rows.groupby("variant"):
+            lo = sel[sel["energy_lambda"] == 0.0].set_index(["noise_k", "seed"])[metric]
+            hi = sel[sel["energy_lambda"] == 1e-3].set_index(["noise_k", "seed"])[metric]
+            pairs = (hi - lo).dropna()
+            t = table[(table["metric"] == metric) & (table["variant"] == variant)].set_index("energy_lambda")
+            assert int(t.at[0.0, "n"]) == len(lo) and math.isclose(t.at[0.0, "mean"], lo.mean(), rel_tol=1e-9)
+            assert math.isclose(t.at[1e-3, "mean"], hi.mean(), rel_tol=1e-9), (metric, variant)
+            assert int(t.at[1e-3, "n_paired"]) == len(pairs)
+            assert math.isclose(t.at[1e-3, "mean_difference"], pairs.mean(), rel_tol=1e-9, abs_tol=1e-15)
+            assert pd.isna(t.at[0.0, "p_value"]) and 0 < t.at[1e-3, "p_value"] <= 1
+
+
+@check("B: table_reach16 and table_hold2 hold the SR means of the (condition, none) rows, table1 those of id")
+def _():
+    for name, condition in (("table_reach16", "reach16"), ("table_hold2", "hold2"), ("table1", "id")):
+        table = read(B / f"{name}.parquet")
+        rows = headline(metrics_b, condition)
+        mono = rows[rows["variant"] == "Monolithic"]["success_rate"].mean()
+        cell = table[(table["metric"] == "success_rate") & (table["column"] == "Monolithic")]["mean"].iloc[0]
+        assert math.isclose(cell, mono, rel_tol=1e-9), (name, cell, mono)
+
+
+def energy_rows(text, metric):
+    """The rows of the report's λ table of ``metric`` (after its bold caption)."""
+    block = text.split(f"**{metric}**\n\n", 1)[1].split("\n\n", 1)[0]
+    return {r.split(" | ")[0].lstrip("| "): r for r in block.splitlines()[2:]}
+
+
+@check("B: the energy range over runs and across table1's means, the study's range as typed, and the λ rows as in table_lambda")
+def _():
+    energy = headline(metrics_b)["energy"]
+    lo, hi = STUDY["table1"]["energy_min"], STUDY["table1"]["energy_max"]
+    assert f"{energy.min():.3g}–{energy.max():.3g} over the {len(energy)} runs here" in text_b
+    assert f"the study's Table 1: {lo:g}–{hi:g}" in text_b
+    assert f"The study's lowest value is {lo / energy.max():.3g} times the highest here." in text_b
+    table = read(B / "table_lambda.parquet")
+    for metric in ("energy", "success_rate"):
+        rows = energy_rows(text_b, metric)
+        t = table[(table["metric"] == metric) & (table["variant"] == "Monolithic")].set_index("energy_lambda")
+        diff = t.at[1e-3, "mean_difference"]
+        shown = f"{diff * 100:+.2f} pp" if metric == "success_rate" else f"{diff:+.3g}"
+        cells = rows["Monolithic"].split(" | ")
+        assert cells[4] == shown and cells[5] == str(int(t.at[1e-3, "n_paired"])), (cells, shown)
+        assert cells[8].startswith(f"{t.at[1e-3, 'p_adjusted']:.3g}"), cells
+    sig = int(table[(table["metric"] == "energy") & table["p_adjusted"].notna()]["significant"].sum())
+    assert f"Significant after Bonferroni ×6: {sig} of 6 energy differences" in text_b
+
+
+def cap_expectation(converged_metrics, converged_curves, capped_metrics, capped_curves):
+    """Independently: per variant label, (pairs, SR capped, SR here, mean diff, higher, updates capped, here, early)."""
+    keys = ["model", "delay_steps", "energy_lambda", "noise_k", "seed"]
+
+    def side(metrics, curves):
+        rows = headline(metrics)[keys + ["run_id", "status", "success_rate"]].copy()
+        rows["delay_steps"] = rows["delay_steps"].fillna(-1)
+        rows["updates"] = rows["run_id"].map(curves.groupby("run_id")["update"].max())
+        return rows
+
+    pairs = side(capped_metrics, capped_curves).merge(side(converged_metrics, converged_curves), on=keys)
+    pairs["label"] = [rp.variant_of(m, None if d == -1 else int(d)) for m, d in zip(pairs["model"], pairs["delay_steps"])]
+    out = {}
+    for label, sel in [*pairs.groupby("label"), ("all", pairs)]:
+        diff = sel["success_rate_y"] - sel["success_rate_x"]
+        out[label] = (
+            f"| {label} | {len(sel)} | {sel['success_rate_x'].mean() * 100:.2f} % | "
+            f"{sel['success_rate_y'].mean() * 100:.2f} % | {diff.mean() * 100:+.2f} pp | "
+            f"{int((diff > 0).sum())} of {len(sel)} | {sel['updates_x'].mean():.0f} | "
+            f"{sel['updates_y'].mean():.0f} | {int((sel['status_y'] == 'early_stopped').sum())} |"
+        )
+    return out, len(pairs)
+
+
+@check("B with --capped: 'What the cap changed' pairs every run; per-variant SR, differences and updates equal pandas'")
+def _():
+    assert "## What the cap changed" in text_b and "## What the cap changed" not in text_a
+    capped = read(BC / "metrics.parquet")
+    assert not set(capped["run_id"]) & set(metrics_b["run_id"]), "run ids must differ across caps"
+    rows, n = cap_expectation(metrics_b, read(B / "curves.parquet"), capped, read(BC / "curves.parquet"))
+    assert n == metrics_b["run_id"].nunique()
+    for label, row in rows.items():
+        assert row in text_b, row
+    assert f"Every one of the {n} runs at the lower cap has a counterpart here" in text_b
+    assert re.search(r"--capped \S*b_capped$", text_b, re.M), "the regenerate command names --capped"
+
+
+@check("a partial converged set (seed 0 only, as a sweep still running): pairs what exists and says how many")
+def _():
+    part = TMP / "partial"
+    part.mkdir()
+    for name in ("metrics", "curves"):
+        rows = pq.read_table(str(B / f"{name}.parquet"), use_threads=False)
+        pq.write_table(rows.filter(pc.equal(rows["seed"], 0)), str(part / f"{name}.parquet"))
+    code, _, err = run([ANALYSIS, "table", part])
+    assert code == 0, err
+    text = report(part, DOCS / "partial.md", "--capped", BC)
+    metrics = read(part / "metrics.parquet")
+    capped = read(BC / "metrics.parquet")
+    rows, n = cap_expectation(metrics, read(part / "curves.parquet"), capped, read(BC / "curves.parquet"))
+    total = capped["run_id"].nunique()
+    assert 0 < n < total
+    assert f"Partial: {n} of the {total} runs at the lower cap have a counterpart here" in text, n
+    for row in rows.values():
+        assert row in text, row
+
+
+@check("--capped errors: a directory without metrics.parquet → exit 2; two runs with one (model, δ, λ, k, seed) → exit 2")
+def _():
+    empty = TMP / "empty_capped"
+    empty.mkdir()
+    code, _, err = run([PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--capped", empty])
+    assert code == 2 and "metrics.parquet" in err, err
+    dup = TMP / "dup_capped"
+    dup.mkdir()
+    rows = pq.read_table(str(BC / "metrics.parquet"), use_threads=False)
+    first = rows.slice(0, 1).to_pylist()[0]
+    extra = [{**r, "run_id": "twin"} for r in rows.to_pylist() if r["run_id"] == first["run_id"]]
+    pq.write_table(pa.concat_tables([rows, pa.Table.from_pylist(extra, schema=rows.schema)]), str(dup / "metrics.parquet"))
+    code, _, err = run([PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--capped", dup])
+    assert code == 2 and "share" in err, err
+
+
+def study_table(name, metric, means, ps, reference="Bi w/ CC, d>0"):
+    """A table frame of the four study columns for one metric: means in STUDY_COLUMNS order, p×3 of the
+    three non-reference columns; `best` flags as `analysis table` sets them."""
+    labels = [c.label for c in rp.fg.STUDY_COLUMNS]
+    rows = [(metric, label, mean, p) for label, mean, p in zip(labels, means, [None, *ps])]
+    t = table(rows, name=name, reference=reference)
+    best = max(means) if metric in rp.HIGHER_IS_BETTER else min(means)
+    t["best"] = t["mean"] == best
+    return t
+
+
+def claim_inputs(tables):
+    return rp.Inputs(Path("."), None, None, tables, None, None, None, None, [])
+
+
+@check("Table 1 row claims, each way: SR (higher best) and endpoint error (lower best) → reproduced / inconclusive / not reproduced")
+def _():
+    study = rp.load_study(Path("docs/study_numbers.toml"))
+    cases = [  # (metric, means d>0, d=0, w/o, mono; p×3 of the three) → verdict
+        ("success_rate", (0.9, 0.5, 0.6, 0.4), (0.01, 0.01, 0.01), rp.REPRODUCED),
+        ("success_rate", (0.9, 0.5, 0.6, 0.4), (0.01, 0.2, 0.01), rp.INCONCLUSIVE),
+        ("success_rate", (0.9, 0.95, 0.6, 0.4), (0.01, 0.01, 0.01), rp.NOT_REPRODUCED),
+        ("endpoint_error_m", (0.01, 0.02, 0.03, 0.04), (0.01, 0.01, 0.01), rp.REPRODUCED),
+        ("endpoint_error_m", (0.01, 0.02, 0.03, 0.04), (0.01, 0.01, 0.3), rp.INCONCLUSIVE),
+        ("endpoint_error_m", (0.05, 0.02, 0.03, 0.04), (0.01, 0.01, 0.01), rp.NOT_REPRODUCED),
+    ]
+    for metric, means, ps, want in cases:
+        inputs = claim_inputs({"table1": study_table("table1", metric, means, ps)})
+        claim = rp.claim_table1_row(inputs, study, metric)
+        assert claim.verdict == want, (metric, means, ps, claim.verdict, claim.parts)
+    part = rp.claim_table1_row(claim_inputs({"table1": study_table("table1", "cci", (0.1, 0.2, 0.3, 0.4), (0.01,) * 3)}), study, "cci").parts[0]
+    assert part.claim == "cci: Bi w/ CC, d>0 < Bi w/ CC, d=0" and part.evidence.startswith("0.1 vs 0.2"), part
+
+
+@check("contribution 2, each way: d>0 better than d=0 on every row → reproduced; one row not significant → inconclusive; one row reversed → not reproduced")
+def _():
+    study = rp.load_study(Path("docs/study_numbers.toml"))
+
+    def verdict(overrides):
+        frames = []
+        for metric in study.table1_metrics:
+            good = (0.9, 0.5, 0.5, 0.5) if metric in rp.HIGHER_IS_BETTER else (0.1, 0.5, 0.5, 0.5)
+            means, p = overrides.get(metric, (good, 0.01))
+            frames.append(study_table("table1", metric, means, (p, 0.5, 0.5)))
+        return rp.claim_d_positive_beats_d0(claim_inputs({"table1": pd.concat(frames)}), study).verdict
+
+    assert verdict({}) == rp.REPRODUCED
+    assert verdict({"energy": ((0.1, 0.5, 0.5, 0.5), 0.2)}) == rp.INCONCLUSIVE
+    assert verdict({"hold_variance_m2": ((0.6, 0.5, 0.5, 0.5), 0.01)}) == rp.NOT_REPRODUCED
+    assert verdict({"success_rate": ((0.4, 0.5, 0.3, 0.3), 0.01)}) == rp.NOT_REPRODUCED
+
+
+@check("OOD claims, each way, from hand-made table_reach16 / table_hold2 → reproduced / inconclusive / not reproduced")
+def _():
+    study = rp.load_study(Path("docs/study_numbers.toml"))
+    for condition in study.ood_conditions:
+        name = f"table_{condition}"
+        for means, ps, want in (
+            ((0.5, 0.2, 0.3, 0.1), (0.01, 0.01, 0.01), rp.REPRODUCED),
+            ((0.5, 0.2, 0.3, 0.1), (0.01, 0.07, 0.01), rp.INCONCLUSIVE),
+            ((0.5, 0.2, 0.6, 0.1), (0.01, 0.01, 0.01), rp.NOT_REPRODUCED),
+        ):
+            inputs = claim_inputs({name: study_table(name, study.ood_metric, means, ps)})
+            assert rp.claim_ood(inputs, study, condition).verdict == want, (condition, means, ps)
+
+
+@check("guards: a `best` flag in the other direction is refused; a study [ood] condition without a table is refused")
+def _():
+    study = rp.load_study(Path("docs/study_numbers.toml"))
+    inputs = rp.load_inputs(B, None, None, study)
+    rp.check_best_direction(inputs.tables)  # the real tables pass
+    t1 = inputs.tables["table1"].copy()
+    sr = t1["metric"] == "success_rate"
+    t1.loc[sr, "best"] = t1.loc[sr, "mean"] == t1.loc[sr, "mean"].min()
+    inputs.tables["table1"] = t1
+    try:
+        rp.check_best_direction(inputs.tables)
+        raise AssertionError("best flags in the other direction accepted")
+    except rp.ReportError as error:
+        assert "direction" in str(error)
+    wrong = TMP / "study_ood.toml"
+    wrong.write_text(Path("docs/study_numbers.toml").read_text().replace('conditions = ["reach16", "hold2"]', 'conditions = ["reach32"]'))
+    code, _, err = run([PYTHON, "scripts/reproduction.py", "--results", B, "--out", TMP / "x.md", "--study", wrong])
+    assert code == 2 and "reach32" in err, err
+
+
+@check("energy section with a single λ: says so instead of a λ table")
+def _():
+    study = rp.load_study(Path("docs/study_numbers.toml"))
+    inputs = rp.load_inputs(B, None, None, study)
+    lam = inputs.tables["table_lambda"]
+    inputs.tables["table_lambda"] = lam[lam["energy_lambda"] == lam["reference_lambda"]]
+    text = rp.section_energy(inputs, study)
+    assert "single λ" in text and "**energy**" not in text, text
 
 
 checks.finish("check_reproduction")

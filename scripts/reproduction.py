@@ -7,14 +7,25 @@ Every number in the report is computed from the Parquet files of one results dir
 
 * ``metrics.parquet``, ``curves.parquet`` (merged by ``analysis merge``; schemas in
   ``crates/analysis/README.md``);
-* ``table1.parquet``, ``table_delta.parquet``, ``table_ci_ddi.parquet`` (``analysis table DIR``): the
-  means and the paired Wilcoxon p-values are read from these, never recomputed;
+* ``table1.parquet``, ``table_delta.parquet``, ``table_ci_ddi.parquet``, ``table_reach16.parquet``,
+  ``table_hold2.parquet``, ``table_lambda.parquet`` (``analysis table DIR``): the means and the paired
+  Wilcoxon p-values are read from these, never recomputed (this script implements no test);
 * optionally ``--runs FILE``: the sweep's run list from ``trainer sweep --config FILE --list``
   (``index<TAB>run_id<TAB>overrides`` per line), so runs without results are counted as missing;
 * optionally ``--sweep FILE``: the sweep TOML, only for its update cap (``[set] max_updates``, else its
   ``base`` config's, else the protocol's default);
 * optionally ``--figures DIR`` (default ``DIR/figures``): figures from ``scripts/figures.py``, linked by
-  path relative to the report.
+  path relative to the report;
+* optionally ``--capped DIR``: the same runs trained to a lower update cap (``metrics.parquet``,
+  ``curves.parquet``), for the section "What the cap changed": per variant, SR at the lower cap and
+  here, paired by run on (model, δ, λ, k, seed) (run ids differ: their hash covers ``max_updates``),
+  the mean paired difference, the number of pairs and the updates trained; descriptive. When only
+  some runs have a counterpart (a sweep still running), the pairs that exist are used and counted.
+
+The section "Energy and the energy cost λ" sets the measured energy (min–max over the runs' (id, none)
+rows) beside the study's Table 1 range (``[table1] energy_min``/``energy_max`` of the study file) and
+reports ``table_lambda``'s paired λ differences of energy and SR per variant, with their tests; it
+states them and explains nothing.
 
 The same inputs give the same bytes (no timestamps, no absolute paths unless given as such, sorted
 iteration everywhere). Loading and aggregation come from ``scripts/figures.py`` (``load_results``,
@@ -38,13 +49,24 @@ part is, *not reproduced* when any part is not, *inconclusive* otherwise):
 5. CI and DDI larger with the channel at δ = 0: in table_ci_ddi, "Bi w/ CC, d=0" has the larger mean CI
    and the larger mean DDI than "Bi w/o CC", each with a significant p.
 
+Then the study's further claims (issue 14), under the same rule:
+
+6.–12. one per row of the study's Table 1 (``[table1] metrics`` of the study file): "Bi w/ CC, d>0" has
+   the best mean in table1 (highest success_rate, lowest otherwise: the direction in which the tables
+   mark the best, checked against their ``best`` flags), each other column's test against it
+   significant (the study's asterisks read as our test being significant);
+13. contribution 2: d>0 better than d=0 on every one of those rows, with table1's test of the d=0
+   column against d>0;
+14.–15. one per OOD condition (``[ood] conditions``): d>0 has the best mean ``[ood] metric`` in
+   ``table_<condition>`` (Table 1 on the (condition, none) rows), each other column's test significant.
+
 A tested part is *reproduced* when the means are in the study's order and the test is significant,
 *not reproduced* when the means are not in that order, and *inconclusive* when they are but the test is
 not significant. A descriptive part (no test in the tables) is *reproduced* or *not reproduced* by the
 means alone. Missing data make a part *inconclusive*.
 
 Usage: ``python scripts/reproduction.py --results DIR --out docs/reproduction.md [--runs FILE]
-[--sweep FILE] [--figures DIR] [--study docs/study_numbers.toml]``
+[--sweep FILE] [--figures DIR] [--trained-by FILE] [--capped DIR] [--study docs/study_numbers.toml]``
 """
 
 from __future__ import annotations
@@ -79,7 +101,11 @@ LATE_WINDOWS = {  # (from, to] as fractions of the run's last update
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_STUDY = REPO_ROOT / "docs" / "study_numbers.toml"
-TABLE_FILES = ("table1", "table_delta", "table_ci_ddi")
+TABLE_FILES = ("table1", "table_delta", "table_ci_ddi", "table_reach16", "table_hold2", "table_lambda")
+MARKS_BEST = ("table1", "table_delta", "table_reach16", "table_hold2")  # tables that bold a best mean
+HIGHER_IS_BETTER = frozenset({"success_rate"})  # the tables' rule: highest SR best, lowest otherwise
+PAIR_KEYS = ["model", "delay_steps", "energy_lambda", "noise_k", "seed"]  # one run across caps
+NO_DELAY = -1  # delay_steps of the models without a channel, for pairing (null does not join)
 STATUSES = ("done", "early_stopped", "diverged", "running")  # docs/protocol.md §3 run statuses, report order
 MONOLITHIC_LABEL = fg.MONOLITHIC.label
 DPOS_LABEL = fg.CC_DPOS.label
@@ -119,6 +145,10 @@ class Study:
     rebound_k: float
     persists_condition: str
     collapses_condition: str
+    table1_metrics: tuple[str, ...]  # the study's Table 1 rows, in its order
+    energy_range: tuple[float, float]  # the study's Table 1 energy row, lowest and highest
+    ood_conditions: tuple[str, ...]  # where the study reports d>0 best out of distribution
+    ood_metric: str
     sha: str
     path: Path
 
@@ -158,6 +188,14 @@ def load_study(path: Path) -> Study:
     mono = _get(data, "monolithic_intermediate_noise", "top level")
     protocol = _get(data, "protocol", "top level")
     orderings = _get(data, "orderings", "top level")
+    table1 = _get(data, "table1", "top level")
+    ood = _get(data, "ood", "top level")
+    ood_conditions = tuple(str(c) for c in _get(ood, "conditions", "ood"))
+    for condition in ood_conditions:
+        if f"table_{condition}" not in TABLE_FILES:
+            raise ReportError(
+                f"study numbers: [ood] condition {condition!r} has no table (known: {sorted(TABLE_FILES)})"
+            )
     return Study(
         source=_get(data, "source", "top level"),
         design=_get(data, "design", "top level"),
@@ -174,6 +212,10 @@ def load_study(path: Path) -> Study:
         rebound_k=float(_get(orderings, "rebound_noise_k", "orderings")),
         persists_condition=str(_get(orderings, "rebound_persists_condition", "orderings")),
         collapses_condition=str(_get(orderings, "rebound_collapses_condition", "orderings")),
+        table1_metrics=tuple(str(m) for m in _get(table1, "metrics", "table1")),
+        energy_range=(float(_get(table1, "energy_min", "table1")), float(_get(table1, "energy_max", "table1"))),
+        ood_conditions=ood_conditions,
+        ood_metric=str(_get(ood, "metric", "ood")),
         sha=hashlib.sha256(raw).hexdigest()[:HASH_HEX_DIGITS],
         path=path,
     )
@@ -248,6 +290,24 @@ class Inputs:
     files: list[Path]
     trained_by: pd.DataFrame | None = None  # run_id, commit: the build that trained each run (--trained-by)
     trained_by_path: Path | None = None
+    capped: Capped | None = None  # the same runs at a lower update cap (--capped)
+
+
+@dataclass
+class Capped:
+    """A results directory of the same runs at a lower update cap (``--capped DIR``)."""
+
+    results_dir: Path
+    metrics: pd.DataFrame
+    curves: pd.DataFrame | None
+
+
+def load_capped(path: Path) -> Capped:
+    """Read ``path``'s metrics.parquet (required) and curves.parquet (optional)."""
+    loaded = fg.load_results(path)
+    if loaded.metrics is None:
+        raise ReportError(f"--capped {path}: no {path / 'metrics.parquet'}")
+    return Capped(path, loaded.metrics, loaded.curves)
 
 
 def read_run_list(path: Path) -> pd.DataFrame:
@@ -361,6 +421,23 @@ def check_significance(tables: dict[str, pd.DataFrame], alpha: float) -> None:
             raise ReportError(f"{name}.parquet: `significant` is not p_adjusted < {alpha}")
 
 
+def check_best_direction(tables: dict[str, pd.DataFrame]) -> None:
+    """The tables' ``best`` flag must mark the highest mean of success_rate and the lowest of every
+    other metric (the direction the verdicts use, :data:`HIGHER_IS_BETTER`)."""
+    for name in MARKS_BEST:
+        table = tables[name]
+        for metric, rows in table.groupby("metric", sort=True):
+            means = rows["mean"].dropna()
+            if means.empty:
+                continue
+            best = means.max() if metric in HIGHER_IS_BETTER else means.min()
+            if not (rows["best"].astype(bool) == (rows["mean"] == best)).all():
+                raise ReportError(
+                    f"{name}.parquet: `best` of {metric} is not the {_direction(metric)} mean, the "
+                    "direction this report judges by"
+                )
+
+
 def check_table1_matches_metrics(inputs: Inputs) -> None:
     """table1's SR means must equal the means recomputed from metrics.parquet (stale tables fail)."""
     table = inputs.tables["table1"]
@@ -416,7 +493,22 @@ def combine(verdicts: Sequence[str]) -> str:
 def tested_greater(table: pd.DataFrame, metric: str, higher: str, lower: str, alpha: float) -> Part:
     """Part "mean(higher) > mean(lower)" judged with the table's paired test between the two columns
     (one of them must be the table's reference column)."""
-    claim = f"{metric}: {higher} > {lower}"
+    return tested_order(table, metric, higher, lower, alpha, greater=True)
+
+
+def tested_better(table: pd.DataFrame, metric: str, better: str, other: str, alpha: float) -> Part:
+    """Part "``better`` has the better mean than ``other``" in the tables' direction (higher
+    success_rate, lower otherwise: :data:`HIGHER_IS_BETTER`), judged with the table's test."""
+    return tested_order(table, metric, better, other, alpha, greater=metric in HIGHER_IS_BETTER)
+
+
+def tested_order(
+    table: pd.DataFrame, metric: str, first: str, second: str, alpha: float, greater: bool
+) -> Part:
+    """Part "mean(first) > mean(second)" (``greater``) or "<" (not ``greater``), judged with the
+    table's paired test between the two columns (one of them must be the table's reference)."""
+    higher, lower = first, second
+    claim = f"{metric}: {first} {'>' if greater else '<'} {second}"
     a, b = table_row(table, metric, higher), table_row(table, metric, lower)
     if a is None or b is None:
         absent = higher if a is None else lower
@@ -433,7 +525,8 @@ def tested_greater(table: pd.DataFrame, metric: str, higher: str, lower: str, al
     )
     if _missing(a["mean"]) or _missing(b["mean"]):
         return Part(claim, evidence, INCONCLUSIVE)
-    if not float(a["mean"]) > float(b["mean"]):
+    in_order = float(a["mean"]) > float(b["mean"]) if greater else float(a["mean"]) < float(b["mean"])
+    if not in_order:
         return Part(claim, evidence + "; the means are in the other order", NOT_REPRODUCED)
     return Part(claim, evidence, REPRODUCED if significant else INCONCLUSIVE)
 
@@ -650,8 +743,63 @@ def ordering_ci_ddi(inputs: Inputs, study: Study) -> Ordering:
     return o
 
 
+def _direction(metric: str) -> str:
+    """ "highest" for a metric whose best mean is the highest (SR), else "lowest"."""
+    return "highest" if metric in HIGHER_IS_BETTER else "lowest"
+
+
+def claim_table1_row(inputs: Inputs, study: Study, metric: str) -> Ordering:
+    """The study's Table 1 row ``metric``: Bi w/ CC, d>0 best, each other column significantly worse."""
+    table = inputs.tables["table1"]
+    o = Ordering(
+        f"Table 1, {metric}: {DPOS_LABEL} is best, with asterisks where significant",
+        f"In `table1.parquet`, {DPOS_LABEL} has the {_direction(metric)} mean {metric} of the four "
+        "columns (the tables mark the highest success_rate and the lowest of every other metric as the "
+        f"best), and each other column's two-sided paired Wilcoxon p against {DPOS_LABEL} after "
+        f"Bonferroni ×{comparisons(table)} is below {num(study.alpha)} (the study's asterisks, read as "
+        "our test being significant).",
+    )
+    for column in fg.STUDY_COLUMNS:
+        if column.label != DPOS_LABEL:
+            o.parts.append(tested_better(table, metric, DPOS_LABEL, column.label, study.alpha))
+    return o
+
+
+def claim_d_positive_beats_d0(inputs: Inputs, study: Study) -> Ordering:
+    """The study's contribution 2: Bi w/ CC, d>0 better than d=0 on every Table 1 row."""
+    table = inputs.tables["table1"]
+    o = Ordering(
+        f"Contribution 2: {DPOS_LABEL} beats {fg.CC_D0.label} on every row of Table 1",
+        f"For each of the study's Table 1 rows ({', '.join(study.table1_metrics)}), {DPOS_LABEL}'s mean in "
+        f"`table1.parquet` is better than {fg.CC_D0.label}'s (higher success_rate, lower otherwise), "
+        f"with table1's paired Wilcoxon test of {fg.CC_D0.label} against {DPOS_LABEL} significant "
+        f"after Bonferroni ×{comparisons(table)}.",
+    )
+    for metric in study.table1_metrics:
+        o.parts.append(tested_better(table, metric, DPOS_LABEL, fg.CC_D0.label, study.alpha))
+    return o
+
+
+def claim_ood(inputs: Inputs, study: Study, condition: str) -> Ordering:
+    """The study's OOD section at ``condition``: Bi w/ CC, d>0 best, tested as in Table 1."""
+    name = f"table_{condition}"
+    table = inputs.tables[name]
+    metric = study.ood_metric
+    o = Ordering(
+        f"Out of distribution, {condition}: {DPOS_LABEL} is best",
+        f"In `{name}.parquet` (Table 1's columns and tests on the ({condition}, none) rows), "
+        f"{DPOS_LABEL} has the {_direction(metric)} mean {metric}, each other column's paired Wilcoxon "
+        f"p against it after Bonferroni ×{comparisons(table)} below {num(study.alpha)}.",
+    )
+    for column in fg.STUDY_COLUMNS:
+        if column.label != DPOS_LABEL:
+            o.parts.append(tested_better(table, metric, DPOS_LABEL, column.label, study.alpha))
+    return o
+
+
 def orderings(inputs: Inputs, study: Study) -> list[Ordering]:
-    """The issue's five orderings, numbered in the issue's order from 1."""
+    """The issue's five orderings, then the study's further claims (issue 14): one per Table 1 row,
+    contribution 2, and one per OOD condition; numbered from 1 in that order."""
     items = [
         ordering_success(inputs, study),
         ordering_fragile(inputs, study),
@@ -659,6 +807,9 @@ def orderings(inputs: Inputs, study: Study) -> list[Ordering]:
         ordering_cci(inputs, study),
         ordering_ci_ddi(inputs, study),
     ]
+    items += [claim_table1_row(inputs, study, metric) for metric in study.table1_metrics]
+    items.append(claim_d_positive_beats_d0(inputs, study))
+    items += [claim_ood(inputs, study, condition) for condition in study.ood_conditions]
     for number, item in enumerate(items, start=1):
         item.number = number
     return items
@@ -1107,10 +1258,10 @@ def section_summary(items: list[Ordering]) -> str:
         [
             "## Verdicts",
             "",
-            md_table(["", "ordering (study)", "verdict here", "parts"], rows, "llll"),
+            md_table(["", "ordering or claim (study)", "verdict here", "parts"], rows, "llll"),
             "",
             (
-                "Each ordering is split into parts. A part with a test in the committed tables is "
+                "Each ordering or claim is split into parts. A part with a test in the committed tables is "
                 "*reproduced* when the means are in the study's order and the test is significant, *not "
                 "reproduced* when the means are in the other order, *inconclusive* when they are in order "
                 "but the test is not significant. A part without a test is judged by the means alone. "
@@ -1124,7 +1275,7 @@ def section_summary(items: list[Ordering]) -> str:
 
 
 def section_orderings(items: list[Ordering]) -> str:
-    lines = ["## The orderings, with their evidence", ""]
+    lines = ["## The orderings and claims, with their evidence", ""]
     for o in items:
         lines.append(f"### ({o.number}) {o.title}: {o.verdict}")
         lines.append("")
@@ -1227,6 +1378,177 @@ def section_differences(inputs: Inputs, study: Study, runs: pd.DataFrame) -> str
     return "\n".join(lines)
 
 
+
+# ---- energy and λ ------------------------------------------------------------------------------
+def headline_rows(metrics: pd.DataFrame) -> pd.DataFrame:
+    """The (id, none) rows: one per run."""
+    return metrics[(metrics["condition"] == "id") & (metrics["lesion"] == "none")]
+
+
+def energy_scale_text(inputs: Inputs, study: Study) -> str:
+    """The measured energy range (over runs, and over table1's column means) beside the study's
+    Table 1 range; energy is the §5 energetic cost (dimensionless)."""
+    energy = headline_rows(inputs.metrics)["energy"].dropna()
+    t1 = inputs.tables["table1"]
+    means = t1.loc[t1["metric"] == "energy", "mean"].dropna()
+    lo, hi = study.energy_range
+    ratio = lo / float(energy.max()) if len(energy) and float(energy.max()) > 0 else math.nan
+    return (
+        "Energy (docs/protocol.md §5: Σ over the 12 muscles of u², the command before the noise, mean "
+        "over steps and trials; (id, none) rows): "
+        f"{num(energy.min(), '.3g')}–{num(energy.max(), '.3g')} over the {len(energy)} runs here, "
+        f"{num(means.min(), '.3g')}–{num(means.max(), '.3g')} across table1's column means; the study's "
+        f"Table 1: {num(lo, 'g')}–{num(hi, 'g')} (`{study.path.name}`). The study's lowest value is "
+        f"{num(ratio, '.3g')} times the highest here."
+    )
+
+
+def _lambda_value(metric: str, x, signed: bool = False) -> str:
+    """A λ-table value: SR in percent (differences in percentage points), energy with 3 digits."""
+    if metric == "success_rate":
+        return pp(x) if signed else pct(x)
+    return num(x, "+.3g" if signed else ".3g")
+
+
+def lambda_rows(table: pd.DataFrame, metric: str) -> list[list[str]]:
+    """Per (variant, λ above the reference) of the λ table: both means, the mean paired
+    difference, pairs and the test, in the table's row order."""
+    rows = table[table["metric"] == metric]
+    out = []
+    for _, row in rows[rows["n_paired"].notna()].iterrows():
+        ref = rows[(rows["variant"] == row["variant"]) & (rows["energy_lambda"] == row["reference_lambda"])]
+        ref_mean = ref["mean"].iloc[0] if len(ref) else math.nan
+        significant = bool(row["significant"]) if pd.notna(row["significant"]) else False
+        out.append(
+            [
+                str(row["variant"]),
+                kval(row["energy_lambda"]),
+                _lambda_value(metric, ref_mean),
+                _lambda_value(metric, row["mean"]),
+                _lambda_value(metric, row["mean_difference"], signed=True),
+                str(int(row["n_paired"])),
+                num(row["statistic"]),
+                pval(row["p_value"]),
+                pval(row["p_adjusted"]) + (" (significant)" if significant else ""),
+            ]
+        )
+    return out
+
+
+def _significant_count(table: pd.DataFrame, metric: str) -> tuple[int, int]:
+    """(significant, tested) λ comparisons of ``metric`` in the λ table."""
+    tested = table[(table["metric"] == metric) & table["p_adjusted"].notna()]
+    return int(tested["significant"].astype(bool).sum()), len(tested)
+
+
+def section_energy(inputs: Inputs, study: Study) -> str:
+    """The energy scale beside the study's, and the measured effect of λ from `table_lambda`."""
+    table = inputs.tables["table_lambda"]
+    lines = ["## Energy and the energy cost λ", "", energy_scale_text(inputs, study), ""]
+    tested = table[table["n_paired"].notna()]
+    if tested.empty:
+        lines += ["The runs have a single λ (or none), so `table_lambda.parquet` tests no effect of λ.", ""]
+        return "\n".join(lines)
+    reference = kval(tested["reference_lambda"].iloc[0])
+    m = comparisons(table)
+    lines.append(
+        f"The effect of λ, from `table_lambda.parquet`: per variant, the runs at each λ against those at "
+        f"λ = {reference} with the same (k, seed); the difference is the value at λ minus the value at "
+        f"λ = {reference}, averaged over the pairs; two-sided paired Wilcoxon, Bonferroni ×{m}."
+    )
+    lines.append("")
+    headers = ["variant", "λ", f"mean at λ = {reference}", "mean at λ", "mean paired difference", "pairs",
+               "W", "p", f"p×{m}"]
+    for metric in ("energy", "success_rate"):
+        lines.append(f"**{metric}**")
+        lines.append("")
+        lines.append(md_table(headers, lambda_rows(table, metric)))
+        lines.append("")
+    energy_sig, energy_n = _significant_count(table, "energy")
+    sr_sig, sr_n = _significant_count(table, "success_rate")
+    lower = int((tested[tested["metric"] == "energy"]["mean_difference"] < 0).sum())
+    lines.append(
+        f"Significant after Bonferroni ×{m}: {energy_sig} of {energy_n} energy differences and {sr_sig} of "
+        f"{sr_n} SR differences. The mean paired energy difference is negative (less energy at the higher "
+        f"λ) in {lower} of {energy_n}."
+    )
+    lines.append("")
+    return "\n".join(lines)
+
+
+# ---- what the cap changed ----------------------------------------------------------------------
+def _per_run(metrics: pd.DataFrame, curves: pd.DataFrame | None, where: str) -> pd.DataFrame:
+    """One row per run: the pairing keys, run_id, status, SR of its (id, none) row, and its last
+    update in ``curves`` (NaN without curves). Raises when two runs share the pairing keys."""
+    rows = headline_rows(metrics)[[*PAIR_KEYS, "run_id", "status", "success_rate"]].copy()
+    rows["delay_steps"] = rows["delay_steps"].fillna(NO_DELAY).astype(int)
+    clash = rows[rows.duplicated(PAIR_KEYS, keep=False)]
+    if not clash.empty:
+        raise ReportError(f"{where}: runs share (model, δ, λ, k, seed): {sorted(clash['run_id'])}")
+    last = curves.groupby("run_id")["update"].max() if curves is not None else pd.Series(dtype=float)
+    rows["last_update"] = rows["run_id"].map(last).astype(float)
+    return rows
+
+
+def cap_pairs(inputs: Inputs) -> tuple[pd.DataFrame, int, int]:
+    """The runs of ``inputs`` paired with the same runs of ``inputs.capped`` (matched on
+    :data:`PAIR_KEYS`; run ids differ since the id's hash covers max_updates): columns
+    ``*_capped`` and ``*_converged`` and ``variant``; plus the run counts of each side."""
+    capped = _per_run(inputs.capped.metrics, inputs.capped.curves, str(inputs.capped.results_dir))
+    here = _per_run(inputs.metrics, inputs.curves, str(inputs.results_dir))
+    pairs = capped.merge(here, on=PAIR_KEYS, how="inner", suffixes=("_capped", "_converged"))
+    pairs["variant"] = [
+        variant_of(m, None if d == NO_DELAY else d) for m, d in zip(pairs["model"], pairs["delay_steps"], strict=True)
+    ]
+    return pairs.sort_values("run_id_converged"), len(capped), len(here)
+
+
+def _cap_row(label: str, sel: pd.DataFrame) -> list[str]:
+    diff = sel["success_rate_converged"] - sel["success_rate_capped"]
+    return [
+        label,
+        str(len(sel)),
+        pct(sel["success_rate_capped"].mean()),
+        pct(sel["success_rate_converged"].mean()),
+        pp(diff.mean()),
+        f"{int((diff > 0).sum())} of {len(sel)}",
+        num(sel["last_update_capped"].mean(), ".0f"),
+        num(sel["last_update_converged"].mean(), ".0f"),
+        str(int((sel["status_converged"] == "early_stopped").sum())),
+    ]
+
+
+def section_cap(inputs: Inputs, out_dir: Path) -> str:
+    """SR at the lower cap (``--capped``) against SR here, paired by run, per variant; descriptive."""
+    pairs, n_capped, n_here = cap_pairs(inputs)
+    capped_rel = rel(inputs.capped.results_dir, out_dir)
+    lines = ["## What the cap changed", ""]
+    lines.append(
+        f"The same runs at a lower update cap, in [`{capped_rel}`]({capped_rel}), and here, paired by run: "
+        "matched on (model, δ, λ, k, seed), since the run ids differ (their hash covers `max_updates`). "
+        "SR from each run's (id, none) row; updates trained: the last update in each run's curves. "
+        "Means over the pairs; the difference is SR here minus SR at the lower cap. Descriptive: no test."
+    )
+    lines.append("")
+    if len(pairs) < n_capped:
+        lines.append(
+            f"Partial: {len(pairs)} of the {n_capped} runs at the lower cap have a counterpart here "
+            f"({n_here} runs here); the other {n_capped - len(pairs)} are not in these results yet."
+        )
+    else:
+        lines.append(f"Every one of the {n_capped} runs at the lower cap has a counterpart here ({n_here} runs here).")
+    lines.append("")
+    if pairs.empty:
+        return "\n".join(lines)
+    headers = ["variant", "pairs", "SR, lower cap", "SR here", "mean paired difference", "higher here",
+               "mean updates, lower cap", "mean updates here", "early stopped here"]
+    rows = [_cap_row(v, pairs[pairs["variant"] == v]) for v in variant_order() if (pairs["variant"] == v).any()]
+    rows.append(_cap_row("all", pairs))
+    lines.append(md_table(headers, rows))
+    lines.append("")
+    return "\n".join(lines)
+
+
 # ---- the report --------------------------------------------------------------------------------
 def render(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) -> str:
     """The whole report (Markdown). ``figures_arg`` is the ``--figures`` option (None: RESULTS/figures).
@@ -1235,6 +1557,7 @@ def render(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) ->
     figures_dir = figures_arg if figures_arg is not None else inputs.results_dir / "figures"
     out_dir = out.parent
     check_significance(inputs.tables, study.alpha)
+    check_best_direction(inputs.tables)
     check_table1_matches_metrics(inputs)
     runs = run_summary(inputs)
     items = orderings(inputs, study)
@@ -1252,6 +1575,8 @@ def render(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) ->
         command += f" --figures {rel(figures_arg, cwd)}"
     if inputs.trained_by_path is not None:
         command += f" --trained-by {rel(inputs.trained_by_path, cwd)}"
+    if inputs.capped is not None:
+        command += f" --capped {rel(inputs.capped.results_dir, cwd)}"
     header = [
         "# Reproduction: our reduced sweep beside the study",
         "",
@@ -1272,6 +1597,8 @@ def render(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) ->
         "\n".join(header),
         section_summary(items),
         section_headline(inputs, study, results_rel),
+        section_energy(inputs, study),
+        *([section_cap(inputs, out_dir)] if inputs.capped is not None else []),
         section_sweep(inputs, study, runs, out_dir, figures_dir),
         section_orderings(items),
         section_figures(figures_dir, out_dir),
@@ -1315,6 +1642,12 @@ def main(argv: list[str] | None = None) -> int:
         default=None,
         help="build ledger: run_id<TAB>commit per line, the build that trained each run (stated in the report)",
     )
+    parser.add_argument(
+        "--capped",
+        type=Path,
+        default=None,
+        help="results of the same runs at a lower update cap (section 'What the cap changed')",
+    )
     args = parser.parse_args(argv)
     try:
         study = load_study(args.study)
@@ -1323,6 +1656,10 @@ def main(argv: list[str] | None = None) -> int:
             inputs.trained_by = read_trained_by(args.trained_by)
             inputs.trained_by_path = args.trained_by
             inputs.files.append(args.trained_by)
+        if args.capped is not None:
+            inputs.capped = load_capped(args.capped)
+            inputs.files += [args.capped / f"{n}.parquet" for n in ("metrics", "curves")]
+            inputs.files = [f for f in inputs.files if f.exists()]
         text = render(inputs, study, args.out, args.figures)
     except (ReportError, fg.SchemaError, OSError, tomllib.TOMLDecodeError) as error:
         print(f"error: {error}", file=sys.stderr)

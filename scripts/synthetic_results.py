@@ -26,7 +26,11 @@ The numbers are made up (no training happens) but obey the protocol's structure,
 Everything comes from ``numpy.random.default_rng`` seeded with ``--seed``; the same seed gives the
 same tables (checked by ``scripts/check_figures.sh``).
 
-Usage: ``python scripts/synthetic_results.py --out DIR [--seed N]``
+``write_capped_companion`` writes, from such a set, the same runs at a lower update cap (as
+``results/reduced`` is to ``results/reduced_5000``): run ids hashed with the cap, lower success
+rates, curves cut at the cap.
+
+Usage: ``python scripts/synthetic_results.py --out DIR [--seed N] [--capped-out DIR --cap N]``
 """
 
 from __future__ import annotations
@@ -402,13 +406,63 @@ def write_synthetic(out: Path, seed: int = 0) -> list[Path]:
     return paths
 
 
+CAPPED_RATE_FACTOR = 0.8  # a capped run's success fractions: the converged run's times this (made up)
+
+
+def capped_run_id(rid: str, cap: int) -> str:
+    """The id of run ``rid`` at update cap ``cap``: the same readable part, a hash that also covers
+    the cap (the trainer's hash covers the whole config, ``max_updates`` included)."""
+    readable = rid.rsplit("-", 1)[0]
+    return f"{readable}-{hashlib.sha256(f'{readable}-cap{cap}'.encode()).hexdigest()[:12]}"
+
+
+def _capped_metric_row(rng: np.random.Generator, row: dict, rid: str, status: str) -> dict:
+    """``row`` at the lower cap: each success fraction scaled and drawn again, SR by §5's formula."""
+    rates = {
+        name: _rate(rng, row[name] * CAPPED_RATE_FACTOR)
+        for name in ("p_reach_left", "p_reach_right", "p_hold_left", "p_hold_right")
+    }
+    sr = sr_formula(rates["p_reach_left"], rates["p_reach_right"], rates["p_hold_left"], rates["p_hold_right"])
+    return {**row, **rates, "run_id": rid, "status": status, "success_rate": sr}
+
+
+def write_capped_companion(src: Path, out: Path, cap: int, seed: int = 0) -> list[Path]:
+    """Write into ``out`` the runs of the synthetic set ``src`` as if trained to the lower cap ``cap``
+    (updates): metrics with lower success rates (status ``done`` for a run whose curves go past the
+    cap, else its own) and the curves' rows with update <= cap, under ids from :func:`capped_run_id`.
+    Returns the two paths (metrics, curves)."""
+    out.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    metrics = pq.read_table(str(src / "metrics.parquet")).to_pylist()
+    curves = pq.read_table(str(src / "curves.parquet")).to_pylist()
+    last = {}
+    for c in curves:
+        last[c["run_id"]] = max(last.get(c["run_id"], 0), c["update"])
+    capped = []
+    for row in metrics:
+        status = "done" if last.get(row["run_id"], 0) > cap and row["status"] != "diverged" else row["status"]
+        capped.append(_capped_metric_row(rng, row, capped_run_id(row["run_id"], cap), status))
+    capped_curves = [{**c, "run_id": capped_run_id(c["run_id"], cap)} for c in curves if c["update"] <= cap]
+    paths = [out / "metrics.parquet", out / "curves.parquet"]
+    _write(capped, METRICS_SCHEMA, paths[0])
+    _write(capped_curves, CURVES_SCHEMA, paths[1])
+    return paths
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, required=True, help="directory to write the Parquet files into")
     parser.add_argument("--seed", type=int, default=0, help="seed of the generator (default 0)")
+    parser.add_argument("--capped-out", type=Path, default=None, help="also write the runs at a lower cap here")
+    parser.add_argument("--cap", type=int, default=None, help="the lower cap (updates), with --capped-out")
     args = parser.parse_args(argv)
+    if (args.capped_out is None) != (args.cap is None):
+        parser.error("--capped-out and --cap go together")
     for path in write_synthetic(args.out, args.seed):
         print(path)
+    if args.capped_out is not None:
+        for path in write_capped_companion(args.out, args.capped_out, args.cap, args.seed):
+            print(path)
     return 0
 
 
