@@ -1,21 +1,29 @@
 #!/usr/bin/env bash
-# Check that the committed reduced-sweep results (issue 8) are what their files say they are:
-#   1. issue 8's proof: `analysis table` on the committed Parquet results regenerates the six
-#      committed table files (table1, table_delta, table_ci_ddi; .md and .parquet) byte for byte
-#      (run on a copy of results/reduced, so the checkout is not touched);
-#   2. the command docs/reproduction.md gives for itself regenerates it byte for byte from the
+# Check that the committed sweep results (issue 8, issue 14) are what their files say they are:
+#   1. issue 8's proof, for each results directory with a merged metrics.parquet (results/reduced,
+#      the 2000-update sweep, and results/reduced_5000, the converged one, once collected):
+#      `analysis table` on its committed metrics.parquet regenerates every committed table file
+#      (table1, table_delta, table_ci_ddi, table_reach16, table_hold2, table_lambda; .md and
+#      .parquet) byte for byte, and writes none that is not committed (run on a copy of the
+#      metrics in a temporary directory, so the checkout is not touched);
+#   2. once: the command docs/reproduction.md gives for itself regenerates it byte for byte from the
 #      committed files (so no number in the report is stale or typed by hand).
 # Prints one line per check and "check_reduced_results: N passed, N failed"; exits non-zero on a
-# failure. Without committed results (results/reduced/metrics.parquet) it says so and passes.
+# failure. Without committed results (no metrics.parquet in any of the directories) it says so and
+# passes.
 # Usage: bash scripts/check_reduced_results.sh   (from anywhere; env FIGURES_VENV overrides the venv;
-# RESULTS and REPORT, paths from the repository root, check another results set, e.g. a preview)
+# RESULTS, space-separated directories, and REPORT, paths from the repository root, check other
+# results sets, e.g. a preview)
 set -euo pipefail
 cd "$(dirname "$0")/.."
-results=${RESULTS:-results/reduced}
 report=${REPORT:-docs/reproduction.md}
+results_dirs=()
+for dir in ${RESULTS:-results/reduced results/reduced_5000}; do
+    [ -e "$dir/metrics.parquet" ] && results_dirs+=("$dir")
+done
 
-if [ ! -e "$results/metrics.parquet" ]; then
-    echo "check_reduced_results: no committed results in $results; nothing to check"
+if [ "${#results_dirs[@]}" -eq 0 ]; then
+    echo "check_reduced_results: no committed results in ${RESULTS:-results/reduced results/reduced_5000}; nothing to check"
     exit 0
 fi
 
@@ -39,14 +47,18 @@ check() { # check NAME CONDITION-EXIT-CODE
     fi
 }
 
-# 1. The tables.
-cp -r "$results" "$TMP/reduced"
-cargo run --release --quiet -p analysis -- table "$TMP/reduced" > /dev/null
-for table in table1 table_delta table_ci_ddi; do
-    for ext in md parquet; do
+# 1. The tables of each results directory: every file `analysis table` writes, and every committed
+# table file, must exist on both sides with the same bytes.
+for results in "${results_dirs[@]}"; do
+    copy="$TMP/tables/$results"
+    mkdir -p "$copy"
+    cp "$results/metrics.parquet" "$copy/metrics.parquet"
+    cargo run --release --quiet -p analysis -- table "$copy" > /dev/null
+    names=$({ ls "$copy"; ls "$results"; } | grep -E '^table.*\.(md|parquet)$' | sort -u)
+    for name in $names; do
         status=0
-        cmp -s "$results/$table.$ext" "$TMP/reduced/$table.$ext" || status=1
-        check "analysis table $results regenerates $table.$ext byte for byte" "$status"
+        cmp -s "$results/$name" "$copy/$name" || status=1
+        check "analysis table $results regenerates $name byte for byte" "$status"
     done
 done
 
