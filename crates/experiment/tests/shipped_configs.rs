@@ -92,3 +92,48 @@ fn converged_sweep_is_the_reduced_sweep_at_the_protocols_cap() {
         assert_eq!(relabelled, long.config, "run {}", long.index);
     }
 }
+
+#[test]
+fn sensitivity_sweep_changes_one_choice_per_run_from_a_converged_run() {
+    let load = |name: &str| {
+        SweepSpec::load(&configs_dir().join(format!("sweeps/{name}.toml")))
+            .unwrap()
+            .runs()
+            .unwrap()
+    };
+    let (converged, sensitivity) = (load("reduced_5000"), load("sensitivity"));
+    assert_eq!(sensitivity.len(), 36);
+    let default = RunConfig::default();
+    let mut per_choice = std::collections::BTreeMap::new();
+    for run in &sensitivity {
+        let c = &run.config;
+        // Exactly one of the three choices differs from the default …
+        let changed: Vec<&str> = [
+            (c.hold_force_sampling != default.hold_force_sampling, "hold_force_sampling"),
+            (c.loss_normalization != default.loss_normalization, "loss_normalization"),
+            (c.patience != default.patience, "patience"),
+        ]
+        .into_iter()
+        .filter_map(|(differs, key)| differs.then_some(key))
+        .collect();
+        assert_eq!(changed.len(), 1, "run {}: {changed:?}", run.index);
+        *per_choice.entry(changed[0]).or_insert(0) += 1;
+        // … early stopping off means a patience longer than the validations the cap allows …
+        if changed[0] == "patience" {
+            assert!(c.patience > c.max_updates / c.validate_every);
+        }
+        // … and with that choice put back it is a run of the converged sweep.
+        let counterpart = RunConfig {
+            hold_force_sampling: default.hold_force_sampling,
+            loss_normalization: default.loss_normalization,
+            patience: default.patience,
+            ..c.clone()
+        };
+        assert!(
+            converged.iter().any(|r| r.config == counterpart),
+            "run {} has no counterpart in reduced_5000",
+            run.index
+        );
+    }
+    assert_eq!(per_choice.values().copied().collect::<Vec<_>>(), [12, 12, 12]);
+}
