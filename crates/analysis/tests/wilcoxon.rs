@@ -14,8 +14,7 @@ const REL_TOL: f64 = 1e-6;
 fn golden_path() -> PathBuf {
     match std::env::var_os("GOLDEN_WILCOXON") {
         Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/wilcoxon_scipy.json"),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/wilcoxon_scipy.json"),
     }
 }
 

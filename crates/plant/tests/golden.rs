@@ -48,8 +48,7 @@ struct States {
 fn golden_path() -> PathBuf {
     match std::env::var_os("GOLDEN_ARM26") {
         Some(p) => PathBuf::from(p),
-        None => PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/data/arm26_motornet.json"),
+        None => PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/data/arm26_motornet.json"),
     }
 }
 
