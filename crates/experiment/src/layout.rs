@@ -11,8 +11,9 @@
 //!   trajectories.parquet      a few evaluation trials, for figures
 //! ```
 //!
-//! Every file is written whole to a temporary file in the same directory and renamed over the
-//! target, so a killed run leaves either the old or the new version, never a torn one.
+//! Every file is written whole to a temporary file in the same directory, synced, renamed over the
+//! target, and the directory synced, so a killed run (or a machine that loses power) leaves either
+//! the old or the new version, never a torn one.
 
 use std::fmt;
 use std::io::Write;
@@ -159,20 +160,21 @@ pub fn temporary_path(path: &Path) -> PathBuf {
 }
 
 /// Writes `bytes` to `path` atomically: to a temporary file in the same directory, flushed to disk,
-/// then renamed over `path` (creating the parent directory if needed).
+/// then renamed over `path` (creating the parent directory if needed), then the directory synced.
+/// The file is created with mode 0666 less the umask (0644 under the usual 022).
 ///
 /// # Errors
 /// I/O failures; the temporary file is removed on failure.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     atomic_write_with(path, |tmp| {
         let mut file = std::fs::File::create(tmp)?;
-        file.write_all(bytes)?;
-        file.sync_all()
+        file.write_all(bytes)
     })
 }
 
 /// Like [`atomic_write`], for writers that need a path (e.g. a library that saves to a file):
-/// `write` fills the temporary path, which is then renamed over `path`.
+/// `write` fills the temporary path, which is then synced, renamed over `path`, and the directory
+/// synced.
 ///
 /// # Errors
 /// The error of `write`, or I/O failures; the temporary file is removed on failure.
@@ -187,11 +189,32 @@ where
         std::fs::create_dir_all(parent)?;
     }
     let tmp = temporary_path(path);
-    let result = write(&tmp).and_then(|()| std::fs::rename(&tmp, path).map_err(E::from));
+    let result = write(&tmp).and_then(|()| {
+        std::fs::File::open(&tmp)
+            .and_then(|f| f.sync_all())
+            .and_then(|()| std::fs::rename(&tmp, path))
+            .map_err(E::from)
+    });
     if result.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
-    result
+    result?;
+    sync_dir(parent_dir(path)).map_err(E::from)
+}
+
+/// The directory holding `path` (`.` for a bare file name).
+fn parent_dir(path: &Path) -> &Path {
+    path.parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."))
+}
+
+/// Syncs directory `dir`, so that the renames and creations in it survive a crash.
+///
+/// # Errors
+/// I/O failures opening or syncing it.
+pub fn sync_dir(dir: &Path) -> std::io::Result<()> {
+    std::fs::File::open(dir)?.sync_all()
 }
 
 #[cfg(test)]

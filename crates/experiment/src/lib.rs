@@ -5,6 +5,7 @@
 mod config;
 mod error;
 mod layout;
+mod report;
 mod rng;
 mod run_id;
 mod sweep;
@@ -14,7 +15,8 @@ pub use config::{
     ModelKind, RunConfig, Truncation, DEFAULT_DELAY_STEPS,
 };
 pub use error::ConfigError;
-pub use layout::{atomic_write, atomic_write_with, temporary_path, RunPaths, RunStatus};
+pub use layout::{atomic_write, atomic_write_with, sync_dir, temporary_path, RunPaths, RunStatus};
+pub use report::error_chain;
 pub use rng::{generator, RngState, RngStream};
 pub use run_id::fnv1a_64;
 pub use sweep::{SweepRun, SweepSpec};
