@@ -63,6 +63,9 @@ pub fn write_tables(
     rows: Vec<MetricsRow>,
     expected: Option<&[String]>,
 ) -> Result<Vec<Table>, CommandError> {
+    if rows.is_empty() {
+        return Err(CommandError::NoRuns(dir.to_path_buf()));
+    }
     let runs = RunSet::from_rows(rows, expected)?;
     let tables = vec![table1(&runs)?, table_delta(&runs)?, table_ci_ddi(&runs)?];
     for t in &tables {
@@ -89,14 +92,21 @@ pub struct MergeReport {
     pub without_curves: Vec<String>,
 }
 
-/// Source files of `T` under `src`, minus those in `dst` itself (a previous merge's outputs).
+/// Whether `name` is a merge's staging folder (`.merge.<pid>.tmp`, see [`merge`]).
+fn is_staging(name: &std::ffi::OsStr) -> bool {
+    name.to_str()
+        .is_some_and(|n| n.starts_with(".merge.") && n.ends_with(".tmp"))
+}
+
+/// Source files of `T` under `src`, minus those in `dst` itself (a previous merge's outputs) and
+/// those in a merge's staging folder.
 fn sources<T: ParquetTable>(src: &Path, dst: &Path) -> Result<Vec<PathBuf>, CommandError> {
     let dst = dst.canonicalize().ok();
     Ok(find_files(src, T::FILE_NAME)?
         .into_iter()
         .filter(|p| {
             let parent = p.parent().and_then(|d| d.canonicalize().ok());
-            dst.is_none() || parent != dst
+            (dst.is_none() || parent != dst) && !p.components().any(|c| is_staging(c.as_os_str()))
         })
         .collect())
 }
@@ -121,22 +131,20 @@ fn claim(
     }
 }
 
-/// Reads every file of `T` under `src` (minus `dst`'s own), checks that no run id comes from two
-/// files, and writes them to `dst/T::FILE_NAME`: rows of small tables (`sort = true`) stably
-/// sorted by run id, large ones (`sort = false`) streamed in path order. Returns
-/// (files, rows, run ids).
+/// Reads `files` of `T`, checks that no run id comes from two files, and writes them to
+/// `dst/T::FILE_NAME`: rows of small tables (`sort = true`) stably sorted by run id, large ones
+/// (`sort = false`) streamed in path order. Returns (files, rows, run ids).
 fn merge_kind<T: ParquetTable>(
-    src: &Path,
+    files: &[PathBuf],
     dst: &Path,
     run_id: fn(&T) -> &str,
     sort: bool,
 ) -> Result<(usize, usize, Vec<String>), CommandError> {
-    let files = sources::<T>(src, dst)?;
     let mut owner = BTreeMap::new();
     let mut sink = ParquetSink::<T>::create(&dst.join(T::FILE_NAME))?;
     let mut kept = Vec::new();
     let mut n = 0;
-    for f in &files {
+    for f in files {
         let rows = read_parquet::<T>(f)?;
         for r in &rows {
             claim(&mut owner, run_id(r), f)?;
@@ -156,25 +164,98 @@ fn merge_kind<T: ParquetTable>(
     Ok((files.len(), n, owner.into_keys().collect()))
 }
 
+/// The kinds of file a merge writes, in order.
+const MERGED: [&str; 3] = [
+    MetricsRow::FILE_NAME,
+    CurveRow::FILE_NAME,
+    TrajectoryRow::FILE_NAME,
+];
+
+/// A merge's staging folder `dst/.merge.<pid>.tmp`, removed (with whatever it still holds) when
+/// dropped.
+struct Staging(PathBuf);
+
+impl Staging {
+    fn create(dst: &Path) -> Result<Self, CommandError> {
+        let io = |op, path: &Path| {
+            let path = path.to_path_buf();
+            move |source| CommandError::Io { op, path, source }
+        };
+        if dst.exists() && !dst.is_dir() {
+            return Err(CommandError::OutIsAFile(dst.to_path_buf()));
+        }
+        std::fs::create_dir_all(dst).map_err(io("create_dir_all", dst))?;
+        // Folders of merges killed before they could remove them.
+        for entry in std::fs::read_dir(dst).map_err(io("read_dir", dst))? {
+            let entry = entry.map_err(io("read_dir entry", dst))?;
+            if is_staging(&entry.file_name()) {
+                let _ = std::fs::remove_dir_all(entry.path());
+            }
+        }
+        let dir = dst.join(format!(".merge.{}.tmp", std::process::id()));
+        std::fs::create_dir(&dir).map_err(io("create_dir", &dir))?;
+        Ok(Self(dir))
+    }
+}
+
+impl Drop for Staging {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
+
 /// Merges every run under `src` into `dst/metrics.parquet`, `dst/curves.parquet` and
-/// `dst/trajectories.parquet` (each written even when empty). `expected` is the sweep's run ids.
+/// `dst/trajectories.parquet`. `expected` is the sweep's run ids.
+///
+/// The set is replaced whole or not at all: the three files are written (and synced) into a
+/// staging folder inside `dst`, and only once all three are complete are they renamed over the
+/// previous ones (three renames in a row, then `dst` is synced); any failure before that leaves
+/// the previous merged set untouched and removes the staging folder.
+///
+/// A source without any run is refused unless `allow_empty` (then the three files are written
+/// with no rows).
 ///
 /// # Errors
-/// [`CommandError::DuplicateRun`] if one run id comes from two files of a kind; read/write errors.
+/// [`CommandError::EmptySource`]; [`CommandError::DuplicateRun`] if one run id comes from two files
+/// of a kind; [`CommandError::OutIsAFile`]; read/write errors.
 pub fn merge(
     src: &Path,
     dst: &Path,
     expected: Option<&[String]>,
+    allow_empty: bool,
 ) -> Result<MergeReport, CommandError> {
-    std::fs::create_dir_all(dst).map_err(|source| CommandError::Io {
-        op: "create_dir_all",
+    // Every source is listed before anything is written.
+    let metrics_files = sources::<MetricsRow>(src, dst)?;
+    let curve_files = sources::<CurveRow>(src, dst)?;
+    let trajectory_files = sources::<TrajectoryRow>(src, dst)?;
+    if metrics_files.is_empty() && !allow_empty {
+        return Err(CommandError::EmptySource(src.to_path_buf()));
+    }
+    let staging = Staging::create(dst)?;
+    let stage = staging.0.as_path();
+    let (mf, mr, runs) = merge_kind::<MetricsRow>(&metrics_files, stage, |r| &r.key.run_id, true)?;
+    if runs.is_empty() && !allow_empty {
+        return Err(CommandError::EmptySource(src.to_path_buf()));
+    }
+    let (cf, cr, curve_runs) =
+        merge_kind::<CurveRow>(&curve_files, stage, |r| &r.key.run_id, true)?;
+    let (tf, tr, _) =
+        merge_kind::<TrajectoryRow>(&trajectory_files, stage, |r| &r.key.run_id, false)?;
+    let merged: Vec<MetricsRow> = read_parquet(&stage.join(MetricsRow::FILE_NAME))?;
+    for name in MERGED {
+        let (from, to) = (stage.join(name), dst.join(name));
+        std::fs::rename(&from, &to).map_err(|source| CommandError::Io {
+            op: "rename into place",
+            path: to.clone(),
+            source,
+        })?;
+    }
+    experiment::sync_dir(dst).map_err(|source| CommandError::Io {
+        op: "sync",
         path: dst.to_path_buf(),
         source,
     })?;
-    let (mf, mr, runs) = merge_kind::<MetricsRow>(src, dst, |r| &r.key.run_id, true)?;
-    let (cf, cr, curve_runs) = merge_kind::<CurveRow>(src, dst, |r| &r.key.run_id, true)?;
-    let (tf, tr, _) = merge_kind::<TrajectoryRow>(src, dst, |r| &r.key.run_id, false)?;
-    let merged: Vec<MetricsRow> = read_parquet(&dst.join(MetricsRow::FILE_NAME))?;
+    drop(staging);
     let mut diverged: Vec<String> = merged
         .iter()
         .filter(|r| r.status == RunStatus::Diverged)

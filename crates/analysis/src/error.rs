@@ -68,14 +68,14 @@ pub enum MetricError {
 #[derive(Debug, thiserror::Error)]
 pub enum SchemaError {
     /// File-system error on `path`.
-    #[error("{op} {path}: {source}")]
+    #[error("{op} {path}")]
     Io {
         op: &'static str,
         path: PathBuf,
         source: std::io::Error,
     },
     /// Parquet encoder or decoder error on `path`.
-    #[error("parquet {op} {path}: {source}")]
+    #[error("parquet {op} {path}")]
     Parquet {
         op: &'static str,
         path: PathBuf,
@@ -83,13 +83,13 @@ pub enum SchemaError {
     },
     /// Decoding a batch of `path` failed (e.g. a compression codec this build lacks: files must
     /// be written UNCOMPRESSED).
-    #[error("reading {path}: {source}")]
+    #[error("reading {path}")]
     Read {
         path: PathBuf,
         source: arrow_schema::ArrowError,
     },
     /// Arrow error building a batch.
-    #[error("arrow {op}: {source}")]
+    #[error("arrow {op}")]
     Arrow {
         op: &'static str,
         source: arrow_schema::ArrowError,
@@ -111,7 +111,7 @@ pub enum SchemaError {
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum AssemblyError {
     /// A metric failed on a rollout.
-    #[error("row ({condition}, {lesion}): {source}")]
+    #[error("row ({condition}, {lesion})")]
     Metric {
         condition: &'static str,
         lesion: &'static str,
@@ -197,7 +197,7 @@ pub enum CommandError {
     #[error(transparent)]
     Table(#[from] TableError),
     /// Writing a Markdown file or listing a directory.
-    #[error("{op} {path}: {source}")]
+    #[error("{op} {path}")]
     Io {
         op: &'static str,
         path: PathBuf,
@@ -213,4 +213,13 @@ pub enum CommandError {
     /// No `metrics.parquet` found.
     #[error("no metrics.parquet in or under {0}")]
     NoMetrics(PathBuf),
+    /// Metrics files without a single run: no table to make.
+    #[error("the metrics in or under {0} hold no run: no table written")]
+    NoRuns(PathBuf),
+    /// A merge source without any run (refused unless asked for).
+    #[error("no run under {0}: nothing to merge (the merged set is left as it was; --allow-empty writes empty files)")]
+    EmptySource(PathBuf),
+    /// The output directory names a file.
+    #[error("--out {0} is a file, not a directory")]
+    OutIsAFile(PathBuf),
 }

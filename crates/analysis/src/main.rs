@@ -2,10 +2,13 @@
 //!
 //! ```text
 //! analysis table DIR [--sweep FILE]          # DIR/table1.{md,parquet}, table_delta.*, table_ci_ddi.*
-//! analysis merge SRC --out DST [--sweep FILE] # DST/metrics.parquet, curves.parquet, trajectories.parquet
+//! analysis merge SRC --out DST [--sweep FILE] [--allow-empty]
+//!                                            # DST/metrics.parquet, curves.parquet, trajectories.parquet
 //! ```
+//! Exit codes: 0 success, 1 an error (its message and each cause once, on stderr), 2 usage.
 
 use std::path::{Path, PathBuf};
+use std::process::ExitCode;
 
 use analysis::commands::{load_metrics, merge, sweep_run_ids, write_tables};
 use anyhow::Context;
@@ -42,6 +45,10 @@ enum Command {
         /// Sweep file: runs it expects that SRC lacks are reported as missing.
         #[arg(long)]
         sweep: Option<PathBuf>,
+        /// Write the merged files even when SRC holds no run (they then have no rows); without it
+        /// an empty source is refused and DST is left as it is.
+        #[arg(long)]
+        allow_empty: bool,
     },
 }
 
@@ -51,8 +58,20 @@ fn expected(sweep: Option<&Path>) -> anyhow::Result<Option<Vec<String>>> {
         .transpose()
 }
 
-fn main() -> anyhow::Result<()> {
-    match Cli::parse().command {
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match run(cli.command) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            // The message chain once, never a backtrace (whatever RUST_BACKTRACE says).
+            eprintln!("error: {}", experiment::error_chain(e.as_ref()));
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Table { dir, sweep } => {
             let expected = expected(sweep.as_deref())?;
             let (files, rows) = load_metrics(&dir)?;
@@ -74,9 +93,14 @@ fn main() -> anyhow::Result<()> {
                 );
             }
         }
-        Command::Merge { src, out, sweep } => {
+        Command::Merge {
+            src,
+            out,
+            sweep,
+            allow_empty,
+        } => {
             let expected = expected(sweep.as_deref())?;
-            let r = merge(&src, &out, expected.as_deref())?;
+            let r = merge(&src, &out, expected.as_deref(), allow_empty)?;
             let kinds = ["metrics", "curves", "trajectories"];
             for (i, kind) in kinds.iter().enumerate() {
                 println!(

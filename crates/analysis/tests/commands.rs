@@ -113,7 +113,7 @@ fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
     expected.push("not-run-yet".to_string());
 
     let out = root.join("merged");
-    let report = merge(&root.join("runs"), &out, Some(&expected)).unwrap();
+    let report = merge(&root.join("runs"), &out, Some(&expected), false).unwrap();
     assert_eq!(report.files, [24, 24, 0]);
     assert_eq!(report.rows, [48, 24, 0]);
     assert_eq!(report.runs, 24);
@@ -132,7 +132,7 @@ fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
 
     // Merging again (outputs now under the source tree) gives the same bytes.
     let first = std::fs::read(out.join("metrics.parquet")).unwrap();
-    merge(&root, &out, Some(&expected)).unwrap();
+    merge(&root, &out, Some(&expected), false).unwrap();
     assert_eq!(std::fs::read(out.join("metrics.parquet")).unwrap(), first);
 
     // Tables from the merged file and from the per-run files are byte-identical.
@@ -179,7 +179,7 @@ fn a_run_in_two_files_is_an_error() {
     let rows = run_rows(ModelKind::Bilateral, None, 0, RunStatus::Done);
     write_parquet(&root.join("runs/a/metrics.parquet"), &rows).unwrap();
     write_parquet(&root.join("runs/b/metrics.parquet"), &rows).unwrap();
-    let err = merge(&root.join("runs"), &root.join("out"), None).unwrap_err();
+    let err = merge(&root.join("runs"), &root.join("out"), None, false).unwrap_err();
     assert!(matches!(err, CommandError::DuplicateRun { .. }), "{err}");
     assert!(matches!(
         load_metrics(&root.join("empty-dir-missing")),
@@ -191,4 +191,109 @@ fn a_run_in_two_files_is_an_error() {
         Err(CommandError::NoMetrics(_))
     ));
     std::fs::remove_dir_all(&root).unwrap();
+}
+
+/// The bytes of the three merged files of `dir` (a missing one as empty).
+fn merged_set(dir: &Path) -> Vec<Vec<u8>> {
+    ["metrics.parquet", "curves.parquet", "trajectories.parquet"]
+        .iter()
+        .map(|f| std::fs::read(dir.join(f)).unwrap_or_default())
+        .collect()
+}
+
+/// Entries of `dir` that a merge leaves only while it works (its staging folder, temporaries).
+fn leftovers(dir: &Path) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(".merge.") || n.ends_with(".tmp"))
+        .collect()
+}
+
+#[test]
+fn a_failed_merge_leaves_the_previous_merged_set_untouched() {
+    let root = tmp("half");
+    for seed in 0..2 {
+        write_run(
+            &root,
+            &run_rows(ModelKind::Bilateral, None, seed, RunStatus::Done),
+        );
+    }
+    let out = root.join("merged");
+    merge(&root.join("runs"), &out, None, false).unwrap();
+    let before = merged_set(&out);
+    assert!(before.iter().all(|b| !b.is_empty()));
+    // A new run (its metrics would change the merged metrics), and a torn curves file in another
+    // run: the merge fails on the second kind, after writing the new metrics.
+    write_run(
+        &root,
+        &run_rows(ModelKind::Monolithic, None, 7, RunStatus::Done),
+    );
+    let torn = root.join("runs/bilateral-dNone-seed1/curves.parquet");
+    std::fs::write(&torn, b"PAR1 torn").unwrap();
+    let err = merge(&root.join("runs"), &out, None, false).unwrap_err();
+    assert!(err.to_string().contains("curves.parquet"), "{err}");
+    assert_eq!(
+        merged_set(&out),
+        before,
+        "a failed merge changed the merged set"
+    );
+    assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn an_empty_source_is_refused_unless_asked_for_and_table_refuses_zero_runs() {
+    let root = tmp("empty");
+    write_run(
+        &root,
+        &run_rows(ModelKind::Bilateral, None, 0, RunStatus::Done),
+    );
+    let out = root.join("merged");
+    merge(&root.join("runs"), &out, None, false).unwrap();
+    let before = merged_set(&out);
+    std::fs::create_dir_all(root.join("nothing")).unwrap();
+    let err = merge(&root.join("nothing"), &out, None, false).unwrap_err();
+    assert!(matches!(err, CommandError::EmptySource(_)), "{err}");
+    assert!(err.to_string().contains("--allow-empty"), "{err}");
+    assert_eq!(merged_set(&out), before);
+    assert!(leftovers(&out).is_empty());
+
+    // Asked for: three files without rows; then `table` refuses them.
+    let report = merge(&root.join("nothing"), &out, None, true).unwrap();
+    assert_eq!(report.rows, [0, 0, 0]);
+    let (_, rows) = load_metrics(&out).unwrap();
+    assert!(rows.is_empty());
+    let err = write_tables(&out, rows, None).unwrap_err();
+    assert!(matches!(err, CommandError::NoRuns(_)), "{err}");
+    assert!(!out.join("table1.md").exists());
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn a_failed_parquet_write_leaves_no_temporary_file() {
+    let root = tmp("leak");
+    // The target is a directory: everything succeeds up to the rename, which fails.
+    let target = root.join("metrics.parquet");
+    std::fs::create_dir_all(&target).unwrap();
+    let rows = run_rows(ModelKind::Bilateral, None, 0, RunStatus::Done);
+    assert!(write_parquet(&target, &rows).is_err());
+    assert!(leftovers(&root).is_empty(), "{:?}", leftovers(&root));
+    std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn user_errors_print_the_chain_once_without_a_backtrace() {
+    let output = std::process::Command::new(env!("CARGO_BIN_EXE_analysis"))
+        .args(["table", "/nonexistent/results"])
+        .env("RUST_BACKTRACE", "1")
+        .output()
+        .unwrap();
+    assert_eq!(output.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&output.stderr);
+    assert!(err.starts_with("error: "), "{err}");
+    assert_eq!(err.matches("No such file or directory").count(), 1, "{err}");
+    assert!(err.contains("/nonexistent/results"), "{err}");
+    assert!(!err.to_lowercase().contains("backtrace"), "{err}");
+    assert_eq!(err.lines().count(), 1, "{err}");
 }

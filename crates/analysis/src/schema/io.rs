@@ -98,20 +98,32 @@ impl<T: ParquetTable> ParquetSink<T> {
         writer.write(&batch).map_err(pq_err("write", &self.tmp))
     }
 
-    /// Closes the file, syncs it and renames it over the target.
+    /// Closes the file, syncs it, renames it over the target and syncs the directory.
     ///
     /// # Errors
-    /// [`SchemaError::Parquet`] or [`SchemaError::Io`].
+    /// [`SchemaError::Parquet`] or [`SchemaError::Io`]; the temporary file is removed then (up to
+    /// the rename).
     pub fn finish(mut self) -> Result<(), SchemaError> {
         let writer = self.writer.take().expect("writer present until finish");
-        let file = writer.into_inner().map_err(pq_err("close", &self.tmp))?;
-        file.sync_all().map_err(io_err("sync", &self.tmp))?;
-        drop(file);
-        std::fs::rename(&self.tmp, &self.path).map_err(io_err("rename into place", &self.path))
+        let placed = writer
+            .into_inner()
+            .map_err(pq_err("close", &self.tmp))
+            .and_then(|file| file.sync_all().map_err(io_err("sync", &self.tmp)))
+            .and_then(|()| {
+                std::fs::rename(&self.tmp, &self.path)
+                    .map_err(io_err("rename into place", &self.path))
+            });
+        if placed.is_err() {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+        placed?;
+        let dir = self.path.parent().filter(|d| !d.as_os_str().is_empty());
+        experiment::sync_dir(dir.unwrap_or(Path::new("."))).map_err(io_err("sync", &self.path))
     }
 }
 
 impl<T: ParquetTable> Drop for ParquetSink<T> {
+    /// An unfinished sink (a failed write, an early return) removes its temporary file.
     fn drop(&mut self) {
         if self.writer.take().is_some() {
             let _ = std::fs::remove_file(&self.tmp);
