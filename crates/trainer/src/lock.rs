@@ -2,36 +2,47 @@
 //! (two sweeps started by mistake, an orphaned worker, a SLURM task requeued while its first copy
 //! still runs).
 //!
-//! The lock is a file `OUT/<run_id>/lock` created with `create_new`, holding the owner's pid and
-//! host name, and refreshed (rewritten) by the owner every [`HEARTBEAT`]. A lock is stale, and is
-//! taken over, when its owner is known to be dead: on the same host, no such process or a zombie
-//! (checked through `/proc/<pid>/stat`); on another host (a shared file system), no heartbeat for
-//! [`STALE_AFTER`]. The file is removed when the [`RunLock`] is dropped.
+//! The lock is an OS advisory lock (`flock(2)`, through [`std::fs::File::try_lock`]) on the file
+//! `OUT/<run_id>/lock`, held through an open file for as long as the [`RunLock`] lives. The kernel
+//! grants it to one open file at a time, whatever the interleaving of simultaneous starts, and
+//! drops it when its owner exits in any way (SIGKILL included): a lock is never stale while its
+//! owner lives and never outlives it, so there is no heartbeat and no guessing from pids. The
+//! file's content (the owner's pid and host name) is only for the message of a refused start.
+//!
+//! Release: the owner removes the file while it still holds the lock, then closes it. Another
+//! process that opened the file just before the removal can lock it just after, on a file that no
+//! longer has a name; so after locking, [`RunLock::acquire`] checks that the path still names the
+//! very file it locked (same device and inode) and otherwise starts again. Only the owner removes
+//! the file.
+//!
+//! On a shared file system the lock is as good as the file system's `flock`: Linux NFS clients
+//! map it to NFS byte-range locks, which the server enforces across hosts; a mount without lock
+//! support makes [`RunLock::acquire`] fail with the file named rather than run unlocked.
 
-use std::io::Write;
+use std::fs::{File, OpenOptions, TryLockError};
+use std::io::{Read, Seek, SeekFrom, Write};
+use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
-use std::time::{Duration, SystemTime};
 
-/// How often the owner rewrites its lock file.
-pub const HEARTBEAT: Duration = Duration::from_secs(20);
-/// A lock from another host without a heartbeat for this long is stale.
-pub const STALE_AFTER: Duration = Duration::from_secs(120);
+/// Attempts at locking a file that another process keeps removing (its owner releasing it) before
+/// [`RunLock::acquire`] gives up.
+const ATTEMPTS: usize = 100;
 
 /// Why a run could not be locked.
 #[derive(Debug, thiserror::Error)]
 pub enum LockError {
     /// Another live process holds the lock.
-    #[error("run directory {dir} is in use by process {pid} on {host}")]
+    #[error("run directory {} is in use by {holder}", dir.display())]
     Held {
+        /// The run directory.
         dir: PathBuf,
-        pid: u32,
-        host: String,
+        /// Who holds it: `process PID on HOST`, or `another process` before it wrote its record.
+        holder: String,
     },
-    /// The lock file could not be created or read.
-    #[error("cannot lock {path}: {source}")]
+    /// The lock file could not be created, locked or written.
+    #[error("cannot lock {}", path.display())]
     Io {
+        /// The lock file.
         path: PathBuf,
         #[source]
         source: std::io::Error,
@@ -42,7 +53,7 @@ pub enum LockError {
 #[derive(Debug)]
 pub struct RunLock {
     path: PathBuf,
-    stop: Arc<AtomicBool>,
+    file: File,
 }
 
 /// This machine's host name (Linux), or `unknown`.
@@ -54,48 +65,35 @@ fn host_name() -> String {
         .unwrap_or_else(|| "unknown".to_string())
 }
 
-/// Whether process `pid` of this host is running (a zombie, exited but not reaped, is not).
-fn process_is_alive(pid: u32) -> bool {
-    if pid == std::process::id() {
-        return true;
-    }
-    if !Path::new("/proc/self/stat").exists() {
-        // Without /proc we cannot tell; assume alive (refusing is safer than sharing).
-        return true;
-    }
-    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-        // The state is the first field after the parenthesised command name.
-        Ok(stat) => stat
-            .rsplit_once(')')
-            .and_then(|(_, rest)| rest.split_whitespace().next())
-            .is_some_and(|state| state != "Z" && state != "X"),
-        Err(_) => false,
+/// The holder named by a lock file's record (`PID HOST`).
+fn describe_holder(record: &str) -> String {
+    let mut fields = record.split_whitespace();
+    match (
+        fields.next().and_then(|p| p.parse::<u32>().ok()),
+        fields.next(),
+    ) {
+        (Some(pid), Some(host)) => format!("process {pid} on {host}"),
+        (Some(pid), None) => format!("process {pid}"),
+        _ => "another process".to_string(),
     }
 }
 
-fn is_stale(path: &Path, contents: &str) -> bool {
-    let mut fields = contents.split_whitespace();
-    let pid = fields.next().and_then(|p| p.parse::<u32>().ok());
-    let host = fields.next();
-    match (pid, host) {
-        (Some(pid), Some(host)) if host == host_name() => !process_is_alive(pid),
-        (Some(_), Some(_)) => std::fs::metadata(path)
-            .and_then(|m| m.modified())
-            .ok()
-            .and_then(|modified| SystemTime::now().duration_since(modified).ok())
-            .is_some_and(|age| age > STALE_AFTER),
-        // A lock written before host names were recorded: judge the pid locally.
-        (Some(pid), None) => !process_is_alive(pid),
-        // Torn or empty: its writer died mid-write.
-        _ => true,
+/// Whether `path` names the file `file` is open on.
+fn names_file(path: &Path, file: &File) -> std::io::Result<bool> {
+    let held = file.metadata()?;
+    match std::fs::metadata(path) {
+        Ok(named) => Ok(named.dev() == held.dev() && named.ino() == held.ino()),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(false),
+        Err(e) => Err(e),
     }
 }
 
 impl RunLock {
-    /// Takes the lock of run directory `dir` (created if missing) and starts its heartbeat.
+    /// Takes the lock of run directory `dir` (created if missing).
     ///
     /// # Errors
-    /// [`LockError::Held`] when a live process holds it; [`LockError::Io`] otherwise.
+    /// [`LockError::Held`] when another process holds it; [`LockError::Io`] otherwise (including
+    /// a file system without lock support).
     pub fn acquire(dir: &Path) -> Result<Self, LockError> {
         let path = dir.join("lock");
         let io = |source| LockError::Io {
@@ -103,58 +101,49 @@ impl RunLock {
             source,
         };
         std::fs::create_dir_all(dir).map_err(io)?;
-        let record = format!("{} {}\n", std::process::id(), host_name());
-        for _ in 0..2 {
-            match std::fs::File::create_new(&path) {
-                Ok(mut file) => {
-                    file.write_all(record.as_bytes()).map_err(io)?;
-                    let stop = Arc::new(AtomicBool::new(false));
-                    spawn_heartbeat(path.clone(), record, stop.clone());
-                    return Ok(Self { path, stop });
+        for _ in 0..ATTEMPTS {
+            let mut file = OpenOptions::new()
+                .read(true)
+                .write(true)
+                .create(true)
+                .truncate(false)
+                .open(&path)
+                .map_err(io)?;
+            match file.try_lock() {
+                Ok(()) => {}
+                Err(TryLockError::WouldBlock) => {
+                    let mut record = String::new();
+                    let _ = file.read_to_string(&mut record);
+                    return Err(LockError::Held {
+                        dir: dir.to_path_buf(),
+                        holder: describe_holder(&record),
+                    });
                 }
-                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
-                    let contents = std::fs::read_to_string(&path).unwrap_or_default();
-                    if !is_stale(&path, &contents) {
-                        let mut fields = contents.split_whitespace();
-                        return Err(LockError::Held {
-                            dir: dir.to_path_buf(),
-                            pid: fields.next().and_then(|p| p.parse().ok()).unwrap_or(0),
-                            host: fields.next().unwrap_or("this host").to_string(),
-                        });
-                    }
-                    std::fs::remove_file(&path).map_err(io)?;
-                }
-                Err(e) => return Err(io(e)),
+                Err(TryLockError::Error(e)) => return Err(io(e)),
             }
+            // Locked; but if its owner removed the file in between, this is a nameless file.
+            if !names_file(&path, &file).map_err(io)? {
+                continue;
+            }
+            let record = format!("{} {}\n", std::process::id(), host_name());
+            file.set_len(0).map_err(io)?;
+            file.seek(SeekFrom::Start(0)).map_err(io)?;
+            file.write_all(record.as_bytes()).map_err(io)?;
+            return Ok(Self { path, file });
         }
         Err(io(std::io::Error::other(
-            "the lock was re-created by another process while taking over a stale one",
+            "the lock file kept being removed by its owners while this process tried to take it",
         )))
     }
 }
 
-/// Rewrites the lock file every [`HEARTBEAT`] until `stop` is set (its mtime is the heartbeat).
-fn spawn_heartbeat(path: PathBuf, record: String, stop: Arc<AtomicBool>) {
-    std::thread::spawn(move || {
-        let tick = Duration::from_millis(500);
-        let mut since = Duration::ZERO;
-        while !stop.load(Ordering::Relaxed) {
-            std::thread::sleep(tick);
-            since += tick;
-            if since >= HEARTBEAT {
-                since = Duration::ZERO;
-                if !stop.load(Ordering::Relaxed) {
-                    let _ = std::fs::write(&path, &record);
-                }
-            }
-        }
-    });
-}
-
 impl Drop for RunLock {
     fn drop(&mut self) {
-        self.stop.store(true, Ordering::Relaxed);
-        let _ = std::fs::remove_file(&self.path);
+        // Still ours (nobody else removes a locked file); remove it before the lock goes with the
+        // file's closing.
+        if names_file(&self.path, &self.file).unwrap_or(false) {
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 }
 
@@ -162,50 +151,89 @@ impl Drop for RunLock {
 mod tests {
     use super::*;
 
+    fn scratch(name: &str) -> PathBuf {
+        let dir = std::env::temp_dir().join(format!("trainer-lock-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        dir
+    }
+
     #[test]
-    fn held_locks_refuse_and_stale_locks_are_taken_over() {
-        let dir = std::env::temp_dir().join(format!("trainer-lock-{}", std::process::id()));
+    fn a_held_lock_refuses_and_names_its_holder() {
+        let dir = scratch("held");
         let lock = RunLock::acquire(&dir).unwrap();
-        assert!(matches!(
-            RunLock::acquire(&dir),
-            Err(LockError::Held { .. })
-        ));
+        match RunLock::acquire(&dir) {
+            Err(LockError::Held { holder, .. }) => {
+                assert_eq!(
+                    holder,
+                    format!("process {} on {}", std::process::id(), host_name())
+                )
+            }
+            other => panic!("a second lock was not refused: {other:?}"),
+        }
         drop(lock);
-        assert!(!dir.join("lock").exists());
-        // A pid that cannot be alive (above the kernel's pid_max of 2^22), on this host.
-        std::fs::write(dir.join("lock"), format!("4194304999 {}\n", host_name())).unwrap();
+        assert!(
+            !dir.join("lock").exists(),
+            "the lock file outlived its lock"
+        );
         drop(RunLock::acquire(&dir).unwrap());
-        // A torn lock.
-        std::fs::write(dir.join("lock"), "").unwrap();
-        drop(RunLock::acquire(&dir).unwrap());
-        // A fresh lock from another host is respected.
-        std::fs::write(dir.join("lock"), "12 some-other-node\n").unwrap();
-        assert!(matches!(
-            RunLock::acquire(&dir),
-            Err(LockError::Held { .. })
-        ));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]
-    fn a_zombie_is_not_alive() {
-        // A child that exits and is not yet reaped is a zombie until `wait`.
-        let mut child = std::process::Command::new("true").spawn().unwrap();
-        let pid = child.id();
-        let deadline = std::time::Instant::now() + Duration::from_secs(10);
-        while process_is_alive(pid) {
-            assert!(
-                std::time::Instant::now() < deadline,
-                "child {pid} never exited"
+    fn a_lock_file_nobody_holds_is_taken_whatever_it_says() {
+        let dir = scratch("left");
+        std::fs::create_dir_all(&dir).unwrap();
+        // Left by a killed owner (the kernel dropped its lock), torn, or from another host.
+        for record in [
+            format!("4194304999 {}\n", host_name()),
+            String::new(),
+            "12 other-node\n".into(),
+        ] {
+            std::fs::write(dir.join("lock"), &record).unwrap();
+            let lock = RunLock::acquire(&dir).unwrap();
+            assert_eq!(
+                std::fs::read_to_string(dir.join("lock")).unwrap(),
+                format!("{} {}\n", std::process::id(), host_name())
             );
-            std::thread::sleep(Duration::from_millis(10));
+            drop(lock);
         }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn dropping_a_lock_never_removes_another_owners_file() {
+        let dir = scratch("other");
+        let lock = RunLock::acquire(&dir).unwrap();
+        // Someone removed the file by hand and another process locked a new one.
+        std::fs::remove_file(dir.join("lock")).unwrap();
+        let other = RunLock::acquire(&dir).unwrap();
+        drop(lock);
         assert!(
-            Path::new(&format!("/proc/{pid}")).exists(),
-            "zombie still listed"
+            dir.join("lock").exists(),
+            "the first owner removed the second's lock"
         );
-        child.wait().unwrap();
-        assert!(!process_is_alive(pid));
-        assert!(process_is_alive(std::process::id()));
+        assert!(matches!(
+            RunLock::acquire(&dir),
+            Err(LockError::Held { .. })
+        ));
+        drop(other);
+        assert!(!dir.join("lock").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn a_lock_on_a_removed_file_is_not_kept() {
+        // A file opened before its owner removed it: locking it must not count as the lock.
+        let dir = scratch("removed");
+        let lock = RunLock::acquire(&dir).unwrap();
+        let early = File::open(dir.join("lock")).unwrap();
+        drop(lock);
+        early.try_lock().unwrap();
+        assert!(!names_file(&dir.join("lock"), &early).unwrap());
+        let fresh = RunLock::acquire(&dir).unwrap();
+        assert!(names_file(&dir.join("lock"), &fresh.file).unwrap());
+        drop(fresh);
+        drop(early);
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
