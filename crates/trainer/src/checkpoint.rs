@@ -1,5 +1,6 @@
 //! Checkpoints: everything a killed run needs to continue exactly where it stopped, in one
-//! safetensors file written atomically.
+//! safetensors file written atomically and carrying the SHA-256 of its tensors
+//! ([`crate::integrity`]), verified when it is read.
 //!
 //! Tensors: `param.<name>` (current parameters, PyTorch names), `best.<name>` (best parameters so
 //! far), `adam_m.<name>` and `adam_v.<name>` (Adam's moments), and `progress_json`, the UTF-8 JSON
@@ -10,21 +11,27 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use candle_core::{DType, Device, Tensor};
-use experiment::{atomic_write_with, RngState};
+use experiment::RngState;
 use serde::{Deserialize, Serialize};
+
+use crate::integrity::{self, IntegrityError};
 
 use crate::early_stopping::EarlyStopping;
 
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    /// candle failed to save or load the file.
-    #[error("checkpoint {path}: {source}")]
+    /// candle failed to convert a tensor.
+    #[error("checkpoint {path}")]
     Candle {
         path: String,
         #[source]
         source: candle_core::Error,
     },
+    /// The file cannot be trusted: torn, corrupt (its checksum does not match) or without a
+    /// checksum (written by an earlier build).
+    #[error(transparent)]
+    Untrusted(IntegrityError),
     /// A tensor the checkpoint must hold is absent.
     #[error("checkpoint {path} lacks tensor `{name}`")]
     Missing { path: String, name: String },
@@ -32,7 +39,7 @@ pub enum CheckpointError {
     #[error("checkpoint {path}: progress record unreadable: {message}")]
     Progress { path: String, message: String },
     /// I/O failure.
-    #[error("checkpoint {path}: {source}")]
+    #[error("checkpoint {path}")]
     Io {
         path: String,
         #[source]
@@ -150,27 +157,28 @@ impl Checkpoint {
             PROGRESS.to_string(),
             Tensor::from_vec(json, bytes, &Device::Cpu).map_err(candle)?,
         );
-        atomic_write_with(path, |tmp| {
-            candle_core::safetensors::save(&tensors, tmp)
-                .map_err(|e| std::io::Error::other(format!("cannot save {}: {e}", tmp.display())))
-        })
-        .map_err(|source| CheckpointError::Io {
-            path: where_.clone(),
-            source,
+        integrity::save(path, &tensors).map_err(|e| match e {
+            IntegrityError::Io { source, .. } => CheckpointError::Io {
+                path: where_.clone(),
+                source,
+            },
+            other => CheckpointError::Untrusted(other),
         })
     }
 
     /// Reads a checkpoint; `names` are the controller's parameter names in order.
     ///
     /// # Errors
-    /// [`CheckpointError`] when the file is unreadable or lacks a tensor.
+    /// [`CheckpointError::Untrusted`] when the file is torn, corrupt or has no checksum;
+    /// [`CheckpointError`] when it is unreadable or lacks a tensor.
     pub fn load(path: &Path, names: &[&str], device: &Device) -> Result<Self, CheckpointError> {
         let where_ = path.display().to_string();
-        let mut tensors = candle_core::safetensors::load(path, device).map_err(|source| {
-            CheckpointError::Candle {
+        let mut tensors = integrity::load(path, device).map_err(|e| match e {
+            IntegrityError::Io { source, .. } => CheckpointError::Io {
                 path: where_.clone(),
                 source,
-            }
+            },
+            other => CheckpointError::Untrusted(other),
         })?;
         let mut take = |name: String| {
             tensors

@@ -59,8 +59,24 @@ pub enum TrainError {
     /// The run directory is locked by another process.
     #[error(transparent)]
     Locked(#[from] crate::lock::LockError),
+    /// A checked safetensors file could not be written.
+    #[error(transparent)]
+    Integrity(#[from] crate::integrity::IntegrityError),
+    /// A checkpoint that cannot be trusted (corrupt, torn, or without a checksum): the run cannot
+    /// resume from it.
+    #[error("{reason}; the run cannot resume from it: start it over with --force")]
+    UntrustedCheckpoint {
+        /// Why (names the file).
+        reason: crate::integrity::IntegrityError,
+    },
+    /// `--out` names something that is not a directory.
+    #[error("--out {} is a file, not a directory", out.display())]
+    OutIsAFile { out: PathBuf },
+    /// A sweep's run index past its end.
+    #[error("run index {index} is out of range: the sweep has {total} runs (0..{})", total.saturating_sub(1))]
+    IndexOutOfRange { index: usize, total: usize },
     /// An I/O failure, with the path.
-    #[error("{path}: {source}")]
+    #[error("{path}")]
     Io {
         path: PathBuf,
         #[source]
@@ -69,6 +85,22 @@ pub enum TrainError {
 }
 
 impl TrainError {
+    /// Whether the error is another process holding the run's lock (the run is busy, not failed).
+    pub fn is_busy(&self) -> bool {
+        matches!(
+            self,
+            TrainError::Locked(crate::lock::LockError::Held { .. })
+        )
+    }
+
+    /// Whether the error is a mistake in the command line (exit code 2).
+    pub fn is_usage(&self) -> bool {
+        matches!(
+            self,
+            TrainError::OutIsAFile { .. } | TrainError::IndexOutOfRange { .. }
+        )
+    }
+
     /// Whether the error is a non-finite value reaching the plant (the run diverged).
     pub fn is_non_finite(&self) -> bool {
         match self {

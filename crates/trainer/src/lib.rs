@@ -5,10 +5,12 @@
 pub mod checkpoint;
 pub mod early_stopping;
 pub mod error;
+pub mod integrity;
 pub mod lock;
 pub mod loss;
 pub mod optim;
 pub mod output;
+pub mod preemption;
 pub mod run;
 pub mod sweep;
 pub mod train;

@@ -7,15 +7,21 @@
 //!         [--extend-from DIR]
 //! ```
 //! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in).
+//!
+//! Exit codes (README, "Exit codes"): 0 finished, 1 an error, 2 a usage error, 3 a sweep worker
+//! whose parent is gone, 4 the run is busy in another process, 5 stopped by SIGTERM or SIGUSR1
+//! after writing a checkpoint.
 
 use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{bail, Context, Result};
-use clap::{Args, Parser, Subcommand};
+use clap::{Args, CommandFactory, Parser, Subcommand};
 use experiment::{apply_override, load_table, parse_table, RunConfig, SweepSpec};
+use trainer::preemption::{self, EXIT_INTERRUPTED};
 use trainer::run::{run, ProgressMode, RunOptions, RunOutcome};
-use trainer::sweep::{self, Shard};
+use trainer::sweep::{self, Shard, EXIT_BUSY};
+use trainer::TrainError;
 
 /// The embedded default config, run when `--config` is not given.
 const EMBEDDED_CONFIG: &str = include_str!("../../../configs/smoke.toml");
@@ -152,6 +158,8 @@ fn main_run(args: RunArgs) -> Result<ExitCode> {
             )
         }
         RunOutcome::Finished(status) => eprintln!("{}: {status}", dir.display()),
+        // The reporter has said where it stopped.
+        RunOutcome::Interrupted { .. } => return Ok(ExitCode::from(EXIT_INTERRUPTED)),
     }
     println!("{}", dir.display());
     Ok(ExitCode::SUCCESS)
@@ -176,12 +184,8 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     if let Some(index) = args.index {
         sweep::exit_with_parent();
         let chosen = sweep::run_at(&spec, index)?;
-        let failed = sweep::run_sequentially(std::slice::from_ref(&chosen), &options);
-        return Ok(if failed == 0 {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::FAILURE
-        });
+        let summary = sweep::run_sequentially(std::slice::from_ref(&chosen), &options);
+        return Ok(ExitCode::from(summary.exit_code(true)));
     }
     if let Some(shard) = args.shard {
         let mine: Vec<_> = runs
@@ -189,12 +193,20 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
             .filter(|r| r.index % shard.count == shard.index)
             .collect();
         eprintln!("shard {}/{}: {} runs", shard.index, shard.count, mine.len());
-        let failed = sweep::run_sequentially(&mine, &options);
-        return Ok(if failed == 0 {
-            ExitCode::SUCCESS
-        } else {
-            ExitCode::FAILURE
-        });
+        let summary = sweep::run_sequentially(&mine, &options);
+        eprintln!(
+            "shard {}/{} ended: {} failed, {} busy in other processes{}",
+            shard.index,
+            shard.count,
+            summary.failed.len(),
+            summary.busy.len(),
+            if summary.interrupted {
+                "; stopped by a signal"
+            } else {
+                ""
+            }
+        );
+        return Ok(ExitCode::from(summary.exit_code(false)));
     }
     let Some(jobs) = args.jobs else {
         bail!("one of --list, --index, --jobs, --shard is required");
@@ -208,17 +220,35 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         .map(|(k, n)| format!("{k} {n}"))
         .collect();
     eprintln!(
-        "sweep finished: {} run now, {} already finished, {} failed; statuses: {}",
+        "sweep {}: {} run now, {} already finished, {} busy in other processes, {} failed; \
+         statuses: {}",
+        if summary.interrupted {
+            "stopped by a signal"
+        } else {
+            "finished"
+        },
         summary.finished,
         summary.skipped,
+        summary.busy.len(),
         summary.failed.len(),
         described.join(", ")
     );
+    if !summary.busy.is_empty() {
+        eprintln!(
+            "busy run indices (trained by another process, not failed): {:?}",
+            summary.busy
+        );
+    }
     if !summary.failed.is_empty() {
         eprintln!("failed run indices: {:?}", summary.failed);
-        return Ok(ExitCode::FAILURE);
     }
-    Ok(ExitCode::SUCCESS)
+    Ok(ExitCode::from(if summary.interrupted {
+        EXIT_INTERRUPTED
+    } else if summary.failed.is_empty() {
+        0
+    } else {
+        1
+    }))
 }
 
 fn main() -> ExitCode {
@@ -228,6 +258,10 @@ fn main() -> ExitCode {
         None => cli.run.threads,
     };
     set_threads(threads);
+    if let Err(e) = preemption::install() {
+        eprintln!("error: cannot install the SIGTERM and SIGUSR1 handlers: {e}");
+        return ExitCode::FAILURE;
+    }
     let result = match cli.command {
         Some(Command::Sweep(args)) => main_sweep(args),
         None => main_run(cli.run),
@@ -235,8 +269,21 @@ fn main() -> ExitCode {
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
-            ExitCode::FAILURE
+            // The message chain once, never a backtrace.
+            let message = experiment::error_chain(e.as_ref());
+            match e.downcast_ref::<TrainError>() {
+                Some(t) if t.is_usage() => Cli::command()
+                    .error(clap::error::ErrorKind::ValueValidation, message)
+                    .exit(),
+                Some(t) if t.is_busy() => {
+                    eprintln!("busy: {message}; nothing done");
+                    ExitCode::from(EXIT_BUSY)
+                }
+                _ => {
+                    eprintln!("error: {message}");
+                    ExitCode::FAILURE
+                }
+            }
         }
     }
 }

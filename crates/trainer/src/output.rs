@@ -2,7 +2,7 @@
 
 use analysis::evaluate::Evaluation;
 use analysis::schema::{assemble_rows, write_parquet, CurveRow, RunInfo, RunKey};
-use experiment::{atomic_write_with, RunConfig, RunPaths, RunStatus};
+use experiment::{RunConfig, RunPaths, RunStatus};
 
 use crate::checkpoint::{Checkpoint, CurvePoint};
 use crate::error::TrainError;
@@ -35,7 +35,8 @@ pub fn write_curves(
     Ok(write_parquet(&paths.curves(), &rows)?)
 }
 
-/// Writes `best.safetensors`: the best parameters under their PyTorch names.
+/// Writes `best.safetensors`: the best parameters under their PyTorch names, with their checksum
+/// ([`crate::integrity`]).
 ///
 /// # Errors
 /// I/O failures.
@@ -47,11 +48,10 @@ pub fn write_best(paths: &RunPaths, checkpoint: &Checkpoint) -> Result<(), Train
         .map(|((name, _), best)| (name.clone(), best.clone()))
         .collect();
     let path = paths.best();
-    atomic_write_with(&path, |tmp| {
-        candle_core::safetensors::save(&tensors, tmp)
-            .map_err(|e| std::io::Error::other(format!("cannot save {}: {e}", tmp.display())))
+    crate::integrity::save(&path, &tensors).map_err(|e| match e {
+        crate::integrity::IntegrityError::Io { source, .. } => TrainError::Io { path, source },
+        other => TrainError::Integrity(other),
     })
-    .map_err(|source| TrainError::Io { path, source })
 }
 
 /// Writes `metrics.parquet` from the evaluation, with the run's final status.

@@ -7,7 +7,11 @@
 //!    `checkpoint.safetensors` (which alone decides where a resumed run continues).
 //! 3. When training ends: the checkpoint with the final training status.
 //! 4. `metrics.parquet`, `trajectories.parquet`, then `status` = the final status: a run counts as
-//!    finished only once its results exist.
+//!    finished only once its results exist (a final status without `metrics.parquet` is evaluated
+//!    again from the checkpoint, which holds the final training status).
+//!
+//! A stop signal ([`crate::preemption`]) is obeyed between updates: the checkpoint of the update
+//! just finished is written, the lock released, and [`RunOutcome::Interrupted`] returned.
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -19,10 +23,12 @@ use candle_core::{DType, Device};
 use experiment::{atomic_write, RunConfig, RunPaths, RunStatus};
 use indicatif::{ProgressBar, ProgressStyle};
 
+use crate::checkpoint::CheckpointError;
 use crate::checkpoint::{Checkpoint, CurvePoint};
 use crate::error::TrainError;
 use crate::lock::RunLock;
 use crate::output;
+use crate::preemption;
 use crate::train::{force_sampling, sensory_settings, Trainer};
 
 /// How one run is carried out.
@@ -59,6 +65,21 @@ pub enum RunOutcome {
     AlreadyFinished(RunStatus),
     /// The run was trained (from scratch or resumed) and evaluated.
     Finished(RunStatus),
+    /// A stop signal arrived: the checkpoint of `update` was written and the lock released;
+    /// running it again resumes there.
+    Interrupted {
+        /// The signal's name (`SIGTERM`, `SIGUSR1`).
+        signal: &'static str,
+        /// Updates applied (where the run resumes).
+        update: usize,
+    },
+}
+
+/// Prints `message` on stderr unless progress is [`ProgressMode::Quiet`].
+fn note(options: &RunOptions, message: &str) {
+    if options.progress != ProgressMode::Quiet {
+        eprintln!("{message}");
+    }
 }
 
 /// Trains and evaluates the run of `config` under `options.out` (see the module docs).
@@ -67,6 +88,11 @@ pub enum RunOutcome {
 /// A run directory holding another config, a locked directory, I/O, tensor and plant failures.
 /// Non-finite values during training are not errors: the run ends as `diverged`.
 pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, TrainError> {
+    if options.out.exists() && !options.out.is_dir() {
+        return Err(TrainError::OutIsAFile {
+            out: options.out.clone(),
+        });
+    }
     let run_id = config.run_id();
     let paths = RunPaths::new(&options.out, &run_id);
     let _lock = RunLock::acquire(&paths.dir)?;
@@ -82,10 +108,29 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
                 requested: run_id,
             });
         }
-        if let Some(status) = paths.read_status().map_err(TrainError::Corrupt)? {
-            if status.is_finished() {
+        let status = paths.read_status().map_err(TrainError::Corrupt)?;
+        match status {
+            Some(status) if status.is_finished() && paths.metrics().is_file() => {
                 return Ok(RunOutcome::AlreadyFinished(status));
             }
+            Some(status) if status.is_finished() => note(
+                options,
+                &format!(
+                    "{run_id}: status is {status} but metrics.parquet is missing: the run is not \
+                     finished; evaluating it again from its checkpoint"
+                ),
+            ),
+            _ => {}
+        }
+        if !paths.checkpoint().exists() && paths.curves().exists() {
+            note(
+                options,
+                &format!(
+                    "{run_id}: warning: {} is missing although the run had validated (curves.parquet \
+                     exists): training it again from update 0",
+                    paths.checkpoint().display()
+                ),
+            );
         }
     }
     write(&paths.config(), config_text.as_bytes())?;
@@ -115,7 +160,11 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
             .map(String::from)
             .collect();
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
-        let checkpoint = Checkpoint::load(&paths.checkpoint(), &names, &device)?;
+        let checkpoint =
+            Checkpoint::load(&paths.checkpoint(), &names, &device).map_err(|e| match e {
+                CheckpointError::Untrusted(reason) => TrainError::UntrustedCheckpoint { reason },
+                other => TrainError::Checkpoint(other),
+            })?;
         Trainer::resume(config, checkpoint, &device, dtype)?
     } else {
         Trainer::new(config, &device, dtype)?
@@ -131,6 +180,9 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
         reporter.validation(&validation.point);
     }
     while trainer.training_status() == RunStatus::Running {
+        if let Some(signal) = preemption::requested() {
+            return interrupted(&trainer, &paths, config, &mut reporter, signal);
+        }
         if trainer.progress().update >= config.max_updates {
             trainer.finish(RunStatus::Done);
             break;
@@ -155,6 +207,10 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
     let status = trainer.training_status();
     save_progress(&trainer, &paths, config, false)?;
     reporter.finish(status);
+    if let Some(signal) = preemption::requested() {
+        // Training is over and checkpointed; the next start goes straight to evaluation.
+        return interrupted(&trainer, &paths, config, &mut reporter, signal);
+    }
 
     trainer.load_best()?;
     let settings = EvaluationSettings {
@@ -176,6 +232,20 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
         .write_status(status)
         .map_err(|source| io(&paths.status(), source))?;
     Ok(RunOutcome::Finished(status))
+}
+
+/// Writes the checkpoint of the current update after a stop signal and says so.
+fn interrupted(
+    trainer: &Trainer,
+    paths: &RunPaths,
+    config: &RunConfig,
+    reporter: &mut Reporter,
+    signal: &'static str,
+) -> Result<RunOutcome, TrainError> {
+    save_progress(trainer, paths, config, false)?;
+    let update = trainer.progress().update;
+    reporter.stopped(signal, update);
+    Ok(RunOutcome::Interrupted { signal, update })
 }
 
 /// Seeds the fresh run directory `paths` from the finished run under `root` that has `config`
@@ -234,12 +304,17 @@ fn seed_from_shorter_run(
             reason: crate::train::not_a_validation_update(cap, config.validate_every),
         });
     }
-    // The checkpoint last: it alone decides where the run continues.
+    // The checkpoint last: it alone decides where the run continues. Both are verified first, so
+    // that a corrupt source is named as such.
     for (from_path, to_path) in [
         (source.best(), paths.best()),
         (source.checkpoint(), paths.checkpoint()),
     ] {
         let bytes = std::fs::read(&from_path).map_err(|source| io(&from_path, source))?;
+        crate::integrity::verify(&from_path, &bytes).map_err(|e| TrainError::CannotExtend {
+            from: from.clone(),
+            reason: format!("{e}; train that run again (--force there)"),
+        })?;
         write(&to_path, &bytes)?;
     }
     let note = format!(
@@ -279,6 +354,7 @@ fn clear_run_dir(paths: &RunPaths) -> Result<(), TrainError> {
         paths.trajectories(),
         paths.status(),
         paths.config(),
+        paths.extended_from(),
     ] {
         match std::fs::remove_file(&file) {
             Ok(()) => {}
@@ -408,6 +484,19 @@ impl Reporter {
             eprintln!(
                 "{}: update {} {message}, {:.0} s",
                 self.run_id, point.update, point.wall_seconds
+            );
+        }
+    }
+
+    /// A stop signal was obeyed (always said, whatever the mode but quiet: a cluster log must
+    /// show why the run stopped).
+    fn stopped(&mut self, signal: &str, update: usize) {
+        let had_bar = self.bar.take().map(|bar| bar.abandon()).is_some();
+        if self.lines || had_bar {
+            eprintln!(
+                "{}: stopped by {signal} at update {update}: checkpoint written; the lock is released and \
+                 starting the run again resumes it there",
+                self.run_id
             );
         }
     }

@@ -1,6 +1,9 @@
 //! Running a sweep's runs: one by index (a SLURM array task), a shard in this process, or all of
 //! them on J local worker processes. Finished runs are skipped, so every mode is safe to
-//! interrupt and restart; a run directory's lock keeps two processes off the same run.
+//! interrupt and restart; a run directory's lock keeps two processes off the same run, and a run
+//! busy in another process is reported as busy (left to that process), not as failed. A stop
+//! signal ([`crate::preemption`]) ends the mode cleanly: the current run checkpoints and the
+//! remaining runs are not started (a `--jobs` parent passes the signal on to its workers).
 
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
@@ -11,7 +14,12 @@ use experiment::{RunPaths, RunStatus, SweepRun, SweepSpec};
 
 use crate::error::TrainError;
 use crate::lock::RunLock;
+use crate::preemption::{self, EXIT_INTERRUPTED};
 use crate::run::{run, RunOptions, RunOutcome};
+
+/// The exit code of `trainer` and `trainer sweep --index` when the run is busy: another live
+/// process holds its lock, and nothing was done (README, "Exit codes").
+pub const EXIT_BUSY: u8 = 4;
 
 /// Environment variable through which a sweep parent tells its workers its pid: a worker whose
 /// parent dies stops too (its run resumes from the checkpoint when the sweep is restarted).
@@ -51,27 +59,23 @@ pub fn list_line(run: &SweepRun) -> String {
     format!("{}\t{}\t{}", run.index, run.run_id, overrides.join(" "))
 }
 
-/// Whether a run's results exist (its status is final).
+/// Whether a run is finished: its status is final and its results (`metrics.parquet`) exist.
 pub fn is_finished(out: &Path, run: &SweepRun) -> bool {
-    matches!(
-        RunPaths::new(out, &run.run_id).read_status(),
-        Ok(Some(status)) if status.is_finished()
-    )
+    let paths = RunPaths::new(out, &run.run_id);
+    matches!(paths.read_status(), Ok(Some(status)) if status.is_finished())
+        && paths.metrics().is_file()
 }
 
 /// The sweep's run at `index`.
 ///
 /// # Errors
-/// An index past the end (naming the sweep's size).
+/// [`TrainError::IndexOutOfRange`] for an index past the end (a usage error).
 pub fn run_at(spec: &SweepSpec, index: usize) -> Result<SweepRun, TrainError> {
     let runs = spec.runs()?;
     let total = runs.len();
-    runs.into_iter().nth(index).ok_or_else(|| {
-        TrainError::Corrupt(format!(
-            "run index {index} is out of range: the sweep has {total} runs (0..{})",
-            total.saturating_sub(1)
-        ))
-    })
+    runs.into_iter()
+        .nth(index)
+        .ok_or(TrainError::IndexOutOfRange { index, total })
 }
 
 /// Stops this process when the sweep parent that started it is gone (checked every second).
@@ -93,11 +97,42 @@ pub fn exit_with_parent() {
     });
 }
 
-/// Runs `runs` one after another in this process; returns how many failed (errors are printed
-/// with the run id, and the next run is tried).
-pub fn run_sequentially(runs: &[SweepRun], options: &RunOptions) -> usize {
-    let mut failed = 0;
+/// How [`run_sequentially`] ended.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SequentialSummary {
+    /// Runs that failed, by index.
+    pub failed: Vec<usize>,
+    /// Runs busy in another process, by index (left to it).
+    pub busy: Vec<usize>,
+    /// Whether a stop signal ended the sequence (the run it interrupted is checkpointed; later runs
+    /// were not started).
+    pub interrupted: bool,
+}
+
+impl SequentialSummary {
+    /// The process's exit code: interrupted, else failed, else (for a single run) busy, else 0.
+    pub fn exit_code(&self, single_run: bool) -> u8 {
+        if self.interrupted {
+            EXIT_INTERRUPTED
+        } else if !self.failed.is_empty() {
+            1
+        } else if single_run && !self.busy.is_empty() {
+            EXIT_BUSY
+        } else {
+            0
+        }
+    }
+}
+
+/// Runs `runs` one after another in this process (errors are printed with the run id, and the
+/// next run is tried; a stop signal ends the sequence).
+pub fn run_sequentially(runs: &[SweepRun], options: &RunOptions) -> SequentialSummary {
+    let mut summary = SequentialSummary::default();
     for sweep_run in runs {
+        if preemption::requested().is_some() {
+            summary.interrupted = true;
+            break;
+        }
         match run(&sweep_run.config, options) {
             Ok(RunOutcome::AlreadyFinished(status)) => {
                 eprintln!(
@@ -108,13 +143,35 @@ pub fn run_sequentially(runs: &[SweepRun], options: &RunOptions) -> usize {
             Ok(RunOutcome::Finished(status)) => {
                 eprintln!("run {} {}: {status}", sweep_run.index, sweep_run.run_id)
             }
+            Ok(RunOutcome::Interrupted { signal, update }) => {
+                eprintln!(
+                    "run {} {}: stopped by {signal} at update {update} (checkpointed)",
+                    sweep_run.index, sweep_run.run_id
+                );
+                summary.interrupted = true;
+                break;
+            }
+            Err(e) if e.is_busy() => {
+                eprintln!(
+                    "run {} {}: busy, left to that process: {}",
+                    sweep_run.index,
+                    sweep_run.run_id,
+                    experiment::error_chain(&e)
+                );
+                summary.busy.push(sweep_run.index);
+            }
             Err(e) => {
-                failed += 1;
-                eprintln!("run {} {}: FAILED: {e}", sweep_run.index, sweep_run.run_id);
+                eprintln!(
+                    "run {} {}: FAILED: {}",
+                    sweep_run.index,
+                    sweep_run.run_id,
+                    experiment::error_chain(&e)
+                );
+                summary.failed.push(sweep_run.index);
             }
         }
     }
-    failed
+    summary
 }
 
 /// How a local multi-process sweep ended.
@@ -126,6 +183,10 @@ pub struct LocalSummary {
     pub finished: usize,
     /// Runs whose worker failed, by index.
     pub failed: Vec<usize>,
+    /// Runs busy in another process (their worker found them locked), by index.
+    pub busy: Vec<usize>,
+    /// Whether a stop signal ended the sweep (passed on to the workers, which checkpointed).
+    pub interrupted: bool,
 }
 
 /// Runs every unfinished run of the sweep in `config` on `jobs` worker processes of this binary
@@ -167,7 +228,20 @@ pub fn run_local(
         source,
     })?;
     let mut workers: Vec<(usize, Child)> = Vec::new();
+    let mut signalled = false;
     while !queue.is_empty() || !workers.is_empty() {
+        if let (Some(_), false) = (preemption::requested(), signalled) {
+            // Stop: no new worker; ask the running ones to checkpoint and stop.
+            signalled = true;
+            summary.interrupted = true;
+            queue.clear();
+            for (_, child) in &workers {
+                if let Ok(pid) = libc::pid_t::try_from(child.id()) {
+                    // SAFETY: kill(2) with a child's pid and a valid signal has no memory effects.
+                    unsafe { libc::kill(pid, libc::SIGTERM) };
+                }
+            }
+        }
         while workers.len() < jobs.max(1) {
             let Some(next) = queue.pop_front() else {
                 break;
@@ -202,6 +276,14 @@ pub fn run_local(
         for (index, mut child) in workers {
             match child.try_wait() {
                 Ok(Some(status)) if status.success() => summary.finished += 1,
+                Ok(Some(status)) if status.code() == Some(EXIT_BUSY.into()) => {
+                    eprintln!("run {index}: busy in another process, left to it");
+                    summary.busy.push(index);
+                }
+                Ok(Some(status)) if status.code() == Some(EXIT_INTERRUPTED.into()) => {
+                    eprintln!("run {index}: worker stopped by a signal (checkpointed)");
+                    summary.interrupted = true;
+                }
                 Ok(Some(status)) => {
                     eprintln!("run {index}: worker exited with {status}");
                     summary.failed.push(index);

@@ -324,12 +324,14 @@ fn index_runs_the_run_of_the_same_list_line() {
         "--out",
         out.to_str().unwrap(),
     ]));
-    assert!(!output.status.success());
+    // A usage error (exit code 2), not "corrupt saved state".
+    assert_eq!(output.status.code(), Some(2), "{}", text(&output.stderr));
     let stderr = text(&output.stderr);
     assert!(
         stderr.contains("out of range") && stderr.contains("8 runs"),
         "{stderr}"
     );
+    assert!(!stderr.contains("corrupt"), "{stderr}");
     assert_eq!(subdirectories(&out).len(), 2);
 }
 
