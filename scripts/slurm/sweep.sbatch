@@ -11,10 +11,15 @@
 #              continues from its counterpart there (`trainer --extend-from`)
 #
 # Requeue-safe: a task that is preempted, requeued (`scontrol requeue`) or stopped near its time
-# limit starts the same run again, and the trainer resumes it from its last checkpoint (written at
-# every validation, every 50 updates); a finished run is not trained again. Near the time limit
-# SLURM sends SIGUSR1 to this script (--signal below), which requeues the task itself, so a run
-# longer than one allocation still completes.
+# limit starts the same run again, and the trainer resumes it from its last checkpoint; a finished
+# run is not trained again. Stopping is clean: five minutes before the time limit SLURM sends
+# SIGUSR1 to this script (--signal below), which passes it on to the trainer; at preemption,
+# `scancel` or `scontrol requeue` SLURM sends SIGTERM to every process of the job (and this script
+# passes it on too). Either way the trainer finishes the update it is in, writes a checkpoint,
+# releases the run's lock and exits with code 5 (README, "Exit codes"); after SIGUSR1 this script
+# then requeues its own task, so a run longer than one allocation still completes, and the next
+# start resumes at that update with the results of an uninterrupted run. SLURM's KillWait (default
+# 30 s) must exceed the time of one update plus one validation.
 #
 # Limits, from runs measured on this project's 2-core development machine (shared, load ~5, so
 # wall times are about 2x CPU times), release build, one thread, PROTOCOL defaults (batch 128,
@@ -58,12 +63,23 @@ task="${SLURM_ARRAY_JOB_ID:-?}_${index}"
 
 echo "$(date -Is) task $task (job ${SLURM_JOB_ID:-?}, restart ${SLURM_RESTART_COUNT:-0}) on $(hostname): run $index of $config -> $out"
 
-# Near the time limit: put this task back in the queue; the run resumes from its checkpoint.
-requeue() {
-    echo "$(date -Is) task $task: SIGUSR1 (time limit near), requeueing; the run resumes from its checkpoint"
-    scontrol requeue "$task"
+# The trainer's exit code when a stop signal made it checkpoint and stop (README, "Exit codes").
+interrupted=5
+pid=
+time_limit=0
+# Near the time limit: ask the trainer to checkpoint and stop, then (below) requeue this task.
+on_usr1() {
+    echo "$(date -Is) task $task: SIGUSR1 (time limit near): asking the trainer to checkpoint and stop, then requeueing"
+    time_limit=1
+    if [ -n "$pid" ]; then kill -USR1 "$pid" 2>/dev/null || true; fi
 }
-trap requeue USR1
+# Preemption, scancel, scontrol requeue: SLURM signals the trainer itself too; pass it on anyway.
+on_term() {
+    echo "$(date -Is) task $task: SIGTERM: asking the trainer to checkpoint and stop"
+    if [ -n "$pid" ]; then kill -TERM "$pid" 2>/dev/null || true; fi
+}
+trap on_usr1 USR1
+trap on_term TERM
 
 export RAYON_NUM_THREADS=1
 "$trainer" sweep --config "$config" --index "$index" --out "$out" --threads 1 ${extend[@]+"${extend[@]}"} &
@@ -75,4 +91,8 @@ while true; do
     kill -0 "$pid" 2>/dev/null || break
 done
 echo "$(date -Is) task $task: trainer exited with status $status"
+if [ "$time_limit" = 1 ] && [ "$status" = "$interrupted" ]; then
+    echo "$(date -Is) task $task: requeueing; the run resumes from its checkpoint"
+    scontrol requeue "$task"
+fi
 exit "$status"

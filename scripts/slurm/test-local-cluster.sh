@@ -11,9 +11,12 @@
 #   3b. the same sweep with max_updates 12 and EXTEND_FROM=the first sweep's runs: every run
 #      continues from its 6-update counterpart (extended_from, "resuming at update 6", no update 0);
 #   4. requeue: submit a 2-run sweep of longer runs, and while each is training, stop task 0 the way
-#      its time limit would (SIGUSR1 to the batch script, whose trap requeues it) and requeue task 1
-#      as a preemption would (scontrol requeue); check both tasks ran twice, resumed from their
-#      checkpoints ("resuming at update N", and a single "update 0" validation each) and finished;
+#      its time limit would (SIGUSR1 to the batch script, which passes it on to the trainer and then
+#      requeues the task) and requeue task 1 as a preemption would (scontrol requeue: SIGTERM); check
+#      that each trainer checkpointed and stopped on its signal (exit code 5), that both tasks ran
+#      twice, resumed from their checkpoints ("resuming at update N", and a single "update 0"
+#      validation each) and finished, and that their results (metrics, trajectories, best
+#      parameters) equal byte for byte those of the same two runs trained without interruption;
 #   5. print a summary; the daemons this script started are stopped on exit (trap).
 # Usage (as root, from anywhere): bash scripts/slurm/test-local-cluster.sh
 # Environment: TIMEOUT (seconds per wait, default 900), KEEP=1 keeps the temp folder on success.
@@ -317,7 +320,31 @@ for task in 0 1; do
     check "task $task validated update 0 once (trained from scratch once)" \
         test "$(grep -c "^$id: update 0 val" "$file")" = 1
 done
-check "task 0's trap requeued it" grep -q "SIGUSR1 (time limit near), requeueing" "$(rq_log 0)"
+check "task 0's trap requeued it" grep -q "SIGUSR1 (time limit near).*requeueing" "$(rq_log 0)"
+for task in 0 1; do
+    signal=$([ "$task" = 0 ] && echo SIGUSR1 || echo SIGTERM)
+    file=$(rq_log "$task")
+    check "task $task's trainer checkpointed and stopped on $signal ($(grep -o "stopped by $signal at update [0-9]*" "$file" | head -1))" \
+        grep -q "^${rq_ids[$task]}: stopped by $signal at update [0-9]*" "$file"
+    check "task $task's trainer exited with status 5 (interrupted) once, then 0" \
+        bash -c "grep -q 'trainer exited with status 5$' '$file' && grep -q 'trainer exited with status 0$' '$file'"
+done
+# The same two runs without interruption, outside SLURM, with the same binary.
+rq_reference="$work/requeue/reference"
+log "training the requeue sweep's runs without interruption into $rq_reference"
+"$requeue_runs/slurm/bin/trainer" sweep --config "$requeue_sweep" --jobs 2 --out "$rq_reference" \
+    >"$work/requeue/reference.log" 2>&1 || true
+same_as_uninterrupted() {
+    local id f bad=0
+    for id in "${rq_ids[@]}"; do
+        for f in metrics.parquet trajectories.parquet best.safetensors; do
+            cmp -s "$requeue_runs/$id/$f" "$rq_reference/$id/$f" || { echo "  $id: $f differs"; bad=1; }
+        done
+    done
+    return "$bad"
+}
+check "both interrupted runs' results equal the uninterrupted runs' byte for byte (metrics, trajectories, best parameters)" \
+    same_as_uninterrupted
 
 # 5. Summary.
 echo
