@@ -109,8 +109,14 @@ fn sensitivity_sweep_changes_one_choice_per_run_from_a_converged_run() {
         let c = &run.config;
         // Exactly one of the three choices differs from the default …
         let changed: Vec<&str> = [
-            (c.hold_force_sampling != default.hold_force_sampling, "hold_force_sampling"),
-            (c.loss_normalization != default.loss_normalization, "loss_normalization"),
+            (
+                c.hold_force_sampling != default.hold_force_sampling,
+                "hold_force_sampling",
+            ),
+            (
+                c.loss_normalization != default.loss_normalization,
+                "loss_normalization",
+            ),
             (c.patience != default.patience, "patience"),
         ]
         .into_iter()
@@ -135,5 +141,8 @@ fn sensitivity_sweep_changes_one_choice_per_run_from_a_converged_run() {
             run.index
         );
     }
-    assert_eq!(per_choice.values().copied().collect::<Vec<_>>(), [12, 12, 12]);
+    assert_eq!(
+        per_choice.values().copied().collect::<Vec<_>>(),
+        [12, 12, 12]
+    );
 }
