@@ -219,9 +219,12 @@ collect_into() {
     local python=${PYTHON:-$root/.venv-figures/bin/python}
     "$python" scripts/trim_trajectories.py --results "$out"
     "$python" scripts/figures.py --results "$out"
+    # The converged sweep's report also sets each run beside its 2000-update counterpart.
+    local capped=()
+    [ "$name" = reduced_5000 ] && capped=(--capped results/reduced)
     "$python" scripts/reproduction.py --results "$out" --out "$doc" \
         --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
-        --trained-by "$out/trained_by.tsv"
+        --trained-by "$out/trained_by.tsv" "${capped[@]}"
 }
 
 # running_time: the hours the sweep has run, summed over the intervals in sessions.log. An interval
