@@ -6,6 +6,11 @@
 #   scripts/bench_anchors.sh                      # defaults below
 #   UPDATES=10 WARMUP=2 CORE=0 DELAY=5 MODELS="monolithic bilateral bilateral_cc" scripts/bench_anchors.sh
 #
+# The anchors are not part of this repository: they are the two reference implementations the
+# project's performance is measured against (PyTorch + MotorNet, and JAX/XLA), each one training
+# update in a Python script; point ANCHORS at the folder holding torch_reference.py and
+# jax_reference.py (default ../shared/anchors beside the checkout, where the developers have them)
+# and PYTHON at a venv with torch, motornet 0.3.0 and jax. Nothing else in the project needs them.
 # - ours:  `cargo bench -p trainer --bench update` (built first, then its executable run pinned)
 # - torch: ../shared/anchors/torch_reference.py --threads 1 (PyTorch + MotorNet, eager)
 # - jax:   ../shared/anchors/jax_reference.py with XLA limited to one thread (its compile time is

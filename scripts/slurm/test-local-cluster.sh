@@ -2,7 +2,7 @@
 # Prove the SLURM path on a real single-node SLURM on this machine (issue 6):
 #   1. install Debian's slurm-wlm and munge (apt-get update first) unless both are present;
 #   2. start munged, configure one node on localhost in a temp folder (SLURM_CONF points there: the
-#      machine's /etc/slurm is not touched; cgroup plugins off, as ../shared/SLURM_NOTES.md says),
+#      machine's /etc/slurm is not touched; cgroup plugins off: they do not work in this sandbox),
 #      start slurmctld and slurmd and wait for the node to be idle;
 #   3. submit configs/sweeps/smoke.toml through scripts/slurm/submit.sh, wait (bounded) for the array
 #      and the aggregation, and check that every run of the sweep has a final status, metrics.parquet,
