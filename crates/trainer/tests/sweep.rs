@@ -625,10 +625,18 @@ fn interrupted_local_sweep_completes_every_run_exactly_once() {
             updates, expected_updates,
             "{id}: one curve row per validation"
         );
-        // A start from scratch validates the untrained controller ("update 0") and logs it; a
-        // resumed run does not. Exactly one such line over both sweeps: trained from scratch once.
+        // A start from scratch validates the untrained controller ("update 0"), checkpoints it,
+        // then logs it; a resumed run does not. A worker killed between that checkpoint and the
+        // log line leaves no line, and its run then resumes "at update 0". Exactly one of those
+        // over both sweeps: trained from scratch once.
         let update_zero = format!("{id}: update 0 val");
-        let starts = first.matches(&update_zero).count() + second.matches(&update_zero).count();
+        let resumed_at_zero = format!("{id}: resuming at update 0\n");
+        let starts = [&update_zero, &resumed_at_zero]
+            .iter()
+            .map(|line| {
+                first.matches(line.as_str()).count() + second.matches(line.as_str()).count()
+            })
+            .sum::<usize>();
         assert_eq!(starts, 1, "{id} started from scratch {starts} times");
         if *was_finished {
             assert!(
