@@ -163,7 +163,7 @@ fn exact_two_sided_p(n: usize, r: usize) -> f64 {
 /// erf(x) = (2/√π) e^{−x²} Σ_k 2^k x^{2k+1} / (1·3·…·(2k+1)) (no cancellation), then 1 − erf;
 /// for x ≥ 2.5: the continued fraction erfc(x) = e^{−x²}/√π · 1/(x + (1/2)/(x + 1/(x + (3/2)/(x + …))))
 /// evaluated by the modified Lentz method.
-pub fn erfc(x: f64) -> f64 {
+fn erfc(x: f64) -> f64 {
     if x.is_nan() {
         return f64::NAN;
     }

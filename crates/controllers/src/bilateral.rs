@@ -11,14 +11,15 @@ use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
 use crate::channel::{Channel, DelayLine};
+use crate::controller::{Controller, StepOutput, Taps};
+use crate::error::check_dtype;
 use crate::error::{Error, Result};
 use crate::gru::{check_2d, GruCell};
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
-use crate::spec::{check_dtype, Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
+use crate::spec::{Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
 use crate::state::RecurrentState;
-use crate::{Controller, StepOutput, Taps};
 
 /// Two hemispheres with an optional delayed channel. Parameters, in order:
 /// `gru_left.{weight_ih, weight_hh, bias_ih, bias_hh}`, the same for `gru_right`
@@ -182,7 +183,7 @@ impl Controller for Bilateral {
                 self.gru_right.step_with(k, x, right.newest())?,
             ),
             Some(channel) => {
-                let (to_left, to_right) = channel.messages_with(k, left, right, lesion)?;
+                let (to_left, to_right) = channel.messages(k, left, right, lesion)?;
                 let x_left = Tensor::cat(&[x, &to_left], 1)?;
                 let x_right = Tensor::cat(&[x, &to_right], 1)?;
                 (

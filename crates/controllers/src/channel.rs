@@ -17,7 +17,7 @@ use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::lesion::Lesion;
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
-use crate::spec::Kernels;
+use crate::spec::{channel_lag_steps, Kernels};
 
 /// A hemisphere's last ℓ hidden states, each (B, H): after step t it holds
 /// h(t − ℓ + 1) … h(t), oldest first, so [`DelayLine::newest`] is the GRU's own recurrent state
@@ -150,7 +150,7 @@ impl Channel {
         Ok(Self {
             right_to_left,
             left_to_right,
-            lag: delay_steps.max(1),
+            lag: channel_lag_steps(delay_steps),
         })
     }
 
@@ -160,20 +160,10 @@ impl Channel {
     }
 
     /// The messages of the coming step, each (B, H): (c_L, c_R) = (W_{R→L} h_R(t − ℓ),
-    /// W_{L→R} h_L(t − ℓ)) read from the oldest entries of the delay lines. A lesioned
-    /// hemisphere's outgoing message is zero.
-    pub fn messages(
-        &self,
-        left: &DelayLine,
-        right: &DelayLine,
-        lesion: Lesion,
-    ) -> Result<(Tensor, Tensor)> {
-        self.messages_with(Kernels::Fused, left, right, lesion)
-    }
-
-    /// As [`Channel::messages`] with the chosen implementation of the maps (fused affine op or
-    /// the composed `h.matmul(&w.t())`).
-    pub fn messages_with(
+    /// W_{L→R} h_L(t − ℓ)) read from the oldest entries of the delay lines, with the chosen
+    /// implementation of the maps (fused affine op or the composed `h.matmul(&w.t())`). A
+    /// lesioned hemisphere's outgoing message is zero.
+    pub(crate) fn messages(
         &self,
         kernels: Kernels,
         left: &DelayLine,

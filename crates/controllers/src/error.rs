@@ -3,6 +3,8 @@
 use crate::lesion::Lesion;
 use crate::spec::ModelSpec;
 
+use candle_core::DType;
+
 /// Everything that can go wrong while building, stepping, saving or loading a controller.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -68,17 +70,6 @@ pub enum Error {
         range: &'static str,
     },
 
-    /// A string could not be parsed as a lesion or a model name.
-    #[error("cannot parse `{got}` as {what}: expected one of {expected}")]
-    Parse {
-        /// What was being parsed (`"a lesion"`, `"a model name"`).
-        what: &'static str,
-        /// The accepted spellings.
-        expected: &'static str,
-        /// The rejected text.
-        got: String,
-    },
-
     /// A parameter file lacks a tensor the model needs.
     #[error("parameter file {path}: missing tensor `{name}`")]
     MissingTensor {
@@ -116,6 +107,14 @@ pub enum Error {
         /// The number of tensors offered.
         got: usize,
     },
+}
+
+/// Checks that `dtype` is one the controllers support (F32 or F64).
+pub(crate) fn check_dtype(op: &'static str, dtype: DType) -> Result<()> {
+    match dtype {
+        DType::F32 | DType::F64 => Ok(()),
+        other => Err(Error::UnsupportedDType { op, dtype: other }),
+    }
 }
 
 /// The crate's result type.

@@ -8,8 +8,6 @@
 use std::fmt;
 use std::str::FromStr;
 
-use crate::error::Error;
-
 /// Which hemisphere, if any, is silenced at evaluation time.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
 pub enum Lesion {
@@ -52,19 +50,31 @@ impl fmt::Display for Lesion {
     }
 }
 
+/// A spelling that names no lesion (expected `none`, `left` or `right`).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UnknownLesion(pub String);
+
+impl fmt::Display for UnknownLesion {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(
+            f,
+            "cannot parse `{}` as a lesion: expected one of none, left, right",
+            self.0
+        )
+    }
+}
+
+impl std::error::Error for UnknownLesion {}
+
 impl FromStr for Lesion {
-    type Err = Error;
+    type Err = UnknownLesion;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s {
             "none" => Ok(Lesion::None),
             "left" => Ok(Lesion::Left),
             "right" => Ok(Lesion::Right),
-            other => Err(Error::Parse {
-                what: "a lesion",
-                expected: "none, left, right",
-                got: other.to_string(),
-            }),
+            other => Err(UnknownLesion(other.to_string())),
         }
     }
 }

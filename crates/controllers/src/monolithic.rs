@@ -5,14 +5,15 @@
 use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
+use crate::controller::{Controller, StepOutput};
+use crate::error::check_dtype;
 use crate::error::{Error, Result};
 use crate::gru::GruCell;
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
-use crate::spec::{check_dtype, Kernels, ModelSpec, MONOLITHIC_HIDDEN};
+use crate::spec::{Kernels, ModelSpec, MONOLITHIC_HIDDEN};
 use crate::state::RecurrentState;
-use crate::{Controller, StepOutput};
 
 /// One GRU (128) and a readout. Parameters, in order: `gru.weight_ih` (384, in),
 /// `gru.weight_hh` (384, 128), `gru.bias_ih` (384), `gru.bias_hh` (384), `readout.weight`

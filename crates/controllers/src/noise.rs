@@ -90,31 +90,18 @@ fn check_noise_args(u: &Tensor, k: f64, eps: &Tensor) -> Result<()> {
     Ok(())
 }
 
-/// Motor noise with a fixed scale k, bundling the draw and the application.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct MotorNoise {
-    /// k, the dimensionless noise scale (0, 0.05, 0.1, 0.2 in the sweep).
-    pub k: f64,
-}
-
-impl MotorNoise {
-    /// Draws ε from `rng` (see [`draw_motor_noise`]) and returns (ũ, ε); u (B, 12).
-    ///
-    /// # Errors
-    /// As [`apply_motor_noise`].
-    pub fn sample(&self, u: &Tensor, rng: &mut ChaCha8Rng) -> Result<(Tensor, Tensor)> {
-        let eps = draw_motor_noise(rng, u.dim(0)?, u.device(), u.dtype())?;
-        let noisy = apply_motor_noise(u, self.k, &eps)?;
-        Ok((noisy, eps))
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use rand::SeedableRng;
 
     use crate::test_support::values;
+
+    /// Draws ε (see [`draw_motor_noise`]) and returns (ũ, ε) for u (B, 12).
+    fn sample(u: &Tensor, k: f64, rng: &mut ChaCha8Rng) -> (Tensor, Tensor) {
+        let eps = draw_motor_noise(rng, u.dim(0).unwrap(), u.device(), u.dtype()).unwrap();
+        (apply_motor_noise(u, k, &eps).unwrap(), eps)
+    }
 
     #[test]
     fn zero_k_leaves_u_bit_identical() {
@@ -142,10 +129,9 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(2024);
         let (batch, steps, u0, k) = (128usize, 100usize, 0.3f64, 0.1f64);
         let u = Tensor::full(u0 as f32, (batch, COMMANDS), &Device::Cpu).unwrap();
-        let noise = MotorNoise { k };
         let mut ratios = Vec::with_capacity(batch * steps * COMMANDS);
         for _ in 0..steps {
-            let (noisy, _) = noise.sample(&u, &mut rng).unwrap();
+            let (noisy, _) = sample(&u, k, &mut rng);
             ratios.extend(values(&noisy).into_iter().map(|v| v / u0 - 1.0));
         }
         let n = ratios.len() as f64;
@@ -160,7 +146,7 @@ mod tests {
     fn large_noise_stays_in_the_unit_interval_and_clips_both_ends() {
         let mut rng = ChaCha8Rng::seed_from_u64(9);
         let u = Tensor::full(0.5f64, (256, COMMANDS), &Device::Cpu).unwrap();
-        let (noisy, eps) = MotorNoise { k: 3.0 }.sample(&u, &mut rng).unwrap();
+        let (noisy, eps) = sample(&u, 3.0, &mut rng);
         let v = values(&noisy);
         let e = values(&eps);
         assert!(v.iter().all(|x| (0.0..=1.0).contains(x)));

@@ -1,15 +1,7 @@
-//! Which controller to build ([`ModelSpec`]), the architecture constants of docs/protocol.md §2,
-//! and [`build`].
+//! Which controller to build ([`ModelSpec`]) and the architecture constants of docs/protocol.md
+//! §2. Imports nothing of the crate: every other file may use it.
 
 use std::fmt;
-
-use candle_core::{DType, Device};
-use rand_chacha::ChaCha8Rng;
-
-use crate::bilateral::Bilateral;
-use crate::error::{Error, Result};
-use crate::monolithic::Monolithic;
-use crate::Controller;
 
 /// Number of sensory inputs x(t) (docs/protocol.md §1.6: goals 4, vision 4, proprioception 24,
 /// context 2).
@@ -25,6 +17,13 @@ pub const HEMISPHERE_HIDDEN: usize = 64;
 /// Initial value of the readout bias b (logit units; σ(−5) ≈ 0.0067) **[choice, MotorNet's GRU
 /// policy]**.
 pub const OUTPUT_BIAS_INIT: f64 = -5.0;
+
+/// The lag ℓ = max(δ, 1) of the communication channel in steps, for a delay of δ = `delay_steps`
+/// steps (docs/protocol.md §2): at δ = 0 the freshest state a hemisphere can read is the other's
+/// previous one. The one place this rule is written.
+pub fn channel_lag_steps(delay_steps: usize) -> usize {
+    delay_steps.max(1)
+}
 
 /// Which implementation of a step's arithmetic a model runs. Both compute the same function
 /// (the tests assert values and gradients agree); [`Kernels::Fused`] is the default and the one
@@ -67,24 +66,6 @@ impl ModelSpec {
         }
     }
 
-    /// Builds a spec from the config keys `model` and `delay_steps` (the delay is ignored unless
-    /// the model is `bilateral_cc`).
-    ///
-    /// # Errors
-    /// [`Error::Parse`] for an unknown model name.
-    pub fn from_config(model: &str, delay_steps: usize) -> Result<Self> {
-        match model {
-            "monolithic" => Ok(ModelSpec::Monolithic),
-            "bilateral" => Ok(ModelSpec::Bilateral),
-            "bilateral_cc" => Ok(ModelSpec::BilateralCc { delay_steps }),
-            other => Err(Error::Parse {
-                what: "a model name",
-                expected: "monolithic, bilateral, bilateral_cc",
-                got: other.to_string(),
-            }),
-        }
-    }
-
     /// Whether the model has two hemispheres (and therefore lesions and taps).
     pub fn is_bilateral(self) -> bool {
         !matches!(self, ModelSpec::Monolithic)
@@ -93,7 +74,7 @@ impl ModelSpec {
     /// The channel lag ℓ = max(δ, 1) in steps, or `None` for models without a channel.
     pub fn channel_lag(self) -> Option<usize> {
         match self {
-            ModelSpec::BilateralCc { delay_steps } => Some(delay_steps.max(1)),
+            ModelSpec::BilateralCc { delay_steps } => Some(channel_lag_steps(delay_steps)),
             _ => None,
         }
     }
@@ -131,59 +112,6 @@ impl fmt::Display for ModelSpec {
     }
 }
 
-/// Builds and initialises a controller (docs/protocol.md §2 init), drawing every initial value from
-/// `rng` in the documented parameter order (see [`crate::Parameters`]).
-///
-/// `inputs` is the sensory input width ([`SENSORY_INPUTS`] = 34 in this project).
-///
-/// # Errors
-/// [`Error::UnsupportedDType`] unless `dtype` is F32 or F64; [`Error::OutOfRange`] for
-/// `inputs == 0`; candle errors from tensor creation.
-pub fn build(
-    spec: ModelSpec,
-    inputs: usize,
-    rng: &mut ChaCha8Rng,
-    device: &Device,
-    dtype: DType,
-) -> Result<Box<dyn Controller>> {
-    build_with(spec, inputs, rng, device, dtype, Kernels::Fused)
-}
-
-/// As [`build`], running the given implementation: [`Kernels::Fused`] (what [`build`] returns)
-/// or [`Kernels::Reference`] (the composed ops the fused kernels are tested against). The same
-/// seed gives the same parameters either way.
-///
-/// # Errors
-/// As [`build`].
-pub fn build_with(
-    spec: ModelSpec,
-    inputs: usize,
-    rng: &mut ChaCha8Rng,
-    device: &Device,
-    dtype: DType,
-    kernels: Kernels,
-) -> Result<Box<dyn Controller>> {
-    Ok(match spec {
-        ModelSpec::Monolithic => {
-            Box::new(Monolithic::new(inputs, rng, device, dtype)?.with_kernels(kernels))
-        }
-        ModelSpec::Bilateral => {
-            Box::new(Bilateral::new(None, inputs, rng, device, dtype)?.with_kernels(kernels))
-        }
-        ModelSpec::BilateralCc { delay_steps } => Box::new(
-            Bilateral::new(Some(delay_steps), inputs, rng, device, dtype)?.with_kernels(kernels),
-        ),
-    })
-}
-
-/// Checks that `dtype` is one the controllers support (F32 or F64).
-pub(crate) fn check_dtype(op: &'static str, dtype: DType) -> Result<()> {
-    match dtype {
-        DType::F32 | DType::F64 => Ok(()),
-        other => Err(Error::UnsupportedDType { op, dtype: other }),
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -203,15 +131,6 @@ mod tests {
 
     #[test]
     fn spec_names_and_lags() {
-        assert_eq!(
-            ModelSpec::from_config("bilateral_cc", 0).unwrap(),
-            ModelSpec::BilateralCc { delay_steps: 0 }
-        );
-        assert_eq!(
-            ModelSpec::from_config("monolithic", 7).unwrap(),
-            ModelSpec::Monolithic
-        );
-        assert!(ModelSpec::from_config("mono", 0).is_err());
         assert_eq!(
             ModelSpec::BilateralCc { delay_steps: 0 }.channel_lag(),
             Some(1)

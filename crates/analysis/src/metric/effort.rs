@@ -59,17 +59,17 @@ pub fn cci(records: &[&RolloutRecord]) -> Result<Option<f64>, MetricError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metric::testutil::{approx, Build};
+    use crate::metric::testutil::{assert_close, RecordBuilder};
     use crate::record::Task;
 
     #[test]
     fn energy_sums_muscles_and_averages_steps_and_trials() {
         // Two trials, two steps. u = 0.5 on all 12 muscles in three rows (Σu² = 3), and one row
         // with only muscle 0 at 1 (Σu² = 1): (3 + 3 + 3 + 1) / 4 = 2.5.
-        let mut rec = Build::new(Task::Reach, vec![true, false], 2).zeros();
+        let mut rec = RecordBuilder::new(Task::Reach, vec![true, false], 2).zeros();
         rec.command = vec![[0.5; 12], [0.5; 12], [0.5; 12], [0.0; 12]];
         rec.command[3][0] = 1.0;
-        approx(energy_sum_u2(&rec).unwrap(), 2.5);
+        assert_close(energy_sum_u2(&rec).unwrap(), 2.5);
     }
 
     #[test]
@@ -80,12 +80,12 @@ mod tests {
         u[..6].copy_from_slice(&[0.2, 0.6, 0.3, 0.3, 0.0, 0.5]);
         let eps = RATIO_EPS;
         let want = (0.4 / (0.8 + eps) + 0.6 / (0.6 + eps)) / 6.0;
-        approx(cci_of_command(&u), want);
+        assert_close(cci_of_command(&u), want);
         assert!((want - 0.25).abs() < 1e-7);
         // A fully co-contracted right arm (all 0.4) adds 3 pairs of 1: (1.5 + 3) / 6 = 0.75.
         let mut v = u;
         v[6..].copy_from_slice(&[0.4; 6]);
-        approx(cci_of_command(&v), want + 3.0 * 0.8 / (0.8 + eps) / 6.0);
+        assert_close(cci_of_command(&v), want + 3.0 * 0.8 / (0.8 + eps) / 6.0);
         assert!((cci_of_command(&v) - 0.75).abs() < 1e-7);
     }
 
@@ -94,11 +94,11 @@ mod tests {
         // Reach rollout: one row with CCI 0.25; hold rollout: three rows with CCI 0 -> pooled 0.0625.
         let mut u = [0.0; 12];
         u[..6].copy_from_slice(&[0.2, 0.6, 0.3, 0.3, 0.0, 0.5]);
-        let mut reach = Build::new(Task::Reach, vec![true], 1).zeros();
+        let mut reach = RecordBuilder::new(Task::Reach, vec![true], 1).zeros();
         reach.command = vec![u];
-        let hold = Build::new(Task::Hold, vec![true, false, true], 1).zeros();
+        let hold = RecordBuilder::new(Task::Hold, vec![true, false, true], 1).zeros();
         let one = (0.4 / (0.8 + RATIO_EPS) + 0.6 / (0.6 + RATIO_EPS)) / 6.0;
-        approx(cci(&[&reach, &hold]).unwrap().unwrap(), one / 4.0);
+        assert_close(cci(&[&reach, &hold]).unwrap().unwrap(), one / 4.0);
         assert_eq!(cci(&[]).unwrap(), None);
     }
 }

@@ -116,13 +116,13 @@ pub fn dissociation_index(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metric::testutil::{approx, Build};
+    use crate::metric::testutil::{assert_close, RecordBuilder};
 
     #[test]
     fn ci_of_known_contributions() {
         // v_L: |.| = 0.1 on the left arm's muscles, 0.3 on the right arm's (signs mixed):
         // CI_L = (0.3 − 0.1)/(0.4 + 1e−8). v_R: 0.2 on both arms: CI_R = 0. CI = CI_L / 2 ≈ 0.25.
-        let mut rec = Build::new(Task::Reach, vec![true, false], 1).zeros_with_taps();
+        let mut rec = RecordBuilder::new(Task::Reach, vec![true, false], 1).zeros_with_taps();
         let mut vl = [0.0; 12];
         for i in 0..6 {
             vl[i] = if i % 2 == 0 { 0.1 } else { -0.1 };
@@ -132,7 +132,7 @@ mod tests {
         taps.left = vec![vl; 2];
         taps.right = vec![[0.2; 12], [-0.2; 12]];
         let want = 0.5 * (0.2 / (0.4 + RATIO_EPS));
-        approx(contralaterality_index(&[&rec]).unwrap().unwrap(), want);
+        assert_close(contralaterality_index(&[&rec]).unwrap().unwrap(), want);
         assert!((want - 0.25).abs() < 1e-7);
     }
 
@@ -141,8 +141,8 @@ mod tests {
         // Rollout A: v_L = 1 on the right arm only (C_L = 1, I_L = 0); rollout B, three times as many
         // rows: v_L = 1 on the left arm only. Pooled C_L = 0.25, I_L = 0.75 -> CI_L = −0.5 (the mean
         // of per-rollout ratios would be 0). v_R = 0 everywhere -> CI_R = 0. CI = −0.25.
-        let mut a = Build::new(Task::Reach, vec![true], 1).zeros_with_taps();
-        let mut b = Build::new(Task::Hold, vec![true, false, true], 1).zeros_with_taps();
+        let mut a = RecordBuilder::new(Task::Reach, vec![true], 1).zeros_with_taps();
+        let mut b = RecordBuilder::new(Task::Hold, vec![true, false, true], 1).zeros_with_taps();
         let mut right_only = [0.0; 12];
         right_only[6..].copy_from_slice(&[1.0; 6]);
         let mut left_only = [0.0; 12];
@@ -150,12 +150,12 @@ mod tests {
         a.taps.as_mut().unwrap().left = vec![right_only];
         b.taps.as_mut().unwrap().left = vec![left_only; 3];
         let ci = contralaterality_index(&[&a, &b]).unwrap().unwrap();
-        approx(ci, 0.5 * (-0.5 / (1.0 + RATIO_EPS)));
+        assert_close(ci, 0.5 * (-0.5 / (1.0 + RATIO_EPS)));
     }
 
     #[test]
     fn ci_needs_taps() {
-        let rec = Build::new(Task::Reach, vec![true], 1).zeros();
+        let rec = RecordBuilder::new(Task::Reach, vec![true], 1).zeros();
         assert_eq!(
             contralaterality_index(&[&rec]),
             Err(MetricError::MissingTaps {
@@ -171,19 +171,19 @@ mod tests {
         // 0.0025 m from its start at both samples (e_hold = 0.0025 m); the right-active trial at
         // 0 and 0.01 m (e_hold = 0.005 m).
         // e_L = ½ (0.02/0.02 + 0.0025/0.005) = 0.75; e_R = ½ (0.004/0.02 + 0.005/0.005) = 0.6.
-        let mut rb = Build::new(Task::Reach, vec![true, true, false], 1);
+        let mut rb = RecordBuilder::new(Task::Reach, vec![true, true, false], 1);
         rb.target = vec![[-0.1, 0.5], [-0.1, 0.5], [0.1, 0.5]];
         rb.start = vec![[-0.1, 0.45], [-0.1, 0.45], [0.1, 0.45]];
         let mut reach = rb.zeros();
         reach.active_position_m = vec![[-0.11, 0.5], [-0.1, 0.53], [0.1, 0.496]];
-        let mut hb = Build::new(Task::Hold, vec![true, false], 2);
+        let mut hb = RecordBuilder::new(Task::Hold, vec![true, false], 2);
         hb.start = vec![[-0.18, 0.45], [0.18, 0.45]];
         hb.target = hb.start.clone();
         let mut hold = hb.zeros();
         hold.active_position_m = vec![[-0.18, 0.4525], [0.18, 0.45], [-0.1825, 0.45], [0.17, 0.45]];
         let e = arm_error(&reach, &hold).unwrap();
-        approx(e.left.unwrap(), 0.75);
-        approx(e.right.unwrap(), 0.6);
+        assert_close(e.left.unwrap(), 0.75);
+        assert_close(e.right.unwrap(), 0.6);
     }
 
     #[test]
@@ -197,7 +197,7 @@ mod tests {
         };
         let d = dissociation_index(side(1.0, 1.0), side(1.5, 3.0), side(1.0, 2.0)).unwrap();
         let want = 0.5 * (1.5 / (2.5 + RATIO_EPS) - 1.0 / (1.0 + RATIO_EPS));
-        approx(d, want);
+        assert_close(d, want);
         assert!((d + 0.2).abs() < 1e-7);
         // A purely ipsilateral effect of both lesions gives −1.
         let d = dissociation_index(side(1.0, 1.0), side(2.0, 1.0), side(1.0, 2.0)).unwrap();

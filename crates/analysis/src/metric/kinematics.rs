@@ -109,43 +109,43 @@ pub fn rest_drift_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metric::testutil::{approx, Build};
+    use crate::metric::testutil::{assert_close, RecordBuilder};
 
     #[test]
     fn straight_reach_with_known_perpendicular_error() {
         // One trial along +x from (0.1, 0.4) to (0.18, 0.4); samples 1, 3, 2 cm off the line
         // (one below it) -> mean 2 cm. The final sample (0.20, 0.42) is 0.02·√2 m from the target.
-        let mut b = Build::new(Task::Reach, vec![false], 3);
+        let mut b = RecordBuilder::new(Task::Reach, vec![false], 3);
         b.start = vec![[0.1, 0.4]];
         b.target = vec![[0.18, 0.4]];
         let mut rec = b.zeros();
         rec.active_position_m = vec![[0.12, 0.41], [0.14, 0.37], [0.20, 0.42]];
-        approx(trajectory_error_m(&rec).unwrap().unwrap(), 0.02);
-        approx(endpoint_error_m(&rec).unwrap().unwrap(), 0.02 * 2f64.sqrt());
+        assert_close(trajectory_error_m(&rec).unwrap().unwrap(), 0.02);
+        assert_close(endpoint_error_m(&rec).unwrap().unwrap(), 0.02 * 2f64.sqrt());
     }
 
     #[test]
     fn diagonal_line_distance_and_beyond_the_target() {
         // Line through (0,0) and (1,1): (1,0) is 1/√2 away; (3,3), past the target, is on the line.
-        approx(
+        assert_close(
             distance_to_line_m([1.0, 0.0], [0.0, 0.0], [1.0, 1.0]),
             0.5f64.sqrt(),
         );
-        approx(distance_to_line_m([3.0, 3.0], [0.0, 0.0], [1.0, 1.0]), 0.0);
+        assert_close(distance_to_line_m([3.0, 3.0], [0.0, 0.0], [1.0, 1.0]), 0.0);
         // Two trials with different lines: trial 0 along y (distance 0.03), trial 1 along the
         // diagonal (distance 1/√2 · 0.02): mean of the two.
-        let mut b = Build::new(Task::Reach, vec![true, false], 1);
+        let mut b = RecordBuilder::new(Task::Reach, vec![true, false], 1);
         b.start = vec![[0.0, 0.0], [0.0, 0.0]];
         b.target = vec![[0.0, 0.08], [0.05, 0.05]];
         let mut rec = b.zeros();
         rec.active_position_m = vec![[0.03, 0.02], [0.02, 0.0]];
         let want = 0.5 * (0.03 + 0.02 * 0.5f64.sqrt());
-        approx(trajectory_error_m(&rec).unwrap().unwrap(), want);
+        assert_close(trajectory_error_m(&rec).unwrap().unwrap(), want);
     }
 
     #[test]
     fn degenerate_line_is_an_error() {
-        let rec = Build::new(Task::Reach, vec![true], 1).zeros();
+        let rec = RecordBuilder::new(Task::Reach, vec![true], 1).zeros();
         assert!(matches!(
             trajectory_error_m(&rec),
             Err(MetricError::DegenerateLine { trial: 0, .. })
@@ -156,35 +156,35 @@ mod tests {
     fn movement_variance_by_hand() {
         // vx = 0, 0.2, 0.4, 0.2 m/s: mean 0.2, Var = (0.04 + 0 + 0.04 + 0)/4 = 0.02 m²/s²;
         // vy = 0.1, 0.1, −0.1, −0.1: Var = 0.01. Scaled by 0.1: 0.003; by 1: 0.03.
-        let mut rec = Build::new(Task::Reach, vec![true], 4).zeros();
+        let mut rec = RecordBuilder::new(Task::Reach, vec![true], 4).zeros();
         rec.active_velocity_m_s = vec![[0.0, 0.1], [0.2, 0.1], [0.4, -0.1], [0.2, -0.1]];
-        approx(
+        assert_close(
             movement_variance_default_m2_s2(&rec).unwrap().unwrap(),
             0.003,
         );
-        approx(movement_variance_m2_s2(&rec, 1.0).unwrap().unwrap(), 0.03);
+        assert_close(movement_variance_m2_s2(&rec, 1.0).unwrap().unwrap(), 0.03);
     }
 
     #[test]
     fn hold_variance_is_a_population_variance() {
         // Trial 0: x = 0, 2, 4, 6 mm, y fixed: 5e-6 m² (the sample variance would be 6.67e-6).
         // Trial 1: still: 0. Mean over trials: 2.5e-6 m².
-        let mut rec = Build::new(Task::Hold, vec![true, false], 4).zeros();
+        let mut rec = RecordBuilder::new(Task::Hold, vec![true, false], 4).zeros();
         for (t, x) in [0.0, 0.002, 0.004, 0.006].into_iter().enumerate() {
             rec.active_position_m[2 * t] = [x, 0.45];
             rec.active_position_m[2 * t + 1] = [0.18, 0.45];
         }
-        approx(hold_variance_m2(&rec).unwrap().unwrap(), 2.5e-6);
+        assert_close(hold_variance_m2(&rec).unwrap().unwrap(), 2.5e-6);
     }
 
     #[test]
     fn rest_drift_by_hand() {
         // Trial 0 rests at (−0.18, 0.45): samples 3 mm and 5 mm away (3-4-5 triangle) -> 4 mm.
         // Trial 1 rests at (0.18, 0.45) and never moves -> 0. Mean 2 mm.
-        let mut b = Build::new(Task::Hold, vec![false, true], 2);
+        let mut b = RecordBuilder::new(Task::Hold, vec![false, true], 2);
         b.rest_start = vec![[-0.18, 0.45], [0.18, 0.45]];
         let mut rec = b.zeros();
         rec.rest_position_m = vec![[-0.18, 0.453], [0.18, 0.45], [-0.177, 0.454], [0.18, 0.45]];
-        approx(rest_drift_m(&rec).unwrap().unwrap(), 0.002);
+        assert_close(rest_drift_m(&rec).unwrap().unwrap(), 0.002);
     }
 }

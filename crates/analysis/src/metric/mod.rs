@@ -104,7 +104,7 @@ pub(crate) mod testutil {
     use crate::record::{RolloutRecord, Taps, Task, TrialLayout, COMMAND_DIM};
 
     /// A record with explicit per-trial layout and per-step data (index t·B + b).
-    pub struct Build {
+    pub struct RecordBuilder {
         pub task: Task,
         pub left_active: Vec<bool>,
         pub start: Vec<[f64; 2]>,
@@ -113,7 +113,7 @@ pub(crate) mod testutil {
         pub steps: usize,
     }
 
-    impl Build {
+    impl RecordBuilder {
         pub fn new(task: Task, left_active: Vec<bool>, steps: usize) -> Self {
             let b = left_active.len();
             Self {
@@ -149,7 +149,7 @@ pub(crate) mod testutil {
             }
         }
 
-        /// As [`Build::zeros`] but with zero taps.
+        /// As [`RecordBuilder::zeros`] but with zero taps.
         pub fn zeros_with_taps(&self) -> RolloutRecord {
             let mut r = self.zeros();
             let n = r.command.len();
@@ -161,7 +161,7 @@ pub(crate) mod testutil {
         }
     }
 
-    pub fn approx(a: f64, b: f64) {
+    pub fn assert_close(a: f64, b: f64) {
         assert!(
             (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
             "{a} != {b} (diff {})",
@@ -184,7 +184,7 @@ mod tests {
             [0.004, 0.003],
             [0.006, 0.003],
         ];
-        testutil::approx(planar_variance(&s), 6e-6);
+        testutil::assert_close(planar_variance(&s), 6e-6);
     }
 
     #[test]

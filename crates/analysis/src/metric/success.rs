@@ -55,13 +55,13 @@ pub fn success_rate(reach: PerSide, hold: PerSide) -> Option<f64> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metric::testutil::{approx, Build};
+    use crate::metric::testutil::{assert_close, RecordBuilder};
 
     #[test]
     fn reach_rates_per_side_by_hand() {
         // Four trials, two per side, one step each; targets at (0.1, 0): left trial 0 ends 0.019 m
         // away (success), left trial 1 0.021 m (fail), right trials 0 and 0.03 m (1 of 2).
-        let mut b = Build::new(Task::Reach, vec![true, true, false, false], 1);
+        let mut b = RecordBuilder::new(Task::Reach, vec![true, true, false, false], 1);
         b.target = vec![[0.1, 0.0]; 4];
         let mut rec = b.zeros();
         rec.active_position_m = vec![[0.1, 0.019], [0.121, 0.0], [0.1, 0.0], [0.1, -0.03]];
@@ -73,7 +73,7 @@ mod tests {
     #[test]
     fn reach_uses_only_the_final_sample() {
         // Two steps, one trial: s_1 is on the target, s_2 (final) 0.05 m away: failure.
-        let mut b = Build::new(Task::Reach, vec![true], 2);
+        let mut b = RecordBuilder::new(Task::Reach, vec![true], 2);
         b.target = vec![[0.0, 0.1]];
         let mut rec = b.zeros();
         rec.active_position_m = vec![[0.0, 0.1], [0.05, 0.1]];
@@ -87,7 +87,7 @@ mod tests {
         // Two trials, four steps. Trial 0 (left): x = 0, 2, 4, 6 mm -> Var = 5e-6 m² (success).
         // Trial 1 (right): x = 0, 12, 0, 12 mm -> Var = 36e-6 m², above 2.5e-5 (failure).
         let rec = {
-            let mut r = Build::new(Task::Hold, vec![true, false], 4).zeros();
+            let mut r = RecordBuilder::new(Task::Hold, vec![true, false], 4).zeros();
             let x0 = [0.0, 0.002, 0.004, 0.006];
             let x1 = [0.0, 0.012, 0.0, 0.012];
             for t in 0..4 {
@@ -112,7 +112,7 @@ mod tests {
             left: Some(0.25),
             right: Some(1.0),
         };
-        approx(success_rate(reach, hold).unwrap(), 0.375);
+        assert_close(success_rate(reach, hold).unwrap(), 0.375);
         let partial = PerSide {
             left: None,
             right: Some(1.0),
@@ -122,7 +122,7 @@ mod tests {
 
     #[test]
     fn wrong_task_is_an_error() {
-        let rec = Build::new(Task::Hold, vec![true], 1).zeros();
+        let rec = RecordBuilder::new(Task::Hold, vec![true], 1).zeros();
         assert!(matches!(
             reach_success_rate_per_side(&rec),
             Err(MetricError::WrongTask { .. })

@@ -125,7 +125,7 @@ pub struct LambdaTable {
 
 /// Per (k, seed), the `metric` values of `variant`'s runs at λ = `lambda`.
 fn values_at(
-    cells: &BTreeMap<super::Setting, super::runs::Cell>,
+    cells: &BTreeMap<super::MatchedSetting, super::runs::Cell>,
     metric: usize,
     lambda: f64,
 ) -> BTreeMap<NoiseSeed, f64> {

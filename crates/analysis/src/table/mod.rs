@@ -27,7 +27,7 @@ mod tests;
 
 pub use lambda::{table_lambda, LambdaCellRow, LambdaTable, LAMBDA_CELL_COLUMNS, LAMBDA_METRICS};
 pub use render::{TableCellRow, TABLE_CELL_COLUMNS};
-pub use runs::{RunSet, Setting};
+pub use runs::{MatchedSetting, RunSet};
 
 use crate::error::TableError;
 use crate::schema::{Condition, MetricsRow};
@@ -117,7 +117,7 @@ pub struct PairedTest {
     /// Matched settings with a value in both columns.
     pub n_paired: usize,
     /// Settings with a value in only one of the two columns (excluded from the test).
-    pub excluded: Vec<Setting>,
+    pub excluded: Vec<MatchedSetting>,
     /// Wilcoxon statistic min(R+, R−); `None` without pairs.
     pub statistic: Option<f64>,
     /// Two-sided p-value; `None` without pairs.
@@ -238,7 +238,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
         metrics,
         mark_best,
     } = spec;
-    let cells_by_column: Vec<std::collections::BTreeMap<Setting, Cell>> = columns
+    let cells_by_column: Vec<std::collections::BTreeMap<MatchedSetting, Cell>> = columns
         .iter()
         .map(|&c| runs.column_cells(c, metrics, condition))
         .collect::<Result<_, _>>()?;
@@ -264,7 +264,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
     let mut cells = Vec::with_capacity(metrics.len());
     let mut exclusions = Vec::new();
     for (mi, metric) in metrics.iter().enumerate() {
-        let values: Vec<std::collections::BTreeMap<Setting, f64>> = cells_by_column
+        let values: Vec<std::collections::BTreeMap<MatchedSetting, f64>> = cells_by_column
             .iter()
             .map(|col| {
                 col.iter()
@@ -282,7 +282,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
             };
             if let Some(t) = &test {
                 if !t.excluded.is_empty() {
-                    let missing = |s: &Setting| {
+                    let missing = |s: &MatchedSetting| {
                         if vals.contains_key(s) {
                             labels[reference].as_str()
                         } else {
@@ -399,8 +399,8 @@ pub(crate) fn wilcoxon_bonferroni(
 
 /// The paired test of `column` against `reference` over their common settings.
 fn paired_test(
-    column: &std::collections::BTreeMap<Setting, f64>,
-    reference: &std::collections::BTreeMap<Setting, f64>,
+    column: &std::collections::BTreeMap<MatchedSetting, f64>,
+    reference: &std::collections::BTreeMap<MatchedSetting, f64>,
     comparisons: usize,
 ) -> Result<PairedTest, TableError> {
     let (x, y, excluded) = pair_up(column, reference);

@@ -10,7 +10,7 @@ use crate::schema::{Condition, Lesion, MetricsRow, ModelKind, RunKey, RunStatus}
 
 /// A matched setting (λ, k, seed) (docs/protocol.md §6), ordered by λ, then k, then seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Setting {
+pub struct MatchedSetting {
     /// Energy cost weight λ.
     pub energy_lambda: f64,
     /// Motor-noise gain k.
@@ -19,9 +19,9 @@ pub struct Setting {
     pub seed: u64,
 }
 
-impl Eq for Setting {}
+impl Eq for MatchedSetting {}
 
-impl Ord for Setting {
+impl Ord for MatchedSetting {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.energy_lambda
             .total_cmp(&other.energy_lambda)
@@ -30,13 +30,13 @@ impl Ord for Setting {
     }
 }
 
-impl PartialOrd for Setting {
+impl PartialOrd for MatchedSetting {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }
 }
 
-impl fmt::Display for Setting {
+impl fmt::Display for MatchedSetting {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
@@ -46,9 +46,9 @@ impl fmt::Display for Setting {
     }
 }
 
-impl Setting {
+impl MatchedSetting {
     /// The matched setting of a run.
-    pub fn of(key: &RunKey) -> Self {
+    pub fn of_run(key: &RunKey) -> Self {
         Self {
             energy_lambda: key.energy_lambda,
             noise_k: key.noise_k,
@@ -296,9 +296,9 @@ impl RunSet {
         kind: ColumnKind,
         metrics: &[MetricSpec],
         condition: Condition,
-    ) -> Result<BTreeMap<Setting, Cell>, TableError> {
+    ) -> Result<BTreeMap<MatchedSetting, Cell>, TableError> {
         // Per setting: the (δ, row) of every member run.
-        let mut members: BTreeMap<Setting, Vec<(usize, &MetricsRow)>> = BTreeMap::new();
+        let mut members: BTreeMap<MatchedSetting, Vec<(usize, &MetricsRow)>> = BTreeMap::new();
         for entry in self.runs.values() {
             let Some(row) = entry.intact(condition) else {
                 continue;
@@ -318,11 +318,11 @@ impl RunSet {
             if !belongs {
                 continue;
             }
-            let cell = members.entry(Setting::of(k)).or_default();
+            let cell = members.entry(MatchedSetting::of_run(k)).or_default();
             if let Some((_, other)) = cell.iter().find(|(d, _)| *d == delay) {
                 return Err(TableError::DuplicateCell {
                     column: kind.label(),
-                    setting: Setting::of(k).to_string(),
+                    setting: MatchedSetting::of_run(k).to_string(),
                     first: other.key.run_id.clone(),
                     second: row.key.run_id.clone(),
                 });

@@ -192,12 +192,6 @@ impl RunConfig {
         Self::from_table(&load_table(path)?, &path.display().to_string())
     }
 
-    /// The lag of the communication channel in steps, `max(δ, 1)` (docs/protocol.md §2); `None`
-    /// without a channel.
-    pub fn channel_lag_steps(&self) -> Option<usize> {
-        self.delay_steps.map(|d| d.max(1))
-    }
-
     /// The resolved config as TOML: every key, in canonical order, `model` first on its own
     /// unindented line; `delay_steps` only for `bilateral_cc`. The text is stable across versions
     /// of the `toml` crate (written here, not by a serializer), because run ids hash it.

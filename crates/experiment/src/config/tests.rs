@@ -11,9 +11,8 @@ fn defaults_are_the_protocols() {
     let c = parse("model = \"bilateral_cc\"").unwrap();
     assert_eq!(c, RunConfig::default());
     assert_eq!(c.delay_steps, Some(5));
-    assert_eq!(c.channel_lag_steps(), Some(5));
     let c = parse("model = \"bilateral_cc\"\ndelay_steps = 0").unwrap();
-    assert_eq!(c.channel_lag_steps(), Some(1));
+    assert_eq!(c.delay_steps, Some(0));
     let m = parse("model = \"monolithic\"").unwrap();
     assert_eq!(m.delay_steps, None);
     assert_eq!(m.energy_lambda, 1e-3);
