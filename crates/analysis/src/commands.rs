@@ -6,10 +6,10 @@ use std::path::{Path, PathBuf};
 use crate::error::CommandError;
 use crate::schema::Condition;
 use crate::schema::{
-    find_files, read_parquet, CurveRow, MetricsRow, ParquetSink, ParquetTable, RunStatus,
-    TrajectoryRow,
+    find_files, read_parquet, CurveRow, MetricsRow, ParquetSink, ParquetTable, TrajectoryRow,
 };
 use crate::table::{table1, table_ci_ddi, table_delta, table_lambda, table_ood, RunSet, Table};
+use experiment::RunStatus;
 
 /// The run ids a sweep file expects, in sweep order.
 ///

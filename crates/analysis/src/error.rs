@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use crate::record::Task;
+use plant::Task;
 
 /// A rollout record whose vectors do not have the documented shapes.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -131,15 +131,6 @@ pub enum AssemblyError {
         lesion: &'static str,
         task: Task,
         model: &'static str,
-    },
-    /// `delay_steps` must be set exactly for `bilateral_cc`.
-    #[error(
-        "run {run_id}: model {model} with delay_steps {delay_steps:?} (set for bilateral_cc only)"
-    )]
-    DelaySteps {
-        run_id: String,
-        model: &'static str,
-        delay_steps: Option<usize>,
     },
 }
 

@@ -15,9 +15,10 @@ use plant::bimanual::Side;
 use plant::params::L1_M;
 use plant::{task, ForceSampling, SensorySettings, TrialBatch};
 
-use crate::record::{RolloutRecord, StepInput, Task, TrialLayout};
+use crate::record::{RolloutRecord, StepInput, TrialLayout};
 use crate::rollout::{self, Gradients, LoopSettings, RolloutError, Trajectory};
 use crate::schema::{required_rollouts, Condition, EvaluationRecords, Hand, RunKey, TrajectoryRow};
+use plant::Task;
 
 /// Repetitions of every target × side in the reach evaluation set (8 × 2 × 16 = 256 trials).
 pub const REACH_REPETITIONS: usize = 16;

@@ -25,9 +25,8 @@ pub use error::{
     AssemblyError, CommandError, MetricError, RecordError, SchemaError, StatError, TableError,
 };
 pub use metric::PerSide;
-pub use record::{RolloutRecord, StepInput, Taps, Task, TrialLayout};
+pub use record::{RolloutRecord, StepInput, TapRecord, TrialLayout};
 pub use schema::{
     assemble_rows, read_parquet, read_parquet_under, required_rollouts, write_parquet, Condition,
-    CurveRow, EvaluationRecords, Lesion, MetricsRow, ModelKind, RunInfo, RunKey, RunStatus,
-    TrajectoryRow,
+    CurveRow, EvaluationRecords, MetricsRow, RunInfo, RunKey, TrajectoryRow,
 };

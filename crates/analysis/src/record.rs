@@ -15,30 +15,8 @@
 
 use crate::error::RecordError;
 
-/// Number of muscles of the two arms, in u's order: [left arm's 6, right arm's 6]
-/// (docs/protocol.md §2).
-pub const COMMAND_DIM: usize = 12;
-/// Muscles per arm, in order SF, SE, EF, EE, BF, BE (docs/protocol.md §1.2).
-pub const MUSCLES_PER_ARM: usize = 6;
-
-/// Which task a rollout ran.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Task {
-    /// Point-to-point reach to one of eight targets (docs/protocol.md §3).
-    Reach,
-    /// Posture hold under random endpoint forces (docs/protocol.md §3).
-    Hold,
-}
-
-impl Task {
-    /// The name used in Parquet columns: `"reach"` or `"hold"`.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Task::Reach => "reach",
-            Task::Hold => "hold",
-        }
-    }
-}
+use controllers::COMMANDS;
+use plant::Task;
 
 /// Per-trial description of a rollout (everything known before step 0).
 #[derive(Debug, Clone, PartialEq)]
@@ -58,11 +36,11 @@ pub struct TrialLayout {
 /// Contribution taps of the two hemispheres, for the contralaterality index (docs/protocol.md §2,
 /// §5).
 #[derive(Debug, Clone, PartialEq, Default)]
-pub struct Taps {
+pub struct TapRecord {
     /// v_L = W_L h_L per step and trial, length T·B, index `t·B + b`, 12 muscles in u's order.
-    pub left: Vec<[f64; COMMAND_DIM]>,
+    pub left: Vec<[f64; COMMANDS]>,
     /// v_R = W_R h_R per step and trial, layout as `left`.
-    pub right: Vec<[f64; COMMAND_DIM]>,
+    pub right: Vec<[f64; COMMANDS]>,
 }
 
 /// One step's values of all B trials, each a row-major (B, ·) slice.
@@ -101,9 +79,9 @@ pub struct RolloutRecord {
     /// Active hand velocity of s_{t+1} from the plant state, world frame (m/s), T·B.
     pub active_velocity_m_s: Vec<[f64; 2]>,
     /// Command u(t) before motor noise, T·B rows of 12 in u's order.
-    pub command: Vec<[f64; COMMAND_DIM]>,
+    pub command: Vec<[f64; COMMANDS]>,
     /// Contribution taps, `None` when the controller has none (monolithic).
-    pub taps: Option<Taps>,
+    pub taps: Option<TapRecord>,
 }
 
 impl RolloutRecord {
@@ -150,7 +128,7 @@ impl RolloutRecord {
             rest_position_m: Vec::with_capacity(n),
             active_velocity_m_s: Vec::with_capacity(n),
             command: Vec::with_capacity(n),
-            taps: with_taps.then(|| Taps {
+            taps: with_taps.then(|| TapRecord {
                 left: Vec::with_capacity(n),
                 right: Vec::with_capacity(n),
             }),
@@ -183,11 +161,11 @@ impl RolloutRecord {
         check("right_hand_m", step.right_hand_m, 2)?;
         check("left_velocity_m_s", step.left_velocity_m_s, 2)?;
         check("right_velocity_m_s", step.right_velocity_m_s, 2)?;
-        check("command", step.command, COMMAND_DIM)?;
+        check("command", step.command, COMMANDS)?;
         match (&self.taps, step.taps) {
             (Some(_), Some((l, r))) => {
-                check("taps.left", l, COMMAND_DIM)?;
-                check("taps.right", r, COMMAND_DIM)?;
+                check("taps.left", l, COMMANDS)?;
+                check("taps.right", r, COMMANDS)?;
             }
             (None, None) => {}
             (has, _) => {
@@ -198,8 +176,8 @@ impl RolloutRecord {
             }
         }
         let pair = |s: &[F], i: usize| [s[2 * i].into(), s[2 * i + 1].into()];
-        let row = |s: &[F], i: usize| -> [f64; COMMAND_DIM] {
-            std::array::from_fn(|j| s[COMMAND_DIM * i + j].into())
+        let row = |s: &[F], i: usize| -> [f64; COMMANDS] {
+            std::array::from_fn(|j| s[COMMANDS * i + j].into())
         };
         for i in 0..b {
             let (active, rest, vel) = if self.layout.left_active[i] {

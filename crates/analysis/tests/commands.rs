@@ -4,9 +4,10 @@ use std::path::{Path, PathBuf};
 
 use analysis::commands::{load_metrics, merge, write_tables};
 use analysis::{
-    read_parquet, write_parquet, CommandError, Condition, CurveRow, Lesion, MetricsRow, ModelKind,
-    RunKey, RunStatus,
+    read_parquet, write_parquet, CommandError, Condition, CurveRow, MetricsRow, RunKey,
 };
+use controllers::{Lesion, ModelSpec};
+use experiment::RunStatus;
 
 fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("analysis-cmd-{}-{name}", std::process::id()));
@@ -17,18 +18,13 @@ fn tmp(name: &str) -> PathBuf {
 
 /// One (id, none) row and one (hold4, none) row per run; values vary with the seed so the tests
 /// have something to rank.
-fn run_rows(
-    model: ModelKind,
-    delay: Option<usize>,
-    seed: u64,
-    status: RunStatus,
-) -> Vec<MetricsRow> {
-    let id = format!("{}-d{delay:?}-seed{seed}", model.as_str());
+fn run_rows(model: ModelSpec, seed: u64, status: RunStatus) -> Vec<MetricsRow> {
+    let delay = model.delay_steps();
+    let id = format!("{}-d{delay:?}-seed{seed}", model.name());
     let base = MetricsRow {
         key: RunKey {
             run_id: id,
             model,
-            delay_steps: delay,
             energy_lambda: 1e-3,
             noise_k: 0.1,
             seed,
@@ -43,7 +39,7 @@ fn run_rows(
         // Binary fractions, so every Monolithic difference is exactly −0.25 (six tied |d|).
         success_rate: Some(
             0.5 + seed as f64 / 64.0
-                - if model == ModelKind::Monolithic {
+                - if model == ModelSpec::Monolithic {
                     0.25
                 } else {
                     0.0
@@ -57,7 +53,7 @@ fn run_rows(
         cci: None,
         e_arm_left: None,
         e_arm_right: None,
-        ci: (model != ModelKind::Monolithic).then_some(0.01),
+        ci: (model != ModelSpec::Monolithic).then_some(0.01),
         ddi: None,
         rest_drift_reach_m: None,
         rest_drift_hold_m: None,
@@ -95,18 +91,18 @@ fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
     let root = tmp("merge");
     let mut ids = Vec::new();
     for seed in 0..6 {
-        for (model, delay) in [
-            (ModelKind::BilateralCc, Some(0)),
-            (ModelKind::BilateralCc, Some(5)),
-            (ModelKind::Bilateral, None),
-            (ModelKind::Monolithic, None),
+        for model in [
+            ModelSpec::BilateralCc { delay_steps: 0 },
+            ModelSpec::BilateralCc { delay_steps: 5 },
+            ModelSpec::Bilateral,
+            ModelSpec::Monolithic,
         ] {
-            let status = if seed == 2 && model == ModelKind::Bilateral {
+            let status = if seed == 2 && model == ModelSpec::Bilateral {
                 RunStatus::Diverged
             } else {
                 RunStatus::EarlyStopped
             };
-            ids.push(write_run(&root, &run_rows(model, delay, seed, status)));
+            ids.push(write_run(&root, &run_rows(model, seed, status)));
         }
     }
     let mut expected = ids.clone();
@@ -176,7 +172,7 @@ fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
 #[test]
 fn a_run_in_two_files_is_an_error() {
     let root = tmp("dup");
-    let rows = run_rows(ModelKind::Bilateral, None, 0, RunStatus::Done);
+    let rows = run_rows(ModelSpec::Bilateral, 0, RunStatus::Done);
     write_parquet(&root.join("runs/a/metrics.parquet"), &rows).unwrap();
     write_parquet(&root.join("runs/b/metrics.parquet"), &rows).unwrap();
     let err = merge(&root.join("runs"), &root.join("out"), None, false).unwrap_err();
@@ -216,7 +212,7 @@ fn a_failed_merge_leaves_the_previous_merged_set_untouched() {
     for seed in 0..2 {
         write_run(
             &root,
-            &run_rows(ModelKind::Bilateral, None, seed, RunStatus::Done),
+            &run_rows(ModelSpec::Bilateral, seed, RunStatus::Done),
         );
     }
     let out = root.join("merged");
@@ -225,10 +221,7 @@ fn a_failed_merge_leaves_the_previous_merged_set_untouched() {
     assert!(before.iter().all(|b| !b.is_empty()));
     // A new run (its metrics would change the merged metrics), and a torn curves file in another
     // run: the merge fails on the second kind, after writing the new metrics.
-    write_run(
-        &root,
-        &run_rows(ModelKind::Monolithic, None, 7, RunStatus::Done),
-    );
+    write_run(&root, &run_rows(ModelSpec::Monolithic, 7, RunStatus::Done));
     let torn = root.join("runs/bilateral-dNone-seed1/curves.parquet");
     std::fs::write(&torn, b"PAR1 torn").unwrap();
     let err = merge(&root.join("runs"), &out, None, false).unwrap_err();
@@ -245,10 +238,7 @@ fn a_failed_merge_leaves_the_previous_merged_set_untouched() {
 #[test]
 fn an_empty_source_is_refused_unless_asked_for_and_table_refuses_zero_runs() {
     let root = tmp("empty");
-    write_run(
-        &root,
-        &run_rows(ModelKind::Bilateral, None, 0, RunStatus::Done),
-    );
+    write_run(&root, &run_rows(ModelSpec::Bilateral, 0, RunStatus::Done));
     let out = root.join("merged");
     merge(&root.join("runs"), &out, None, false).unwrap();
     let before = merged_set(&out);
@@ -276,7 +266,7 @@ fn a_failed_parquet_write_leaves_no_temporary_file() {
     // The target is a directory: everything succeeds up to the rename, which fails.
     let target = root.join("metrics.parquet");
     std::fs::create_dir_all(&target).unwrap();
-    let rows = run_rows(ModelKind::Bilateral, None, 0, RunStatus::Done);
+    let rows = run_rows(ModelSpec::Bilateral, 0, RunStatus::Done);
     assert!(write_parquet(&target, &rows).is_err());
     assert!(leftovers(&root).is_empty(), "{:?}", leftovers(&root));
     std::fs::remove_dir_all(&root).unwrap();

@@ -57,6 +57,29 @@ pub enum ModelSpec {
 }
 
 impl ModelSpec {
+    /// The config spelling of every family (config key `model`), in order.
+    pub const NAMES: &'static [&'static str] = &["monolithic", "bilateral", "bilateral_cc"];
+
+    /// The spec of the family spelled `name`, with δ = `delay_steps` for `bilateral_cc` (the delay
+    /// is ignored otherwise); `None` for an unknown name.
+    pub fn named(name: &str, delay_steps: usize) -> Option<Self> {
+        match name {
+            "monolithic" => Some(ModelSpec::Monolithic),
+            "bilateral" => Some(ModelSpec::Bilateral),
+            "bilateral_cc" => Some(ModelSpec::BilateralCc { delay_steps }),
+            _ => None,
+        }
+    }
+
+    /// The channel delay δ in steps (config key `delay_steps`), `None` for models without a
+    /// channel.
+    pub fn delay_steps(self) -> Option<usize> {
+        match self {
+            ModelSpec::BilateralCc { delay_steps } => Some(delay_steps),
+            _ => None,
+        }
+    }
+
     /// The config spelling of the family: `"monolithic"`, `"bilateral"`, `"bilateral_cc"`.
     pub fn name(self) -> &'static str {
         match self {
@@ -73,10 +96,7 @@ impl ModelSpec {
 
     /// The channel lag ℓ = max(δ, 1) in steps, or `None` for models without a channel.
     pub fn channel_lag(self) -> Option<usize> {
-        match self {
-            ModelSpec::BilateralCc { delay_steps } => Some(channel_lag_steps(delay_steps)),
-            _ => None,
-        }
+        self.delay_steps().map(channel_lag_steps)
     }
 
     /// The number of trainable scalars with `inputs` sensory inputs and PyTorch's GRU layout
@@ -140,6 +160,14 @@ mod tests {
             Some(20)
         );
         assert_eq!(ModelSpec::Bilateral.channel_lag(), None);
+        for name in ModelSpec::NAMES {
+            assert_eq!(ModelSpec::named(name, 3).unwrap().name(), *name);
+        }
+        assert_eq!(
+            ModelSpec::named("monolithic", 3).unwrap().delay_steps(),
+            None
+        );
+        assert!(ModelSpec::named("mono", 0).is_none());
         assert!(!ModelSpec::Monolithic.is_bilateral());
     }
 }

@@ -11,8 +11,8 @@ mod run_id;
 mod sweep;
 
 pub use config::{
-    apply_override, key_names, load_table, parse_table, HoldForceSampling, LossNormalization,
-    ModelKind, RunConfig, Truncation, DEFAULT_DELAY_STEPS,
+    apply_override, key_names, load_table, parse_table, LossNormalization, RunConfig, Truncation,
+    DEFAULT_DELAY_STEPS,
 };
 pub use error::ConfigError;
 pub use layout::{atomic_write, atomic_write_with, sync_dir, temporary_path, RunPaths, RunStatus};

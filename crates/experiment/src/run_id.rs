@@ -21,13 +21,17 @@ impl RunConfig {
     /// The run's id, derived from the resolved config only (see the module docs).
     pub fn run_id(&self) -> String {
         let delay = self
-            .delay_steps
+            .model
+            .delay_steps()
             .map(|d| format!("-d{d}"))
             .unwrap_or_default();
         let hash = fnv1a_64(self.to_toml_string().as_bytes()) >> 16;
         format!(
             "{}{delay}-lam{}-k{}-seed{}-{hash:012x}",
-            self.model, self.energy_lambda, self.noise_k, self.seed
+            self.model.name(),
+            self.energy_lambda,
+            self.noise_k,
+            self.seed
         )
     }
 }
@@ -35,7 +39,7 @@ impl RunConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ModelKind;
+    use controllers::ModelSpec;
 
     #[test]
     fn fnv1a_matches_the_published_test_vectors() {
@@ -60,8 +64,7 @@ mod tests {
         };
         assert_ne!(other_batch.run_id(), id);
         let mono = RunConfig {
-            model: ModelKind::Monolithic,
-            delay_steps: None,
+            model: ModelSpec::Monolithic,
             ..RunConfig::default()
         };
         assert!(mono.run_id().starts_with("monolithic-lam0.001-k0.1-seed0-"));

@@ -215,7 +215,7 @@ impl SweepSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::config::ModelKind;
+    use controllers::ModelSpec;
 
     const SWEEP: &str = r#"
 [set]
@@ -235,11 +235,11 @@ delay_steps = 0
         let spec = SweepSpec::from_toml_str(SWEEP, "test", Path::new(".")).unwrap();
         let runs = spec.runs().unwrap();
         assert_eq!(runs.len(), 12);
-        assert_eq!(runs[0].config.model, ModelKind::Monolithic);
+        assert_eq!(runs[0].config.model, ModelSpec::Monolithic);
         assert_eq!((runs[0].config.noise_k, runs[0].config.seed), (0.0, 0));
         assert_eq!((runs[1].config.noise_k, runs[1].config.seed), (0.0, 1));
         assert_eq!((runs[3].config.noise_k, runs[3].config.seed), (0.1, 0));
-        assert_eq!(runs[6].config.delay_steps, Some(0));
+        assert_eq!(runs[6].config.model.delay_steps(), Some(0));
         assert!(runs.iter().all(|r| r.config.max_updates == 20));
         assert_eq!(
             runs[7].overrides,
@@ -262,8 +262,8 @@ delay_steps = 0
             .unwrap()
             .runs()
             .unwrap();
-        assert_eq!(runs[0].config.delay_steps, None);
-        assert_eq!(runs[1].config.delay_steps, Some(10));
+        assert_eq!(runs[0].config.model.delay_steps(), None);
+        assert_eq!(runs[1].config.model.delay_steps(), Some(10));
     }
 
     #[test]

@@ -4,7 +4,8 @@
 use std::collections::BTreeSet;
 use std::path::PathBuf;
 
-use experiment::{ModelKind, RunConfig, SweepSpec};
+use controllers::ModelSpec;
+use experiment::{RunConfig, SweepSpec};
 
 fn configs_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -12,27 +13,30 @@ fn configs_dir() -> PathBuf {
 
 #[test]
 fn model_configs_are_the_single_run_defaults() {
-    for (file, model, delay) in [
-        ("monolithic.toml", ModelKind::Monolithic, None),
-        ("bilateral.toml", ModelKind::Bilateral, None),
-        ("bilateral_cc.toml", ModelKind::BilateralCc, Some(5)),
+    for (file, model) in [
+        ("monolithic.toml", ModelSpec::Monolithic),
+        ("bilateral.toml", ModelSpec::Bilateral),
+        (
+            "bilateral_cc.toml",
+            ModelSpec::BilateralCc { delay_steps: 5 },
+        ),
     ] {
         let path = configs_dir().join(file);
         let text = std::fs::read_to_string(&path).unwrap();
         assert!(
-            text.lines().any(|l| l == format!("model = \"{model}\"")),
+            text.lines()
+                .any(|l| l == format!("model = \"{}\"", model.name())),
             "{file} lacks a top-level model line"
         );
         let config = RunConfig::load(&path).unwrap();
         let expected = RunConfig {
             model,
-            delay_steps: delay,
             ..RunConfig::default()
         };
         assert_eq!(config, expected, "{file}");
     }
     let smoke = RunConfig::load(&configs_dir().join("smoke.toml")).unwrap();
-    assert_eq!(smoke.model, ModelKind::BilateralCc);
+    assert_eq!(smoke.model.name(), "bilateral_cc");
     assert!(smoke.validate_every < smoke.max_updates);
 }
 
@@ -45,7 +49,12 @@ fn paper_sweep_is_960_distinct_runs() {
     assert_eq!(ids.len(), 960);
     let per_variant: BTreeSet<(String, Option<usize>)> = runs
         .iter()
-        .map(|r| (r.config.model.to_string(), r.config.delay_steps))
+        .map(|r| {
+            (
+                r.config.model.name().to_string(),
+                r.config.model.delay_steps(),
+            )
+        })
         .collect();
     assert_eq!(per_variant.len(), 6);
     assert!(runs.iter().all(|r| r.config.max_updates == 5000));
@@ -64,7 +73,12 @@ fn reduced_sweep_is_96_runs_of_six_variants() {
     assert_eq!(runs.len(), 96);
     let variants: BTreeSet<(String, Option<usize>)> = runs
         .iter()
-        .map(|r| (r.config.model.to_string(), r.config.delay_steps))
+        .map(|r| {
+            (
+                r.config.model.name().to_string(),
+                r.config.model.delay_steps(),
+            )
+        })
         .collect();
     assert_eq!(variants.len(), 6);
     assert!(runs.iter().all(|r| r.config.batch_size == 128));

@@ -54,4 +54,4 @@ pub use geometry::Geometry;
 pub use muscle::MuscleState;
 pub use sensory::{Sensory, SensorySettings};
 pub use skeleton::JointState;
-pub use task::{ForceSampling, TaskKind, TrialBatch};
+pub use task::{ForceSampling, Task, TrialBatch};

@@ -31,13 +31,23 @@ use crate::checks;
 use crate::error::{PlantError, Result};
 use crate::params::TARGET_COUNT;
 
-/// Which task a batch of trials belongs to.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
-pub enum TaskKind {
-    /// Reach to one of 8 targets.
+/// Which task a batch of trials (and a rollout of it) belongs to (docs/protocol.md §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Task {
+    /// Point-to-point reach to one of eight targets.
     Reach,
-    /// Hold the start against random endpoint forces.
+    /// Posture hold under random endpoint forces.
     Hold,
+}
+
+impl Task {
+    /// The name used in Parquet columns: `"reach"` or `"hold"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Task::Reach => "reach",
+            Task::Hold => "hold",
+        }
+    }
 }
 
 /// How the hold forces are drawn (config key `hold_force_sampling`).
@@ -50,11 +60,37 @@ pub enum ForceSampling {
     PerTrial,
 }
 
+impl ForceSampling {
+    /// The config spelling of every variant, in order.
+    pub const NAMES: &'static [&'static str] = &["per_step", "per_trial"];
+
+    /// The config spelling: `"per_step"` or `"per_trial"`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ForceSampling::PerStep => "per_step",
+            ForceSampling::PerTrial => "per_trial",
+        }
+    }
+
+    /// The variant spelled `name`, if any.
+    pub fn from_name(name: &str) -> Option<Self> {
+        [ForceSampling::PerStep, ForceSampling::PerTrial]
+            .into_iter()
+            .find(|f| f.as_str() == name)
+    }
+}
+
+impl std::fmt::Display for ForceSampling {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// A batch of B trials of one task, with every tensor the plant and the loss need.
 #[derive(Debug, Clone)]
 pub struct TrialBatch {
     /// The task.
-    pub kind: TaskKind,
+    pub kind: Task,
     /// Number of trials B (even).
     pub batch: usize,
     /// Number of steps T of every trial.
@@ -112,7 +148,7 @@ impl TrialBatch {
     /// World force on the active hand of trial `b` at step `t` (N); [0, 0] for reach.
     pub fn active_force_world_n(&self, t: usize, b: usize) -> [f64; 2] {
         match (self.kind, self.force_sampling) {
-            (TaskKind::Reach, _) => [0.0, 0.0],
+            (Task::Reach, _) => [0.0, 0.0],
             (_, Some(ForceSampling::PerTrial)) => self.active_force_host_n[b],
             _ => self.active_force_host_n[t * self.batch + b],
         }
@@ -188,7 +224,7 @@ fn pairs_tensor(values: &[[f64; 2]], device: &Device, dtype: DType) -> Result<Te
 /// Shared constructor: goals from the target indices, loads from the active forces.
 #[allow(clippy::too_many_arguments)]
 fn build(
-    kind: TaskKind,
+    kind: Task,
     steps: usize,
     target_index: Vec<Option<usize>>,
     radius_m: Option<f64>,
@@ -205,7 +241,7 @@ fn build(
     };
     let goal_left_host_m: Vec<[f64; 2]> = (0..batch).map(|b| goal(Side::Left, b)).collect();
     let goal_right_host_m: Vec<[f64; 2]> = (0..batch).map(|b| goal(Side::Right, b)).collect();
-    let is_hold = if kind == TaskKind::Hold { 1.0 } else { 0.0 };
+    let is_hold = if kind == Task::Hold { 1.0 } else { 0.0 };
     let mask: Vec<f64> = left_active
         .iter()
         .map(|&l| if l { 1.0 } else { 0.0 })
@@ -291,7 +327,7 @@ pub fn reach_training(
         .map(|_| Some((rng.next_u32() >> 29) as usize))
         .collect();
     build(
-        TaskKind::Reach,
+        Task::Reach,
         steps,
         target_index,
         Some(radius_m),
@@ -331,7 +367,7 @@ pub fn reach_evaluation(
         .map(|i| Some((i % half) % TARGET_COUNT))
         .collect();
     build(
-        TaskKind::Reach,
+        Task::Reach,
         steps,
         target_index,
         Some(radius_m),
@@ -370,7 +406,7 @@ pub fn hold(
         })
         .collect();
     build(
-        TaskKind::Hold,
+        Task::Hold,
         steps,
         vec![None; batch],
         None,

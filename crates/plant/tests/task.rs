@@ -5,7 +5,7 @@
 
 use candle_core::{DType, Device, Tensor};
 use plant::task::{hold, reach_evaluation, reach_training, target_world_m};
-use plant::{start_hand_world_m, ForceSampling, PlantError, Side, TaskKind, TrialBatch};
+use plant::{start_hand_world_m, ForceSampling, PlantError, Side, Task, TrialBatch};
 use rand::{Rng, RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
@@ -21,7 +21,7 @@ fn dev() -> Device {
 /// Layout shared by every batch: halves, context, resting goals and resting loads.
 fn check_layout(tb: &TrialBatch) {
     let b = tb.batch;
-    let hold = if tb.kind == TaskKind::Hold { 1.0 } else { 0.0 };
+    let hold = if tb.kind == Task::Hold { 1.0 } else { 0.0 };
     let (ctx, mask) = (rows(&tb.context), rows(&tb.left_active_mask));
     let (gl, gr) = (rows(&tb.goal_left_m), rows(&tb.goal_right_m));
     for i in 0..b {
@@ -118,7 +118,7 @@ fn reach_training_layout_and_draws() {
 #[test]
 fn reach_evaluation_covers_every_target_and_side_in_order() {
     let tb = reach_evaluation(100, 0.08, 16, &dev(), DType::F64).unwrap();
-    assert_eq!((tb.batch, tb.steps, tb.kind), (256, 100, TaskKind::Reach));
+    assert_eq!((tb.batch, tb.steps, tb.kind), (256, 100, Task::Reach));
     check_layout(&tb);
     let mut counts = [[0usize; 8]; 2];
     for i in 0..256 {

@@ -24,7 +24,6 @@ mod common;
 use std::time::Instant;
 
 use analysis::evaluate::{evaluate_run, EvaluationSettings, HOLD_TRIALS, REACH_REPETITIONS};
-use analysis::record::Task;
 use analysis::rollout::{self, Gradients, LoopSettings};
 use analysis::schema::{required_rollouts, REACH_RADIUS_M};
 use analysis::RunKey;
@@ -32,17 +31,20 @@ use anyhow::Result;
 use candle_core::{DType, Device};
 use clap::Parser;
 use common::{bench_config, median, peak_rss_mib};
+use controllers::ModelSpec;
 use controllers::{build, Controller, Lesion, SENSORY_INPUTS};
-use experiment::{generator, ModelKind, RngStream, RunConfig};
+use experiment::{generator, RngStream, RunConfig};
 use plant::task;
-use trainer::train::{force_sampling, model_spec, sensory_settings};
+use plant::Task;
+use trainer::train::sensory_settings;
 
 #[derive(Parser, Debug)]
 #[command(about = "Evaluation throughput in trials per second (issue 7).")]
 struct Args {
     /// `monolithic`, `bilateral` or `bilateral_cc`.
-    #[arg(long, default_value = "bilateral_cc")]
-    model: ModelKind,
+    #[arg(long, default_value = "bilateral_cc",
+        value_parser = clap::builder::PossibleValuesParser::new(ModelSpec::NAMES.iter().copied()))]
+    model: String,
     /// Channel delay δ in steps (bilateral_cc only; ignored for the other models).
     #[arg(long, default_value_t = experiment::DEFAULT_DELAY_STEPS)]
     delay: usize,
@@ -91,7 +93,7 @@ fn whole_evaluation(
         sensory: sensory_settings(config),
         reach_steps: config.reach_steps,
         hold_steps: config.hold_steps,
-        force_sampling: force_sampling(config),
+        force_sampling: config.hold_force_sampling,
         seed: config.seed,
     };
     let key = RunKey::from_config(config);
@@ -117,10 +119,10 @@ fn main() -> Result<()> {
     // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
     anyhow::ensure!(args.repeats > 0, "--repeats must be at least 1");
-    let config = bench_config(args.model, args.delay, None, "the rollout bench")?;
+    let config = bench_config(&args.model, args.delay, None, "the rollout bench")?;
     let mut init_rng = generator(config.seed, RngStream::Init);
     let controller = build(
-        model_spec(&config),
+        config.model,
         SENSORY_INPUTS,
         &mut init_rng,
         &Device::Cpu,
@@ -152,11 +154,12 @@ fn main() -> Result<()> {
         None => println!("peak_rss_mib=unavailable"),
     }
     let delay = config
-        .delay_steps
+        .model
+        .delay_steps()
         .map_or_else(|| "none".to_string(), |d| d.to_string());
     println!(
         "model={} delay={delay} threads={} trials_per_s={:.0} eval_trials_per_s={:.0}",
-        config.model,
+        config.model.name(),
         args.threads,
         median(&loop_rates),
         median(&eval_rates)

@@ -30,15 +30,16 @@ use anyhow::{Context, Result};
 use candle_core::{DType, Device};
 use clap::Parser;
 use common::{bench_config, median, peak_rss_mib, thread_cpu_ns};
-use experiment::ModelKind;
+use controllers::ModelSpec;
 use trainer::Trainer;
 
 #[derive(Parser, Debug)]
 #[command(about = "Time full-size training updates (issue 7).")]
 struct Args {
     /// `monolithic`, `bilateral` or `bilateral_cc`.
-    #[arg(long, default_value = "bilateral_cc")]
-    model: ModelKind,
+    #[arg(long, default_value = "bilateral_cc",
+        value_parser = clap::builder::PossibleValuesParser::new(ModelSpec::NAMES.iter().copied()))]
+    model: String,
     /// Channel delay δ in steps (bilateral_cc only; ignored for the other models).
     #[arg(long, default_value_t = experiment::DEFAULT_DELAY_STEPS)]
     delay: usize,
@@ -63,7 +64,7 @@ fn main() -> Result<()> {
     let args = Args::parse();
     // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
     std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
-    let config = bench_config(args.model, args.delay, args.batch, "the update bench")?;
+    let config = bench_config(&args.model, args.delay, args.batch, "the update bench")?;
     // Steps per task batch, as the anchors print them (both tasks have 100).
     let steps = if config.reach_steps == config.hold_steps {
         config.reach_steps.to_string()
@@ -74,7 +75,7 @@ fn main() -> Result<()> {
     eprintln!(
         "{} ({} parameters), B = {}, {} + {} steps, k = {}, λ = {}, truncate = {}, \
          loss_normalization = {}, hold forces {}, f32, {} thread(s)",
-        config.model,
+        config.model.name(),
         trainer.controller().parameter_count(),
         config.batch_size,
         config.reach_steps,
@@ -128,11 +129,12 @@ fn main() -> Result<()> {
         None => println!("peak_rss_mib=unavailable"),
     }
     let delay = config
-        .delay_steps
+        .model
+        .delay_steps()
         .map_or_else(|| "none".to_string(), |d| d.to_string());
     println!(
         "model={} delay={delay} threads={} batch={} steps={steps} ms_per_update={:.1}",
-        config.model,
+        config.model.name(),
         args.threads,
         config.batch_size,
         median(&wall)

@@ -51,13 +51,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let device = Device::Cpu;
     // The initial values are overwritten by the load; any seed will do.
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let controller = build(
-        trainer::train::model_spec(&config),
-        SENSORY_INPUTS,
-        &mut rng,
-        &device,
-        DType::F32,
-    )?;
+    let controller = build(config.model, SENSORY_INPUTS, &mut rng, &device, DType::F32)?;
     let best = paths.best();
     controller.load_safetensors(&best)?;
 
@@ -74,7 +68,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     let json = serde_json::json!({
         "model": config.model.to_string(),
-        "delay_steps": config.delay_steps,
+        "delay_steps": config.model.delay_steps(),
         "inputs": inputs,
         "commands": commands,
     });

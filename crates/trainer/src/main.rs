@@ -144,7 +144,7 @@ fn main_run(args: RunArgs) -> Result<ExitCode> {
         println!("run_id = \"{}\"", config.run_id());
         println!(
             "parameters = {}",
-            trainer::train::model_spec(&config).parameter_count(controllers::SENSORY_INPUTS)
+            config.model.parameter_count(controllers::SENSORY_INPUTS)
         );
         return Ok(ExitCode::SUCCESS);
     }

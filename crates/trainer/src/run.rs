@@ -29,7 +29,7 @@ use crate::error::TrainError;
 use crate::lock::RunLock;
 use crate::output;
 use crate::preemption;
-use crate::train::{force_sampling, sensory_settings, Trainer};
+use crate::train::{sensory_settings, Trainer};
 
 /// How one run is carried out.
 #[derive(Clone, Debug)]
@@ -85,9 +85,11 @@ fn note(options: &RunOptions, message: &str) {
 /// Trains and evaluates the run of `config` under `options.out` (see the module docs).
 ///
 /// # Errors
-/// A run directory holding another config, a locked directory, I/O, tensor and plant failures.
-/// Non-finite values during training are not errors: the run ends as `diverged`.
+/// A config out of range ([`RunConfig::check`], so one built in code is refused as its TOML
+/// would be), a run directory holding another config, a locked directory, I/O, tensor and plant
+/// failures. Non-finite values during training are not errors: the run ends as `diverged`.
 pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, TrainError> {
+    config.check()?;
     if options.out.exists() && !options.out.is_dir() {
         return Err(TrainError::OutIsAFile {
             out: options.out.clone(),
@@ -218,7 +220,7 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
         sensory: sensory_settings(config),
         reach_steps: config.reach_steps,
         hold_steps: config.hold_steps,
-        force_sampling: force_sampling(config),
+        force_sampling: config.hold_force_sampling,
         seed: config.seed,
     };
     let evaluation = evaluate_run(

@@ -8,16 +8,15 @@ use std::time::Instant;
 
 use analysis::evaluate::record_of;
 use analysis::metric::success;
-use analysis::record::Task;
 use analysis::rollout::{self, Gradients, LoopSettings, Trajectory, Truncate};
 use analysis::schema::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use candle_core::{DType, Device, Tensor};
-use controllers::{build_with, Controller, Kernels, Lesion, ModelSpec, SENSORY_INPUTS};
+use controllers::{build_with, Controller, Kernels, Lesion, SENSORY_INPUTS};
 use experiment::{
-    generator, HoldForceSampling, LossNormalization, ModelKind, RngState, RngStream, RunConfig,
-    RunStatus, Truncation,
+    generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus, Truncation,
 };
-use plant::{task, ForceSampling, SensorySettings, StepPath, TrialBatch};
+use plant::Task;
+use plant::{task, SensorySettings, StepPath, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 use crate::checkpoint::{Checkpoint, CurvePoint, LossScales, Progress};
@@ -31,33 +30,12 @@ pub const RUNNING_SCALE_DECAY: f64 = 0.9;
 /// Reach trials per repetition of every target × side (8 × 2) in the validation set.
 pub const VALIDATION_REACH_GROUP: usize = 16;
 
-/// The controller family of a config.
-pub fn model_spec(config: &RunConfig) -> ModelSpec {
-    match config.model {
-        ModelKind::Monolithic => ModelSpec::Monolithic,
-        ModelKind::Bilateral => ModelSpec::Bilateral,
-        ModelKind::BilateralCc => ModelSpec::BilateralCc {
-            delay_steps: config
-                .delay_steps
-                .unwrap_or(experiment::DEFAULT_DELAY_STEPS),
-        },
-    }
-}
-
 /// The sensory settings of a config.
 pub fn sensory_settings(config: &RunConfig) -> SensorySettings {
     SensorySettings {
         vision_delay_steps: config.vision_delay_steps,
         proprio_delay_steps: config.proprio_delay_steps,
         noise_std: config.sensory_noise_std,
-    }
-}
-
-/// The plant's force sampling of a config.
-pub fn force_sampling(config: &RunConfig) -> ForceSampling {
-    match config.hold_force_sampling {
-        HoldForceSampling::PerStep => ForceSampling::PerStep,
-        HoldForceSampling::PerTrial => ForceSampling::PerTrial,
     }
 }
 
@@ -123,7 +101,7 @@ impl Trainer {
     ) -> Result<Self, TrainError> {
         let mut init_rng = generator(config.seed, RngStream::Init);
         let controller = build_with(
-            model_spec(config),
+            config.model,
             SENSORY_INPUTS,
             &mut init_rng,
             device,
@@ -317,7 +295,7 @@ impl Trainer {
                 batch,
                 self.config.hold_steps,
                 HOLD_FORCE_STD_N,
-                force_sampling(&self.config),
+                self.config.hold_force_sampling,
                 &self.device,
                 self.dtype,
             )?,
@@ -537,7 +515,7 @@ impl ValidationSet {
             config.validation_trials,
             config.hold_steps,
             HOLD_FORCE_STD_N,
-            force_sampling(config),
+            config.hold_force_sampling,
             device,
             dtype,
         )?;

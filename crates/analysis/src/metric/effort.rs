@@ -2,7 +2,9 @@
 
 use super::{mean, RATIO_EPS};
 use crate::error::MetricError;
-use crate::record::{RolloutRecord, COMMAND_DIM, MUSCLES_PER_ARM};
+use crate::record::RolloutRecord;
+use controllers::COMMANDS;
+use plant::params::MUSCLES;
 
 /// Antagonist pairs within one arm's 6 muscles (SF, SE, EF, EE, BF, BE): (SF, SE), (EF, EE),
 /// (BF, BE) [choice, docs/protocol.md §5].
@@ -26,10 +28,10 @@ pub fn energy_sum_u2(rec: &RolloutRecord) -> Result<f64, MetricError> {
 
 /// Co-contraction of one command row: 2 min(a1, a2) / (a1 + a2 + 1e−8) for the 3 antagonist pairs
 /// of each of the 2 arms, mean over the 6 pairs (0..1, dimensionless).
-pub fn cci_of_command(u: &[f64; COMMAND_DIM]) -> f64 {
+pub fn cci_of_command(u: &[f64; COMMANDS]) -> f64 {
     let mut sum = 0.0;
     for arm in 0..2 {
-        let o = arm * MUSCLES_PER_ARM;
+        let o = arm * MUSCLES;
         for (i, j) in ANTAGONIST_PAIRS {
             let (a1, a2) = (u[o + i], u[o + j]);
             sum += 2.0 * a1.min(a2) / (a1 + a2 + RATIO_EPS);
@@ -60,7 +62,7 @@ pub fn cci(records: &[&RolloutRecord]) -> Result<Option<f64>, MetricError> {
 mod tests {
     use super::*;
     use crate::metric::testutil::{assert_close, RecordBuilder};
-    use crate::record::Task;
+    use plant::Task;
 
     #[test]
     fn energy_sums_muscles_and_averages_steps_and_trials() {

@@ -3,7 +3,10 @@
 
 use super::{distance, expect_task, side_mean, PerSide, RATIO_EPS};
 use crate::error::MetricError;
-use crate::record::{RolloutRecord, Task, COMMAND_DIM, MUSCLES_PER_ARM};
+use crate::record::RolloutRecord;
+use controllers::COMMANDS;
+use plant::params::MUSCLES;
+use plant::Task;
 
 /// Reach-error scale of e_arm (m): e_final is divided by it [choice, docs/protocol.md §5].
 pub const E_ARM_REACH_SCALE_M: f64 = 0.02;
@@ -32,8 +35,8 @@ pub fn contralaterality_index(records: &[&RolloutRecord]) -> Result<Option<f64>,
         let taps = rec.taps.as_ref().ok_or(MetricError::MissingTaps {
             metric: "contralaterality_index",
         })?;
-        let arm_sum = |v: &[f64; COMMAND_DIM], arm: usize| -> f64 {
-            v[arm * MUSCLES_PER_ARM..(arm + 1) * MUSCLES_PER_ARM]
+        let arm_sum = |v: &[f64; COMMANDS], arm: usize| -> f64 {
+            v[arm * MUSCLES..(arm + 1) * MUSCLES]
                 .iter()
                 .map(|x| x.abs())
                 .sum()
@@ -49,7 +52,7 @@ pub fn contralaterality_index(records: &[&RolloutRecord]) -> Result<Option<f64>,
     if rows == 0 {
         return Ok(None);
     }
-    let n = (rows * MUSCLES_PER_ARM) as f64;
+    let n = (rows * MUSCLES) as f64;
     let [l_ipsi, l_contra, r_contra, r_ipsi] = sums.map(|s| s / n);
     Ok(Some(
         0.5 * (lateral_ratio(l_contra, l_ipsi) + lateral_ratio(r_contra, r_ipsi)),

@@ -3,7 +3,8 @@
 
 use super::{distance, expect_task, mean, planar_variance, trial_series, MOVEMENT_VARIANCE_SCALE};
 use crate::error::MetricError;
-use crate::record::{RolloutRecord, Task};
+use crate::record::RolloutRecord;
+use plant::Task;
 
 /// Endpoint error (m): ‖p(s_T) − target‖ of the active hand, mean over all reach trials.
 ///

@@ -16,7 +16,8 @@ pub mod kinematics;
 pub mod success;
 
 use crate::error::MetricError;
-use crate::record::{RolloutRecord, Task};
+use crate::record::RolloutRecord;
+use plant::Task;
 
 /// Reach success threshold on the final endpoint error ‖p(T) − target‖ (m) [paper,
 /// docs/protocol.md §5].
@@ -101,7 +102,9 @@ pub(crate) fn side_mean(
 #[cfg(test)]
 pub(crate) mod testutil {
     //! Hand-built records for the metric tests.
-    use crate::record::{RolloutRecord, Taps, Task, TrialLayout, COMMAND_DIM};
+    use crate::record::{RolloutRecord, TapRecord, TrialLayout};
+    use controllers::COMMANDS;
+    use plant::Task;
 
     /// A record with explicit per-trial layout and per-step data (index t·B + b).
     pub struct RecordBuilder {
@@ -144,7 +147,7 @@ pub(crate) mod testutil {
                 active_position_m: vec![[0.0; 2]; n],
                 rest_position_m: vec![[0.0; 2]; n],
                 active_velocity_m_s: vec![[0.0; 2]; n],
-                command: vec![[0.0; COMMAND_DIM]; n],
+                command: vec![[0.0; COMMANDS]; n],
                 taps: None,
             }
         }
@@ -153,9 +156,9 @@ pub(crate) mod testutil {
         pub fn zeros_with_taps(&self) -> RolloutRecord {
             let mut r = self.zeros();
             let n = r.command.len();
-            r.taps = Some(Taps {
-                left: vec![[0.0; COMMAND_DIM]; n],
-                right: vec![[0.0; COMMAND_DIM]; n],
+            r.taps = Some(TapRecord {
+                left: vec![[0.0; COMMANDS]; n],
+                right: vec![[0.0; COMMANDS]; n],
             });
             r
         }

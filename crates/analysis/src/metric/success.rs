@@ -5,7 +5,8 @@ use super::{
     HOLD_VARIANCE_THRESHOLD_M2, REACH_TOLERANCE_M,
 };
 use crate::error::MetricError;
-use crate::record::{RolloutRecord, Task};
+use crate::record::RolloutRecord;
+use plant::Task;
 
 /// Whether reach trial `b` succeeded: ‖p(s_T) − target‖ < [`REACH_TOLERANCE_M`].
 pub fn reach_succeeded(rec: &RolloutRecord, b: usize) -> bool {

@@ -2,18 +2,19 @@
 
 use std::collections::BTreeMap;
 
-use super::{
-    is_bilateral, lesion_index, lesions_for, Condition, Lesion, MetricsRow, ModelKind, RunKey,
-    RunStatus,
-};
+use controllers::{Lesion, ModelSpec};
+use experiment::RunStatus;
+
+use super::{lesion_index, lesions_for, Condition, MetricsRow, RunKey};
 use crate::error::{AssemblyError, MetricError};
 use crate::metric::{effort, hemisphere, kinematics, success};
-use crate::record::{RolloutRecord, Task};
+use crate::record::RolloutRecord;
+use plant::Task;
 
 /// The run whose rows are assembled: its identity columns and its status.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RunInfo {
-    /// Identity columns (`delay_steps` set exactly for `bilateral_cc`).
+    /// Identity columns.
     pub key: RunKey,
     /// Status column.
     pub status: RunStatus,
@@ -63,7 +64,7 @@ impl EvaluationRecords {
 /// (`id`: reach and hold; `reach16`: reach; `hold*`: hold), under each lesion of
 /// [`Lesion::for_model`]. The rollout code runs exactly these, all with the same seeded noise and
 /// force draws (common random numbers); bilateral `id`/`none` rollouts must carry taps.
-pub fn required_rollouts(model: ModelKind) -> Vec<(Condition, Lesion, Task)> {
+pub fn required_rollouts(model: ModelSpec) -> Vec<(Condition, Lesion, Task)> {
     let mut out = Vec::new();
     for condition in Condition::ALL {
         for &lesion in lesions_for(model) {
@@ -97,8 +98,7 @@ fn finite(v: Option<f64>) -> Option<f64> {
 /// `movement_variance_scale` is the config's scale (docs/protocol.md default 0.1).
 ///
 /// # Errors
-/// [`AssemblyError::DelaySteps`] if `delay_steps` is set for a non-CC model or unset for
-/// `bilateral_cc`; [`AssemblyError::MissingRollout`] / [`AssemblyError::UnexpectedRollout`] if the
+/// [`AssemblyError::MissingRollout`] / [`AssemblyError::UnexpectedRollout`] if the
 /// set is not exactly [`required_rollouts`]; [`AssemblyError::Metric`] if a metric rejects a rollout
 /// (wrong task, malformed record, no taps for CI).
 pub fn assemble_rows(
@@ -107,13 +107,6 @@ pub fn assemble_rows(
     movement_variance_scale: f64,
 ) -> Result<Vec<MetricsRow>, AssemblyError> {
     let model = run.key.model;
-    if (model == ModelKind::BilateralCc) != run.key.delay_steps.is_some() {
-        return Err(AssemblyError::DelaySteps {
-            run_id: run.key.run_id.clone(),
-            model: model.as_str(),
-            delay_steps: run.key.delay_steps,
-        });
-    }
     let required = required_rollouts(model);
     for &(condition, li, task) in records.records.keys() {
         let lesion = Lesion::ALL[li];
@@ -122,7 +115,7 @@ pub fn assemble_rows(
                 condition: condition.as_str(),
                 lesion: lesion.as_str(),
                 task,
-                model: model.as_str(),
+                model: model.name(),
             });
         }
     }
@@ -140,7 +133,7 @@ pub fn assemble_rows(
     }
 
     // DDI needs e_arm of `id` under every lesion.
-    let ddi = if is_bilateral(model) {
+    let ddi = if model.is_bilateral() {
         let e = |lesion: Lesion| -> Result<_, AssemblyError> {
             let reach = get(Condition::Id, lesion, Task::Reach)?;
             let hold = get(Condition::Id, lesion, Task::Hold)?;
@@ -161,7 +154,7 @@ pub fn assemble_rows(
             let reach = get(condition.source_of(Task::Reach), lesion, Task::Reach)?;
             let hold = get(condition.source_of(Task::Hold), lesion, Task::Hold)?;
             let headline =
-                condition == Condition::Id && lesion == Lesion::None && is_bilateral(model);
+                condition == Condition::Id && lesion == Lesion::None && model.is_bilateral();
             let row = metrics_of(
                 run,
                 condition,

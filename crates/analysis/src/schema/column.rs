@@ -9,7 +9,9 @@ use arrow_array::{
 };
 use arrow_schema::{DataType, Field};
 
-use super::{ModelKind, RunKey};
+use controllers::ModelSpec;
+
+use super::RunKey;
 use crate::error::SchemaError;
 
 /// A non-nullable or nullable UTF-8 field.
@@ -46,10 +48,11 @@ pub(crate) fn run_key_arrays<'a>(keys: impl Iterator<Item = &'a RunKey> + Clone)
             keys.clone().map(|k| k.run_id.as_str()),
         )),
         Arc::new(StringArray::from_iter_values(
-            keys.clone().map(|k| k.model.as_str()),
+            keys.clone().map(|k| k.model.name()),
         )),
         Arc::new(Int64Array::from_iter(
-            keys.clone().map(|k| k.delay_steps.map(|d| d as i64)),
+            keys.clone()
+                .map(|k| k.model.delay_steps().map(|d| d as i64)),
         )),
         Arc::new(Float64Array::from_iter_values(
             keys.clone().map(|k| k.energy_lambda),
@@ -174,7 +177,9 @@ impl<'a> Columns<'a> {
     /// The six identity columns as [`RunKey`]s.
     pub fn run_keys(&self) -> Result<Vec<RunKey>, SchemaError> {
         let run_id = self.str("run_id")?;
-        let model = self.parsed("model", |s| s.parse::<ModelKind>().ok())?;
+        let model = self.parsed("model", |s| {
+            ModelSpec::NAMES.iter().copied().find(|&name| name == s)
+        })?;
         let delay = self.opt_i64("delay_steps")?;
         let lambda = self.f64("energy_lambda")?;
         let k = self.f64("noise_k")?;
@@ -187,10 +192,18 @@ impl<'a> Columns<'a> {
                             .map_err(|_| self.bad("delay_steps", i, format!("{d} out of range")))
                     })
                     .transpose()?;
+                let spec = ModelSpec::named(model[i], delay_steps.unwrap_or(0))
+                    .expect("a listed model name");
+                if spec.delay_steps() != delay_steps {
+                    return Err(self.bad(
+                        "delay_steps",
+                        i,
+                        format!("{delay_steps:?} (set for bilateral_cc only)"),
+                    ));
+                }
                 Ok(RunKey {
                     run_id: run_id[i].to_string(),
-                    model: model[i],
-                    delay_steps,
+                    model: spec,
                     energy_lambda: lambda[i],
                     noise_k: k[i],
                     seed: seed[i],

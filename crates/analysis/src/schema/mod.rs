@@ -44,18 +44,13 @@ pub const REACH16_RADIUS_M: f64 = 0.16;
 /// Hold endpoint-force std of `hold1.5`, `hold2`, `hold4` (N) [docs/protocol.md §5].
 pub const HOLD_OOD_FORCE_STD_N: [f64; 3] = [1.5, 2.0, 4.0];
 
-pub use controllers::Lesion;
-pub use experiment::{ModelKind, RunStatus};
-
-/// Whether `model` has two hemispheres (lesions, taps, CI and DDI apply).
-pub fn is_bilateral(model: ModelKind) -> bool {
-    model != ModelKind::Monolithic
-}
+use controllers::{Lesion, ModelSpec};
+use experiment::RunStatus;
 
 /// The lesions evaluated for `model`, in row order: all three for bilateral models, `none` only
 /// for the monolithic one.
-pub fn lesions_for(model: ModelKind) -> &'static [Lesion] {
-    if is_bilateral(model) {
+pub fn lesions_for(model: ModelSpec) -> &'static [Lesion] {
+    if model.is_bilateral() {
         &Lesion::ALL
     } else {
         &Lesion::ALL[..1]
@@ -113,7 +108,7 @@ impl Condition {
 
     /// The condition whose rollout of `task` feeds this condition's row: itself if it has that
     /// rollout, else `id` (§5: `reach16` rows use `id`'s hold, hold rows use `id`'s reach).
-    pub fn source_of(self, task: crate::record::Task) -> Condition {
+    pub fn source_of(self, task: plant::Task) -> Condition {
         if self.has_rollout(task) {
             self
         } else {
@@ -122,8 +117,8 @@ impl Condition {
     }
 
     /// Whether this condition has its own rollout of `task`.
-    pub fn has_rollout(self, task: crate::record::Task) -> bool {
-        use crate::record::Task;
+    pub fn has_rollout(self, task: plant::Task) -> bool {
+        use plant::Task;
         match self {
             Condition::Id => true,
             Condition::Reach16 => task == Task::Reach,
@@ -157,10 +152,9 @@ impl Condition {
 pub struct RunKey {
     /// The run's id (from its config).
     pub run_id: String,
-    /// Controller family.
-    pub model: ModelKind,
-    /// Channel delay δ in steps (10 ms each) for `bilateral_cc`, `None` (null) otherwise.
-    pub delay_steps: Option<usize>,
+    /// Controller family and, for `bilateral_cc`, the channel delay δ in steps of 10 ms (columns
+    /// `model` and `delay_steps`, null for the other families).
+    pub model: ModelSpec,
     /// Energy cost weight λ (dimensionless).
     pub energy_lambda: f64,
     /// Motor-noise gain k (dimensionless).
@@ -178,7 +172,6 @@ impl RunKey {
         Self {
             run_id: config.run_id(),
             model: config.model,
-            delay_steps: config.delay_steps,
             energy_lambda: config.energy_lambda,
             noise_k: config.noise_k,
             seed: config.seed,

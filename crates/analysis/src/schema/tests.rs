@@ -2,13 +2,14 @@
 
 use super::*;
 use crate::error::{AssemblyError, SchemaError};
-use crate::record::{RolloutRecord, Taps, Task, TrialLayout, COMMAND_DIM};
+use crate::record::{RolloutRecord, TapRecord, TrialLayout};
+use controllers::COMMANDS;
+use plant::Task;
 
-fn key(model: ModelKind, delay: Option<usize>) -> RunKey {
+fn key(model: ModelSpec) -> RunKey {
     RunKey {
-        run_id: format!("{}-d{delay:?}", model.as_str()),
+        run_id: format!("{}-d{:?}", model.name(), model.delay_steps()),
         model,
-        delay_steps: delay,
         energy_lambda: 1e-3,
         noise_k: 0.1,
         seed: 7,
@@ -19,8 +20,7 @@ fn metrics_row(i: usize) -> MetricsRow {
     MetricsRow {
         key: RunKey {
             run_id: format!("run{i}"),
-            model: ModelKind::BilateralCc,
-            delay_steps: Some(5),
+            model: ModelSpec::BilateralCc { delay_steps: 5 },
             energy_lambda: 1e-4,
             noise_k: 0.05,
             seed: i as u64,
@@ -115,8 +115,7 @@ fn metrics_round_trip_nan_to_null_and_identical_bytes() {
     let mut rows: Vec<MetricsRow> = (0..7).map(metrics_row).collect();
     rows[1].cci = Some(f64::NAN);
     rows[2].energy = Some(f64::INFINITY);
-    rows[3].key.model = ModelKind::Monolithic;
-    rows[3].key.delay_steps = None;
+    rows[3].key.model = ModelSpec::Monolithic;
     let a = dir.join("a/metrics.parquet");
     let b = dir.join("b/c/metrics.parquet");
     write_parquet(&a, &rows).unwrap();
@@ -148,7 +147,7 @@ fn curves_and_trajectories_round_trip() {
         energy_lambda: 0.0,
         noise_k: 0.2,
         seed: 3,
-        ..key(ModelKind::Bilateral, None)
+        ..key(ModelSpec::Bilateral)
     };
     let curves = vec![
         CurveRow {
@@ -184,8 +183,7 @@ fn curves_and_trajectories_round_trip() {
         .map(|i| TrajectoryRow {
             key: RunKey {
                 run_id: "r".into(),
-                model: ModelKind::BilateralCc,
-                delay_steps: Some(20),
+                model: ModelSpec::BilateralCc { delay_steps: 20 },
                 energy_lambda: 1e-2,
                 noise_k: 0.0,
                 seed: 9,
@@ -252,7 +250,7 @@ fn record(task: Task, c: f64, taps: bool) -> RolloutRecord {
     };
     let mut active = vec![[0.0, 0.4]; b * t];
     let mut rest = vec![[0.5, 0.4]; b * t];
-    let mut command = vec![[0.0; COMMAND_DIM]; b * t];
+    let mut command = vec![[0.0; COMMANDS]; b * t];
     match task {
         Task::Reach => {
             active = vec![
@@ -261,7 +259,7 @@ fn record(task: Task, c: f64, taps: bool) -> RolloutRecord {
                 [0.1, 0.4 + c * 1e-3],
                 [0.1, 0.4 + c * c * 1e-3],
             ];
-            command = vec![[0.5; COMMAND_DIM]; b * t];
+            command = vec![[0.5; COMMANDS]; b * t];
         }
         Task::Hold => {
             rest = vec![[0.5, 0.4 + c * 1e-3]; b * t];
@@ -271,11 +269,11 @@ fn record(task: Task, c: f64, taps: bool) -> RolloutRecord {
         }
     }
     let taps = taps.then(|| {
-        let mut vl = [0.1; COMMAND_DIM];
+        let mut vl = [0.1; COMMANDS];
         vl[6..].copy_from_slice(&[-0.3; 6]);
-        Taps {
+        TapRecord {
             left: vec![vl; b * t],
-            right: vec![[0.0; COMMAND_DIM]; b * t],
+            right: vec![[0.0; COMMANDS]; b * t],
         }
     });
     RolloutRecord {
@@ -291,10 +289,10 @@ fn record(task: Task, c: f64, taps: bool) -> RolloutRecord {
     }
 }
 
-fn records_for(model: ModelKind) -> EvaluationRecords {
+fn records_for(model: ModelSpec) -> EvaluationRecords {
     let mut set = EvaluationRecords::new();
     for (c, l, task) in required_rollouts(model) {
-        let taps = is_bilateral(model) && c == Condition::Id && l == Lesion::None;
+        let taps = model.is_bilateral() && c == Condition::Id && l == Lesion::None;
         set.insert(c, l, record(task, code(c, l), taps));
     }
     set
@@ -308,18 +306,26 @@ fn close(a: Option<f64>, b: f64) {
 #[test]
 fn required_rollout_counts() {
     // Monolithic: id reach + hold, reach16 reach, three holds = 6; bilateral: 6 × 3 lesions.
-    assert_eq!(required_rollouts(ModelKind::Monolithic).len(), 6);
-    assert_eq!(required_rollouts(ModelKind::Bilateral).len(), 18);
-    assert_eq!(required_rollouts(ModelKind::BilateralCc).len(), 18);
+    assert_eq!(required_rollouts(ModelSpec::Monolithic).len(), 6);
+    assert_eq!(required_rollouts(ModelSpec::Bilateral).len(), 18);
+    assert_eq!(
+        required_rollouts(ModelSpec::BilateralCc { delay_steps: 5 }).len(),
+        18
+    );
 }
 
 #[test]
 fn rows_take_reach_and_hold_columns_from_the_rollouts_section5_names() {
     let run = RunInfo {
-        key: key(ModelKind::BilateralCc, Some(10)),
+        key: key(ModelSpec::BilateralCc { delay_steps: 10 }),
         status: RunStatus::Diverged,
     };
-    let rows = assemble_rows(&run, &records_for(ModelKind::BilateralCc), 0.1).unwrap();
+    let rows = assemble_rows(
+        &run,
+        &records_for(ModelSpec::BilateralCc { delay_steps: 5 }),
+        0.1,
+    )
+    .unwrap();
     // Expected source codes, written out by hand from §5 (code = 1 + 3·condition + lesion).
     let want: [(&str, &str, f64, f64); 15] = [
         ("id", "none", 1.0, 1.0),
@@ -342,7 +348,7 @@ fn rows_take_reach_and_hold_columns_from_the_rollouts_section5_names() {
     for (row, (c, l, reach_code, hold_code)) in rows.iter().zip(want) {
         assert_eq!((row.condition.as_str(), row.lesion.as_str()), (c, l));
         assert_eq!(row.status, RunStatus::Diverged);
-        assert_eq!(row.key.delay_steps, Some(10));
+        assert_eq!(row.key.model.delay_steps(), Some(10));
         // Endpoint error: mean of c and c² mm; trajectory error half of it (s_1 on the line).
         let ep = 0.5 * (reach_code + reach_code * reach_code) * 1e-3;
         close(row.endpoint_error_m, ep);
@@ -387,10 +393,10 @@ fn rows_take_reach_and_hold_columns_from_the_rollouts_section5_names() {
 #[test]
 fn monolithic_rows_have_no_lesions_ci_or_ddi() {
     let run = RunInfo {
-        key: key(ModelKind::Monolithic, None),
+        key: key(ModelSpec::Monolithic),
         status: RunStatus::Done,
     };
-    let rows = assemble_rows(&run, &records_for(ModelKind::Monolithic), 0.1).unwrap();
+    let rows = assemble_rows(&run, &records_for(ModelSpec::Monolithic), 0.1).unwrap();
     let ids: Vec<(&str, &str)> = rows
         .iter()
         .map(|r| (r.condition.as_str(), r.lesion.as_str()))
@@ -407,17 +413,17 @@ fn monolithic_rows_have_no_lesions_ci_or_ddi() {
     );
     assert!(rows
         .iter()
-        .all(|r| r.ci.is_none() && r.ddi.is_none() && r.key.delay_steps.is_none()));
+        .all(|r| r.ci.is_none() && r.ddi.is_none() && r.key.model.delay_steps().is_none()));
     assert!(rows.iter().all(|r| r.e_arm_left.is_some()));
 }
 
 #[test]
-fn assembly_rejects_incomplete_or_extra_sets_and_bad_delays() {
+fn assembly_rejects_incomplete_or_extra_sets() {
     let run = RunInfo {
-        key: key(ModelKind::Bilateral, None),
+        key: key(ModelSpec::Bilateral),
         status: RunStatus::Done,
     };
-    let mut set = records_for(ModelKind::Bilateral);
+    let mut set = records_for(ModelSpec::Bilateral);
     set.remove(Condition::Hold2, Lesion::Right, Task::Hold);
     assert_eq!(
         assemble_rows(&run, &set, 0.1).unwrap_err(),
@@ -427,7 +433,7 @@ fn assembly_rejects_incomplete_or_extra_sets_and_bad_delays() {
             task: Task::Hold
         }
     );
-    let mut set = records_for(ModelKind::Bilateral);
+    let mut set = records_for(ModelSpec::Bilateral);
     set.insert(
         Condition::Reach16,
         Lesion::None,
@@ -441,7 +447,7 @@ fn assembly_rejects_incomplete_or_extra_sets_and_bad_delays() {
         })
     ));
     // CI needs taps on the bilateral (id, none) rollouts.
-    let mut set = records_for(ModelKind::Bilateral);
+    let mut set = records_for(ModelSpec::Bilateral);
     set.insert(Condition::Id, Lesion::None, record(Task::Reach, 1.0, false));
     assert!(matches!(
         assemble_rows(&run, &set, 0.1),
@@ -451,23 +457,15 @@ fn assembly_rejects_incomplete_or_extra_sets_and_bad_delays() {
             ..
         })
     ));
-    let bad = RunInfo {
-        key: key(ModelKind::Bilateral, Some(5)),
-        status: RunStatus::Done,
-    };
-    assert!(matches!(
-        assemble_rows(&bad, &records_for(ModelKind::Bilateral), 0.1),
-        Err(AssemblyError::DelaySteps { .. })
-    ));
 }
 
 #[test]
 fn non_finite_metrics_become_null() {
     let run = RunInfo {
-        key: key(ModelKind::Monolithic, None),
+        key: key(ModelSpec::Monolithic),
         status: RunStatus::Diverged,
     };
-    let mut set = records_for(ModelKind::Monolithic);
+    let mut set = records_for(ModelSpec::Monolithic);
     let mut r = record(Task::Reach, 1.0, false);
     r.active_position_m[2] = [f64::NAN, f64::NAN];
     set.insert(Condition::Id, Lesion::None, r);

@@ -10,7 +10,7 @@ use super::column::{float64, int64, run_key_arrays, run_key_fields, utf8, Column
 use super::io::ParquetTable;
 use super::RunKey;
 use crate::error::SchemaError;
-use crate::record::Task;
+use plant::Task;
 
 /// Which hand a trajectory row describes, column `hand` (`"left"` / `"right"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]

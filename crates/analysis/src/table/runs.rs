@@ -6,7 +6,10 @@ use std::fmt;
 
 use super::{ColumnKind, MetricSpec, ALL_DELAYS, POSITIVE_DELAYS};
 use crate::error::TableError;
-use crate::schema::{Condition, Lesion, MetricsRow, ModelKind, RunKey, RunStatus};
+use controllers::{Lesion, ModelSpec};
+use experiment::RunStatus;
+
+use crate::schema::{Condition, MetricsRow, RunKey};
 
 /// A matched setting (λ, k, seed) (docs/protocol.md §6), ordered by λ, then k, then seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -193,13 +196,18 @@ impl RunSet {
     /// Header lines: run census by model, diverged, missing, runs no table uses, and (for a
     /// table of a condition other than `id`) the runs without a (`condition`, `none`) row.
     pub(crate) fn census_notes(&self, condition: Condition) -> Vec<String> {
-        let count = |m: ModelKind| self.runs.values().filter(|r| r.key.model == m).count();
+        let count = |name: &str| {
+            self.runs
+                .values()
+                .filter(|r| r.key.model.name() == name)
+                .count()
+        };
         let mut notes = vec![format!(
             "runs: {} (bilateral_cc {}, bilateral {}, monolithic {})",
             self.runs.len(),
-            count(ModelKind::BilateralCc),
-            count(ModelKind::Bilateral),
-            count(ModelKind::Monolithic)
+            count("bilateral_cc"),
+            count("bilateral"),
+            count("monolithic")
         )];
         let listed = |what: &str, ids: &[&str]| {
             if ids.is_empty() {
@@ -267,8 +275,8 @@ impl RunSet {
             .runs
             .values()
             .filter(|r| {
-                r.key.model == ModelKind::BilateralCc
-                    && !r.key.delay_steps.is_some_and(|d| ALL_DELAYS.contains(&d))
+                matches!(r.key.model, ModelSpec::BilateralCc { delay_steps }
+                    if !ALL_DELAYS.contains(&delay_steps))
             })
             .map(|r| r.key.run_id.as_str())
             .collect();
@@ -304,16 +312,14 @@ impl RunSet {
                 continue;
             };
             let k = &entry.key;
-            let delay = k.delay_steps.unwrap_or(0);
+            let delay = k.model.delay_steps().unwrap_or(0);
             let belongs = match kind {
                 ColumnKind::CcPositiveDelay => {
-                    k.model == ModelKind::BilateralCc && POSITIVE_DELAYS.contains(&delay)
+                    k.model.delay_steps().is_some() && POSITIVE_DELAYS.contains(&delay)
                 }
-                ColumnKind::CcDelay(d) => {
-                    k.model == ModelKind::BilateralCc && k.delay_steps == Some(d)
-                }
-                ColumnKind::Bilateral => k.model == ModelKind::Bilateral,
-                ColumnKind::Monolithic => k.model == ModelKind::Monolithic,
+                ColumnKind::CcDelay(d) => k.model == ModelSpec::BilateralCc { delay_steps: d },
+                ColumnKind::Bilateral => k.model == ModelSpec::Bilateral,
+                ColumnKind::Monolithic => k.model == ModelSpec::Monolithic,
             };
             if !belongs {
                 continue;

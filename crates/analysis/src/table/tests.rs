@@ -2,7 +2,10 @@
 
 use super::render::format_number;
 use super::*;
-use crate::schema::{read_parquet, write_parquet, Condition, Lesion, ModelKind, RunKey, RunStatus};
+use controllers::{Lesion, ModelSpec};
+use experiment::RunStatus;
+
+use crate::schema::{read_parquet, write_parquet, Condition, RunKey};
 
 const N_SETTINGS: usize = 20;
 
@@ -27,37 +30,34 @@ fn alt(i: usize) -> f64 {
 ///   alternates (not significant), Monolithic is lower everywhere (significant).
 /// trajectory_error_m: the same value everywhere (all differences zero, p = 1).
 /// ci: d=0 above Bi w/o CC everywhere; ddi: equal (p = 1). Other metrics null.
-fn headline(model: ModelKind, delay: Option<usize>, i: usize) -> MetricsRow {
+fn headline(model: ModelSpec, i: usize) -> MetricsRow {
     let (energy_lambda, noise_k, seed) = setting(i);
     let fi = i as f64;
     let base = 0.5 + 0.01 * fi;
     let base_e = 0.01 + 0.001 * fi;
-    let (sr, ep) = match (model, delay) {
-        (ModelKind::BilateralCc, Some(0)) => (
+    let (sr, ep) = match model {
+        ModelSpec::BilateralCc { delay_steps: 0 } => (
             base + alt(i) * (fi + 1.0) * 1e-4,
             base_e + 0.002 + fi * 1e-5,
         ),
-        (ModelKind::BilateralCc, Some(5)) => (base - 0.003, base_e),
-        (ModelKind::BilateralCc, Some(10)) => (base, base_e),
-        (ModelKind::BilateralCc, Some(20)) => (base + 0.003, base_e),
-        (ModelKind::Bilateral, None) => {
-            (base + 0.02 + fi * 1e-4, base_e + alt(i) * (fi + 1.0) * 1e-5)
-        }
-        (ModelKind::Monolithic, None) => (base - 0.1 - fi * 1e-4, base_e - 0.0005 - fi * 1e-6),
+        ModelSpec::BilateralCc { delay_steps: 5 } => (base - 0.003, base_e),
+        ModelSpec::BilateralCc { delay_steps: 10 } => (base, base_e),
+        ModelSpec::BilateralCc { delay_steps: 20 } => (base + 0.003, base_e),
+        ModelSpec::Bilateral => (base + 0.02 + fi * 1e-4, base_e + alt(i) * (fi + 1.0) * 1e-5),
+        ModelSpec::Monolithic => (base - 0.1 - fi * 1e-4, base_e - 0.0005 - fi * 1e-6),
         other => panic!("no such column {other:?}"),
     };
-    let bilateral = model != ModelKind::Monolithic;
-    let ci = match (model, delay) {
-        (ModelKind::BilateralCc, Some(0)) => Some(0.02 + fi * 1e-3),
-        (ModelKind::Bilateral, _) => Some(alt(i) * fi * 1e-4),
-        (ModelKind::BilateralCc, _) => Some(0.0),
+    let bilateral = model != ModelSpec::Monolithic;
+    let ci = match model {
+        ModelSpec::BilateralCc { delay_steps: 0 } => Some(0.02 + fi * 1e-3),
+        ModelSpec::Bilateral => Some(alt(i) * fi * 1e-4),
+        ModelSpec::BilateralCc { .. } => Some(0.0),
         _ => None,
     };
     MetricsRow {
         key: RunKey {
-            run_id: format!("{}-d{delay:?}-s{i}", model.as_str()),
+            run_id: format!("{}-d{:?}-s{i}", model.name(), model.delay_steps()),
             model,
-            delay_steps: delay,
             energy_lambda,
             noise_k,
             seed,
@@ -85,13 +85,13 @@ fn headline(model: ModelKind, delay: Option<usize>, i: usize) -> MetricsRow {
     }
 }
 
-const COLUMNS: [(ModelKind, Option<usize>); 6] = [
-    (ModelKind::BilateralCc, Some(0)),
-    (ModelKind::BilateralCc, Some(5)),
-    (ModelKind::BilateralCc, Some(10)),
-    (ModelKind::BilateralCc, Some(20)),
-    (ModelKind::Bilateral, None),
-    (ModelKind::Monolithic, None),
+const COLUMNS: [ModelSpec; 6] = [
+    ModelSpec::BilateralCc { delay_steps: 0 },
+    ModelSpec::BilateralCc { delay_steps: 5 },
+    ModelSpec::BilateralCc { delay_steps: 10 },
+    ModelSpec::BilateralCc { delay_steps: 20 },
+    ModelSpec::Bilateral,
+    ModelSpec::Monolithic,
 ];
 
 /// All runs, minus δ = 10 at setting 3 (a partial d>0 cell) and Monolithic at setting 7 (excluded
@@ -101,13 +101,15 @@ fn synthetic() -> (Vec<MetricsRow>, Vec<String>) {
     let mut rows = Vec::new();
     let mut expected = Vec::new();
     for i in 0..N_SETTINGS {
-        for (model, delay) in COLUMNS {
-            let mut r = headline(model, delay, i);
+        for model in COLUMNS {
+            let mut r = headline(model, i);
             expected.push(r.key.run_id.clone());
-            if (delay == Some(10) && i == 3) || (model == ModelKind::Monolithic && i == 7) {
+            if (model.delay_steps() == Some(10) && i == 3)
+                || (model == ModelSpec::Monolithic && i == 7)
+            {
                 continue;
             }
-            if model == ModelKind::Bilateral && i == 0 {
+            if model == ModelSpec::Bilateral && i == 0 {
                 r.status = RunStatus::Diverged;
             }
             rows.push(MetricsRow {
@@ -343,7 +345,7 @@ fn outputs_are_reproducible_byte_for_byte() {
 
 #[test]
 fn duplicates_are_errors() {
-    let r = headline(ModelKind::Bilateral, None, 0);
+    let r = headline(ModelSpec::Bilateral, 0);
     let err = RunSet::from_rows(vec![r.clone(), r.clone()], None).unwrap_err();
     assert!(matches!(err, crate::error::TableError::DuplicateRow { .. }));
     let mut other = r.clone();
@@ -367,16 +369,17 @@ fn number_format() {
 
 /// A (`condition`, `none`) row of run (model, δ) at (λ, k, seed) with only SR and energy set.
 fn bare_row(
-    (model, delay): (ModelKind, Option<usize>),
+    model: ModelSpec,
     (energy_lambda, noise_k, seed): (f64, f64, u64),
     condition: Condition,
     success_rate: f64,
     energy: f64,
 ) -> MetricsRow {
-    let mut r = headline(model, delay, 0);
+    let delay = model.delay_steps();
+    let mut r = headline(model, 0);
     r.key.run_id = format!(
         "{}-d{delay:?}-lam{energy_lambda}-k{noise_k}-s{seed}",
-        model.as_str()
+        model.name()
     );
     r.key.energy_lambda = energy_lambda;
     r.key.noise_k = noise_k;
@@ -403,10 +406,10 @@ fn ood_tables_use_their_condition_rows() {
             + 5 * ((r.key.noise_k == 0.1) as usize)
             + 10 * ((r.key.energy_lambda > 0.0) as usize);
         let fi = i as f64;
-        let j = match (r.key.model, r.key.delay_steps) {
-            (ModelKind::BilateralCc, Some(d)) if d > 0 => 0.0,
-            (ModelKind::BilateralCc, _) => 1.0,
-            (ModelKind::Bilateral, _) => 2.0,
+        let j = match r.key.model {
+            ModelSpec::BilateralCc { delay_steps } if delay_steps > 0 => 0.0,
+            ModelSpec::BilateralCc { .. } => 1.0,
+            ModelSpec::Bilateral => 2.0,
             _ => 3.0,
         };
         let sr = if j == 0.0 {
@@ -415,7 +418,7 @@ fn ood_tables_use_their_condition_rows() {
             0.5 - 0.01 * fi - 0.001 * (j + 1.0) * fi - 0.0001 * j
         };
         for condition in OOD_CONDITIONS {
-            if condition == Condition::Reach16 && r.key.model == ModelKind::Bilateral && i == 5 {
+            if condition == Condition::Reach16 && r.key.model == ModelSpec::Bilateral && i == 5 {
                 continue;
             }
             all.push(MetricsRow {
@@ -486,7 +489,7 @@ fn lambda_table_by_hand() {
     {
         let fj = j as f64;
         let (sr, energy) = (0.5 + 0.01 * fj, 0.05 + 0.001 * fj);
-        let mono = (ModelKind::Monolithic, None);
+        let mono = ModelSpec::Monolithic;
         rows.push(bare_row(mono, (0.0, k, seed), Condition::Id, sr, energy));
         let step = (fj + 1.0) * 1e-3;
         rows.push(bare_row(
@@ -497,7 +500,7 @@ fn lambda_table_by_hand() {
             energy - step,
         ));
     }
-    let bilateral = (ModelKind::Bilateral, None);
+    let bilateral = ModelSpec::Bilateral;
     rows.push(bare_row(
         bilateral,
         (0.0, 0.05, 0),
@@ -570,7 +573,7 @@ fn lambda_table_by_hand() {
 
 #[test]
 fn lambda_table_with_one_lambda_tests_nothing() {
-    let mono = (ModelKind::Monolithic, None);
+    let mono = ModelSpec::Monolithic;
     let rows = vec![bare_row(mono, (0.0, 0.1, 0), Condition::Id, 0.5, 0.01)];
     let t = table_lambda(&RunSet::from_rows(rows, None).unwrap()).unwrap();
     assert_eq!(t.comparisons, 0);

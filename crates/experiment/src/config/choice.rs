@@ -1,21 +1,11 @@
-//! The configuration's named choices: the enums behind `model`, `truncate`, `loss_normalization`
-//! and `hold_force_sampling`, with their config spellings.
+//! The configuration's named choices owned by this crate, `truncate` and `loss_normalization`, with
+//! their config spellings. The others are the types of the crates that use them, read by name:
+//! `model` is a [`controllers::ModelSpec`] and `hold_force_sampling` a [`plant::ForceSampling`].
 
 use std::fmt;
 use std::str::FromStr;
 
 use crate::error::ConfigError;
-
-/// The controller family of docs/protocol.md §2 (config key `model`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum ModelKind {
-    /// One GRU of 128 units.
-    Monolithic,
-    /// Two GRUs of 64 units, no communication channel.
-    Bilateral,
-    /// Two GRUs of 64 units joined by a learned, delayed channel.
-    BilateralCc,
-}
 
 /// What is detached at every 10-step chunk boundary (config key `truncate`, docs/protocol.md §3).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -35,15 +25,6 @@ pub enum LossNormalization {
     Initial,
     /// Each task loss is divided by an exponential moving average (decay 0.9) of its own value.
     Running,
-}
-
-/// How the hold task's endpoint force is drawn (config key `hold_force_sampling`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum HoldForceSampling {
-    /// A new force every step.
-    PerStep,
-    /// One constant force per trial.
-    PerTrial,
 }
 
 macro_rules! named_enum {
@@ -81,11 +62,6 @@ macro_rules! named_enum {
     };
 }
 
-named_enum!(ModelKind, "model", {
-    ModelKind::Monolithic => "monolithic",
-    ModelKind::Bilateral => "bilateral",
-    ModelKind::BilateralCc => "bilateral_cc",
-});
 named_enum!(Truncation, "truncate", {
     Truncation::Controller => "controller",
     Truncation::All => "all",
@@ -95,11 +71,6 @@ named_enum!(LossNormalization, "loss_normalization", {
     LossNormalization::Initial => "initial",
     LossNormalization::Running => "running",
 });
-named_enum!(HoldForceSampling, "hold_force_sampling", {
-    HoldForceSampling::PerStep => "per_step",
-    HoldForceSampling::PerTrial => "per_trial",
-});
-
 pub(super) fn quoted_list(names: &[&str]) -> String {
     names
         .iter()

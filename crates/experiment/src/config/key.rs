@@ -6,7 +6,10 @@ use std::str::FromStr;
 
 use toml::Value;
 
-use super::choice::{quoted_list, HoldForceSampling, LossNormalization, ModelKind, Truncation};
+use controllers::ModelSpec;
+use plant::ForceSampling;
+
+use super::choice::{quoted_list, LossNormalization, Truncation};
 use crate::error::ConfigError;
 
 /// The allowed values of one key, used for checking and for error messages.
@@ -81,7 +84,7 @@ const fn positive(max: f64) -> Range {
 
 /// Every key of a run config, in the order the resolved `config.toml` lists them, with its range.
 const KEYS: &[(&str, Range)] = &[
-    ("model", Range::Choice(ModelKind::NAMES)),
+    ("model", Range::Choice(ModelSpec::NAMES)),
     ("delay_steps", int(0, 200)),
     ("energy_lambda", float(0.0, 100.0)),
     ("noise_k", float(0.0, 5.0)),
@@ -115,10 +118,7 @@ const KEYS: &[(&str, Range)] = &[
         Range::Choice(LossNormalization::NAMES),
     ),
     ("rest_hand_weight", float(0.0, 1000.0)),
-    (
-        "hold_force_sampling",
-        Range::Choice(HoldForceSampling::NAMES),
-    ),
+    ("hold_force_sampling", Range::Choice(ForceSampling::NAMES)),
     ("vision_delay_steps", int(0, 100)),
     ("proprio_delay_steps", int(0, 100)),
     ("sensory_noise_std", float(0.0, 1.0)),
@@ -156,6 +156,18 @@ fn out_of_range(key: &str, value: impl fmt::Display, range: Range) -> ConfigErro
 
 /// Checks `value` against the range of `key` and returns it as a checked integer.
 pub(super) fn get_int(key: &str, value: &Value) -> Result<i64, ConfigError> {
+    let Value::Integer(i) = *value else {
+        return Err(ConfigError::WrongType {
+            key: key.to_string(),
+            expected: "an integer",
+            found: type_name(value),
+        });
+    };
+    check_int(key, i)
+}
+
+/// Checks the integer `i` against the range of `key`.
+pub(super) fn check_int(key: &str, i: i64) -> Result<i64, ConfigError> {
     let range = range_of(key).expect("integer key listed in KEYS");
     let Range::Int {
         min,
@@ -165,17 +177,21 @@ pub(super) fn get_int(key: &str, value: &Value) -> Result<i64, ConfigError> {
     else {
         unreachable!("{key} is not an integer key")
     };
-    let Value::Integer(i) = *value else {
-        return Err(ConfigError::WrongType {
-            key: key.to_string(),
-            expected: "an integer",
-            found: type_name(value),
-        });
-    };
     if i < min || i > max || i % multiple_of != 0 {
         return Err(out_of_range(key, i, range));
     }
     Ok(i)
+}
+
+/// Checks an unsigned value (a `usize` or `u64` field) against the range of `key`.
+pub(super) fn check_unsigned(
+    key: &str,
+    n: impl TryInto<i64> + fmt::Display + Copy,
+) -> Result<(), ConfigError> {
+    match n.try_into() {
+        Ok(i) => check_int(key, i).map(|_| ()),
+        Err(_) => Err(out_of_range(key, n, range_of(key).expect("listed"))),
+    }
 }
 
 pub(super) fn get_usize(key: &str, value: &Value) -> Result<usize, ConfigError> {
@@ -185,15 +201,6 @@ pub(super) fn get_usize(key: &str, value: &Value) -> Result<usize, ConfigError> 
 
 /// Checks `value` against the range of `key`; integers are accepted for float keys.
 pub(super) fn get_float(key: &str, value: &Value) -> Result<f64, ConfigError> {
-    let range = range_of(key).expect("float key listed in KEYS");
-    let Range::Float {
-        min,
-        max,
-        min_exclusive,
-    } = range
-    else {
-        unreachable!("{key} is not a float key")
-    };
     let x = match *value {
         Value::Float(x) => x,
         Value::Integer(i) => i as f64,
@@ -204,6 +211,20 @@ pub(super) fn get_float(key: &str, value: &Value) -> Result<f64, ConfigError> {
                 found: type_name(value),
             })
         }
+    };
+    check_float(key, x)
+}
+
+/// Checks the number `x` against the range of `key`.
+pub(super) fn check_float(key: &str, x: f64) -> Result<f64, ConfigError> {
+    let range = range_of(key).expect("float key listed in KEYS");
+    let Range::Float {
+        min,
+        max,
+        min_exclusive,
+    } = range
+    else {
+        unreachable!("{key} is not a float key")
     };
     let below = if min_exclusive { x <= min } else { x < min };
     if !x.is_finite() || below || x > max {
@@ -218,6 +239,27 @@ pub(super) fn get_choice<T: FromStr<Err = ConfigError>>(
 ) -> Result<T, ConfigError> {
     match value {
         Value::String(s) => s.parse(),
+        other => Err(ConfigError::WrongType {
+            key: key.to_string(),
+            expected: "a string",
+            found: type_name(other),
+        }),
+    }
+}
+
+/// Checks that `value` is one of the strings `names` (the range of `key`) and returns it.
+pub(super) fn get_name<'a>(
+    key: &str,
+    value: &'a Value,
+    names: &[&str],
+) -> Result<&'a str, ConfigError> {
+    match value {
+        Value::String(s) if names.contains(&s.as_str()) => Ok(s),
+        Value::String(s) => Err(ConfigError::OutOfRange {
+            key: key.to_string(),
+            value: format!("{s:?}"),
+            allowed: quoted_list(names),
+        }),
         other => Err(ConfigError::WrongType {
             key: key.to_string(),
             expected: "a string",

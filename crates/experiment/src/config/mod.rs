@@ -20,11 +20,14 @@ use std::path::Path;
 
 use toml::Table;
 
-pub use choice::{HoldForceSampling, LossNormalization, ModelKind, Truncation};
+pub use choice::{LossNormalization, Truncation};
 pub use key::key_names;
 pub use table::{apply_override, load_table, parse_table};
 
-use key::{get_choice, get_float, get_int, get_usize};
+use controllers::ModelSpec;
+use plant::ForceSampling;
+
+use key::{check_float, check_unsigned, get_choice, get_float, get_int, get_name, get_usize};
 
 use crate::error::ConfigError;
 
@@ -36,11 +39,9 @@ pub const DEFAULT_DELAY_STEPS: usize = 5;
 /// (docs/protocol.md §3–§4): bilateral w/ CC, δ = 5, λ = 1e−3, k = 0.1, seed 0.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunConfig {
-    /// Controller family (`model`).
-    pub model: ModelKind,
-    /// Inter-hemispheric delay in steps of 10 ms (`delay_steps`); `Some` exactly for
-    /// [`ModelKind::BilateralCc`].
-    pub delay_steps: Option<usize>,
+    /// Controller family (`model`) and, for `bilateral_cc`, the inter-hemispheric delay δ in
+    /// steps of 10 ms (`delay_steps`, which no other family has).
+    pub model: ModelSpec,
     /// Weight λ of the energy term (`energy_lambda`, dimensionless).
     pub energy_lambda: f64,
     /// Gain k of the signal-dependent motor noise (`noise_k`, dimensionless).
@@ -70,7 +71,7 @@ pub struct RunConfig {
     /// Weight of the resting hand's distance term (`rest_hand_weight`, dimensionless).
     pub rest_hand_weight: f64,
     /// How hold forces are drawn (`hold_force_sampling`).
-    pub hold_force_sampling: HoldForceSampling,
+    pub hold_force_sampling: ForceSampling,
     /// Vision delay in steps (`vision_delay_steps`; 5 = 50 ms).
     pub vision_delay_steps: usize,
     /// Proprioceptive delay in steps (`proprio_delay_steps`; 2 = 20 ms).
@@ -85,8 +86,9 @@ pub struct RunConfig {
 impl Default for RunConfig {
     fn default() -> Self {
         Self {
-            model: ModelKind::BilateralCc,
-            delay_steps: Some(DEFAULT_DELAY_STEPS),
+            model: ModelSpec::BilateralCc {
+                delay_steps: DEFAULT_DELAY_STEPS,
+            },
             energy_lambda: 1e-3,
             noise_k: 0.1,
             seed: 0,
@@ -101,7 +103,7 @@ impl Default for RunConfig {
             truncate: Truncation::Controller,
             loss_normalization: LossNormalization::Mean,
             rest_hand_weight: 1.0,
-            hold_force_sampling: HoldForceSampling::PerStep,
+            hold_force_sampling: ForceSampling::PerStep,
             vision_delay_steps: 5,
             proprio_delay_steps: 2,
             sensory_noise_std: 0.0,
@@ -124,12 +126,12 @@ impl RunConfig {
             key: "model".to_string(),
             origin: origin.to_string(),
         })?;
-        config.model = get_choice("model", model)?;
-        config.delay_steps = None;
+        let model = get_name("model", model, ModelSpec::NAMES)?;
+        let mut delay_steps = None;
         for (key, value) in table {
             match key.as_str() {
                 "model" => {}
-                "delay_steps" => config.delay_steps = Some(get_usize(key, value)?),
+                "delay_steps" => delay_steps = Some(get_usize(key, value)?),
                 "energy_lambda" => config.energy_lambda = get_float(key, value)?,
                 "noise_k" => config.noise_k = get_float(key, value)?,
                 "seed" => config.seed = get_int(key, value)? as u64,
@@ -144,7 +146,10 @@ impl RunConfig {
                 "truncate" => config.truncate = get_choice(key, value)?,
                 "loss_normalization" => config.loss_normalization = get_choice(key, value)?,
                 "rest_hand_weight" => config.rest_hand_weight = get_float(key, value)?,
-                "hold_force_sampling" => config.hold_force_sampling = get_choice(key, value)?,
+                "hold_force_sampling" => {
+                    let name = get_name(key, value, ForceSampling::NAMES)?;
+                    config.hold_force_sampling = ForceSampling::from_name(name).expect("listed");
+                }
                 "vision_delay_steps" => config.vision_delay_steps = get_usize(key, value)?,
                 "proprio_delay_steps" => config.proprio_delay_steps = get_usize(key, value)?,
                 "sensory_noise_std" => config.sensory_noise_std = get_float(key, value)?,
@@ -160,9 +165,10 @@ impl RunConfig {
                 }
             }
         }
-        match (config.model, config.delay_steps) {
-            (ModelKind::BilateralCc, None) => config.delay_steps = Some(DEFAULT_DELAY_STEPS),
-            (ModelKind::BilateralCc, Some(_)) => {}
+        config.model = match (model, delay_steps) {
+            ("bilateral_cc", delay) => ModelSpec::BilateralCc {
+                delay_steps: delay.unwrap_or(DEFAULT_DELAY_STEPS),
+            },
             (other, Some(_)) => {
                 return Err(ConfigError::Conflict {
                     key: "delay_steps".to_string(),
@@ -171,9 +177,38 @@ impl RunConfig {
                     ),
                 })
             }
-            (_, None) => {}
-        }
+            (other, None) => ModelSpec::named(other, 0).expect("a listed model name"),
+        };
         Ok(config)
+    }
+
+    /// Checks every value against its key's range, as [`RunConfig::from_table`] does for a parsed
+    /// config: a config built or changed in code (a sweep point, a test, a bench) is refused
+    /// exactly as its TOML would be.
+    ///
+    /// # Errors
+    /// [`ConfigError::OutOfRange`] naming the first key (in canonical order) out of range.
+    pub fn check(&self) -> Result<(), ConfigError> {
+        if let Some(delay) = self.model.delay_steps() {
+            check_unsigned("delay_steps", delay)?;
+        }
+        check_float("energy_lambda", self.energy_lambda)?;
+        check_float("noise_k", self.noise_k)?;
+        check_unsigned("seed", self.seed)?;
+        check_unsigned("batch_size", self.batch_size)?;
+        check_unsigned("reach_steps", self.reach_steps)?;
+        check_unsigned("hold_steps", self.hold_steps)?;
+        check_unsigned("validation_trials", self.validation_trials)?;
+        check_unsigned("max_updates", self.max_updates)?;
+        check_unsigned("validate_every", self.validate_every)?;
+        check_unsigned("patience", self.patience)?;
+        check_float("grad_clip_norm", self.grad_clip_norm)?;
+        check_float("rest_hand_weight", self.rest_hand_weight)?;
+        check_unsigned("vision_delay_steps", self.vision_delay_steps)?;
+        check_unsigned("proprio_delay_steps", self.proprio_delay_steps)?;
+        check_float("sensory_noise_std", self.sensory_noise_std)?;
+        check_float("movement_variance_scale", self.movement_variance_scale)?;
+        Ok(())
     }
 
     /// Parses and checks TOML text (see [`RunConfig::from_table`]).
@@ -199,8 +234,8 @@ impl RunConfig {
         let mut out = String::new();
         for key in key_names() {
             let value = match key {
-                "model" => Some(quote(self.model.as_str())),
-                "delay_steps" => self.delay_steps.map(|d| d.to_string()),
+                "model" => Some(quote(self.model.name())),
+                "delay_steps" => self.model.delay_steps().map(|d| d.to_string()),
                 "energy_lambda" => Some(number(self.energy_lambda)),
                 "noise_k" => Some(number(self.noise_k)),
                 "seed" => Some(self.seed.to_string()),

@@ -10,11 +10,11 @@ fn parse(text: &str) -> Result<RunConfig, ConfigError> {
 fn defaults_are_the_protocols() {
     let c = parse("model = \"bilateral_cc\"").unwrap();
     assert_eq!(c, RunConfig::default());
-    assert_eq!(c.delay_steps, Some(5));
+    assert_eq!(c.model.delay_steps(), Some(5));
     let c = parse("model = \"bilateral_cc\"\ndelay_steps = 0").unwrap();
-    assert_eq!(c.delay_steps, Some(0));
+    assert_eq!(c.model.delay_steps(), Some(0));
     let m = parse("model = \"monolithic\"").unwrap();
-    assert_eq!(m.delay_steps, None);
+    assert_eq!(m.model.delay_steps(), None);
     assert_eq!(m.energy_lambda, 1e-3);
     assert_eq!(m.noise_k, 0.1);
 }
@@ -27,15 +27,14 @@ fn resolved_toml_round_trips() {
         seed: 7,
         truncate: Truncation::All,
         loss_normalization: LossNormalization::Running,
-        hold_force_sampling: HoldForceSampling::PerTrial,
+        hold_force_sampling: ForceSampling::PerTrial,
         sensory_noise_std: 0.001,
         ..RunConfig::default()
     };
     let text = c.to_toml_string();
     assert!(text.starts_with("model = \"bilateral_cc\"\n"), "{text}");
     assert_eq!(parse(&text).unwrap(), c);
-    c.model = ModelKind::Bilateral;
-    c.delay_steps = None;
+    c.model = ModelSpec::Bilateral;
     let text = c.to_toml_string();
     assert!(
         !text.lines().any(|l| l.starts_with("delay_steps")),
@@ -109,7 +108,7 @@ fn overrides_apply_before_validation() {
     let c = RunConfig::from_table(&table, "test").unwrap();
     assert_eq!(c.noise_k, 0.2);
     assert_eq!(c.truncate, Truncation::All);
-    assert_eq!(c.delay_steps, Some(10));
+    assert_eq!(c.model.delay_steps(), Some(10));
     assert!(matches!(
         apply_override(&mut table, "noise_k"),
         Err(ConfigError::BadOverride { .. })
@@ -138,4 +137,47 @@ fn integers_are_accepted_for_float_keys() {
     let c = parse("model = \"bilateral\"\nenergy_lambda = 0\nrest_hand_weight = 2").unwrap();
     assert_eq!(c.energy_lambda, 0.0);
     assert_eq!(c.rest_hand_weight, 2.0);
+}
+
+/// A config built in code is refused as its TOML would be: the same key, the same message.
+#[test]
+fn check_refuses_what_parsing_refuses() {
+    assert!(RunConfig::default().check().is_ok());
+    for (key, config) in [
+        (
+            "noise_k",
+            RunConfig {
+                noise_k: -0.5,
+                ..RunConfig::default()
+            },
+        ),
+        (
+            "delay_steps",
+            RunConfig {
+                model: ModelSpec::BilateralCc { delay_steps: 201 },
+                ..RunConfig::default()
+            },
+        ),
+        (
+            "batch_size",
+            RunConfig {
+                batch_size: 3,
+                ..RunConfig::default()
+            },
+        ),
+        (
+            "seed",
+            RunConfig {
+                seed: u64::MAX,
+                ..RunConfig::default()
+            },
+        ),
+    ] {
+        let built = config.check().unwrap_err().to_string();
+        assert!(built.contains(key), "{built}");
+        if key != "seed" {
+            let parsed = parse(&config.to_toml_string()).unwrap_err().to_string();
+            assert_eq!(built, parsed);
+        }
+    }
 }

@@ -2,12 +2,12 @@
 //! on-CPU time (Linux `/proc`).
 
 use anyhow::Result;
-use experiment::{ModelKind, RunConfig};
+use experiment::RunConfig;
 
 /// The protocol's default run config with `model` (and `delay_steps` for the channel model, and
 /// `batch_size` when given), validated as a config file would be.
 pub fn bench_config(
-    model: ModelKind,
+    model: &str,
     delay: usize,
     batch: Option<usize>,
     origin: &str,
@@ -16,8 +16,8 @@ pub fn bench_config(
     if let Some(batch) = batch {
         table.insert("batch_size".into(), toml::Value::Integer(batch as i64));
     }
-    table.insert("model".into(), model.as_str().into());
-    if model == ModelKind::BilateralCc {
+    table.insert("model".into(), model.into());
+    if model == "bilateral_cc" {
         table.insert("delay_steps".into(), toml::Value::Integer(delay as i64));
     }
     Ok(RunConfig::from_table(&table, origin)?)
