@@ -13,11 +13,11 @@ use controllers::{Controller, Lesion};
 use experiment::{generator, RngStream};
 use plant::bimanual::Side;
 use plant::params::L1_M;
-use plant::{task, ForceSampling, SensorySettings, TrialBatch};
+use plant::{task, TrialBatch};
 
 use crate::record::{RolloutRecord, StepInput, TrialLayout};
-use crate::rollout::{self, Gradients, LoopSettings, RolloutError, Trajectory};
 use crate::schema::{required_rollouts, Condition, EvaluationRecords, Hand, RunKey, TrajectoryRow};
+use closed_loop::{EvaluationSettings, RolloutError, Trajectory};
 use plant::Task;
 
 /// Repetitions of every target × side in the reach evaluation set (8 × 2 × 16 = 256 trials).
@@ -40,23 +40,6 @@ pub enum EvaluationError {
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
-}
-
-/// The run settings evaluation needs.
-#[derive(Clone, Copy, Debug)]
-pub struct EvaluationSettings {
-    /// Motor noise gain k (the run's).
-    pub noise_k: f64,
-    /// Sensory delays and noise (the run's).
-    pub sensory: SensorySettings,
-    /// Steps of a reach trial.
-    pub reach_steps: usize,
-    /// Steps of a hold trial.
-    pub hold_steps: usize,
-    /// How hold forces are drawn (the run's).
-    pub force_sampling: ForceSampling,
-    /// The run's seed (the only source of the evaluation draws).
-    pub seed: u64,
 }
 
 /// A run's evaluation: the records of every required rollout and the trajectory rows.
@@ -127,14 +110,8 @@ pub fn evaluate_run(
     let mut trajectories = Vec::new();
     for (condition, lesion, task) in required_rollouts(key.model) {
         let (trials, mut rng) = evaluation_trials(task, condition, settings, &device, dtype)?;
-        let loop_settings = LoopSettings {
-            noise_k: settings.noise_k,
-            sensory: settings.sensory,
-            lesion,
-            gradients: Gradients::None,
-            record_details: true,
-        };
-        let trajectory = rollout::run(controller, &trials, &loop_settings, &mut rng)?;
+        let loop_settings = settings.loop_settings(lesion);
+        let trajectory = closed_loop::run(controller, &trials, &loop_settings, &mut rng)?;
         if condition == Condition::Id && lesion == Lesion::None {
             trajectories.extend(trajectory_rows(key, task, &trials, &trajectory)?);
         }
@@ -299,6 +276,7 @@ fn trajectory_rows(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use plant::{ForceSampling, SensorySettings};
     use rand::Rng;
 
     fn settings(seed: u64) -> EvaluationSettings {

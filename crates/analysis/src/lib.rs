@@ -1,10 +1,11 @@
-//! Evaluation metrics, the metrics / curves / trajectories Parquet schemas, statistics and the
-//! study's tables (docs/protocol.md §5–§6).
+//! A run's evaluation records, the metrics, the metrics / curves / trajectories Parquet schemas,
+//! statistics and the study's tables (docs/protocol.md §5–§6).
 //!
-//! The evaluation rollouts themselves (running a controller on the plant) are not in this crate
-//! yet; they fill [`RolloutRecord`]s, from which [`assemble_rows`] builds a run's
-//! [`MetricsRow`]s.
+//! The closed loop itself is the `closed_loop` crate; [`evaluate`] runs it on the fixed
+//! evaluation sets and turns each rollout into a [`RolloutRecord`], from which [`assemble_rows`]
+//! builds a run's [`MetricsRow`]s.
 //!
+//! - [`evaluate`]: the evaluation rollouts of a run, as records and trajectory rows.
 //! - [`record`]: the plain-data record of one evaluation rollout.
 //! - [`metric`]: one function per metric of §5.
 //! - [`schema`]: `metrics.parquet`, `curves.parquet`, `trajectories.parquet`; row assembly.
@@ -16,7 +17,6 @@ pub mod error;
 pub mod evaluate;
 pub mod metric;
 pub mod record;
-pub mod rollout;
 pub mod schema;
 pub mod statistic;
 pub mod table;

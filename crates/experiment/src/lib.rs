@@ -8,10 +8,11 @@ mod layout;
 mod report;
 mod rng;
 mod run_id;
+mod settings;
 mod sweep;
 
 pub use config::{
-    apply_override, key_names, load_table, parse_table, LossNormalization, RunConfig, Truncation,
+    apply_override, key_names, load_table, parse_table, LossNormalization, RunConfig,
     DEFAULT_DELAY_STEPS,
 };
 pub use error::ConfigError;

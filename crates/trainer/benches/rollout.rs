@@ -1,5 +1,5 @@
 //! Evaluation throughput without gradients (issue 7): trials per second of the closed loop in
-//! evaluation mode ([`analysis::rollout::Gradients::None`]: everything detached every step).
+//! evaluation mode ([`closed_loop::Gradients::None`]: everything detached every step).
 //!
 //! ```text
 //! cargo bench -p trainer --bench rollout -- --model M --delay D --repeats N --threads T
@@ -8,7 +8,7 @@
 //! Two measurements per repeat, on the run config `experiment::RunConfig` defaults to (only
 //! `model` and `delay_steps` set), with a freshly initialised controller (the cost of a rollout
 //! does not depend on the weights' values):
-//! - `closed loop`: [`analysis::rollout::run`] on the 256-trial reach evaluation set
+//! - `closed loop`: [`closed_loop::run`] on the 256-trial reach evaluation set
 //!   (100 steps), `record_details = false`;
 //! - `evaluate_run`: the whole evaluation of a run ([`analysis::evaluate::evaluate_run`]: every
 //!   condition × lesion rollout of docs/protocol.md §5 with details, records and trajectory rows),
@@ -23,20 +23,19 @@ mod common;
 
 use std::time::Instant;
 
-use analysis::evaluate::{evaluate_run, EvaluationSettings, HOLD_TRIALS, REACH_REPETITIONS};
-use analysis::rollout::{self, Gradients, LoopSettings};
+use analysis::evaluate::{evaluate_run, HOLD_TRIALS, REACH_REPETITIONS};
 use analysis::schema::{required_rollouts, REACH_RADIUS_M};
 use analysis::RunKey;
 use anyhow::Result;
 use candle_core::{DType, Device};
 use clap::Parser;
+use closed_loop::LoopSettings;
 use common::{bench_config, median, peak_rss_mib};
 use controllers::ModelSpec;
-use controllers::{build, Controller, Lesion, SENSORY_INPUTS};
+use controllers::{build, Controller, SENSORY_INPUTS};
 use experiment::{generator, RngStream, RunConfig};
 use plant::task;
 use plant::Task;
-use trainer::train::sensory_settings;
 
 #[derive(Parser, Debug)]
 #[command(about = "Evaluation throughput in trials per second (issue 7).")]
@@ -69,15 +68,12 @@ fn closed_loop(controller: &dyn Controller, config: &RunConfig) -> Result<f64> {
         controller.dtype(),
     )?;
     let settings = LoopSettings {
-        noise_k: config.noise_k,
-        sensory: sensory_settings(config),
-        lesion: Lesion::None,
-        gradients: Gradients::None,
         record_details: false,
+        ..config.validation_loop()
     };
     let mut rng = generator(config.seed, RngStream::EvaluationReach);
     let start = Instant::now();
-    let trajectory = rollout::run(controller, &trials, &settings, &mut rng)?;
+    let trajectory = closed_loop::run(controller, &trials, &settings, &mut rng)?;
     // Force the last values (candle's CPU ops are eager; this only touches the result).
     let _ = trajectory.hand_left_m.sum_all()?.to_vec0::<f32>()?;
     Ok(trials.batch as f64 / start.elapsed().as_secs_f64())
@@ -88,14 +84,7 @@ fn whole_evaluation(
     controller: &dyn Controller,
     config: &RunConfig,
 ) -> Result<(f64, usize, usize)> {
-    let settings = EvaluationSettings {
-        noise_k: config.noise_k,
-        sensory: sensory_settings(config),
-        reach_steps: config.reach_steps,
-        hold_steps: config.hold_steps,
-        force_sampling: config.hold_force_sampling,
-        seed: config.seed,
-    };
+    let settings = config.evaluation_settings();
     let key = RunKey::from_config(config);
     let rollouts = required_rollouts(config.model);
     // Every reach rollout has 8 × 2 × REACH_REPETITIONS trials and every hold rollout

@@ -16,7 +16,7 @@ pub enum TrainError {
     Plant(#[from] plant::PlantError),
     /// The closed loop failed.
     #[error(transparent)]
-    Rollout(#[from] analysis::rollout::RolloutError),
+    Rollout(#[from] closed_loop::RolloutError),
     /// Evaluation failed.
     #[error(transparent)]
     Evaluation(#[from] analysis::evaluate::EvaluationError),

@@ -17,7 +17,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use analysis::evaluate::{evaluate_run, EvaluationSettings};
+use analysis::evaluate::evaluate_run;
 use analysis::RunKey;
 use candle_core::{DType, Device};
 use experiment::{atomic_write, RunConfig, RunPaths, RunStatus};
@@ -29,7 +29,7 @@ use crate::error::TrainError;
 use crate::lock::RunLock;
 use crate::output;
 use crate::preemption;
-use crate::train::{sensory_settings, Trainer};
+use crate::train::Trainer;
 
 /// How one run is carried out.
 #[derive(Clone, Debug)]
@@ -215,18 +215,10 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
     }
 
     trainer.load_best()?;
-    let settings = EvaluationSettings {
-        noise_k: config.noise_k,
-        sensory: sensory_settings(config),
-        reach_steps: config.reach_steps,
-        hold_steps: config.hold_steps,
-        force_sampling: config.hold_force_sampling,
-        seed: config.seed,
-    };
     let evaluation = evaluate_run(
         trainer.controller(),
         &RunKey::from_config(config),
-        &settings,
+        &config.evaluation_settings(),
     )?;
     output::write_metrics(&paths, config, status, &evaluation)?;
     output::write_trajectories(&paths, &evaluation)?;

@@ -8,15 +8,13 @@ use std::time::Instant;
 
 use analysis::evaluate::record_of;
 use analysis::metric::success;
-use analysis::rollout::{self, Gradients, LoopSettings, Trajectory, Truncate};
 use analysis::schema::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use candle_core::{DType, Device, Tensor};
-use controllers::{build_with, Controller, Kernels, Lesion, SENSORY_INPUTS};
-use experiment::{
-    generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus, Truncation,
-};
+use closed_loop::Trajectory;
+use controllers::{build_with, Controller, Kernels, SENSORY_INPUTS};
+use experiment::{generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus};
 use plant::Task;
-use plant::{task, SensorySettings, StepPath, TrialBatch};
+use plant::{task, StepPath, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 use crate::checkpoint::{Checkpoint, CurvePoint, LossScales, Progress};
@@ -29,15 +27,6 @@ use crate::optim::{accumulate, clip_grad_norm, parameter_gradients, Adam};
 pub const RUNNING_SCALE_DECAY: f64 = 0.9;
 /// Reach trials per repetition of every target × side (8 × 2) in the validation set.
 pub const VALIDATION_REACH_GROUP: usize = 16;
-
-/// The sensory settings of a config.
-pub fn sensory_settings(config: &RunConfig) -> SensorySettings {
-    SensorySettings {
-        vision_delay_steps: config.vision_delay_steps,
-        proprio_delay_steps: config.proprio_delay_steps,
-        noise_std: config.sensory_noise_std,
-    }
-}
 
 /// Which implementation of the plant step and the controller ops a run uses: the fused kernels
 /// (the default, what training runs) or the composed reference ops they are tested against.
@@ -236,23 +225,6 @@ impl Trainer {
         Ok(self.controller.parameters().restore(&self.best)?)
     }
 
-    fn loop_settings(&self, gradients: Gradients) -> LoopSettings {
-        LoopSettings {
-            noise_k: self.config.noise_k,
-            sensory: sensory_settings(&self.config),
-            lesion: Lesion::None,
-            gradients,
-            record_details: false,
-        }
-    }
-
-    fn training_gradients(&self) -> Gradients {
-        Gradients::Truncated(match self.config.truncate {
-            Truncation::Controller => Truncate::Controller,
-            Truncation::All => Truncate::All,
-        })
-    }
-
     fn weights(&self) -> LossWeights {
         LossWeights {
             energy_lambda: self.config.energy_lambda,
@@ -305,8 +277,8 @@ impl Trainer {
     /// One task batch forward with gradients; returns its loss.
     fn training_batch(&mut self, kind: LossKind) -> Result<TaskLoss, TrainError> {
         let trials = self.training_trials(kind)?;
-        let settings = self.loop_settings(self.training_gradients());
-        let trajectory = rollout::run_with_plant_path(
+        let settings = self.config.training_loop();
+        let trajectory = closed_loop::run_with_plant_path(
             self.controller.as_ref(),
             &trials,
             &settings,
@@ -400,10 +372,9 @@ impl Trainer {
     /// Tensor and plant failures.
     pub fn validate(&mut self, wall_seconds: f64) -> Result<Validation, TrainError> {
         let sets = ValidationSet::build(&self.config, &self.device, self.dtype)?;
-        let mut settings = self.loop_settings(Gradients::None);
-        settings.record_details = true;
+        let settings = self.config.validation_loop();
         let mut reach_rng = generator(self.config.seed, RngStream::ValidationReach);
-        let reach = rollout::run_with_plant_path(
+        let reach = closed_loop::run_with_plant_path(
             self.controller.as_ref(),
             &sets.reach,
             &settings,
@@ -411,7 +382,7 @@ impl Trainer {
             self.implementation.plant,
         )?;
         let mut hold_rng = sets.hold_rng.clone();
-        let hold = rollout::run_with_plant_path(
+        let hold = closed_loop::run_with_plant_path(
             self.controller.as_ref(),
             &sets.hold,
             &settings,

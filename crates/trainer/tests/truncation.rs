@@ -1,6 +1,6 @@
 //! Truncated BPTT (docs/protocol.md §3) against an independent computation.
 //!
-//! The gradient the training path computes (the closed loop of `analysis::rollout` with
+//! The gradient the training path computes (the closed loop of `closed_loop` with
 //! `Gradients::Truncated`, the task loss, one backward) must equal central finite differences of
 //! a forward function written here, in which at every chunk boundary the controller's recurrent
 //! state (hidden states and the delay buffer) is replaced by its value in the *unperturbed*
@@ -10,8 +10,8 @@
 //! f64, a bilateral controller with the channel (δ = 5, so the delay buffer crosses the cut),
 //! 20 steps (one boundary, at t = 10), 2 trials, motor noise k = 0.1.
 
-use analysis::rollout::{self, Gradients, LoopSettings, Truncate};
 use candle_core::{DType, Device, IndexOp, Tensor, Var};
+use closed_loop::{Gradients, LoopSettings, Truncation};
 use controllers::{
     apply_motor_noise, build, draw_motor_noise, Controller, Lesion, ModelSpec, RecurrentState,
     SENSORY_INPUTS,
@@ -151,7 +151,7 @@ fn forward(
 fn training_gradient(
     controller: &dyn Controller,
     trials: &TrialBatch,
-    mode: Truncate,
+    mode: Truncation,
     probes: &[(&str, usize)],
 ) -> Vec<f64> {
     let settings = LoopSettings {
@@ -161,7 +161,7 @@ fn training_gradient(
         gradients: Gradients::Truncated(mode),
         record_details: false,
     };
-    let trajectory = rollout::run(controller, trials, &settings, &mut noise_rng()).unwrap();
+    let trajectory = closed_loop::run(controller, trials, &settings, &mut noise_rng()).unwrap();
     let roles = trajectory.roles(trials).unwrap();
     let loss = task_loss(
         LossKind::Hold,
@@ -244,7 +244,7 @@ fn assert_close(autodiff: &[f64], numeric: &[f64], what: &str) {
 #[test]
 fn controller_truncation_equals_stop_gradient_finite_differences() {
     let (controller, trials) = setup();
-    let autodiff = training_gradient(controller.as_ref(), &trials, Truncate::Controller, PROBES);
+    let autodiff = training_gradient(controller.as_ref(), &trials, Truncation::Controller, PROBES);
     let numeric = finite_difference(controller.as_ref(), &trials, false, PROBES);
     assert_close(&autodiff, &numeric, "truncate = controller");
     // The semantics matter: holding the plant as well gives a different gradient.
@@ -262,7 +262,7 @@ fn controller_truncation_equals_stop_gradient_finite_differences() {
 #[test]
 fn all_truncation_equals_stop_gradient_finite_differences() {
     let (controller, trials) = setup();
-    let autodiff = training_gradient(controller.as_ref(), &trials, Truncate::All, PROBES);
+    let autodiff = training_gradient(controller.as_ref(), &trials, Truncation::All, PROBES);
     let numeric = finite_difference(controller.as_ref(), &trials, true, PROBES);
     assert_close(&autodiff, &numeric, "truncate = all");
 }

@@ -1,20 +1,12 @@
-//! The configuration's named choices owned by this crate, `truncate` and `loss_normalization`, with
-//! their config spellings. The others are the types of the crates that use them, read by name:
-//! `model` is a [`controllers::ModelSpec`] and `hold_force_sampling` a [`plant::ForceSampling`].
+//! The one named choice this crate owns, `loss_normalization` (only training uses it), with its
+//! config spellings. The others are the types of the crates that use them, read by name: `model`
+//! is a [`controllers::ModelSpec`], `truncate` a [`closed_loop::Truncation`] and
+//! `hold_force_sampling` a [`plant::ForceSampling`].
 
 use std::fmt;
 use std::str::FromStr;
 
 use crate::error::ConfigError;
-
-/// What is detached at every 10-step chunk boundary (config key `truncate`, docs/protocol.md §3).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Truncation {
-    /// The controller's recurrent state only (GRU hidden states and the channel's delay buffer).
-    Controller,
-    /// Also the plant state and the sensory delay buffers (the literal reading).
-    All,
-}
 
 /// How the two task losses are scaled before they are summed (config key `loss_normalization`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -62,10 +54,6 @@ macro_rules! named_enum {
     };
 }
 
-named_enum!(Truncation, "truncate", {
-    Truncation::Controller => "controller",
-    Truncation::All => "all",
-});
 named_enum!(LossNormalization, "loss_normalization", {
     LossNormalization::Mean => "mean",
     LossNormalization::Initial => "initial",

@@ -9,7 +9,9 @@ use toml::Value;
 use controllers::ModelSpec;
 use plant::ForceSampling;
 
-use super::choice::{quoted_list, LossNormalization, Truncation};
+use closed_loop::Truncation;
+
+use super::choice::{quoted_list, LossNormalization};
 use crate::error::ConfigError;
 
 /// The allowed values of one key, used for checking and for error messages.

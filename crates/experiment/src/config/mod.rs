@@ -20,10 +20,11 @@ use std::path::Path;
 
 use toml::Table;
 
-pub use choice::{LossNormalization, Truncation};
+pub use choice::LossNormalization;
 pub use key::key_names;
 pub use table::{apply_override, load_table, parse_table};
 
+use closed_loop::Truncation;
 use controllers::ModelSpec;
 use plant::ForceSampling;
 
@@ -143,7 +144,10 @@ impl RunConfig {
                 "validate_every" => config.validate_every = get_usize(key, value)?,
                 "patience" => config.patience = get_usize(key, value)?,
                 "grad_clip_norm" => config.grad_clip_norm = get_float(key, value)?,
-                "truncate" => config.truncate = get_choice(key, value)?,
+                "truncate" => {
+                    let name = get_name(key, value, Truncation::NAMES)?;
+                    config.truncate = Truncation::from_name(name).expect("listed");
+                }
                 "loss_normalization" => config.loss_normalization = get_choice(key, value)?,
                 "rest_hand_weight" => config.rest_hand_weight = get_float(key, value)?,
                 "hold_force_sampling" => {

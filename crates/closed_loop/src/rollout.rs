@@ -1,11 +1,4 @@
-//! The closed loop of docs/protocol.md §1–§3, shared by training and evaluation: at every step t
-//! the controller reads x(t) from the delayed senses, emits u(t), motor noise makes ũ(t), and the
-//! plant moves from s_t to s_{t+1} under the trial's endpoint loads.
-//!
-//! Training runs it with gradients ([`Gradients::Truncated`]: the controller's recurrent state, and
-//! with `truncate = "all"` also the plant and the sensory buffers, detached every
-//! [`CHUNK_STEPS`] steps); evaluation runs it without ([`Gradients::None`]: everything detached
-//! every step, so no graph outlives its step).
+//! One rollout of the closed loop ([`run`]) and what it records ([`Trajectory`]).
 //!
 //! Draw order per step, from the one generator passed in: sensory noise (only when its std is
 //! positive), then motor noise ε (B × 12, row-major). The trial's loads were drawn when the trial
@@ -14,9 +7,11 @@
 //! numbers, docs/protocol.md §5).
 
 use candle_core::{Result as CandleResult, Tensor};
-use controllers::{apply_motor_noise, draw_motor_noise, Controller, Lesion};
-use plant::{Bimanual, Sensory, SensorySettings, StepPath, TrialBatch};
+use controllers::{apply_motor_noise, draw_motor_noise, Controller};
+use plant::{Bimanual, Sensory, StepPath, TrialBatch};
 use rand_chacha::ChaCha8Rng;
+
+use crate::settings::{Gradients, LoopSettings, Truncation, CHUNK_STEPS};
 
 /// Why a closed-loop rollout failed.
 #[derive(Debug, thiserror::Error)]
@@ -40,42 +35,6 @@ impl RolloutError {
             RolloutError::Plant(plant::PlantError::NonFinite { .. })
         )
     }
-}
-
-/// Steps per truncation chunk of the 10-step truncated BPTT **[paper]**.
-pub const CHUNK_STEPS: usize = 10;
-
-/// What truncated BPTT detaches at chunk boundaries (mirrors `experiment::Truncation`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Truncate {
-    /// The controller's recurrent state (GRU hidden states and the channel's delay buffer).
-    Controller,
-    /// Also the plant state and the sensory delay buffers.
-    All,
-}
-
-/// Whether a rollout keeps a graph for backpropagation.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Gradients {
-    /// Keep the graph, truncated every [`CHUNK_STEPS`] steps as given.
-    Truncated(Truncate),
-    /// Evaluation: detach everything every step.
-    None,
-}
-
-/// The fixed settings of a closed loop.
-#[derive(Clone, Copy, Debug)]
-pub struct LoopSettings {
-    /// Motor noise gain k.
-    pub noise_k: f64,
-    /// Sensory delays and noise.
-    pub sensory: SensorySettings,
-    /// The lesion applied to the controller.
-    pub lesion: Lesion,
-    /// Gradient mode.
-    pub gradients: Gradients,
-    /// Record the velocities and the contribution taps (evaluation).
-    pub record_details: bool,
 }
 
 /// A rollout's record, stacked over the samples s_1 … s_T. World frame, metres.
@@ -153,7 +112,7 @@ pub fn run_with_plant_path(
         if let Gradients::Truncated(mode) = settings.gradients {
             if t > 0 && t.is_multiple_of(CHUNK_STEPS) {
                 memory = memory.detach();
-                if mode == Truncate::All {
+                if mode == Truncation::All {
                     state = state.detach();
                     senses = senses.detach();
                 }
