@@ -8,7 +8,7 @@
 
 use candle_core::{Result as CandleResult, Tensor};
 use controllers::{apply_motor_noise, draw_motor_noise, Controller};
-use plant::{Bimanual, Sensory, StepPath, TrialBatch};
+use plant::{Bimanual, Implementation, Sensory, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 use crate::settings::{Gradients, LoopSettings, Truncation, CHUNK_STEPS};
@@ -77,11 +77,11 @@ pub fn run(
     settings: &LoopSettings,
     rng: &mut ChaCha8Rng,
 ) -> Result<Trajectory, RolloutError> {
-    run_with_plant_path(controller, trials, settings, rng, StepPath::Fused)
+    run_with_plant_path(controller, trials, settings, rng, Implementation::Fused)
 }
 
-/// As [`run`], with the plant's step implementation chosen: [`StepPath::Fused`] (what training
-/// and evaluation use) or [`StepPath::Reference`] (the composed ops the fused step is tested
+/// As [`run`], with the plant's step implementation chosen: [`Implementation::Fused`] (what training
+/// and evaluation use) or [`Implementation::Reference`] (the composed ops the fused step is tested
 /// against).
 ///
 /// # Errors
@@ -91,7 +91,7 @@ pub fn run_with_plant_path(
     trials: &TrialBatch,
     settings: &LoopSettings,
     rng: &mut ChaCha8Rng,
-    plant_path: StepPath,
+    plant_path: Implementation,
 ) -> Result<Trajectory, RolloutError> {
     let batch = trials.batch;
     let device = controller.device().clone();

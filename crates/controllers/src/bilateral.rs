@@ -18,8 +18,9 @@ use crate::gru::{check_2d, GruCell};
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
-use crate::spec::{Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
+use crate::spec::{ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
 use crate::state::RecurrentState;
+use fused::Implementation;
 
 /// Two hemispheres with an optional delayed channel. Parameters, in order:
 /// `gru_left.{weight_ih, weight_hh, bias_ih, bias_hh}`, the same for `gru_right`
@@ -38,7 +39,7 @@ pub struct Bilateral {
     bias: ReadoutBias,
     channel: Option<Channel>,
     params: Parameters,
-    kernels: Kernels,
+    kernels: Implementation,
     device: Device,
     dtype: DType,
 }
@@ -90,20 +91,20 @@ impl Bilateral {
             bias,
             channel,
             params,
-            kernels: Kernels::Fused,
+            kernels: Implementation::Fused,
             device: device.clone(),
             dtype,
         })
     }
 
     /// The same model (sharing its parameter `Var`s) running `kernels`.
-    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
+    pub fn with_implementation(mut self, kernels: Implementation) -> Self {
         self.kernels = kernels;
         self
     }
 
     /// The implementation this model runs.
-    pub fn kernels(&self) -> Kernels {
+    pub fn implementation(&self) -> Implementation {
         self.kernels
     }
 

@@ -8,7 +8,8 @@ use crate::bilateral::Bilateral;
 use crate::controller::Controller;
 use crate::error::Result;
 use crate::monolithic::Monolithic;
-use crate::spec::{Kernels, ModelSpec};
+use crate::spec::ModelSpec;
+use fused::Implementation;
 
 /// Builds and initialises a controller (docs/protocol.md §2 init), drawing every initial value from
 /// `rng` in the documented parameter order (see [`crate::Parameters`]).
@@ -25,11 +26,11 @@ pub fn build(
     device: &Device,
     dtype: DType,
 ) -> Result<Box<dyn Controller>> {
-    build_with(spec, inputs, rng, device, dtype, Kernels::Fused)
+    build_with(spec, inputs, rng, device, dtype, Implementation::Fused)
 }
 
-/// As [`build`], running the given implementation: [`Kernels::Fused`] (what [`build`] returns)
-/// or [`Kernels::Reference`] (the composed ops the fused kernels are tested against). The same
+/// As [`build`], running the given implementation: [`Implementation::Fused`] (what [`build`] returns)
+/// or [`Implementation::Reference`] (the composed ops the fused kernels are tested against). The same
 /// seed gives the same parameters either way.
 ///
 /// # Errors
@@ -40,17 +41,18 @@ pub fn build_with(
     rng: &mut ChaCha8Rng,
     device: &Device,
     dtype: DType,
-    kernels: Kernels,
+    kernels: Implementation,
 ) -> Result<Box<dyn Controller>> {
     Ok(match spec {
         ModelSpec::Monolithic => {
-            Box::new(Monolithic::new(inputs, rng, device, dtype)?.with_kernels(kernels))
+            Box::new(Monolithic::new(inputs, rng, device, dtype)?.with_implementation(kernels))
         }
         ModelSpec::Bilateral => {
-            Box::new(Bilateral::new(None, inputs, rng, device, dtype)?.with_kernels(kernels))
+            Box::new(Bilateral::new(None, inputs, rng, device, dtype)?.with_implementation(kernels))
         }
         ModelSpec::BilateralCc { delay_steps } => Box::new(
-            Bilateral::new(Some(delay_steps), inputs, rng, device, dtype)?.with_kernels(kernels),
+            Bilateral::new(Some(delay_steps), inputs, rng, device, dtype)?
+                .with_implementation(kernels),
         ),
     })
 }

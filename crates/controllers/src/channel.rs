@@ -17,7 +17,9 @@ use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::lesion::Lesion;
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
-use crate::spec::{channel_lag_steps, Kernels};
+use fused::Implementation;
+
+use crate::spec::channel_lag_steps;
 
 /// A hemisphere's last ℓ hidden states, each (B, H): after step t it holds
 /// h(t − ℓ + 1) … h(t), oldest first, so [`DelayLine::newest`] is the GRU's own recurrent state
@@ -165,7 +167,7 @@ impl Channel {
     /// lesioned hemisphere's outgoing message is zero.
     pub(crate) fn messages(
         &self,
-        kernels: Kernels,
+        kernels: Implementation,
         left: &DelayLine,
         right: &DelayLine,
         lesion: Lesion,
@@ -174,8 +176,8 @@ impl Channel {
             let h = from.oldest();
             if active {
                 match kernels {
-                    Kernels::Fused => linear(h, w, None),
-                    Kernels::Reference => linear_reference(h, w, None),
+                    Implementation::Fused => linear(h, w, None),
+                    Implementation::Reference => linear_reference(h, w, None),
                 }
             } else {
                 Ok(h.zeros_like()?)

@@ -30,11 +30,12 @@ use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::ops::sigmoid;
 use rand_chacha::ChaCha8Rng;
 
+use fused::Implementation;
+
 use crate::error::{Error, Result};
 use crate::gru_step::GruStep;
 use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
 use crate::parameters::Parameters;
-use crate::spec::Kernels;
 
 /// tanh(x) = 2σ(2x) − 1, same shape as `x`.
 pub(crate) fn tanh_via_sigmoid(x: &Tensor) -> Result<Tensor> {
@@ -169,15 +170,15 @@ impl GruCell {
         Ok((gi, gh))
     }
 
-    /// One step with the chosen implementation: [`GruCell::step`] for [`Kernels::Fused`],
-    /// [`GruCell::step_reference`] for [`Kernels::Reference`].
+    /// One step with the chosen implementation: [`GruCell::step`] for [`Implementation::Fused`],
+    /// [`GruCell::step_reference`] for [`Implementation::Reference`].
     ///
     /// # Errors
     /// As the chosen step.
-    pub fn step_with(&self, kernels: Kernels, x: &Tensor, h: &Tensor) -> Result<Tensor> {
+    pub fn step_with(&self, kernels: Implementation, x: &Tensor, h: &Tensor) -> Result<Tensor> {
         match kernels {
-            Kernels::Fused => self.step(x, h),
-            Kernels::Reference => self.step_reference(x, h),
+            Implementation::Fused => self.step(x, h),
+            Implementation::Reference => self.step_reference(x, h),
         }
     }
 

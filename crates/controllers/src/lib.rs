@@ -20,7 +20,7 @@
 //! (one buffer, gemm accumulating) instead of a product plus an add per step, and it is the only
 //! way to get the fused GRU step's weight gradients (a plain `Tensor::backward` through that op
 //! fails, naming [`backward`]). The
-//! readable composed-op versions stay beside them, selected by [`Kernels::Reference`], and
+//! readable composed-op versions stay beside them, selected by [`Implementation::Reference`], and
 //! `tests/fused_paths.rs` asserts both agree (values and gradients over a truncated 30-step
 //! rollout, parameters after 3 Adam updates). `examples/controller_timing.rs` times 100 steps
 //! forward + backward at B = 128; `examples/matmul_rate.rs` measures candle's matmul rate at these
@@ -57,6 +57,7 @@ pub use channel::{Channel, DelayLine};
 pub use controller::{Controller, StepOutput, TappedStepOutput, Taps};
 pub use deferred::backward;
 pub use error::{Error, Result};
+pub use fused::Implementation;
 pub use gru::GruCell;
 pub use lesion::{Lesion, UnknownLesion};
 pub use monolithic::Monolithic;
@@ -65,7 +66,7 @@ pub use noise::{
 };
 pub use parameters::Parameters;
 pub use spec::{
-    channel_lag_steps, Kernels, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN,
-    MUSCLES_PER_ARM, OUTPUT_BIAS_INIT, SENSORY_INPUTS,
+    channel_lag_steps, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN, MUSCLES_PER_ARM,
+    OUTPUT_BIAS_INIT, SENSORY_INPUTS,
 };
 pub use state::RecurrentState;

@@ -12,8 +12,9 @@ use crate::gru::GruCell;
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
-use crate::spec::{Kernels, ModelSpec, MONOLITHIC_HIDDEN};
+use crate::spec::{ModelSpec, MONOLITHIC_HIDDEN};
 use crate::state::RecurrentState;
+use fused::Implementation;
 
 /// One GRU (128) and a readout. Parameters, in order: `gru.weight_ih` (384, in),
 /// `gru.weight_hh` (384, 128), `gru.bias_ih` (384), `gru.bias_hh` (384), `readout.weight`
@@ -24,7 +25,7 @@ pub struct Monolithic {
     readout: ReadoutWeight,
     bias: ReadoutBias,
     params: Parameters,
-    kernels: Kernels,
+    kernels: Implementation,
     device: Device,
     dtype: DType,
 }
@@ -60,20 +61,20 @@ impl Monolithic {
             readout,
             bias,
             params,
-            kernels: Kernels::Fused,
+            kernels: Implementation::Fused,
             device: device.clone(),
             dtype,
         })
     }
 
     /// The same model (sharing its parameter `Var`s) running `kernels`.
-    pub fn with_kernels(mut self, kernels: Kernels) -> Self {
+    pub fn with_implementation(mut self, kernels: Implementation) -> Self {
         self.kernels = kernels;
         self
     }
 
     /// The implementation this model runs.
-    pub fn kernels(&self) -> Kernels {
+    pub fn implementation(&self) -> Implementation {
         self.kernels
     }
 }

@@ -12,7 +12,8 @@ use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
 use crate::pointwise_kernel::sigmoid_bias;
-use crate::spec::{Kernels, COMMANDS, OUTPUT_BIAS_INIT};
+use crate::spec::{COMMANDS, OUTPUT_BIAS_INIT};
+use fused::Implementation;
 
 /// One bias-free readout matrix W (12, H): the contribution v = W h of one hidden state.
 #[derive(Debug, Clone)]
@@ -44,10 +45,10 @@ impl ReadoutWeight {
     }
 
     /// v = h Wᵀ with the chosen implementation (the reference is the composed candle matmul).
-    pub fn contribution_with(&self, kernels: Kernels, h: &Tensor) -> Result<Tensor> {
+    pub fn contribution_with(&self, kernels: Implementation, h: &Tensor) -> Result<Tensor> {
         match kernels {
-            Kernels::Fused => self.contribution(h),
-            Kernels::Reference => linear_reference(h, &self.weight, None),
+            Implementation::Fused => self.contribution(h),
+            Implementation::Reference => linear_reference(h, &self.weight, None),
         }
     }
 }
@@ -87,10 +88,10 @@ impl ReadoutBias {
     }
 
     /// u = σ(v + b) with the chosen implementation.
-    pub fn command_with(&self, kernels: Kernels, v: &Tensor) -> Result<Tensor> {
+    pub fn command_with(&self, kernels: Implementation, v: &Tensor) -> Result<Tensor> {
         match kernels {
-            Kernels::Fused => self.command(v),
-            Kernels::Reference => self.command_reference(v),
+            Implementation::Fused => self.command(v),
+            Implementation::Reference => self.command_reference(v),
         }
     }
 }

@@ -25,22 +25,6 @@ pub fn channel_lag_steps(delay_steps: usize) -> usize {
     delay_steps.max(1)
 }
 
-/// Which implementation of a step's arithmetic a model runs. Both compute the same function
-/// (the tests assert values and gradients agree); [`Kernels::Fused`] is the default and the one
-/// training uses.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub enum Kernels {
-    /// Fused CPU custom ops with hand-written backwards: the whole GRU step
-    /// ([`crate::GruCell::step`], `gru_step.rs`), the affine maps of readouts and channel
-    /// (`linear.rs`), σ(v + b) and the motor-noise clip. Differentiate with [`crate::backward`]
-    /// (the GRU step's weight gradients exist only through it).
-    #[default]
-    Fused,
-    /// The readable composed candle ops: [`crate::GruCell::step_reference`] (per-gate matmuls,
-    /// `broadcast_add` biases, candle's tanh) and `x.matmul(&w.t())` readouts and channel maps.
-    Reference,
-}
-
 /// The three controller families of docs/protocol.md §2.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum ModelSpec {

@@ -1,5 +1,5 @@
-//! Issue 7's proof for the controller side: the fused kernels ([`Kernels::Fused`], what training
-//! runs) and the readable composed ops ([`Kernels::Reference`]) agree over a 30-step rollout with
+//! Issue 7's proof for the controller side: the fused kernels ([`Implementation::Fused`], what training
+//! runs) and the readable composed ops ([`Implementation::Reference`]) agree over a 30-step rollout with
 //! 10-step truncation, in the commands u(t) and in the gradients of a loss with respect to every
 //! parameter and every input x(t) (in training x depends on the plant, so its gradient matters),
 //! for every model; and on the parameters after 3 Adam updates. The fused side is differentiated
@@ -22,7 +22,7 @@ use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use common::*;
 use controllers::{
-    Bilateral, Controller, Kernels, Lesion, ModelSpec, Monolithic, COMMANDS, SENSORY_INPUTS,
+    Bilateral, Controller, Implementation, Lesion, ModelSpec, Monolithic, COMMANDS, SENSORY_INPUTS,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -38,24 +38,29 @@ const SPECS: [ModelSpec; 4] = [
 ];
 
 /// A model initialised from `seed` running `kernels`.
-fn model_with(spec: ModelSpec, seed: u64, dtype: DType, kernels: Kernels) -> Box<dyn Controller> {
+fn model_with(
+    spec: ModelSpec,
+    seed: u64,
+    dtype: DType,
+    kernels: Implementation,
+) -> Box<dyn Controller> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let dev = &Device::Cpu;
     match spec {
         ModelSpec::Monolithic => Box::new(
             Monolithic::new(SENSORY_INPUTS, &mut rng, dev, dtype)
                 .unwrap()
-                .with_kernels(kernels),
+                .with_implementation(kernels),
         ),
         ModelSpec::Bilateral => Box::new(
             Bilateral::new(None, SENSORY_INPUTS, &mut rng, dev, dtype)
                 .unwrap()
-                .with_kernels(kernels),
+                .with_implementation(kernels),
         ),
         ModelSpec::BilateralCc { delay_steps } => Box::new(
             Bilateral::new(Some(delay_steps), SENSORY_INPUTS, &mut rng, dev, dtype)
                 .unwrap()
-                .with_kernels(kernels),
+                .with_implementation(kernels),
         ),
     }
 }
@@ -69,7 +74,7 @@ fn twins(spec: ModelSpec, dtype: DType) -> (Box<dyn Controller>, Box<dyn Control
             let m = Monolithic::new(SENSORY_INPUTS, &mut rng, dev, dtype).unwrap();
             (
                 Box::new(m.clone()),
-                Box::new(m.with_kernels(Kernels::Reference)),
+                Box::new(m.with_implementation(Implementation::Reference)),
             )
         }
         ModelSpec::Bilateral | ModelSpec::BilateralCc { .. } => {
@@ -80,7 +85,7 @@ fn twins(spec: ModelSpec, dtype: DType) -> (Box<dyn Controller>, Box<dyn Control
             let m = Bilateral::new(delay, SENSORY_INPUTS, &mut rng, dev, dtype).unwrap();
             (
                 Box::new(m.clone()),
-                Box::new(m.with_kernels(Kernels::Reference)),
+                Box::new(m.with_implementation(Implementation::Reference)),
             )
         }
     };
@@ -189,8 +194,8 @@ fn fused_and_reference_agree_on_parameters_after_three_adam_updates() {
     for dtype in [DType::F64, DType::F32] {
         let tol = tolerance(dtype);
         for spec in SPECS {
-            let fused = model_with(spec, 23, dtype, Kernels::Fused);
-            let reference = model_with(spec, 23, dtype, Kernels::Reference);
+            let fused = model_with(spec, 23, dtype, Implementation::Fused);
+            let reference = model_with(spec, 23, dtype, Implementation::Reference);
             let adam = || ParamsAdamW {
                 lr: 1e-3,
                 weight_decay: 0.0,
@@ -221,7 +226,7 @@ fn fused_and_reference_agree_on_parameters_after_three_adam_updates() {
                 worst_max = worst_max.max(rel(a.as_tensor(), b.as_tensor()));
             }
             // The updates did move the parameters (the comparison is not of two initial states).
-            let init = model_with(spec, 23, dtype, Kernels::Fused);
+            let init = model_with(spec, 23, dtype, Implementation::Fused);
             let moved = fused
                 .parameters()
                 .iter()

@@ -12,7 +12,7 @@
 use std::time::Instant;
 
 use candle_core::{DType, Device, Tensor, Var};
-use plant::{Bimanual, StepPath};
+use plant::{Bimanual, Implementation};
 
 fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
@@ -38,7 +38,7 @@ fn timed<T>(f: impl FnOnce() -> T) -> (T, f64, f64) {
     (out, wall, cpu_s().unwrap_or(0.0) - c0)
 }
 
-fn time_path(path: StepPath) -> Result<(), Box<dyn std::error::Error>> {
+fn time_path(path: Implementation) -> Result<(), Box<dyn std::error::Error>> {
     let (batch, steps) = (128usize, 100usize);
     let dev = Device::Cpu;
     let zero = Tensor::zeros((batch, 2), DType::F32, &dev)?;
@@ -120,8 +120,8 @@ fn time_path(path: StepPath) -> Result<(), Box<dyn std::error::Error>> {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let which = std::env::args().nth(1);
     for (name, path) in [
-        ("fused", StepPath::Fused),
-        ("reference", StepPath::Reference),
+        ("fused", Implementation::Fused),
+        ("reference", Implementation::Reference),
     ] {
         if which.as_deref().is_none_or(|w| w == name) {
             time_path(path)?;

@@ -5,6 +5,8 @@ use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor, TensorId};
 
+use fused::Implementation;
+
 use crate::checks;
 use crate::error::Result;
 use crate::geometry::{self, Geometry, GeometryConstants};
@@ -37,19 +39,6 @@ impl ArmConstants {
             muscle: MuscleConstants::new(device, dtype)?,
         }))
     }
-}
-
-/// Which implementation steps the plant. Both compute the same step (tests assert values and
-/// gradients agree); the choice is made at reset and kept by every state derived from it.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default)]
-pub enum StepPath {
-    /// One custom op per step with a hand-derived backward (CPU, f32/f64; other devices and
-    /// dtypes fall back to [`StepPath::Reference`]). The default.
-    #[default]
-    Fused,
-    /// The readable composed tensor operations of [`crate::skeleton`], [`crate::geometry`] and
-    /// [`crate::muscle::contraction_reference`], on any device.
-    Reference,
 }
 
 /// The packed tensor of a fused step and the ids of the fields read back from it.
@@ -86,7 +75,7 @@ pub struct ArmState {
     hand_velocity_m_s: Option<Tensor>,
     /// The fused step's output this state was read from.
     packed: Option<Packed>,
-    path: StepPath,
+    path: Implementation,
     constants: Arc<ArmConstants>,
 }
 
@@ -128,7 +117,7 @@ impl ArmState {
     }
 
     /// The implementation that steps this state.
-    pub fn path(&self) -> StepPath {
+    pub fn path(&self) -> Implementation {
         self.path
     }
 
@@ -197,7 +186,7 @@ impl ArmState {
                 layout,
                 hand_world: (v.hand_world_m, v.hand_velocity_world_m_s),
             }),
-            path: StepPath::Fused,
+            path: Implementation::Fused,
             constants: constants.clone(),
         })
     }
@@ -213,7 +202,7 @@ impl ArmState {
 
     /// Whether this state can take the fused step (its path, device and dtype).
     fn fused(&self) -> bool {
-        self.path == StepPath::Fused
+        self.path == Implementation::Fused
             && self.device().is_cpu()
             && matches!(self.dtype(), DType::F32 | DType::F64)
     }
@@ -222,7 +211,7 @@ impl ArmState {
 /// Reset to the joint state `joint` (docs/protocol.md §1.4): the joint state as given (including a
 /// non-zero velocity), the geometry (and musculotendon velocity) from it, activation a_min and the
 /// muscle forces of that geometry. Builds the constants for the joint's dtype and device; the
-/// state takes the [`StepPath::Fused`] path.
+/// state takes the [`Implementation::Fused`] path.
 ///
 /// # Errors
 /// Candle errors.
@@ -236,10 +225,10 @@ pub fn reset(joint: &JointState) -> Result<ArmState> {
 /// # Errors
 /// [`crate::PlantError::DType`] if the joint state's dtype differs from the constants', candle errors.
 pub fn reset_with(constants: &Arc<ArmConstants>, joint: &JointState) -> Result<ArmState> {
-    reset_using(constants, joint, StepPath::Fused)
+    reset_using(constants, joint, Implementation::Fused)
 }
 
-/// [`reset_with`] on the step path `path`: [`StepPath::Reference`] also computes the reset
+/// [`reset_with`] on the step path `path`: [`Implementation::Reference`] also computes the reset
 /// forces with [`muscle::contraction_reference`], so that path is composed operations throughout.
 ///
 /// # Errors
@@ -247,7 +236,7 @@ pub fn reset_with(constants: &Arc<ArmConstants>, joint: &JointState) -> Result<A
 pub fn reset_using(
     constants: &Arc<ArmConstants>,
     joint: &JointState,
-    path: StepPath,
+    path: Implementation,
 ) -> Result<ArmState> {
     checks::dtype(
         "arm::reset",
@@ -257,12 +246,12 @@ pub fn reset_using(
     )?;
     let geometry = geometry::compute(&constants.geometry, joint)?;
     let muscle = match path {
-        StepPath::Fused => muscle::reset(
+        Implementation::Fused => muscle::reset(
             &constants.muscle,
             &geometry.mt_length_m,
             &geometry.mt_velocity_m_s,
         )?,
-        StepPath::Reference => muscle::reset_reference(
+        Implementation::Reference => muscle::reset_reference(
             &constants.muscle,
             &geometry.mt_length_m,
             &geometry.mt_velocity_m_s,
@@ -291,8 +280,8 @@ pub fn reset_using(
 /// 4. Euler step of the skeleton with joint limits;
 /// 5. geometry and hand position of the new joint state.
 ///
-/// On the state's [`StepPath`]: [`StepPath::Fused`] runs all five stages as one custom op
-/// (forward and hand-derived backward, see `step_fused`), [`StepPath::Reference`] as composed
+/// On the state's [`Implementation`]: [`Implementation::Fused`] runs all five stages as one custom op
+/// (forward and hand-derived backward, see `step_fused`), [`Implementation::Reference`] as composed
 /// tensor operations.
 ///
 /// # Errors

@@ -11,7 +11,9 @@ use std::sync::Arc;
 
 use candle_core::{DType, Device, Tensor};
 
-use crate::arm::{self, ArmConstants, ArmState, StepPath};
+use fused::Implementation;
+
+use crate::arm::{self, ArmConstants, ArmState};
 use crate::checks;
 use crate::error::{PlantError, Result};
 use crate::params::{
@@ -210,10 +212,10 @@ impl Bimanual {
     /// # Errors
     /// [`PlantError::Parameter`] if `batch` is 0, candle errors.
     pub fn reset(batch: usize, device: &Device, dtype: DType) -> Result<BimanualState> {
-        Self::reset_using(batch, device, dtype, StepPath::Fused)
+        Self::reset_using(batch, device, dtype, Implementation::Fused)
     }
 
-    /// [`Bimanual::reset`] on the step path `path` (the default is [`StepPath::Fused`]).
+    /// [`Bimanual::reset`] on the step path `path` (the default is [`Implementation::Fused`]).
     ///
     /// # Errors
     /// As [`Bimanual::reset`].
@@ -221,7 +223,7 @@ impl Bimanual {
         batch: usize,
         device: &Device,
         dtype: DType,
-        path: StepPath,
+        path: Implementation,
     ) -> Result<BimanualState> {
         Self::check_batch("Bimanual::reset", batch)?;
         let joint =
@@ -235,7 +237,7 @@ impl Bimanual {
     /// # Errors
     /// [`PlantError::Shape`] unless `joint` has 2B rows, [`PlantError::Parameter`] if `batch` is 0.
     pub fn reset_to(batch: usize, joint: &JointState) -> Result<BimanualState> {
-        Self::reset_to_using(batch, joint, StepPath::Fused)
+        Self::reset_to_using(batch, joint, Implementation::Fused)
     }
 
     /// [`Bimanual::reset_to`] on the step path `path`.
@@ -245,7 +247,7 @@ impl Bimanual {
     pub fn reset_to_using(
         batch: usize,
         joint: &JointState,
-        path: StepPath,
+        path: Implementation,
     ) -> Result<BimanualState> {
         const OP: &str = "Bimanual::reset_to";
         Self::check_batch(OP, batch)?;

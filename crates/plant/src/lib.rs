@@ -12,13 +12,13 @@
 //!
 //! Everything is dtype-generic (f32 by default, f64 in the gradient tests) and device-generic.
 //!
-//! Two step paths, chosen at reset ([`StepPath`], kept by every state derived from it):
-//! - [`StepPath::Fused`] (the default): on the CPU in f32/f64 the whole arm step (activation
+//! Two step paths, chosen at reset ([`Implementation`], kept by every state derived from it):
+//! - [`Implementation::Fused`] (the default): on the CPU in f32/f64 the whole arm step (activation
 //!   dynamics, muscle, skeleton with joint limits, geometry, hand) is one candle custom op with a
 //!   hand-derived backward, over all 2B rows (private modules: the op in `step_fused`, its loops
 //!   over rows in `step_rows`, the per-row arithmetic in `step_kernel`); the state's fields are views of its one output tensor. Other devices and
 //!   dtypes fall back to the reference.
-//! - [`StepPath::Reference`]: the readable composed tensor operations of [`skeleton`],
+//! - [`Implementation::Reference`]: the readable composed tensor operations of [`skeleton`],
 //!   [`geometry`] and [`muscle::contraction_reference`]. `tests/fused.rs` asserts that both
 //!   paths agree on every field and every input gradient over a 30-step rollout (f64 to 1e-10,
 //!   f32 to 1e-5, max-norm relative), the golden test runs both.
@@ -47,9 +47,10 @@ mod step_kernel;
 mod step_rows;
 pub mod task;
 
-pub use arm::{ArmConstants, ArmState, StepPath};
+pub use arm::{ArmConstants, ArmState};
 pub use bimanual::{start_hand_world_m, Bimanual, BimanualState, Side};
 pub use error::{PlantError, Result};
+pub use fused::Implementation;
 pub use geometry::Geometry;
 pub use muscle::MuscleState;
 pub use sensory::{Sensory, SensorySettings};

@@ -14,9 +14,9 @@
 //! every step appends s_{t+1} and drops the oldest, so the front is always s_{max(t−d, 0)}.
 //! Pushing is O(1): it builds the (B, ·) sensory tensors of the new state and moves no others.
 //!
-//! With [`StepPath::Fused`] (on the CPU, f32/f64) the per-step sampling and the assembly of x are
+//! With [`Implementation::Fused`] (on the CPU, f32/f64) the per-step sampling and the assembly of x are
 //! two ops with hand-written backwards (`sensory_kernel.rs`; 2 graph nodes per step instead of
-//! 12), and both queues hold each state's whole (B, 28) sample; with [`StepPath::Reference`] they
+//! 12), and both queues hold each state's whole (B, 28) sample; with [`Implementation::Reference`] they
 //! are the composed ops below. The values are bit-identical.
 
 use std::collections::VecDeque;
@@ -26,7 +26,6 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-use crate::arm::StepPath;
 use crate::bimanual::BimanualState;
 use crate::checks;
 use crate::error::{PlantError, Result};
@@ -35,6 +34,7 @@ use crate::params::{
     V_MAX_PER_L_CE_PER_S,
 };
 use crate::sensory_kernel;
+use fused::Implementation;
 
 /// Vision values per trial: [vision_L, vision_R].
 const VISION_SIZE: usize = 4;
@@ -93,7 +93,7 @@ pub struct Sensory {
     proprio_scale: Tensor,
     /// The same scale as host values, for the fused ops.
     proprio_scale_values: [f64; 2 * MUSCLES],
-    /// Whether the fused sensory ops run (the state's [`StepPath::Fused`] on the CPU in f32/f64):
+    /// Whether the fused sensory ops run (the state's [`Implementation::Fused`] on the CPU in f32/f64):
     /// then both queues hold the whole (B, 28) sample of each state (`sensory_kernel.rs`).
     fused: bool,
     /// d_vision + 1 tensors (B, 4), or (B, 28) samples when fused; front = oldest.
@@ -120,7 +120,7 @@ impl Sensory {
             initial.device(),
             initial.dtype(),
         )?;
-        let fused = initial.arms.path() == StepPath::Fused
+        let fused = initial.arms.path() == Implementation::Fused
             && initial.device().is_cpu()
             && matches!(initial.dtype(), DType::F32 | DType::F64);
         let mut s = Self {

@@ -1,5 +1,5 @@
 //! The sensory input's two per-step operations as candle ops with hand-written backwards, for
-//! [`crate::StepPath::Fused`] (`sensory.rs` keeps the composed ops as [`crate::StepPath::Reference`]).
+//! [`crate::Implementation::Fused`] (`sensory.rs` keeps the composed ops as [`crate::Implementation::Reference`]).
 //!
 //! - [`sample`]: one state's sensed values, (B, 28) per trial
 //!   `[hand_L (2), hand_R (2), len_L/l_opt (6), v_L/(v_max l_opt) (6), len_R/l_opt (6),

@@ -1,7 +1,7 @@
 //! The fused arm step: one candle custom op per plant step, CPU kernels over the rows in f32 and
 //! f64 (f64 arithmetic inside), with the hand-derived backward of `step_kernel`.
 //!
-//! The composed step ([`crate::StepPath::Reference`]) builds about 150 tensor operations per step
+//! The composed step ([`crate::Implementation::Reference`]) builds about 150 tensor operations per step
 //! and candle's backward walks each of them again; this op reads the state, the command and the
 //! loads once and writes every field of the new state in one (14, N, 6) tensor, and its backward
 //! is one pass over the rows. The fields of [`crate::ArmState`] and [`crate::BimanualState`] are

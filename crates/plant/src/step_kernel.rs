@@ -4,7 +4,7 @@
 //! operations: [`forward`] records every intermediate value in a [`Tape`], [`backward`] replays the
 //! chain rule through it by hand (reverse mode). The custom op of `step_fused` calls both over the
 //! rows of a batch. Formulas, branch conditions and gradient conventions at the kinks are those of
-//! the composed reference ([`crate::arm::step`] with [`crate::StepPath::Reference`]):
+//! the composed reference ([`crate::arm::step`] with [`crate::Implementation::Reference`]):
 //!
 //! - `clip(x, lo, hi)` passes the gradient where lo ≤ x ≤ hi (the reference's two selects);
 //! - τ = τ_act s where e > â (strict), else τ_deact / s;

@@ -1,4 +1,4 @@
-//! The fused step (`StepPath::Fused`) against the composed reference (`StepPath::Reference`) and
+//! The fused step (`Implementation::Fused`) against the composed reference (`Implementation::Reference`) and
 //! against central finite differences.
 //!
 //! A 30-step rollout of 4 trials (8 arm rows) that visits every non-smooth branch: excitations
@@ -14,7 +14,7 @@
 
 use candle_core::{DType, Device, Tensor, Var};
 use plant::params::{JOINT_MAX_RAD, MUSCLES};
-use plant::{Bimanual, BimanualState, JointState, StepPath};
+use plant::{Bimanual, BimanualState, Implementation, JointState};
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -173,7 +173,7 @@ struct Rollout {
 
 /// Runs the rollout on `path` from the given input tensors.
 fn rollout(
-    path: StepPath,
+    path: Implementation,
     angle: &Tensor,
     velocity: &Tensor,
     commands: &[Tensor],
@@ -250,7 +250,7 @@ impl Vars {
         }
     }
 
-    fn run(&self, path: StepPath) -> Rollout {
+    fn run(&self, path: Implementation) -> Rollout {
         let t = |v: &[Var]| -> Vec<Tensor> { v.iter().map(|v| v.as_tensor().clone()).collect() };
         rollout(
             path,
@@ -286,8 +286,8 @@ impl Vars {
 fn fused_matches_reference(dtype: DType, tol: f64) {
     let x = inputs();
     let vars = Vars::new(&x, dtype);
-    let fused = vars.run(StepPath::Fused);
-    let reference = vars.run(StepPath::Reference);
+    let fused = vars.run(Implementation::Fused);
+    let reference = vars.run(Implementation::Reference);
 
     // Branch coverage, read from the reference trajectory.
     let field = |r: &Rollout, k: usize| -> Vec<f64> {
@@ -396,8 +396,8 @@ fn fused_gradient_matches_finite_differences() {
     const H: f64 = 1e-6;
     let x = inputs();
     let vars = Vars::new(&x, DType::F64);
-    let w = weights(DType::F64, &vars.run(StepPath::Reference).states);
-    let grads = objective(&vars.run(StepPath::Fused), &w)
+    let w = weights(DType::F64, &vars.run(Implementation::Reference).states);
+    let grads = objective(&vars.run(Implementation::Fused), &w)
         .backward()
         .unwrap();
 
@@ -409,7 +409,7 @@ fn fused_gradient_matches_finite_differences() {
             v.iter().map(|c| tensor(c, dims, DType::F64)).collect()
         };
         let r = rollout(
-            StepPath::Fused,
+            Implementation::Fused,
             &tensor(&y.angle, (ROWS, 2), DType::F64),
             &tensor(&y.velocity, (ROWS, 2), DType::F64),
             &t(&y.commands, (BATCH, 2 * MUSCLES)),
@@ -520,7 +520,7 @@ fn arm_layout_matches_reference() {
                 .unwrap()
         })
         .collect();
-    let run = |path: StepPath| -> (Vec<Vec<f64>>, Tensor) {
+    let run = |path: Implementation| -> (Vec<Vec<f64>>, Tensor) {
         let c = ArmConstants::new(&dev, DType::F64).unwrap();
         let joint =
             JointState::new(angle.as_tensor().clone(), velocity.as_tensor().clone()).unwrap();
@@ -551,8 +551,8 @@ fn arm_layout_matches_reference() {
         }
         (values, loss)
     };
-    let (vf, lf) = run(StepPath::Fused);
-    let (vr, lr) = run(StepPath::Reference);
+    let (vf, lf) = run(Implementation::Fused);
+    let (vr, lr) = run(Implementation::Reference);
     for (a, b) in vf.iter().zip(&vr) {
         let (d, _) = rel_diff(a, b);
         assert!(d <= 1e-10, "arm layout values differ by {d:.3e}");
@@ -596,7 +596,8 @@ fn replaced_fields_and_detach() {
     // Replace the joint velocity of the fused state; the reference gets the same fields.
     let mut edited = fused.clone();
     edited.arms.joint.velocity_rad_s = (&fused.arms.joint.velocity_rad_s * 0.5).unwrap();
-    let reference_start = Bimanual::reset_to_using(BATCH, &joint, StepPath::Reference).unwrap();
+    let reference_start =
+        Bimanual::reset_to_using(BATCH, &joint, Implementation::Reference).unwrap();
     let mut reference = step(&reference_start, 0);
     reference.arms.joint = edited.arms.joint.clone();
     reference.arms.muscle = edited.arms.muscle.clone();

@@ -11,7 +11,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use candle_core::{DType, Device, Tensor};
-use plant::{arm, ArmConstants, ArmState, JointState, StepPath};
+use plant::{arm, ArmConstants, ArmState, Implementation, JointState};
 use serde::Deserialize;
 
 const TOLERANCE: f64 = 1e-4;
@@ -146,7 +146,7 @@ impl Mismatches {
 #[test]
 fn golden() {
     let mut cases = None;
-    for path in [StepPath::Fused, StepPath::Reference] {
+    for path in [Implementation::Fused, Implementation::Reference] {
         let checked = golden_on(path);
         assert!(cases.is_none_or(|c| c == checked));
         cases = Some(checked);
@@ -155,7 +155,7 @@ fn golden() {
 }
 
 /// Replays every case on `path`; returns the number of cases checked.
-fn golden_on(path: StepPath) -> usize {
+fn golden_on(path: Implementation) -> usize {
     let file_path = golden_path();
     let text = std::fs::read_to_string(&file_path)
         .unwrap_or_else(|e| panic!("cannot read golden file {}: {e}", file_path.display()));

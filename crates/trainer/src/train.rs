@@ -11,10 +11,10 @@ use analysis::metric::success;
 use analysis::schema::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use candle_core::{DType, Device, Tensor};
 use closed_loop::Trajectory;
-use controllers::{build_with, Controller, Kernels, SENSORY_INPUTS};
+use controllers::{build_with, Controller, Implementation, SENSORY_INPUTS};
 use experiment::{generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus};
 use plant::Task;
-use plant::{task, StepPath, TrialBatch};
+use plant::{task, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 use crate::checkpoint::{Checkpoint, CurvePoint, LossScales, Progress};
@@ -27,24 +27,6 @@ use crate::optim::{accumulate, clip_grad_norm, parameter_gradients, Adam};
 pub const RUNNING_SCALE_DECAY: f64 = 0.9;
 /// Reach trials per repetition of every target × side (8 × 2) in the validation set.
 pub const VALIDATION_REACH_GROUP: usize = 16;
-
-/// Which implementation of the plant step and the controller ops a run uses: the fused kernels
-/// (the default, what training runs) or the composed reference ops they are tested against.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub struct Implementation {
-    /// The plant's step.
-    pub plant: StepPath,
-    /// The controller's ops.
-    pub controller: Kernels,
-}
-
-impl Implementation {
-    /// The composed reference ops throughout.
-    pub const REFERENCE: Implementation = Implementation {
-        plant: StepPath::Reference,
-        controller: Kernels::Reference,
-    };
-}
 
 /// A live training run: the controller, its optimizer and generator, and the scalar progress.
 pub struct Trainer {
@@ -95,7 +77,7 @@ impl Trainer {
             &mut init_rng,
             device,
             dtype,
-            implementation.controller,
+            implementation,
         )?;
         let adam = Adam::new(controller.vars())?;
         let best = controller.parameters().snapshot()?;
@@ -283,7 +265,7 @@ impl Trainer {
             &trials,
             &settings,
             &mut self.rng,
-            self.implementation.plant,
+            self.implementation,
         )?;
         self.task_loss(kind, &trials, &trajectory)
     }
@@ -379,7 +361,7 @@ impl Trainer {
             &sets.reach,
             &settings,
             &mut reach_rng,
-            self.implementation.plant,
+            self.implementation,
         )?;
         let mut hold_rng = sets.hold_rng.clone();
         let hold = closed_loop::run_with_plant_path(
@@ -387,7 +369,7 @@ impl Trainer {
             &sets.hold,
             &settings,
             &mut hold_rng,
-            self.implementation.plant,
+            self.implementation,
         )?;
         let reach_loss = self.task_loss(LossKind::Reach, &sets.reach, &reach)?;
         let hold_loss = self.task_loss(LossKind::Hold, &sets.hold, &hold)?;

@@ -7,8 +7,9 @@
 //! sees).
 
 use candle_core::{DType, Device, Tensor};
+use controllers::Implementation;
 use experiment::{apply_override, parse_table, RunConfig};
-use trainer::train::{Implementation, Trainer};
+use trainer::train::Trainer;
 
 fn config(model: &str) -> RunConfig {
     let mut table = parse_table(&format!("model = \"{model}\""), "test").unwrap();
@@ -70,7 +71,7 @@ fn three_updates_fused_equal_reference() {
         let config = config(model);
         for (dtype, bound) in [(DType::F64, 1e-10), (DType::F32, 1e-5)] {
             let fused = parameters_after_updates(&config, dtype, Implementation::default());
-            let reference = parameters_after_updates(&config, dtype, Implementation::REFERENCE);
+            let reference = parameters_after_updates(&config, dtype, Implementation::Reference);
             let (worst, name) = worst_relative_difference(&fused, &reference);
             println!("{model} {dtype:?}: worst relative parameter difference {worst:.2e} ({name})");
             assert!(
