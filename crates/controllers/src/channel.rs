@@ -17,7 +17,9 @@ use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::lesion::Lesion;
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
-use crate::spec::Kernels;
+use fused::Implementation;
+
+use crate::spec::channel_lag_steps;
 
 /// A hemisphere's last ℓ hidden states, each (B, H): after step t it holds
 /// h(t − ℓ + 1) … h(t), oldest first, so [`DelayLine::newest`] is the GRU's own recurrent state
@@ -150,7 +152,7 @@ impl Channel {
         Ok(Self {
             right_to_left,
             left_to_right,
-            lag: delay_steps.max(1),
+            lag: channel_lag_steps(delay_steps),
         })
     }
 
@@ -160,22 +162,12 @@ impl Channel {
     }
 
     /// The messages of the coming step, each (B, H): (c_L, c_R) = (W_{R→L} h_R(t − ℓ),
-    /// W_{L→R} h_L(t − ℓ)) read from the oldest entries of the delay lines. A lesioned
-    /// hemisphere's outgoing message is zero.
-    pub fn messages(
+    /// W_{L→R} h_L(t − ℓ)) read from the oldest entries of the delay lines, with the chosen
+    /// implementation of the maps (fused affine op or the composed `h.matmul(&w.t())`). A
+    /// lesioned hemisphere's outgoing message is zero.
+    pub(crate) fn messages(
         &self,
-        left: &DelayLine,
-        right: &DelayLine,
-        lesion: Lesion,
-    ) -> Result<(Tensor, Tensor)> {
-        self.messages_with(Kernels::Fused, left, right, lesion)
-    }
-
-    /// As [`Channel::messages`] with the chosen implementation of the maps (fused affine op or
-    /// the composed `h.matmul(&w.t())`).
-    pub fn messages_with(
-        &self,
-        kernels: Kernels,
+        kernels: Implementation,
         left: &DelayLine,
         right: &DelayLine,
         lesion: Lesion,
@@ -184,8 +176,8 @@ impl Channel {
             let h = from.oldest();
             if active {
                 match kernels {
-                    Kernels::Fused => linear(h, w, None),
-                    Kernels::Reference => linear_reference(h, w, None),
+                    Implementation::Fused => linear(h, w, None),
+                    Implementation::Reference => linear_reference(h, w, None),
                 }
             } else {
                 Ok(h.zeros_like()?)

@@ -8,11 +8,12 @@ mod layout;
 mod report;
 mod rng;
 mod run_id;
+mod settings;
 mod sweep;
 
 pub use config::{
-    apply_override, key_names, load_table, parse_table, HoldForceSampling, LossNormalization,
-    ModelKind, RunConfig, Truncation, DEFAULT_DELAY_STEPS,
+    apply_override, key_names, load_table, parse_table, LossNormalization, RunConfig,
+    DEFAULT_DELAY_STEPS,
 };
 pub use error::ConfigError;
 pub use layout::{atomic_write, atomic_write_with, sync_dir, temporary_path, RunPaths, RunStatus};

@@ -17,7 +17,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use analysis::evaluate::{evaluate_run, EvaluationSettings};
+use analysis::evaluate::evaluate_run;
 use analysis::RunKey;
 use candle_core::{DType, Device};
 use experiment::{atomic_write, RunConfig, RunPaths, RunStatus};
@@ -29,7 +29,7 @@ use crate::error::TrainError;
 use crate::lock::RunLock;
 use crate::output;
 use crate::preemption;
-use crate::train::{force_sampling, sensory_settings, Trainer};
+use crate::train::Trainer;
 
 /// How one run is carried out.
 #[derive(Clone, Debug)]
@@ -85,9 +85,11 @@ fn note(options: &RunOptions, message: &str) {
 /// Trains and evaluates the run of `config` under `options.out` (see the module docs).
 ///
 /// # Errors
-/// A run directory holding another config, a locked directory, I/O, tensor and plant failures.
-/// Non-finite values during training are not errors: the run ends as `diverged`.
+/// A config out of range ([`RunConfig::check`], so one built in code is refused as its TOML
+/// would be), a run directory holding another config, a locked directory, I/O, tensor and plant
+/// failures. Non-finite values during training are not errors: the run ends as `diverged`.
 pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, TrainError> {
+    config.check()?;
     if options.out.exists() && !options.out.is_dir() {
         return Err(TrainError::OutIsAFile {
             out: options.out.clone(),
@@ -213,18 +215,10 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
     }
 
     trainer.load_best()?;
-    let settings = EvaluationSettings {
-        noise_k: config.noise_k,
-        sensory: sensory_settings(config),
-        reach_steps: config.reach_steps,
-        hold_steps: config.hold_steps,
-        force_sampling: force_sampling(config),
-        seed: config.seed,
-    };
     let evaluation = evaluate_run(
         trainer.controller(),
         &RunKey::from_config(config),
-        &settings,
+        &config.evaluation_settings(),
     )?;
     output::write_metrics(&paths, config, status, &evaluation)?;
     output::write_trajectories(&paths, &evaluation)?;

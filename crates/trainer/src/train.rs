@@ -8,16 +8,13 @@ use std::time::Instant;
 
 use analysis::evaluate::record_of;
 use analysis::metric::success;
-use analysis::record::Task;
-use analysis::rollout::{self, Gradients, LoopSettings, Trajectory, Truncate};
 use analysis::schema::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use candle_core::{DType, Device, Tensor};
-use controllers::{build_with, Controller, Kernels, Lesion, ModelSpec, SENSORY_INPUTS};
-use experiment::{
-    generator, HoldForceSampling, LossNormalization, ModelKind, RngState, RngStream, RunConfig,
-    RunStatus, Truncation,
-};
-use plant::{task, ForceSampling, SensorySettings, StepPath, TrialBatch};
+use closed_loop::Trajectory;
+use controllers::{build_with, Controller, Implementation, SENSORY_INPUTS};
+use experiment::{generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus};
+use plant::Task;
+use plant::{task, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 use crate::checkpoint::{Checkpoint, CurvePoint, LossScales, Progress};
@@ -30,54 +27,6 @@ use crate::optim::{accumulate, clip_grad_norm, parameter_gradients, Adam};
 pub const RUNNING_SCALE_DECAY: f64 = 0.9;
 /// Reach trials per repetition of every target × side (8 × 2) in the validation set.
 pub const VALIDATION_REACH_GROUP: usize = 16;
-
-/// The controller family of a config.
-pub fn model_spec(config: &RunConfig) -> ModelSpec {
-    match config.model {
-        ModelKind::Monolithic => ModelSpec::Monolithic,
-        ModelKind::Bilateral => ModelSpec::Bilateral,
-        ModelKind::BilateralCc => ModelSpec::BilateralCc {
-            delay_steps: config
-                .delay_steps
-                .unwrap_or(experiment::DEFAULT_DELAY_STEPS),
-        },
-    }
-}
-
-/// The sensory settings of a config.
-pub fn sensory_settings(config: &RunConfig) -> SensorySettings {
-    SensorySettings {
-        vision_delay_steps: config.vision_delay_steps,
-        proprio_delay_steps: config.proprio_delay_steps,
-        noise_std: config.sensory_noise_std,
-    }
-}
-
-/// The plant's force sampling of a config.
-pub fn force_sampling(config: &RunConfig) -> ForceSampling {
-    match config.hold_force_sampling {
-        HoldForceSampling::PerStep => ForceSampling::PerStep,
-        HoldForceSampling::PerTrial => ForceSampling::PerTrial,
-    }
-}
-
-/// Which implementation of the plant step and the controller ops a run uses: the fused kernels
-/// (the default, what training runs) or the composed reference ops they are tested against.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
-pub struct Implementation {
-    /// The plant's step.
-    pub plant: StepPath,
-    /// The controller's ops.
-    pub controller: Kernels,
-}
-
-impl Implementation {
-    /// The composed reference ops throughout.
-    pub const REFERENCE: Implementation = Implementation {
-        plant: StepPath::Reference,
-        controller: Kernels::Reference,
-    };
-}
 
 /// A live training run: the controller, its optimizer and generator, and the scalar progress.
 pub struct Trainer {
@@ -123,12 +72,12 @@ impl Trainer {
     ) -> Result<Self, TrainError> {
         let mut init_rng = generator(config.seed, RngStream::Init);
         let controller = build_with(
-            model_spec(config),
+            config.model,
             SENSORY_INPUTS,
             &mut init_rng,
             device,
             dtype,
-            implementation.controller,
+            implementation,
         )?;
         let adam = Adam::new(controller.vars())?;
         let best = controller.parameters().snapshot()?;
@@ -258,23 +207,6 @@ impl Trainer {
         Ok(self.controller.parameters().restore(&self.best)?)
     }
 
-    fn loop_settings(&self, gradients: Gradients) -> LoopSettings {
-        LoopSettings {
-            noise_k: self.config.noise_k,
-            sensory: sensory_settings(&self.config),
-            lesion: Lesion::None,
-            gradients,
-            record_details: false,
-        }
-    }
-
-    fn training_gradients(&self) -> Gradients {
-        Gradients::Truncated(match self.config.truncate {
-            Truncation::Controller => Truncate::Controller,
-            Truncation::All => Truncate::All,
-        })
-    }
-
     fn weights(&self) -> LossWeights {
         LossWeights {
             energy_lambda: self.config.energy_lambda,
@@ -317,7 +249,7 @@ impl Trainer {
                 batch,
                 self.config.hold_steps,
                 HOLD_FORCE_STD_N,
-                force_sampling(&self.config),
+                self.config.hold_force_sampling,
                 &self.device,
                 self.dtype,
             )?,
@@ -327,13 +259,13 @@ impl Trainer {
     /// One task batch forward with gradients; returns its loss.
     fn training_batch(&mut self, kind: LossKind) -> Result<TaskLoss, TrainError> {
         let trials = self.training_trials(kind)?;
-        let settings = self.loop_settings(self.training_gradients());
-        let trajectory = rollout::run_with_plant_path(
+        let settings = self.config.training_loop();
+        let trajectory = closed_loop::run_with_plant_path(
             self.controller.as_ref(),
             &trials,
             &settings,
             &mut self.rng,
-            self.implementation.plant,
+            self.implementation,
         )?;
         self.task_loss(kind, &trials, &trajectory)
     }
@@ -422,23 +354,22 @@ impl Trainer {
     /// Tensor and plant failures.
     pub fn validate(&mut self, wall_seconds: f64) -> Result<Validation, TrainError> {
         let sets = ValidationSet::build(&self.config, &self.device, self.dtype)?;
-        let mut settings = self.loop_settings(Gradients::None);
-        settings.record_details = true;
+        let settings = self.config.validation_loop();
         let mut reach_rng = generator(self.config.seed, RngStream::ValidationReach);
-        let reach = rollout::run_with_plant_path(
+        let reach = closed_loop::run_with_plant_path(
             self.controller.as_ref(),
             &sets.reach,
             &settings,
             &mut reach_rng,
-            self.implementation.plant,
+            self.implementation,
         )?;
         let mut hold_rng = sets.hold_rng.clone();
-        let hold = rollout::run_with_plant_path(
+        let hold = closed_loop::run_with_plant_path(
             self.controller.as_ref(),
             &sets.hold,
             &settings,
             &mut hold_rng,
-            self.implementation.plant,
+            self.implementation,
         )?;
         let reach_loss = self.task_loss(LossKind::Reach, &sets.reach, &reach)?;
         let hold_loss = self.task_loss(LossKind::Hold, &sets.hold, &hold)?;
@@ -537,7 +468,7 @@ impl ValidationSet {
             config.validation_trials,
             config.hold_steps,
             HOLD_FORCE_STD_N,
-            force_sampling(config),
+            config.hold_force_sampling,
             device,
             dtype,
         )?;

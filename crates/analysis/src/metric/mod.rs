@@ -16,7 +16,8 @@ pub mod kinematics;
 pub mod success;
 
 use crate::error::MetricError;
-use crate::record::{RolloutRecord, Task};
+use crate::record::RolloutRecord;
+use plant::Task;
 
 /// Reach success threshold on the final endpoint error ‖p(T) − target‖ (m) [paper,
 /// docs/protocol.md §5].
@@ -101,10 +102,12 @@ pub(crate) fn side_mean(
 #[cfg(test)]
 pub(crate) mod testutil {
     //! Hand-built records for the metric tests.
-    use crate::record::{RolloutRecord, Taps, Task, TrialLayout, COMMAND_DIM};
+    use crate::record::{RolloutRecord, TapRecord, TrialLayout};
+    use controllers::COMMANDS;
+    use plant::Task;
 
     /// A record with explicit per-trial layout and per-step data (index t·B + b).
-    pub struct Build {
+    pub struct RecordBuilder {
         pub task: Task,
         pub left_active: Vec<bool>,
         pub start: Vec<[f64; 2]>,
@@ -113,7 +116,7 @@ pub(crate) mod testutil {
         pub steps: usize,
     }
 
-    impl Build {
+    impl RecordBuilder {
         pub fn new(task: Task, left_active: Vec<bool>, steps: usize) -> Self {
             let b = left_active.len();
             Self {
@@ -144,24 +147,24 @@ pub(crate) mod testutil {
                 active_position_m: vec![[0.0; 2]; n],
                 rest_position_m: vec![[0.0; 2]; n],
                 active_velocity_m_s: vec![[0.0; 2]; n],
-                command: vec![[0.0; COMMAND_DIM]; n],
+                command: vec![[0.0; COMMANDS]; n],
                 taps: None,
             }
         }
 
-        /// As [`Build::zeros`] but with zero taps.
+        /// As [`RecordBuilder::zeros`] but with zero taps.
         pub fn zeros_with_taps(&self) -> RolloutRecord {
             let mut r = self.zeros();
             let n = r.command.len();
-            r.taps = Some(Taps {
-                left: vec![[0.0; COMMAND_DIM]; n],
-                right: vec![[0.0; COMMAND_DIM]; n],
+            r.taps = Some(TapRecord {
+                left: vec![[0.0; COMMANDS]; n],
+                right: vec![[0.0; COMMANDS]; n],
             });
             r
         }
     }
 
-    pub fn approx(a: f64, b: f64) {
+    pub fn assert_close(a: f64, b: f64) {
         assert!(
             (a - b).abs() <= 1e-12 * (1.0 + b.abs()),
             "{a} != {b} (diff {})",
@@ -184,7 +187,7 @@ mod tests {
             [0.004, 0.003],
             [0.006, 0.003],
         ];
-        testutil::approx(planar_variance(&s), 6e-6);
+        testutil::assert_close(planar_variance(&s), 6e-6);
     }
 
     #[test]

@@ -6,11 +6,14 @@ use std::fmt;
 
 use super::{ColumnKind, MetricSpec, ALL_DELAYS, POSITIVE_DELAYS};
 use crate::error::TableError;
-use crate::schema::{Condition, Lesion, MetricsRow, ModelKind, RunKey, RunStatus};
+use controllers::{Lesion, ModelSpec};
+use experiment::RunStatus;
+
+use crate::schema::{Condition, MetricsRow, RunKey};
 
 /// A matched setting (λ, k, seed) (docs/protocol.md §6), ordered by λ, then k, then seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Setting {
+pub struct MatchedSetting {
     /// Energy cost weight λ.
     pub energy_lambda: f64,
     /// Motor-noise gain k.
@@ -19,9 +22,9 @@ pub struct Setting {
     pub seed: u64,
 }
 
-impl Eq for Setting {}
+impl Eq for MatchedSetting {}
 
-impl Ord for Setting {
+impl Ord for MatchedSetting {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.energy_lambda
             .total_cmp(&other.energy_lambda)
@@ -30,13 +33,13 @@ impl Ord for Setting {
     }
 }
 
-impl PartialOrd for Setting {
+impl PartialOrd for MatchedSetting {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }
 }
 
-impl fmt::Display for Setting {
+impl fmt::Display for MatchedSetting {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         write!(
             f,
@@ -46,9 +49,9 @@ impl fmt::Display for Setting {
     }
 }
 
-impl Setting {
+impl MatchedSetting {
     /// The matched setting of a run.
-    pub fn of(key: &RunKey) -> Self {
+    pub fn of_run(key: &RunKey) -> Self {
         Self {
             energy_lambda: key.energy_lambda,
             noise_k: key.noise_k,
@@ -193,13 +196,18 @@ impl RunSet {
     /// Header lines: run census by model, diverged, missing, runs no table uses, and (for a
     /// table of a condition other than `id`) the runs without a (`condition`, `none`) row.
     pub(crate) fn census_notes(&self, condition: Condition) -> Vec<String> {
-        let count = |m: ModelKind| self.runs.values().filter(|r| r.key.model == m).count();
+        let count = |name: &str| {
+            self.runs
+                .values()
+                .filter(|r| r.key.model.name() == name)
+                .count()
+        };
         let mut notes = vec![format!(
             "runs: {} (bilateral_cc {}, bilateral {}, monolithic {})",
             self.runs.len(),
-            count(ModelKind::BilateralCc),
-            count(ModelKind::Bilateral),
-            count(ModelKind::Monolithic)
+            count("bilateral_cc"),
+            count("bilateral"),
+            count("monolithic")
         )];
         let listed = |what: &str, ids: &[&str]| {
             if ids.is_empty() {
@@ -267,8 +275,8 @@ impl RunSet {
             .runs
             .values()
             .filter(|r| {
-                r.key.model == ModelKind::BilateralCc
-                    && !r.key.delay_steps.is_some_and(|d| ALL_DELAYS.contains(&d))
+                matches!(r.key.model, ModelSpec::BilateralCc { delay_steps }
+                    if !ALL_DELAYS.contains(&delay_steps))
             })
             .map(|r| r.key.run_id.as_str())
             .collect();
@@ -296,33 +304,31 @@ impl RunSet {
         kind: ColumnKind,
         metrics: &[MetricSpec],
         condition: Condition,
-    ) -> Result<BTreeMap<Setting, Cell>, TableError> {
+    ) -> Result<BTreeMap<MatchedSetting, Cell>, TableError> {
         // Per setting: the (δ, row) of every member run.
-        let mut members: BTreeMap<Setting, Vec<(usize, &MetricsRow)>> = BTreeMap::new();
+        let mut members: BTreeMap<MatchedSetting, Vec<(usize, &MetricsRow)>> = BTreeMap::new();
         for entry in self.runs.values() {
             let Some(row) = entry.intact(condition) else {
                 continue;
             };
             let k = &entry.key;
-            let delay = k.delay_steps.unwrap_or(0);
+            let delay = k.model.delay_steps().unwrap_or(0);
             let belongs = match kind {
                 ColumnKind::CcPositiveDelay => {
-                    k.model == ModelKind::BilateralCc && POSITIVE_DELAYS.contains(&delay)
+                    k.model.delay_steps().is_some() && POSITIVE_DELAYS.contains(&delay)
                 }
-                ColumnKind::CcDelay(d) => {
-                    k.model == ModelKind::BilateralCc && k.delay_steps == Some(d)
-                }
-                ColumnKind::Bilateral => k.model == ModelKind::Bilateral,
-                ColumnKind::Monolithic => k.model == ModelKind::Monolithic,
+                ColumnKind::CcDelay(d) => k.model == ModelSpec::BilateralCc { delay_steps: d },
+                ColumnKind::Bilateral => k.model == ModelSpec::Bilateral,
+                ColumnKind::Monolithic => k.model == ModelSpec::Monolithic,
             };
             if !belongs {
                 continue;
             }
-            let cell = members.entry(Setting::of(k)).or_default();
+            let cell = members.entry(MatchedSetting::of_run(k)).or_default();
             if let Some((_, other)) = cell.iter().find(|(d, _)| *d == delay) {
                 return Err(TableError::DuplicateCell {
                     column: kind.label(),
-                    setting: Setting::of(k).to_string(),
+                    setting: MatchedSetting::of_run(k).to_string(),
                     first: other.key.run_id.clone(),
                     second: row.key.run_id.clone(),
                 });
