@@ -67,7 +67,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         state = out.state;
     }
     let json = serde_json::json!({
-        "model": config.model.to_string(),
+        "model": config.model.name(),
         "delay_steps": config.model.delay_steps(),
         "inputs": inputs,
         "commands": commands,
