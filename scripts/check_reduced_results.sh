@@ -35,17 +35,7 @@ cp "$report" "$TMP/committed-report.md"
 # The report is regenerated in place (its links are relative to where it lives); put it back.
 trap 'cp "$TMP/committed-report.md" "$report"; rm -rf "$TMP"' EXIT
 
-passed=0
-failed=0
-check() { # check NAME CONDITION-EXIT-CODE
-    if [ "$2" -eq 0 ]; then
-        echo "ok: $1"
-        passed=$((passed + 1))
-    else
-        echo "FAILED: $1"
-        failed=$((failed + 1))
-    fi
-}
+source scripts/lib/checks.sh
 
 # 1. The tables of each results directory: every file `analysis table` writes, and every committed
 # table file, must exist on both sides with the same bytes.
@@ -79,5 +69,4 @@ if [ -n "$command" ]; then
     check "it regenerates $report byte for byte" "$status"
 fi
 
-echo "check_reduced_results: $passed passed, $failed failed"
-[ "$failed" -eq 0 ]
+finish_checks check_reduced_results

@@ -12,7 +12,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
+mod common;
+use common::{TINY, TRAINER};
 
 /// Processes started together in one round.
 const PROCESSES: usize = 16;
@@ -22,22 +23,6 @@ const ROUNDS: usize = 20;
 const EXIT_BUSY: i32 = 4;
 /// How long one round may take before it is declared hung.
 const ROUND_TIMEOUT: Duration = Duration::from_secs(300);
-
-/// A tiny run (about a second): a few updates of a small batch of short trials.
-const TINY: &[&str] = &[
-    "--set",
-    "batch_size=8",
-    "--set",
-    "validation_trials=16",
-    "--set",
-    "max_updates=4",
-    "--set",
-    "validate_every=2",
-    "--set",
-    "reach_steps=30",
-    "--set",
-    "hold_steps=30",
-];
 
 /// The files of a finished run that identical runs write identically (curves and the checkpoint
 /// hold wall-clock seconds).

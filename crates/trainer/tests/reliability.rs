@@ -21,23 +21,8 @@ use std::time::{Duration, Instant};
 use analysis::schema::{read_parquet, CurveRow};
 use trainer::lock::RunLock;
 
-const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
-
-/// A tiny run (about a second).
-const TINY: &[&str] = &[
-    "--set",
-    "batch_size=8",
-    "--set",
-    "validation_trials=16",
-    "--set",
-    "max_updates=4",
-    "--set",
-    "validate_every=2",
-    "--set",
-    "reach_steps=30",
-    "--set",
-    "hold_steps=30",
-];
+mod common;
+use common::{Scratch, TINY, TRAINER};
 
 /// A run of several seconds, long enough to be signalled while it trains.
 const LONGER: &[&str] = &[
@@ -65,28 +50,6 @@ const REPRODUCIBLE: &[&str] = &[
     "config.toml",
     "status",
 ];
-
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Self {
-        let dir =
-            std::env::temp_dir().join(format!("trainer-reliability-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn config() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -163,7 +126,7 @@ fn unfinished_tiny_run(out: &Path) -> PathBuf {
 
 #[test]
 fn a_flipped_bit_in_the_checkpoint_is_refused_naming_the_file_and_the_way_out() {
-    let scratch = Scratch::new("flip");
+    let scratch = Scratch::new("reliability", "flip");
     let out = scratch.path("runs");
     let dir = unfinished_tiny_run(&out);
     let checkpoint = dir.join("checkpoint.safetensors");
@@ -191,7 +154,7 @@ fn a_flipped_bit_in_the_checkpoint_is_refused_naming_the_file_and_the_way_out() 
 
 #[test]
 fn a_checkpoint_without_checksum_is_refused_naming_the_file_and_the_way_out() {
-    let scratch = Scratch::new("old");
+    let scratch = Scratch::new("reliability", "old");
     let out = scratch.path("runs");
     let dir = unfinished_tiny_run(&out);
     let checkpoint = dir.join("checkpoint.safetensors");
@@ -210,7 +173,7 @@ fn a_checkpoint_without_checksum_is_refused_naming_the_file_and_the_way_out() {
 
 #[test]
 fn sigterm_mid_run_checkpoints_and_the_restart_equals_an_uninterrupted_run() {
-    let scratch = Scratch::new("sigterm");
+    let scratch = Scratch::new("reliability", "sigterm");
     let whole = scratch.path("whole");
     assert_ok(&train(&whole, LONGER, &[]));
 
@@ -272,7 +235,7 @@ fn sigterm_mid_run_checkpoints_and_the_restart_equals_an_uninterrupted_run() {
 
 #[test]
 fn a_final_status_without_metrics_is_evaluated_again() {
-    let scratch = Scratch::new("nometrics");
+    let scratch = Scratch::new("reliability", "nometrics");
     let out = scratch.path("runs");
     assert_ok(&train(&out, TINY, &[]));
     let dir = run_dir(&out);
@@ -289,7 +252,7 @@ fn a_final_status_without_metrics_is_evaluated_again() {
 
 #[test]
 fn a_vanished_checkpoint_is_reported_before_training_again() {
-    let scratch = Scratch::new("vanished");
+    let scratch = Scratch::new("reliability", "vanished");
     let out = scratch.path("runs");
     let dir = unfinished_tiny_run(&out);
     std::fs::remove_file(dir.join("checkpoint.safetensors")).unwrap();
@@ -305,7 +268,7 @@ fn a_vanished_checkpoint_is_reported_before_training_again() {
 
 #[test]
 fn force_removes_a_stale_extended_from() {
-    let scratch = Scratch::new("force");
+    let scratch = Scratch::new("reliability", "force");
     let out = scratch.path("runs");
     assert_ok(&train(&out, TINY, &[]));
     let dir = run_dir(&out);
@@ -365,7 +328,7 @@ fn run_ids(sweep: &Path) -> Vec<String> {
 
 #[test]
 fn a_run_busy_in_another_process_is_not_a_failure() {
-    let scratch = Scratch::new("busy");
+    let scratch = Scratch::new("reliability", "busy");
     let sweep = tiny_sweep(&scratch, "[0.0, 0.1]");
     let ids = run_ids(&sweep);
     let out = scratch.path("runs");
@@ -402,7 +365,7 @@ fn a_run_busy_in_another_process_is_not_a_failure() {
 
 #[test]
 fn out_naming_a_file_is_a_usage_error() {
-    let scratch = Scratch::new("outfile");
+    let scratch = Scratch::new("reliability", "outfile");
     let file = scratch.path("not-a-dir");
     std::fs::write(&file, "x").unwrap();
     let output = train(&file, TINY, &[]);
@@ -414,7 +377,7 @@ fn out_naming_a_file_is_a_usage_error() {
 
 #[test]
 fn safetensors_files_are_0644_like_the_other_results() {
-    let scratch = Scratch::new("mode");
+    let scratch = Scratch::new("reliability", "mode");
     let out = scratch.path("runs");
     assert_ok(&train(&out, TINY, &[]));
     let dir = run_dir(&out);

@@ -9,7 +9,8 @@ use std::time::{Duration, Instant};
 
 use analysis::schema::{read_parquet, CurveRow};
 
-const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
+mod common;
+use common::{TINY, TRAINER};
 
 fn configs() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -161,22 +162,6 @@ fn smoke_learns_and_a_killed_run_resumes_bit_for_bit() {
     let _ = std::fs::remove_dir_all(&whole);
     let _ = std::fs::remove_dir_all(&killed);
 }
-
-/// A tiny config: a few updates of a small batch of short trials.
-const TINY: &[&str] = &[
-    "--set",
-    "batch_size=8",
-    "--set",
-    "validation_trials=16",
-    "--set",
-    "max_updates=4",
-    "--set",
-    "validate_every=2",
-    "--set",
-    "reach_steps=30",
-    "--set",
-    "hold_steps=30",
-];
 
 fn tiny_run(out: &Path, seed: &str) -> PathBuf {
     let config = configs().join("bilateral.toml");

@@ -25,8 +25,8 @@ use std::time::{Duration, Instant};
 use analysis::schema::{read_parquet, CurveRow, MetricsRow};
 use experiment::{RunPaths, RunStatus};
 
-/// The binary under test (built by cargo for integration tests).
-const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
+mod common;
+use common::{Scratch, TRAINER};
 
 /// Updates per run in the interrupt test's sweep (`max_updates`). A tiny run trains ~200 updates
 /// a second on an idle core, and a worker notices its parent's death up to a second late, so the
@@ -42,29 +42,6 @@ const INTERRUPT_BY_UPDATE: u32 = 50;
 const PHASE_TIMEOUT: Duration = Duration::from_secs(180);
 /// How long workers may outlive their killed parent (they check for it every second).
 const ORPHAN_TIMEOUT: Duration = Duration::from_secs(10);
-
-/// A scratch folder under the system's temporary directory, removed when dropped.
-struct Scratch(PathBuf);
-
-impl Scratch {
-    fn new(name: &str) -> Self {
-        let dir =
-            std::env::temp_dir().join(format!("trainer-sweep-test-{name}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        Self(dir)
-    }
-
-    fn path(&self, name: &str) -> PathBuf {
-        self.0.join(name)
-    }
-}
-
-impl Drop for Scratch {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
 
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -250,7 +227,7 @@ fn subdirectories(dir: &Path) -> Vec<String> {
 
 #[test]
 fn index_runs_the_run_of_the_same_list_line() {
-    let scratch = Scratch::new("index");
+    let scratch = Scratch::new("sweep-test", "index");
     let sweep = scratch.path("tiny.toml");
     write_tiny_sweep(&sweep, 2, 1, "[0.0, 0.1]");
     let (lines, _) = list(&sweep);
@@ -375,7 +352,7 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 
 #[test]
 fn status_reports_what_a_start_would_do_and_writes_nothing() {
-    let scratch = Scratch::new("status");
+    let scratch = Scratch::new("sweep-test", "status");
     let sweep = scratch.path("tiny.toml");
     write_tiny_sweep(&sweep, 2, 1, "[0.0, 0.1]");
     let (lines, _) = list(&sweep);
@@ -515,7 +492,7 @@ fn assert_curves_agree(resumed: &[CurveRow], one_go: &[CurveRow], max_ulps: u64)
 
 #[test]
 fn interrupted_local_sweep_completes_every_run_exactly_once() {
-    let scratch = Scratch::new("interrupt");
+    let scratch = Scratch::new("sweep-test", "interrupt");
     let sweep = scratch.path("tiny.toml");
     write_tiny_sweep(
         &sweep,

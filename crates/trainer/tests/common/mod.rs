@@ -1,0 +1,51 @@
+//! Helpers shared by the trainer's integration tests (each test file includes this module and
+//! uses what it needs).
+#![allow(dead_code)]
+
+use std::path::PathBuf;
+
+/// The binary under test (built by cargo for integration tests).
+pub const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
+
+/// `--set` overrides of a tiny run (about a second): a few updates of a small batch of short
+/// trials.
+pub const TINY: &[&str] = &[
+    "--set",
+    "batch_size=8",
+    "--set",
+    "validation_trials=16",
+    "--set",
+    "max_updates=4",
+    "--set",
+    "validate_every=2",
+    "--set",
+    "reach_steps=30",
+    "--set",
+    "hold_steps=30",
+];
+
+/// A scratch folder under the system's temporary directory, named for the test file, the case and
+/// the process, removed when dropped.
+pub struct Scratch(pub PathBuf);
+
+impl Scratch {
+    /// A fresh, empty folder `trainer-{suite}-{name}-{pid}`.
+    pub fn new(suite: &str, name: &str) -> Self {
+        let dir =
+            std::env::temp_dir().join(format!("trainer-{suite}-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        Self(dir)
+    }
+
+    /// A path inside the folder.
+    pub fn path(&self, name: &str) -> PathBuf {
+        self.0.join(name)
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
+}
