@@ -22,7 +22,7 @@ use analysis::schema::{read_parquet, CurveRow};
 use trainer::lock::RunLock;
 
 mod common;
-use common::{Scratch, TINY, TRAINER};
+use common::{run_dir, Scratch, TINY, TRAINER};
 
 /// A run of several seconds, long enough to be signalled while it trains.
 const LONGER: &[&str] = &[
@@ -80,17 +80,6 @@ fn stderr(o: &Output) -> String {
 
 fn assert_ok(o: &Output) {
     assert!(o.status.success(), "{:?}: {}", o.status, stderr(o));
-}
-
-/// The one run directory under `out`.
-fn run_dir(out: &Path) -> PathBuf {
-    let dirs: Vec<PathBuf> = std::fs::read_dir(out)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_dir())
-        .collect();
-    assert_eq!(dirs.len(), 1, "{dirs:?}");
-    dirs.into_iter().next().unwrap()
 }
 
 fn assert_same_files(a: &Path, b: &Path) {

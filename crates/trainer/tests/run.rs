@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use analysis::schema::{read_parquet, CurveRow};
 
 mod common;
-use common::{TINY, TRAINER};
+use common::{run_dir, TINY, TRAINER};
 
 fn configs() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
@@ -28,17 +28,6 @@ fn trainer(args: &[&str]) -> Output {
         .env("RAYON_NUM_THREADS", "1")
         .output()
         .expect("trainer runs")
-}
-
-/// The single run directory under `out`.
-fn run_dir(out: &Path) -> PathBuf {
-    let dirs: Vec<PathBuf> = std::fs::read_dir(out)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.is_dir())
-        .collect();
-    assert_eq!(dirs.len(), 1, "{dirs:?}");
-    dirs.into_iter().next().unwrap()
 }
 
 fn curve(dir: &Path) -> Vec<CurveRow> {
