@@ -86,13 +86,7 @@ fn reduced_sweep_is_96_runs_of_six_variants() {
 
 #[test]
 fn converged_sweep_is_the_reduced_sweep_at_the_protocols_cap() {
-    let load = |name: &str| {
-        SweepSpec::load(&configs_dir().join(format!("sweeps/{name}.toml")))
-            .unwrap()
-            .runs()
-            .unwrap()
-    };
-    let (capped, converged) = (load("reduced"), load("reduced_5000"));
+    let (capped, converged) = (sweep_runs("reduced"), sweep_runs("reduced_5000"));
     assert_eq!(converged.len(), 96);
     assert!(converged
         .iter()
@@ -109,13 +103,7 @@ fn converged_sweep_is_the_reduced_sweep_at_the_protocols_cap() {
 
 #[test]
 fn sensitivity_sweep_changes_one_choice_per_run_from_a_converged_run() {
-    let load = |name: &str| {
-        SweepSpec::load(&configs_dir().join(format!("sweeps/{name}.toml")))
-            .unwrap()
-            .runs()
-            .unwrap()
-    };
-    let (converged, sensitivity) = (load("reduced_5000"), load("sensitivity"));
+    let (converged, sensitivity) = (sweep_runs("reduced_5000"), sweep_runs("sensitivity"));
     assert_eq!(sensitivity.len(), 36);
     let default = RunConfig::default();
     let mut per_choice = std::collections::BTreeMap::new();
@@ -159,4 +147,12 @@ fn sensitivity_sweep_changes_one_choice_per_run_from_a_converged_run() {
         per_choice.values().copied().collect::<Vec<_>>(),
         [12, 12, 12]
     );
+}
+
+/// The runs of the shipped sweep file `configs/sweeps/NAME.toml`.
+fn sweep_runs(name: &str) -> Vec<experiment::SweepRun> {
+    SweepSpec::load(&configs_dir().join(format!("sweeps/{name}.toml")))
+        .unwrap()
+        .runs()
+        .unwrap()
 }
