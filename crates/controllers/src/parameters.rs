@@ -145,12 +145,22 @@ impl Parameters {
     /// I/O errors.
     pub fn load_safetensors(&self, path: impl AsRef<Path>) -> Result<()> {
         let path = path.as_ref();
-        let shown = path.display().to_string();
         let device = match self.entries.first() {
             Some((_, v)) => v.device().clone(),
             None => return Ok(()),
         };
         let loaded = candle_core::safetensors::load(path, &device)?;
+        self.load_tensors(&loaded, &path.display().to_string())
+    }
+
+    /// Writes `loaded` (tensors by name, read from the file `shown`) into the variables in place,
+    /// under the rules of [`Parameters::load_safetensors`]: every parameter present with its exact
+    /// shape, no other tensor; nothing is written unless all of them fit.
+    ///
+    /// # Errors
+    /// [`Error::MissingTensor`], [`Error::UnexpectedTensor`], [`Error::ParameterShape`], candle
+    /// errors.
+    pub fn load_tensors(&self, loaded: &HashMap<String, Tensor>, shown: &str) -> Result<()> {
         let mut extra: Vec<&String> = loaded
             .keys()
             .filter(|k| self.get(k.as_str()).is_none())
@@ -158,14 +168,14 @@ impl Parameters {
         extra.sort();
         if let Some(name) = extra.first() {
             return Err(Error::UnexpectedTensor {
-                path: shown,
+                path: shown.to_string(),
                 name: name.to_string(),
             });
         }
         // Check everything before writing anything, so a bad file leaves the model untouched.
         for (name, var) in &self.entries {
             let value = loaded.get(name).ok_or_else(|| Error::MissingTensor {
-                path: shown.clone(),
+                path: shown.to_string(),
                 name: name.clone(),
             })?;
             check_shape(name, var, value)?;

@@ -75,6 +75,10 @@ pub enum TrainError {
     /// A sweep's run index past its end.
     #[error("run index {index} is out of range: the sweep has {total} runs (0..{})", total.saturating_sub(1))]
     IndexOutOfRange { index: usize, total: usize },
+    /// A directory that is not a finished run (no finished `status`, `config.toml` or
+    /// `best.safetensors`), given to an evaluation-only command.
+    #[error("{} is not a finished run (it needs config.toml, a finished status and best.safetensors)", dir.display())]
+    NotFinished { dir: PathBuf },
     /// An I/O failure, with the path.
     #[error("{path}")]
     Io {

@@ -5,6 +5,7 @@
 pub mod checkpoint;
 pub mod early_stopping;
 pub mod error;
+pub mod finished;
 pub mod integrity;
 pub mod lock;
 pub mod loss;
