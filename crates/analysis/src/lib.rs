@@ -6,12 +6,14 @@
 //! builds a run's [`MetricsRow`]s.
 //!
 //! - [`evaluate`]: the evaluation rollouts of a run, as records and trajectory rows.
+//! - [`channel`]: the channel analyses of a run with the channel (lesions, delay, link noise, probe).
 //! - [`record`]: the plain-data record of one evaluation rollout.
 //! - [`metric`]: one function per metric of §5.
 //! - [`schema`]: `metrics.parquet`, `curves.parquet`, `trajectories.parquet`; row assembly.
 //! - [`statistic`]: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
 //! - [`table`]: Table 1, the per-δ table and the CI/DDI table, as Markdown and Parquet.
 
+pub mod channel;
 pub mod commands;
 pub mod error;
 pub mod evaluate;

@@ -10,13 +10,18 @@
 //!
 //! - `settings.rs`: [`LoopSettings`] (one rollout), [`EvaluationSettings`] (a run's evaluation),
 //!   [`Truncation`], [`Gradients`]. `experiment` builds them from a run config, in one place.
-//! - `rollout.rs`: [`run`] and its record, [`Trajectory`] (with [`Details`] for evaluation) and
+//! - `link.rs`: [`LinkNoise`], noise on the channel's messages (the channel analyses).
+//! - `rollout.rs`: [`run`] (and [`run_on_noisy_link`]) and its record, [`Trajectory`] (with [`Details`] for evaluation) and
 //!   the hands by role, [`Roles`].
 
+mod link;
 mod rollout;
 mod settings;
 
-pub use rollout::{run, run_with_plant_path, Details, Roles, RolloutError, Trajectory};
+pub use link::LinkNoise;
+pub use rollout::{
+    run, run_on_noisy_link, run_with_plant_path, Details, Roles, RolloutError, Trajectory,
+};
 pub use settings::{EvaluationSettings, Gradients, LoopSettings, Truncation, CHUNK_STEPS};
 
 // The two crates this one joins define the widths of their interface independently (neither

@@ -11,6 +11,7 @@ use controllers::{apply_motor_noise, draw_motor_noise, Controller};
 use plant::{Bimanual, Implementation, Sensory, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
+use crate::link::LinkNoise;
 use crate::settings::{Gradients, LoopSettings, Truncation, CHUNK_STEPS};
 
 /// Why a closed-loop rollout failed.
@@ -25,6 +26,9 @@ pub enum RolloutError {
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
+    /// Link noise that cannot be used.
+    #[error("link noise: {0}")]
+    Link(String),
 }
 
 impl RolloutError {
@@ -64,6 +68,9 @@ pub struct Details {
     pub joint_angles_rad: Tensor,
     /// Contribution taps v_L, v_R (T, B, 12) each, on bilateral models.
     pub taps: Option<(Tensor, Tensor)>,
+    /// The messages read by the left and by the right hemisphere, c_L and c_R (T, B, W) each
+    /// (after lesions and link noise), on the model with the channel.
+    pub messages: Option<(Tensor, Tensor)>,
 }
 
 /// Runs `trials` through the closed loop of `controller` and the plant (its fused step).
@@ -80,6 +87,29 @@ pub fn run(
     run_with_plant_path(controller, trials, settings, rng, Implementation::Fused)
 }
 
+/// As [`run`], with `link` noise added to the channel's messages at every step (the link's own
+/// generator; `rng`'s draws are those of [`run`]).
+///
+/// # Errors
+/// As [`run`]; [`controllers::Error::NoChannel`] (as [`RolloutError::Controller`]) for a model
+/// without the channel, [`RolloutError::Link`] for noise of another width than the messages.
+pub fn run_on_noisy_link(
+    controller: &dyn Controller,
+    trials: &TrialBatch,
+    settings: &LoopSettings,
+    rng: &mut ChaCha8Rng,
+    link: &mut LinkNoise,
+) -> Result<Trajectory, RolloutError> {
+    rollout(
+        controller,
+        trials,
+        settings,
+        rng,
+        Implementation::Fused,
+        Some(link),
+    )
+}
+
 /// As [`run`], with the plant's step implementation chosen: [`Implementation::Fused`] (what training
 /// and evaluation use) or [`Implementation::Reference`] (the composed ops the fused step is tested
 /// against).
@@ -92,6 +122,17 @@ pub fn run_with_plant_path(
     settings: &LoopSettings,
     rng: &mut ChaCha8Rng,
     plant_path: Implementation,
+) -> Result<Trajectory, RolloutError> {
+    rollout(controller, trials, settings, rng, plant_path, None)
+}
+
+fn rollout(
+    controller: &dyn Controller,
+    trials: &TrialBatch,
+    settings: &LoopSettings,
+    rng: &mut ChaCha8Rng,
+    plant_path: Implementation,
+    mut link: Option<&mut LinkNoise>,
 ) -> Result<Trajectory, RolloutError> {
     let batch = trials.batch;
     let device = controller.device().clone();
@@ -108,6 +149,7 @@ pub fn run_with_plant_path(
     let mut velocities = Vec::new();
     let mut angles = Vec::new();
     let mut taps = Vec::new();
+    let mut messages = Vec::new();
     for t in 0..steps {
         if let Gradients::Truncated(mode) = settings.gradients {
             if t > 0 && t.is_multiple_of(CHUNK_STEPS) {
@@ -124,7 +166,13 @@ pub fn run_with_plant_path(
             &trials.context,
             rng,
         )?;
-        let out = controller.step(&x, &memory, settings.lesion)?;
+        let out = match link.as_deref_mut() {
+            None => controller.step(&x, &memory, settings.lesion)?,
+            Some(link) => {
+                let noise = link.draw(batch, &device, dtype)?;
+                controller.step_on_noisy_link(&x, &memory, settings.lesion, &noise)?
+            }
+        };
         let eps = draw_motor_noise(rng, batch, &device, dtype)?;
         let noisy = apply_motor_noise(&out.command, settings.noise_k, &eps)?;
         let (load_left, load_right) = trials.load_world_n(t);
@@ -148,6 +196,9 @@ pub fn run_with_plant_path(
                 let t = out.taps.expect("bilateral models return taps");
                 taps.push((t.left.detach(), t.right.detach()));
             }
+            if let Some(m) = out.messages {
+                messages.push((m.to_left.detach(), m.to_right.detach()));
+            }
         }
     }
     // (T, 2B, 2): one stack, then one narrow per hand, instead of two narrows per step.
@@ -164,6 +215,11 @@ pub fn run_with_plant_path(
                 Some(stack_pairs(taps)?)
             } else {
                 None
+            },
+            messages: if messages.is_empty() {
+                None
+            } else {
+                Some(stack_pairs(messages)?)
             },
         })
     } else {

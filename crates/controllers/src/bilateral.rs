@@ -11,7 +11,7 @@ use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
 use crate::channel::{Channel, DelayLine};
-use crate::controller::{Controller, StepOutput, Taps};
+use crate::controller::{Controller, Messages, StepOutput, Taps};
 use crate::error::check_dtype;
 use crate::error::{Error, Result};
 use crate::gru::{check_2d, GruCell};
@@ -122,6 +122,93 @@ impl Bilateral {
     pub fn gru_right(&self) -> &GruCell {
         &self.gru_right
     }
+
+    /// One step (see [`Controller::step`]) with optional link noise added to the messages.
+    fn step_on_link(
+        &self,
+        x: &Tensor,
+        state: &RecurrentState,
+        lesion: Lesion,
+        noise: Option<&Messages>,
+    ) -> Result<StepOutput> {
+        if self.channel.is_none() && (lesion.is_channel() || noise.is_some()) {
+            return Err(Error::NoChannel {
+                spec: self.spec,
+                what: match noise {
+                    Some(_) => "link noise".to_string(),
+                    None => format!("lesion `{lesion}`"),
+                },
+            });
+        }
+        let (left, right) = match state {
+            RecurrentState::Bilateral { left, right }
+                if left.lag() == self.lag() && right.lag() == self.lag() =>
+            {
+                (left, right)
+            }
+            other => {
+                return Err(Error::StateMismatch {
+                    spec: self.spec,
+                    state: other.describe(),
+                })
+            }
+        };
+        let batch = check_2d("Bilateral::step input x", x, self.inputs)?;
+        if state.batch_size() != batch {
+            return Err(Error::Shape {
+                op: "Bilateral::step recurrent state",
+                expected: format!("({batch}, {HEMISPHERE_HIDDEN})"),
+                got: left.newest().dims().to_vec(),
+            });
+        }
+        let k = self.kernels;
+        let (h_left, h_right, messages) = match &self.channel {
+            None => (
+                self.gru_left.step_with(k, x, left.newest())?,
+                self.gru_right.step_with(k, x, right.newest())?,
+                None,
+            ),
+            Some(channel) => {
+                let (to_left, to_right) = channel.messages(k, left, right, lesion, noise)?;
+                let x_left = Tensor::cat(&[x, &to_left], 1)?;
+                let x_right = Tensor::cat(&[x, &to_right], 1)?;
+                (
+                    self.gru_left.step_with(k, &x_left, left.newest())?,
+                    self.gru_right.step_with(k, &x_right, right.newest())?,
+                    Some(Messages { to_left, to_right }),
+                )
+            }
+        };
+        let zero = || Tensor::zeros((batch, COMMANDS), self.dtype, &self.device);
+        let v_left = if lesion.left_acts() {
+            self.readout_left.contribution_with(k, &h_left)?
+        } else {
+            zero()?
+        };
+        let v_right = if lesion.right_acts() {
+            self.readout_right.contribution_with(k, &h_right)?
+        } else {
+            zero()?
+        };
+        let v = match (lesion.left_acts(), lesion.right_acts()) {
+            (true, true) => (&v_left + &v_right)?,
+            (false, _) => v_right.clone(),
+            (true, false) => v_left.clone(),
+        };
+        let command = self.bias.command_with(self.kernels, &v)?;
+        Ok(StepOutput {
+            command,
+            state: RecurrentState::Bilateral {
+                left: left.pushed(h_left),
+                right: right.pushed(h_right),
+            },
+            taps: Some(Taps {
+                left: v_left,
+                right: v_right,
+            }),
+            messages,
+        })
+    }
 }
 
 impl Controller for Bilateral {
@@ -156,71 +243,17 @@ impl Controller for Bilateral {
     }
 
     fn step(&self, x: &Tensor, state: &RecurrentState, lesion: Lesion) -> Result<StepOutput> {
-        let (left, right) = match state {
-            RecurrentState::Bilateral { left, right }
-                if left.lag() == self.lag() && right.lag() == self.lag() =>
-            {
-                (left, right)
-            }
-            other => {
-                return Err(Error::StateMismatch {
-                    spec: self.spec,
-                    state: other.describe(),
-                })
-            }
-        };
-        let batch = check_2d("Bilateral::step input x", x, self.inputs)?;
-        if state.batch_size() != batch {
-            return Err(Error::Shape {
-                op: "Bilateral::step recurrent state",
-                expected: format!("({batch}, {HEMISPHERE_HIDDEN})"),
-                got: left.newest().dims().to_vec(),
-            });
-        }
-        let k = self.kernels;
-        let (h_left, h_right) = match &self.channel {
-            None => (
-                self.gru_left.step_with(k, x, left.newest())?,
-                self.gru_right.step_with(k, x, right.newest())?,
-            ),
-            Some(channel) => {
-                let (to_left, to_right) = channel.messages(k, left, right, lesion)?;
-                let x_left = Tensor::cat(&[x, &to_left], 1)?;
-                let x_right = Tensor::cat(&[x, &to_right], 1)?;
-                (
-                    self.gru_left.step_with(k, &x_left, left.newest())?,
-                    self.gru_right.step_with(k, &x_right, right.newest())?,
-                )
-            }
-        };
-        let zero = || Tensor::zeros((batch, COMMANDS), self.dtype, &self.device);
-        let v_left = if lesion.left_active() {
-            self.readout_left.contribution_with(k, &h_left)?
-        } else {
-            zero()?
-        };
-        let v_right = if lesion.right_active() {
-            self.readout_right.contribution_with(k, &h_right)?
-        } else {
-            zero()?
-        };
-        let v = match lesion {
-            Lesion::None => (&v_left + &v_right)?,
-            Lesion::Left => v_right.clone(),
-            Lesion::Right => v_left.clone(),
-        };
-        let command = self.bias.command_with(self.kernels, &v)?;
-        Ok(StepOutput {
-            command,
-            state: RecurrentState::Bilateral {
-                left: left.pushed(h_left),
-                right: right.pushed(h_right),
-            },
-            taps: Some(Taps {
-                left: v_left,
-                right: v_right,
-            }),
-        })
+        self.step_on_link(x, state, lesion, None)
+    }
+
+    fn step_on_noisy_link(
+        &self,
+        x: &Tensor,
+        state: &RecurrentState,
+        lesion: Lesion,
+        noise: &Messages,
+    ) -> Result<StepOutput> {
+        self.step_on_link(x, state, lesion, Some(noise))
     }
 
     fn parameters(&self) -> &Parameters {

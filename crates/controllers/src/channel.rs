@@ -12,6 +12,7 @@ use std::collections::VecDeque;
 use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
 
+use crate::controller::Messages;
 use crate::error::{Error, Result};
 use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::lesion::Lesion;
@@ -163,18 +164,20 @@ impl Channel {
 
     /// The messages of the coming step, each (B, H): (c_L, c_R) = (W_{R→L} h_R(t − ℓ),
     /// W_{L→R} h_L(t − ℓ)) read from the oldest entries of the delay lines, with the chosen
-    /// implementation of the maps (fused affine op or the composed `h.matmul(&w.t())`). A
-    /// lesioned hemisphere's outgoing message is zero.
+    /// implementation of the maps (fused affine op or the composed `h.matmul(&w.t())`). A message
+    /// whose direction `lesion` closes is zero; `noise` (c_L's, c_R's, each (B, H)), when given, is
+    /// added to each message after the lesion (a noisy link transmits noise even when silent).
     pub(crate) fn messages(
         &self,
         kernels: Implementation,
         left: &DelayLine,
         right: &DelayLine,
         lesion: Lesion,
+        noise: Option<&Messages>,
     ) -> Result<(Tensor, Tensor)> {
-        let send = |active: bool, from: &DelayLine, w: &Var| -> Result<Tensor> {
+        let send = |open: bool, from: &DelayLine, w: &Var| -> Result<Tensor> {
             let h = from.oldest();
-            if active {
+            if open {
                 match kernels {
                     Implementation::Fused => linear(h, w, None),
                     Implementation::Reference => linear_reference(h, w, None),
@@ -183,10 +186,28 @@ impl Channel {
                 Ok(h.zeros_like()?)
             }
         };
-        let to_left = send(lesion.right_active(), right, &self.right_to_left)?;
-        let to_right = send(lesion.left_active(), left, &self.left_to_right)?;
-        Ok((to_left, to_right))
+        let to_left = send(lesion.right_to_left_open(), right, &self.right_to_left)?;
+        let to_right = send(lesion.left_to_right_open(), left, &self.left_to_right)?;
+        match noise {
+            None => Ok((to_left, to_right)),
+            Some(n) => {
+                check_message("link noise to the left", &n.to_left, &to_left)?;
+                check_message("link noise to the right", &n.to_right, &to_right)?;
+                Ok(((to_left + &n.to_left)?, (to_right + &n.to_right)?))
+            }
+        }
     }
+}
+
+fn check_message(op: &'static str, noise: &Tensor, message: &Tensor) -> Result<()> {
+    if noise.dims() != message.dims() {
+        return Err(Error::Shape {
+            op,
+            expected: format!("{:?}", message.dims()),
+            got: noise.dims().to_vec(),
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -22,6 +22,17 @@ pub struct Taps {
     pub right: Tensor,
 }
 
+/// The messages of one step of the channel, each (B, H) in the GRUs' input units: c_L(t) received by
+/// the left hemisphere (from the right) and c_R(t) received by the right (from the left). Also the
+/// shape of link noise added to them ([`Controller::step_on_noisy_link`]).
+#[derive(Debug, Clone)]
+pub struct Messages {
+    /// c_L(t) (B, H), what the left hemisphere reads.
+    pub to_left: Tensor,
+    /// c_R(t) (B, H), what the right hemisphere reads.
+    pub to_right: Tensor,
+}
+
 /// The result of one controller step.
 #[derive(Debug, Clone)]
 pub struct StepOutput {
@@ -32,6 +43,9 @@ pub struct StepOutput {
     /// v_L, v_R for bilateral models; `None` for the monolithic model (use
     /// [`Controller::step_tapped`] to require them).
     pub taps: Option<Taps>,
+    /// The messages the hemispheres read at this step (after lesions and link noise), for the
+    /// model with the channel; `None` for the others.
+    pub messages: Option<Messages>,
 }
 
 /// The result of [`Controller::step_tapped`]: as [`StepOutput`] with the taps guaranteed.
@@ -76,6 +90,26 @@ pub trait Controller: Send + Sync + std::fmt::Debug {
     /// [`Error::StateMismatch`] for a state of another model or delay; [`Error::Shape`] for a
     /// wrong input width or batch; candle errors.
     fn step(&self, x: &Tensor, state: &RecurrentState, lesion: Lesion) -> Result<StepOutput>;
+
+    /// As [`Controller::step`], with `noise` added to the messages the hemispheres read (after
+    /// the lesion): the channel analyses' noisy link. Only the model with the channel has a link.
+    ///
+    /// # Errors
+    /// [`Error::NoChannel`] for the models without the channel; [`Error::Shape`] for noise of
+    /// another shape than the messages; the errors of [`Controller::step`].
+    fn step_on_noisy_link(
+        &self,
+        x: &Tensor,
+        state: &RecurrentState,
+        lesion: Lesion,
+        noise: &Messages,
+    ) -> Result<StepOutput> {
+        let _ = (x, state, lesion, noise);
+        Err(Error::NoChannel {
+            spec: self.spec(),
+            what: "link noise".to_string(),
+        })
+    }
 
     /// The named trainable parameters, in their fixed order (see [`Parameters`]).
     fn parameters(&self) -> &Parameters;

@@ -32,6 +32,15 @@ pub enum Error {
         lesion: Lesion,
     },
 
+    /// A channel analysis (a channel lesion, link noise) was asked of a model without the channel.
+    #[error("{what} is not defined for the {spec} model: it has no communication channel")]
+    NoChannel {
+        /// The model that was asked.
+        spec: ModelSpec,
+        /// What was asked (e.g. "lesion `channel_cut`", "link noise").
+        what: String,
+    },
+
     /// Contribution taps were requested from a model without hemispheres.
     #[error("contribution taps v_L, v_R requested from the {spec} model: it has no hemispheres")]
     TapsUnsupported {

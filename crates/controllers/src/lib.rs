@@ -54,7 +54,7 @@ mod test_support;
 pub use bilateral::Bilateral;
 pub use build::{build, build_with};
 pub use channel::{Channel, DelayLine};
-pub use controller::{Controller, StepOutput, TappedStepOutput, Taps};
+pub use controller::{Controller, Messages, StepOutput, TappedStepOutput, Taps};
 pub use deferred::backward;
 pub use error::{Error, Result};
 pub use fused::Implementation;

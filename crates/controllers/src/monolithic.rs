@@ -122,6 +122,7 @@ impl Controller for Monolithic {
             command,
             state: RecurrentState::Monolithic { hidden: h },
             taps: None,
+            messages: None,
         })
     }
 

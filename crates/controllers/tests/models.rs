@@ -158,10 +158,10 @@ fn models_match_the_independent_reference() {
             let ctrl = model(spec, 5, dtype);
             randomise_biases(ctrl.as_ref(), 6);
             let xs = inputs(7, 8, 3, dtype);
-            let lesions: &[Lesion] = if spec.is_bilateral() {
-                &Lesion::ALL
-            } else {
-                &[Lesion::None]
+            let lesions: &[Lesion] = match spec {
+                ModelSpec::BilateralCc { .. } => &Lesion::ALL,
+                ModelSpec::Bilateral => &Lesion::HEMISPHERE,
+                ModelSpec::Monolithic => &[Lesion::None],
             };
             for &lesion in lesions {
                 let got = rollout(ctrl.as_ref(), &xs, lesion);

@@ -27,6 +27,11 @@ pub enum RngStream {
     /// The evaluation hold rollouts' forces (standard normal, scaled by each condition's σ) and
     /// noise, shared by every condition and lesion.
     EvaluationHold = 5,
+    /// The channel analyses' link noise in reach rollouts (docs/channel.md): its own stream, so
+    /// the rollout's motor and sensory draws stay those of the noiseless evaluation.
+    LinkNoiseReach = 1000,
+    /// The channel analyses' link noise in hold rollouts.
+    LinkNoiseHold = 1001,
 }
 
 /// The generator of `stream` for a run seeded with `seed`, at its start.

@@ -179,7 +179,7 @@ pub fn assemble_rows(
 }
 
 /// The row's columns from its two rollouts (`ddi` left null; `ci` computed when `with_ci`).
-fn metrics_of(
+pub(crate) fn metrics_of(
     run: &RunInfo,
     condition: Condition,
     lesion: Lesion,

@@ -35,11 +35,14 @@ macro_rules! metrics_row {
         pub const METRICS_COLUMNS: &[&str] = &[$(stringify!($field)),*];
 
         impl MetricsRow {
-            fn metric_arrays(rows: &[Self]) -> Vec<ArrayRef> {
+            /// The metric columns of `rows`, in file order.
+            pub(crate) fn metric_arrays(rows: &[Self]) -> Vec<ArrayRef> {
                 vec![$( opt_f64_array(rows.iter().map(|r| r.$field)) ),*]
             }
 
-            fn from_columns(c: &Columns<'_>) -> Result<Vec<Self>, SchemaError> {
+            /// The rows of a batch holding the run key, `condition`, `lesion`, `status` and the
+            /// metric columns (other columns are ignored).
+            pub(crate) fn from_columns(c: &Columns<'_>) -> Result<Vec<Self>, SchemaError> {
                 let keys = c.run_keys()?;
                 let condition = c.parsed("condition", Condition::parse)?;
                 let lesion = c.parsed("lesion", |s| s.parse::<Lesion>().ok())?;

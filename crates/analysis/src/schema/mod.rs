@@ -23,12 +23,15 @@ pub(crate) fn column_access<'a>(
     Columns { batch, path }
 }
 
+mod channel;
 mod curves;
 mod io;
 mod metrics;
 mod trajectories;
 
+pub(crate) use assembly::metrics_of;
 pub use assembly::{assemble_rows, required_rollouts, EvaluationRecords, RunInfo};
+pub use channel::{ChannelAnalysis, ChannelRow, ProbeRow};
 pub use curves::CurveRow;
 pub use io::{
     find_files, read_parquet, read_parquet_under, write_parquet, ParquetSink, ParquetTable,
@@ -47,13 +50,14 @@ pub const HOLD_OOD_FORCE_STD_N: [f64; 3] = [1.5, 2.0, 4.0];
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
 
-/// The lesions evaluated for `model`, in row order: all three for bilateral models, `none` only
-/// for the monolithic one.
+/// The lesions a run's evaluation covers, in row order: the study's three
+/// ([`Lesion::HEMISPHERE`]) for bilateral models, `none` only for the monolithic one. (The channel
+/// lesions belong to the channel analyses, not to `metrics.parquet`.)
 pub fn lesions_for(model: ModelSpec) -> &'static [Lesion] {
     if model.is_bilateral() {
-        &Lesion::ALL
+        &Lesion::HEMISPHERE
     } else {
-        &Lesion::ALL[..1]
+        &Lesion::HEMISPHERE[..1]
     }
 }
 

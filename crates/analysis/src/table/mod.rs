@@ -26,7 +26,7 @@ mod runs;
 mod tests;
 
 pub use lambda::{table_lambda, LambdaCellRow, LambdaTable, LAMBDA_CELL_COLUMNS, LAMBDA_METRICS};
-pub use render::{TableCellRow, TABLE_CELL_COLUMNS};
+pub use render::{format_number, TableCellRow, TABLE_CELL_COLUMNS};
 pub use runs::{MatchedSetting, RunSet};
 
 use crate::error::TableError;

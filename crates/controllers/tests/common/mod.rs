@@ -220,10 +220,10 @@ pub fn reference_rollout(ctrl: &dyn Controller, xs: &[Tensor], lesion: Lesion) -
                         Some(l) => {
                             let mut c_l = matvec(&crl, 64, 64, &prev(&hist_r, l));
                             let mut c_r = matvec(&clr, 64, 64, &prev(&hist_l, l));
-                            if lesion == Lesion::Right {
+                            if !lesion.right_to_left_open() {
                                 c_l.iter_mut().for_each(|v| *v = 0.0);
                             }
-                            if lesion == Lesion::Left {
+                            if !lesion.left_to_right_open() {
                                 c_r.iter_mut().for_each(|v| *v = 0.0);
                             }
                             ([x[b].clone(), c_l].concat(), [x[b].clone(), c_r].concat())
@@ -233,10 +233,10 @@ pub fn reference_rollout(ctrl: &dyn Controller, xs: &[Tensor], lesion: Lesion) -
                     let hr = gr.step(&xr, &hr_prev);
                     let mut vl = matvec(&wl, 12, 64, &hl);
                     let mut vr = matvec(&wr, 12, 64, &hr);
-                    if lesion == Lesion::Left {
+                    if !lesion.left_acts() {
                         vl.iter_mut().for_each(|v| *v = 0.0);
                     }
-                    if lesion == Lesion::Right {
+                    if !lesion.right_acts() {
                         vr.iter_mut().for_each(|v| *v = 0.0);
                     }
                     for i in 0..12 {

@@ -1,0 +1,247 @@
+//! `channel.parquet` and `channel_probe.parquet`: the channel analyses of trained runs
+//! (docs/channel.md).
+//!
+//! `channel.parquet` has one row per run × analysis × setting (× condition for the lesions): the
+//! run-key columns, `analysis` (`lesion`, `delay`, `link_noise`), `setting` (the lesion's name, the
+//! evaluated delay δ' or the noise multiple, as text), `eval_delay_steps` (the channel lag's δ at
+//! inference: the run's own except in `delay` rows), `link_noise_multiple` (null except in
+//! `link_noise` rows), `link_rms_to_left` / `link_rms_to_right` (the mean over message elements of
+//! each element's RMS over the run's own id rollouts, null except in `link_noise` rows),
+//! `parameters_verified`, then the columns of `metrics.parquet` from `condition` on (so every metric
+//! is there, computed by the same code).
+//!
+//! `channel_probe.parquet` has one row per run × direction × quantity: the run-key columns,
+//! `direction` (`to_left`: the messages c_L the left hemisphere reads; `to_right`), `quantity`,
+//! `dims`, `train_samples`, `test_samples`, `r2` (held-out, variance-weighted over the quantity's
+//! dimensions), `parameters_verified`.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
+
+use super::column::{float64, int64, opt_f64_array, run_key_arrays, run_key_fields, utf8, Columns};
+use super::io::ParquetTable;
+use super::{MetricsRow, RunKey, METRICS_COLUMNS};
+use crate::error::SchemaError;
+
+/// Which channel analysis a row belongs to (column `analysis`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum ChannelAnalysis {
+    /// The channel lesions (and the intact model they are paired with), every condition.
+    Lesion,
+    /// The channel's lag set to another δ' at inference, `id` condition.
+    Delay,
+    /// Gaussian noise on every message element, `id` condition.
+    LinkNoise,
+}
+
+impl ChannelAnalysis {
+    /// All analyses, in row order.
+    pub const ALL: [ChannelAnalysis; 3] = [
+        ChannelAnalysis::Lesion,
+        ChannelAnalysis::Delay,
+        ChannelAnalysis::LinkNoise,
+    ];
+
+    /// The column value: `lesion`, `delay`, `link_noise`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            ChannelAnalysis::Lesion => "lesion",
+            ChannelAnalysis::Delay => "delay",
+            ChannelAnalysis::LinkNoise => "link_noise",
+        }
+    }
+
+    /// Parses a column value.
+    pub fn parse(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|a| a.as_str() == s)
+    }
+}
+
+/// One row of `channel.parquet` (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelRow {
+    /// The analysis.
+    pub analysis: ChannelAnalysis,
+    /// The setting within it, as text (`channel_cut`, `10`, `0.3`, …).
+    pub setting: String,
+    /// δ of the channel lag at inference (steps of 10 ms).
+    pub eval_delay_steps: u32,
+    /// Noise std as a multiple of each element's RMS (`link_noise` rows).
+    pub link_noise_multiple: Option<f64>,
+    /// Mean over elements of the per-element RMS of c_L over the id rollouts (`link_noise` rows).
+    pub link_rms_to_left: Option<f64>,
+    /// The same for c_R.
+    pub link_rms_to_right: Option<f64>,
+    /// Whether `best.safetensors` matched its checksum (`false`: it had none).
+    pub parameters_verified: bool,
+    /// The metrics of the setting: run key, condition, lesion, status and every metric.
+    pub metrics: MetricsRow,
+}
+
+const EXTRA_COLUMNS: usize = 7;
+
+impl ParquetTable for ChannelRow {
+    const FILE_NAME: &'static str = "channel.parquet";
+
+    fn schema() -> SchemaRef {
+        let mut fields = run_key_fields();
+        fields.push(utf8("analysis", false));
+        fields.push(utf8("setting", false));
+        fields.push(int64("eval_delay_steps", false));
+        fields.push(float64("link_noise_multiple", true));
+        fields.push(float64("link_rms_to_left", true));
+        fields.push(float64("link_rms_to_right", true));
+        fields.push(Field::new("parameters_verified", DataType::Boolean, false));
+        debug_assert_eq!(fields.len(), 6 + EXTRA_COLUMNS);
+        fields.push(utf8("condition", false));
+        fields.push(utf8("lesion", false));
+        fields.push(utf8("status", false));
+        fields.extend(METRICS_COLUMNS.iter().map(|n| float64(n, true)));
+        Arc::new(Schema::new(fields))
+    }
+
+    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
+        let mut cols = run_key_arrays(rows.iter().map(|r| &r.metrics.key));
+        let text = |f: &dyn Fn(&ChannelRow) -> &str| -> ArrayRef {
+            Arc::new(StringArray::from_iter_values(rows.iter().map(f)))
+        };
+        cols.push(text(&|r| r.analysis.as_str()));
+        cols.push(text(&|r| r.setting.as_str()));
+        cols.push(Arc::new(Int64Array::from_iter_values(
+            rows.iter().map(|r| i64::from(r.eval_delay_steps)),
+        )));
+        cols.push(opt_f64_array(rows.iter().map(|r| r.link_noise_multiple)));
+        cols.push(opt_f64_array(rows.iter().map(|r| r.link_rms_to_left)));
+        cols.push(opt_f64_array(rows.iter().map(|r| r.link_rms_to_right)));
+        cols.push(Arc::new(BooleanArray::from_iter(
+            rows.iter().map(|r| Some(r.parameters_verified)),
+        )));
+        cols.push(text(&|r| r.metrics.condition.as_str()));
+        cols.push(text(&|r| r.metrics.lesion.as_str()));
+        cols.push(text(&|r| r.metrics.status.as_str()));
+        let metrics: Vec<MetricsRow> = rows.iter().map(|r| r.metrics.clone()).collect();
+        cols.extend(MetricsRow::metric_arrays(&metrics));
+        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
+            op: "channel batch",
+            source,
+        })
+    }
+
+    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
+        let c = Columns { batch, path };
+        let metrics = MetricsRow::from_columns(&c)?;
+        let analysis = c.parsed("analysis", ChannelAnalysis::parse)?;
+        let setting = c.str("setting")?;
+        let delay = c.i64("eval_delay_steps")?;
+        let multiple = c.opt_f64("link_noise_multiple")?;
+        let rms_left = c.opt_f64("link_rms_to_left")?;
+        let rms_right = c.opt_f64("link_rms_to_right")?;
+        let verified = c.bool("parameters_verified")?;
+        Ok(metrics
+            .into_iter()
+            .enumerate()
+            .map(|(i, m)| ChannelRow {
+                analysis: analysis[i],
+                setting: setting[i].to_string(),
+                eval_delay_steps: delay[i] as u32,
+                link_noise_multiple: multiple[i],
+                link_rms_to_left: rms_left[i],
+                link_rms_to_right: rms_right[i],
+                parameters_verified: verified[i],
+                metrics: m,
+            })
+            .collect())
+    }
+}
+
+/// One row of `channel_probe.parquet` (see the module docs).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ProbeRow {
+    /// The run's identity columns.
+    pub key: RunKey,
+    /// `to_left` (regressed on c_L, what the left hemisphere reads) or `to_right`.
+    pub direction: String,
+    /// The quantity regressed (see docs/channel.md).
+    pub quantity: String,
+    /// Its dimensions.
+    pub dims: u32,
+    /// Samples (trial × step) the ridge was fitted on.
+    pub train_samples: u64,
+    /// Held-out samples R² is computed on.
+    pub test_samples: u64,
+    /// Held-out R², variance-weighted over the dimensions; null when the held-out variance is 0.
+    pub r2: Option<f64>,
+    /// Whether `best.safetensors` matched its checksum.
+    pub parameters_verified: bool,
+}
+
+impl ParquetTable for ProbeRow {
+    const FILE_NAME: &'static str = "channel_probe.parquet";
+
+    fn schema() -> SchemaRef {
+        let mut fields = run_key_fields();
+        fields.push(utf8("direction", false));
+        fields.push(utf8("quantity", false));
+        fields.push(int64("dims", false));
+        fields.push(int64("train_samples", false));
+        fields.push(int64("test_samples", false));
+        fields.push(float64("r2", true));
+        fields.push(Field::new("parameters_verified", DataType::Boolean, false));
+        Arc::new(Schema::new(fields))
+    }
+
+    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
+        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
+        cols.push(Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.direction.as_str()),
+        )));
+        cols.push(Arc::new(StringArray::from_iter_values(
+            rows.iter().map(|r| r.quantity.as_str()),
+        )));
+        let ints = |f: &dyn Fn(&ProbeRow) -> i64| -> ArrayRef {
+            Arc::new(Int64Array::from_iter_values(rows.iter().map(f)))
+        };
+        cols.push(ints(&|r| i64::from(r.dims)));
+        cols.push(ints(&|r| r.train_samples as i64));
+        cols.push(ints(&|r| r.test_samples as i64));
+        cols.push(Arc::new(Float64Array::from_iter(
+            rows.iter().map(|r| r.r2.filter(|x| x.is_finite())),
+        )));
+        cols.push(Arc::new(BooleanArray::from_iter(
+            rows.iter().map(|r| Some(r.parameters_verified)),
+        )));
+        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
+            op: "channel probe batch",
+            source,
+        })
+    }
+
+    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
+        let c = Columns { batch, path };
+        let keys = c.run_keys()?;
+        let direction = c.str("direction")?;
+        let quantity = c.str("quantity")?;
+        let dims = c.i64("dims")?;
+        let train = c.i64("train_samples")?;
+        let test = c.i64("test_samples")?;
+        let r2 = c.opt_f64("r2")?;
+        let verified = c.bool("parameters_verified")?;
+        Ok(keys
+            .into_iter()
+            .enumerate()
+            .map(|(i, key)| ProbeRow {
+                key,
+                direction: direction[i].to_string(),
+                quantity: quantity[i].to_string(),
+                dims: dims[i] as u32,
+                train_samples: train[i] as u64,
+                test_samples: test[i] as u64,
+                r2: r2[i],
+                parameters_verified: verified[i],
+            })
+            .collect())
+    }
+}
