@@ -3,14 +3,16 @@
 //! [`RolloutRecord`]s, and a few trials kept as [`TrajectoryRow`]s for figures.
 //!
 //! Common random numbers: every reach rollout (each condition, each lesion) starts from the same
-//! state of the run's `EvaluationReach` stream, and every hold rollout from the same state of its
-//! `EvaluationHold` stream, whose first draws are the standard-normal forces (scaled by each
+//! state of the run's evaluation reach stream, and every hold rollout from the same state of its
+//! evaluation hold stream, whose first draws are the standard-normal forces (scaled by each
 //! condition's σ) and the rest the noise. Batch and length are the same in each task, so all
-//! rollouts of a task see identical draws, and the draws depend only on the run's `seed`.
+//! rollouts of a task see identical draws, and the draws depend only on the run's `seed` and the
+//! settings' `draw`: draw 0 (the protocol's, `metrics.parquet`) uses the streams `EvaluationReach`
+//! and `EvaluationHold`, draw e ≥ 1 a pair of its own ([`experiment::evaluation_streams`]).
 
 use candle_core::{DType, Device, Tensor};
 use controllers::{Controller, Lesion};
-use experiment::{generator, RngStream};
+use experiment::evaluation_generators;
 use plant::bimanual::Side;
 use plant::params::L1_M;
 use plant::{task, TrialBatch};
@@ -51,7 +53,8 @@ pub struct Evaluation {
 }
 
 /// The evaluation trial set of `task` under `condition`, and the generator positioned after the
-/// set's own draws (its noise continues from there).
+/// set's own draws (its noise continues from there): the reach or hold generator of
+/// (`settings.seed`, `settings.draw`) ([`experiment::evaluation_generators`]).
 ///
 /// # Errors
 /// Plant parameter errors.
@@ -62,6 +65,7 @@ pub fn evaluation_trials(
     device: &Device,
     dtype: DType,
 ) -> Result<(TrialBatch, rand_chacha::ChaCha8Rng), EvaluationError> {
+    let (reach_rng, mut hold_rng) = evaluation_generators(settings.seed, settings.draw);
     Ok(match task {
         Task::Reach => {
             let radius = condition
@@ -74,15 +78,14 @@ pub fn evaluation_trials(
                 device,
                 dtype,
             )?;
-            (trials, generator(settings.seed, RngStream::EvaluationReach))
+            (trials, reach_rng)
         }
         Task::Hold => {
             let sigma = condition
                 .hold_force_std_n()
                 .expect("conditions with a hold rollout have a force std");
-            let mut rng = generator(settings.seed, RngStream::EvaluationHold);
             let trials = task::hold(
-                &mut rng,
+                &mut hold_rng,
                 HOLD_TRIALS,
                 settings.hold_steps,
                 sigma,
@@ -90,7 +93,7 @@ pub fn evaluation_trials(
                 device,
                 dtype,
             )?;
-            (trials, rng)
+            (trials, hold_rng)
         }
     })
 }
@@ -276,6 +279,7 @@ fn trajectory_rows(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::schema::HOLD_FORCE_STD_N;
     use plant::{ForceSampling, SensorySettings};
     use rand::Rng;
 
@@ -287,7 +291,82 @@ mod tests {
             hold_steps: 20,
             force_sampling: ForceSampling::PerStep,
             seed,
+            draw: 0,
         }
+    }
+
+    /// The evaluation settings of a run of `model` with λ `lambda` and k `noise_k`, seed 3, under
+    /// draw `draw`.
+    fn run_settings(model: &str, lambda: f64, noise_k: f64, draw: u32) -> EvaluationSettings {
+        let text = format!(
+            "model = \"{model}\"\nseed = 3\nenergy_lambda = {lambda}\nnoise_k = {noise_k}\n\
+             reach_steps = 20\nhold_steps = 20\n"
+        );
+        let table = experiment::parse_table(&text, "test").unwrap();
+        let config = experiment::RunConfig::from_table(&table, "test").unwrap();
+        EvaluationSettings {
+            draw,
+            ..config.evaluation_settings()
+        }
+    }
+
+    /// Every force of a hold set, (step, trial) order.
+    fn forces(trials: &TrialBatch) -> Vec<[f64; 2]> {
+        (0..trials.steps)
+            .flat_map(|t| (0..trials.batch).map(move |b| (t, b)))
+            .map(|(t, b)| trials.active_force_world_n(t, b))
+            .collect()
+    }
+
+    /// The hold set and the next reach and hold noise numbers of `settings` (condition `id`).
+    fn draw_of(settings: &EvaluationSettings) -> (Vec<[f64; 2]>, u64, u64) {
+        let (device, dtype) = (Device::Cpu, DType::F64);
+        let (hold, mut hold_rng) =
+            evaluation_trials(Task::Hold, Condition::Id, settings, &device, dtype).unwrap();
+        let (_, mut reach_rng) =
+            evaluation_trials(Task::Reach, Condition::Id, settings, &device, dtype).unwrap();
+        (forces(&hold), reach_rng.next_u64(), hold_rng.next_u64())
+    }
+
+    /// Extra evaluation draws (`draw` ≥ 1) keep common random numbers across the runs of a seed:
+    /// two runs of one seed with other λ, k and model meet the same forces and noise in draw 1;
+    /// another draw meets others; draw 0 is exactly the protocol's streams 4 and 5.
+    #[test]
+    fn runs_of_one_seed_share_every_draw_and_draw_zero_is_the_protocols() {
+        let a = run_settings("bilateral_cc", 1e-3, 0.1, 1);
+        let b = run_settings("monolithic", 1e-2, 0.2, 1);
+        assert_ne!(a, b, "the two runs' settings should differ (k)");
+        let (draw1_a, draw1_b) = (draw_of(&a), draw_of(&b));
+        assert_eq!(draw1_a, draw1_b, "runs of one seed must share draw 1");
+        let draw2 = draw_of(&EvaluationSettings { draw: 2, ..a });
+        let draw0 = draw_of(&EvaluationSettings { draw: 0, ..a });
+        for (name, other) in [("draw 2", &draw2), ("draw 0", &draw0)] {
+            assert_ne!(draw1_a.0, other.0, "{name} repeated draw 1's forces");
+            assert_ne!(draw1_a.1, other.1, "{name} repeated draw 1's reach noise");
+            assert_ne!(draw1_a.2, other.2, "{name} repeated draw 1's hold noise");
+        }
+        // Draw 0 is the protocol's draw: the streams EvaluationReach (4) and EvaluationHold (5).
+        let (device, dtype) = (Device::Cpu, DType::F64);
+        let mut old_hold = experiment::generator(3, experiment::RngStream::EvaluationHold);
+        let protocol_hold = task::hold(
+            &mut old_hold,
+            HOLD_TRIALS,
+            a.hold_steps,
+            HOLD_FORCE_STD_N,
+            a.force_sampling,
+            &device,
+            dtype,
+        )
+        .unwrap();
+        let mut old_reach = experiment::generator(3, experiment::RngStream::EvaluationReach);
+        assert_eq!(
+            draw0,
+            (
+                forces(&protocol_hold),
+                old_reach.next_u64(),
+                old_hold.next_u64()
+            )
+        );
     }
 
     /// Common random numbers (docs/protocol.md §5): every hold condition sees the same

@@ -79,8 +79,8 @@ impl LoopSettings {
 }
 
 /// What a run's evaluation needs from its config (docs/protocol.md §5): the closed loop's noise
-/// and senses, the trial lengths, how hold forces are drawn, and the seed of the evaluation
-/// draws.
+/// and senses, the trial lengths, how hold forces are drawn, and the seed and draw index of the
+/// evaluation's random streams.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EvaluationSettings {
     /// Motor noise gain k (the run's).
@@ -93,8 +93,14 @@ pub struct EvaluationSettings {
     pub hold_steps: usize,
     /// How hold forces are drawn (the run's).
     pub force_sampling: ForceSampling,
-    /// The seed of the evaluation streams (the run's; the only source of the evaluation draws).
+    /// The seed of the evaluation streams (the run's; with `draw`, the only source of the
+    /// evaluation's trials and noise).
     pub seed: u64,
+    /// Which evaluation draw (docs/protocol.md §5): 0 is the protocol's own (the streams
+    /// `EvaluationReach` and `EvaluationHold`, what `metrics.parquet` holds); e ≥ 1 an extra draw
+    /// of other trials and noise from its own pair of streams, which depends on (seed, e) only
+    /// (the mapping: `experiment::evaluation_streams`).
+    pub draw: u32,
 }
 
 impl EvaluationSettings {

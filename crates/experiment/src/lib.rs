@@ -18,6 +18,9 @@ pub use config::{
 pub use error::ConfigError;
 pub use layout::{atomic_write, atomic_write_with, sync_dir, temporary_path, RunPaths, RunStatus};
 pub use report::error_chain;
-pub use rng::{generator, RngState, RngStream};
+pub use rng::{
+    evaluation_generators, evaluation_streams, generator, RngState, RngStream,
+    EVALUATION_DRAW_STREAM_BASE,
+};
 pub use run_id::fnv1a_64;
 pub use sweep::{SweepRun, SweepSpec};

@@ -31,9 +31,51 @@ pub enum RngStream {
 
 /// The generator of `stream` for a run seeded with `seed`, at its start.
 pub fn generator(seed: u64, stream: RngStream) -> ChaCha8Rng {
+    generator_on(seed, stream as u64)
+}
+
+/// The generator of ChaCha stream number `stream` for a run seeded with `seed`, at its start.
+fn generator_on(seed: u64, stream: u64) -> ChaCha8Rng {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    rng.set_stream(stream as u64);
+    rng.set_stream(stream);
     rng
+}
+
+/// The first ChaCha stream number of the extra evaluation draws (2³²): far above the
+/// [`RngStream`] purposes (0–5), so that a purpose added later cannot meet a draw's stream.
+pub const EVALUATION_DRAW_STREAM_BASE: u64 = 1 << 32;
+
+/// The ChaCha stream numbers `(reach, hold)` of evaluation draw `draw` (docs/protocol.md §5), the
+/// one place the mapping is defined.
+///
+/// - Draw 0 is the protocol's own evaluation: [`RngStream::EvaluationReach`] (4) and
+///   [`RngStream::EvaluationHold`] (5), so every `metrics.parquet` is that draw.
+/// - Draw e ≥ 1 (the re-evaluations of `trainer evaluate --draws E`) is the pair
+///   `(BASE + 2(e − 1), BASE + 2(e − 1) + 1)` with `BASE` = [`EVALUATION_DRAW_STREAM_BASE`] = 2³².
+///
+/// The map is injective: no two draws share a stream and no draw e ≥ 1 meets streams 0–5 (its
+/// streams lie in [2³², 2³³)). The streams depend on the draw only, and the generators on
+/// (seed, draw) only, so all runs of one seed (any model, λ, k, δ) meet the same trials and noise
+/// in every draw (common random numbers).
+pub fn evaluation_streams(draw: u32) -> (u64, u64) {
+    match draw {
+        0 => (
+            RngStream::EvaluationReach as u64,
+            RngStream::EvaluationHold as u64,
+        ),
+        e => {
+            let reach = EVALUATION_DRAW_STREAM_BASE + 2 * (u64::from(e) - 1);
+            (reach, reach + 1)
+        }
+    }
+}
+
+/// The evaluation generators `(reach, hold)` of draw `draw` for a run seeded with `seed`, at their
+/// start (streams of [`evaluation_streams`]). Draw 0 equals
+/// `(generator(seed, RngStream::EvaluationReach), generator(seed, RngStream::EvaluationHold))`.
+pub fn evaluation_generators(seed: u64, draw: u32) -> (ChaCha8Rng, ChaCha8Rng) {
+    let (reach, hold) = evaluation_streams(draw);
+    (generator_on(seed, reach), generator_on(seed, hold))
 }
 
 /// The exact position of a ChaCha8 generator, for checkpoints: restoring it continues the same
@@ -98,5 +140,44 @@ mod tests {
         assert_eq!(a, generator(1, RngStream::ValidationReach).next_u64());
         assert_ne!(a, generator(1, RngStream::EvaluationReach).next_u64());
         assert_ne!(a, generator(2, RngStream::ValidationReach).next_u64());
+    }
+
+    #[test]
+    fn draw_zero_is_the_protocols_evaluation_streams() {
+        assert_eq!(evaluation_streams(0), (4, 5));
+        let (mut reach, mut hold) = evaluation_generators(7, 0);
+        let (mut old_reach, mut old_hold) = (
+            generator(7, RngStream::EvaluationReach),
+            generator(7, RngStream::EvaluationHold),
+        );
+        for _ in 0..8 {
+            assert_eq!(reach.next_u64(), old_reach.next_u64());
+            assert_eq!(hold.next_u64(), old_hold.next_u64());
+        }
+    }
+
+    #[test]
+    fn draw_streams_never_collide() {
+        let purposes = [0u64, 1, 2, 3, 4, 5];
+        let mut seen = std::collections::BTreeSet::new();
+        for draw in (0..=1000).chain([u32::MAX - 1, u32::MAX]) {
+            let (reach, hold) = evaluation_streams(draw);
+            assert!(
+                seen.insert(reach) && seen.insert(hold),
+                "draw {draw} reuses a stream"
+            );
+            if draw > 0 {
+                assert!(
+                    !purposes.contains(&reach) && !purposes.contains(&hold),
+                    "draw {draw}"
+                );
+            }
+        }
+        // Same (seed, draw): same numbers; another draw or seed: other numbers.
+        let first = |seed, draw| evaluation_generators(seed, draw).1.next_u64();
+        assert_eq!(first(3, 2), first(3, 2));
+        assert_ne!(first(3, 2), first(3, 1));
+        assert_ne!(first(3, 2), first(4, 2));
+        assert_ne!(first(3, 1), first(3, 0));
     }
 }

@@ -37,8 +37,9 @@ impl RunConfig {
         self.evaluation_settings().loop_settings(Lesion::None)
     }
 
-    /// The settings of the run's evaluation (docs/protocol.md §5). To evaluate a finished run
-    /// otherwise (more seeds, another noise), change the fields of the value returned.
+    /// The settings of the run's evaluation (docs/protocol.md §5), under the protocol's own draw
+    /// (`draw` 0). To evaluate a finished run otherwise (another draw, another noise), change the
+    /// fields of the value returned.
     pub fn evaluation_settings(&self) -> EvaluationSettings {
         EvaluationSettings {
             noise_k: self.noise_k,
@@ -47,6 +48,7 @@ impl RunConfig {
             hold_steps: self.hold_steps,
             force_sampling: self.hold_force_sampling,
             seed: self.seed,
+            draw: 0,
         }
     }
 }

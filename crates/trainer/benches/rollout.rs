@@ -33,7 +33,7 @@ use closed_loop::LoopSettings;
 use common::{bench_config, median, peak_rss_mib};
 use controllers::ModelSpec;
 use controllers::{build, Controller, SENSORY_INPUTS};
-use experiment::{generator, RngStream, RunConfig};
+use experiment::{evaluation_generators, generator, RngStream, RunConfig};
 use plant::task;
 use plant::Task;
 
@@ -71,7 +71,7 @@ fn closed_loop(controller: &dyn Controller, config: &RunConfig) -> Result<f64> {
         record_details: false,
         ..config.validation_loop()
     };
-    let mut rng = generator(config.seed, RngStream::EvaluationReach);
+    let (mut rng, _) = evaluation_generators(config.seed, 0);
     let start = Instant::now();
     let trajectory = closed_loop::run(controller, &trials, &settings, &mut rng)?;
     // Force the last values (candle's CPU ops are eager; this only touches the result).
