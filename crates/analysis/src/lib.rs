@@ -1,5 +1,5 @@
-//! A run's evaluation records, the metrics, the metrics / curves / trajectories Parquet schemas,
-//! statistics and the study's tables (docs/protocol.md §5–§6).
+//! A run's evaluation records, the metrics, the metrics / evaluation draws / curves / trajectories
+//! Parquet schemas, statistics and the study's tables (docs/protocol.md §5–§6).
 //!
 //! The closed loop itself is the `closed_loop` crate; [`evaluate`] runs it on the fixed
 //! evaluation sets and turns each rollout into a [`RolloutRecord`], from which [`assemble_rows`]
@@ -8,7 +8,8 @@
 //! - [`evaluate`]: the evaluation rollouts of a run, as records and trajectory rows.
 //! - [`record`]: the plain-data record of one evaluation rollout.
 //! - [`metric`]: one function per metric of §5.
-//! - [`schema`]: `metrics.parquet`, `curves.parquet`, `trajectories.parquet`; row assembly.
+//! - [`schema`]: `metrics.parquet`, `evaluation_draws.parquet`, `curves.parquet`,
+//!   `trajectories.parquet`; row assembly.
 //! - [`statistic`]: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
 //! - [`table`]: Table 1, the per-δ table and the CI/DDI table, as Markdown and Parquet.
 
@@ -28,5 +29,5 @@ pub use metric::PerSide;
 pub use record::{RolloutRecord, StepInput, TapRecord, TrialLayout};
 pub use schema::{
     assemble_rows, read_parquet, read_parquet_under, required_rollouts, write_parquet, Condition,
-    CurveRow, EvaluationRecords, MetricsRow, RunInfo, RunKey, TrajectoryRow,
+    CurveRow, EvaluationDrawRow, EvaluationRecords, MetricsRow, RunInfo, RunKey, TrajectoryRow,
 };

@@ -1,5 +1,6 @@
 //! The Parquet outputs and their schemas: `metrics.parquet` (one row per run × condition ×
-//! lesion, docs/protocol.md §5), `curves.parquet` (the trainer's learning curves) and
+//! lesion, docs/protocol.md §5), `evaluation_draws.parquet` (the same rows under extra evaluation
+//! draws), `curves.parquet` (the trainer's learning curves) and
 //! `trajectories.parquet` (hand paths for figures), with deterministic atomic writes and reads,
 //! and the assembly of a run's metrics rows from its rollout records.
 //!
@@ -24,12 +25,14 @@ pub(crate) fn column_access<'a>(
 }
 
 mod curves;
+mod evaluation_draws;
 mod io;
 mod metrics;
 mod trajectories;
 
 pub use assembly::{assemble_rows, required_rollouts, EvaluationRecords, RunInfo};
 pub use curves::CurveRow;
+pub use evaluation_draws::EvaluationDrawRow;
 pub use io::{
     find_files, read_parquet, read_parquet_under, write_parquet, ParquetSink, ParquetTable,
 };

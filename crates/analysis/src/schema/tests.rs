@@ -102,6 +102,47 @@ fn curves_and_trajectories_columns_in_order() {
     );
 }
 
+/// `evaluation_draws.parquet` is `metrics.parquet`'s columns, then `draw` and
+/// `parameters_verified`; its rows round-trip and the same rows give the same bytes; a metrics
+/// file is not read as one.
+#[test]
+fn evaluation_draws_are_metrics_columns_plus_draw_and_verification() {
+    let metrics = MetricsRow::schema();
+    let draws = EvaluationDrawRow::schema();
+    assert_eq!(draws.fields().len(), metrics.fields().len() + 2);
+    assert_eq!(
+        &draws.fields()[..metrics.fields().len()],
+        &metrics.fields()[..]
+    );
+    let tail: Vec<(&str, bool)> = draws.fields()[metrics.fields().len()..]
+        .iter()
+        .map(|f| (f.name().as_str(), f.is_nullable()))
+        .collect();
+    assert_eq!(tail, [("draw", false), ("parameters_verified", false)]);
+
+    let dir = tmp_dir("draws");
+    let rows: Vec<EvaluationDrawRow> = (0..6)
+        .map(|i| EvaluationDrawRow {
+            metrics: metrics_row(i),
+            draw: 1 + i as u32 / 3,
+            parameters_verified: i % 2 == 0,
+        })
+        .collect();
+    let (a, b) = (dir.join("a/x.parquet"), dir.join("b/x.parquet"));
+    write_parquet(&a, &rows).unwrap();
+    write_parquet(&b, &rows).unwrap();
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap());
+    assert_eq!(read_parquet::<EvaluationDrawRow>(&a).unwrap(), rows);
+    let plain = dir.join("metrics.parquet");
+    let metrics_rows: Vec<MetricsRow> = rows.iter().map(|r| r.metrics.clone()).collect();
+    write_parquet(&plain, &metrics_rows).unwrap();
+    assert!(matches!(
+        read_parquet::<EvaluationDrawRow>(&plain),
+        Err(SchemaError::SchemaMismatch { .. })
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 fn tmp_dir(name: &str) -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!("analysis-test-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
