@@ -79,6 +79,12 @@ pub enum TrainError {
     /// `best.safetensors`), given to an evaluation-only command.
     #[error("{} is not a finished run (it needs config.toml, a finished status and best.safetensors)", dir.display())]
     NotFinished { dir: PathBuf },
+    /// `trainer evaluate --draws` outside 1..=max.
+    #[error("--draws {draws}: the number of extra evaluation draws must be 1..={max} (draw 0, the protocol's own, is the run's metrics.parquet)")]
+    DrawsOutOfRange { draws: u32, max: u32 },
+    /// An evaluation-only command found no finished run under its directory.
+    #[error("no finished run under {} (a run directory needs config.toml, a finished status and best.safetensors)", root.display())]
+    NoFinishedRuns { root: PathBuf },
     /// An I/O failure, with the path.
     #[error("{path}")]
     Io {
@@ -101,7 +107,9 @@ impl TrainError {
     pub fn is_usage(&self) -> bool {
         matches!(
             self,
-            TrainError::OutIsAFile { .. } | TrainError::IndexOutOfRange { .. }
+            TrainError::OutIsAFile { .. }
+                | TrainError::IndexOutOfRange { .. }
+                | TrainError::DrawsOutOfRange { .. }
         )
     }
 

@@ -12,6 +12,7 @@ pub mod loss;
 pub mod optim;
 pub mod output;
 pub mod preemption;
+pub mod redraw;
 pub mod run;
 pub mod sweep;
 pub mod train;

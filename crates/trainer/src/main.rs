@@ -5,6 +5,7 @@
 //!         [--extend-from DIR] [--threads T]
 //! trainer sweep --config FILE (--list | --status | --index N | --jobs J | --shard I/N) [--out DIR] [--force]
 //!         [--extend-from DIR]
+//! trainer evaluate RUNS_DIR --draws E [--threads T]
 //! ```
 //! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in).
 //!
@@ -19,6 +20,7 @@ use anyhow::{bail, Context, Result};
 use clap::{Args, CommandFactory, Parser, Subcommand};
 use experiment::{apply_override, load_table, parse_table, RunConfig, SweepSpec};
 use trainer::preemption::{self, EXIT_INTERRUPTED};
+use trainer::redraw;
 use trainer::run::{run, ProgressMode, RunOptions, RunOutcome};
 use trainer::sweep::{self, Shard, EXIT_BUSY};
 use trainer::TrainError;
@@ -74,6 +76,22 @@ struct RunArgs {
 enum Command {
     /// Run or list the runs of a sweep file (configs/sweeps/*.toml).
     Sweep(SweepArgs),
+    /// Re-evaluate every finished run under RUNS_DIR from its best.safetensors under E extra
+    /// evaluation draws (no training): writes evaluation_draws.parquet beside each metrics.parquet.
+    Evaluate(EvaluateArgs),
+}
+
+#[derive(Args, Debug)]
+struct EvaluateArgs {
+    /// The directory holding the run directories (searched recursively for finished runs).
+    #[arg(value_name = "RUNS_DIR")]
+    runs_dir: PathBuf,
+    /// Extra evaluation draws 1..=E to evaluate (1..=64); draw 0 is the run's own metrics.parquet.
+    #[arg(long, value_name = "E")]
+    draws: u32,
+    /// CPU threads for tensor ops (results are bit-identical for a given count).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
 }
 
 #[derive(Args, Debug)]
@@ -277,10 +295,36 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     }))
 }
 
+fn main_evaluate(args: EvaluateArgs) -> Result<ExitCode> {
+    let summary = redraw::evaluate_all(&args.runs_dir, args.draws, |line| println!("{line}"))?;
+    eprintln!(
+        "evaluate {} --draws {}: {} written, {} skipped (already held the draws), {} busy in \
+         other processes, {} failed{}",
+        args.runs_dir.display(),
+        args.draws,
+        summary.written,
+        summary.skipped,
+        summary.busy.len(),
+        summary.failed.len(),
+        match summary.interrupted {
+            Some(signal) => format!("; stopped by {signal} (starting again resumes)"),
+            None => String::new(),
+        }
+    );
+    Ok(ExitCode::from(if summary.interrupted.is_some() {
+        EXIT_INTERRUPTED
+    } else if summary.failed.is_empty() {
+        0
+    } else {
+        1
+    }))
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let threads = match &cli.command {
         Some(Command::Sweep(args)) => args.threads,
+        Some(Command::Evaluate(args)) => args.threads,
         None => cli.run.threads,
     };
     set_threads(threads);
@@ -290,6 +334,7 @@ fn main() -> ExitCode {
     }
     let result = match cli.command {
         Some(Command::Sweep(args)) => main_sweep(args),
+        Some(Command::Evaluate(args)) => main_evaluate(args),
         None => main_run(cli.run),
     };
     match result {

@@ -363,9 +363,15 @@ fn clear_run_dir(paths: &RunPaths) -> Result<(), TrainError> {
 /// mid-write left in the run directory. Only the lock holder writes there, so with the lock held
 /// every such file is stale.
 fn remove_stale_temporaries(paths: &RunPaths) -> Result<(), TrainError> {
-    let entries = std::fs::read_dir(&paths.dir).map_err(|source| io(&paths.dir, source))?;
+    remove_stale_temporaries_in(&paths.dir)
+}
+
+/// Removes the temporary files (`NAME.PID.tmp`) that killed writers left in the run directory
+/// `dir`; call it holding the run's lock.
+pub(crate) fn remove_stale_temporaries_in(dir: &Path) -> Result<(), TrainError> {
+    let entries = std::fs::read_dir(dir).map_err(|source| io(dir, source))?;
     for entry in entries {
-        let entry = entry.map_err(|source| io(&paths.dir, source))?;
+        let entry = entry.map_err(|source| io(dir, source))?;
         let name = entry.file_name();
         let is_temporary = name.to_str().is_some_and(|n| {
             n.strip_suffix(".tmp")
