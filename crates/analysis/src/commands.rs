@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use crate::error::CommandError;
 use crate::schema::Condition;
 use crate::schema::{
-    find_files, read_parquet, CurveRow, MetricsRow, ParquetSink, ParquetTable, TrajectoryRow,
+    find_files, read_parquet, CurveRow, EvaluationDrawRow, MetricsRow, ParquetSink, ParquetTable,
+    TrajectoryRow,
 };
 use crate::table::{table1, table_ci_ddi, table_delta, table_lambda, table_ood, RunSet, Table};
 use experiment::RunStatus;
@@ -108,6 +109,10 @@ pub struct MergeReport {
     pub missing: Option<Vec<String>>,
     /// Runs with metrics but no curves rows, sorted.
     pub without_curves: Vec<String>,
+    /// `evaluation_draws.parquet` source files read and rows written (`trainer evaluate`'s extra
+    /// evaluation draws); `None` when the source holds none: then no merged file is written, and
+    /// a previous merge's is removed.
+    pub evaluation_draws: Option<[usize; 2]>,
 }
 
 /// Whether `name` is a merge's staging folder (`.merge.<pid>.tmp`, see [`merge`]).
@@ -223,12 +228,15 @@ impl Drop for Staging {
 }
 
 /// Merges every run under `src` into `dst/metrics.parquet`, `dst/curves.parquet` and
-/// `dst/trajectories.parquet`. `expected` is the sweep's run ids.
+/// `dst/trajectories.parquet`, and, when any run has one, `dst/evaluation_draws.parquet` (rows
+/// sorted by run id, each run's in file order). `expected` is the sweep's run ids.
 ///
-/// The set is replaced whole or not at all: the three files are written (and synced) into a
-/// staging folder inside `dst`, and only once all three are complete are they renamed over the
-/// previous ones (three renames in a row, then `dst` is synced); any failure before that leaves
-/// the previous merged set untouched and removes the staging folder.
+/// The set is replaced whole or not at all: the files are written (and synced) into a
+/// staging folder inside `dst`, and only once all are complete are they renamed over the
+/// previous ones (renames in a row, then `dst` is synced); any failure before that leaves
+/// the previous merged set untouched and removes the staging folder. Without any
+/// `evaluation_draws.parquet` under `src`, a previous merge's `dst/evaluation_draws.parquet` is
+/// removed with the renames, so the set never mixes merges.
 ///
 /// A source without any run is refused unless `allow_empty` (then the three files are written
 /// with no rows).
@@ -246,6 +254,7 @@ pub fn merge(
     let metrics_files = sources::<MetricsRow>(src, dst)?;
     let curve_files = sources::<CurveRow>(src, dst)?;
     let trajectory_files = sources::<TrajectoryRow>(src, dst)?;
+    let draw_files = sources::<EvaluationDrawRow>(src, dst)?;
     if metrics_files.is_empty() && !allow_empty {
         return Err(CommandError::EmptySource(src.to_path_buf()));
     }
@@ -259,14 +268,40 @@ pub fn merge(
         merge_kind::<CurveRow>(&curve_files, stage, |r| &r.key.run_id, true)?;
     let (tf, tr, _) =
         merge_kind::<TrajectoryRow>(&trajectory_files, stage, |r| &r.key.run_id, false)?;
+    let evaluation_draws = if draw_files.is_empty() {
+        None
+    } else {
+        let (df, dr, _) =
+            merge_kind::<EvaluationDrawRow>(&draw_files, stage, |r| &r.metrics.key.run_id, true)?;
+        Some([df, dr])
+    };
     let merged: Vec<MetricsRow> = read_parquet(&stage.join(MetricsRow::FILE_NAME))?;
-    for name in MERGED {
+    let draws_name = EvaluationDrawRow::FILE_NAME;
+    let renamed = MERGED
+        .iter()
+        .copied()
+        .chain(evaluation_draws.is_some().then_some(draws_name));
+    for name in renamed {
         let (from, to) = (stage.join(name), dst.join(name));
         std::fs::rename(&from, &to).map_err(|source| CommandError::Io {
             op: "rename into place",
             path: to.clone(),
             source,
         })?;
+    }
+    if evaluation_draws.is_none() {
+        let stale = dst.join(draws_name);
+        match std::fs::remove_file(&stale) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(source) => {
+                return Err(CommandError::Io {
+                    op: "remove",
+                    path: stale,
+                    source,
+                })
+            }
+        }
     }
     experiment::sync_dir(dst).map_err(|source| CommandError::Io {
         op: "sync",
@@ -298,5 +333,6 @@ pub fn merge(
         diverged,
         missing,
         without_curves,
+        evaluation_draws,
     })
 }

@@ -4,7 +4,8 @@
 //! analysis table DIR [--sweep FILE]          # DIR/table1.{md,parquet}, table_delta.*, table_ci_ddi.*,
 //!                                            # table_reach16.*, table_hold2.*, table_lambda.*
 //! analysis merge SRC --out DST [--sweep FILE] [--allow-empty]
-//!                                            # DST/metrics.parquet, curves.parquet, trajectories.parquet
+//!                                            # DST/metrics.parquet, curves.parquet, trajectories.parquet,
+//!                                            # evaluation_draws.parquet (when SRC has any)
 //! ```
 //! Exit codes: 0 success, 1 an error (its message and each cause once, on stderr), 2 usage.
 
@@ -12,6 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use analysis::commands::{load_metrics, merge, sweep_run_ids, write_tables};
+use analysis::schema::ParquetTable;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
@@ -36,7 +38,8 @@ enum Command {
         #[arg(long)]
         sweep: Option<PathBuf>,
     },
-    /// Merge every run's metrics, curves and trajectories under SRC into DST.
+    /// Merge every run's metrics, curves and trajectories under SRC into DST, and its extra
+    /// evaluation draws (evaluation_draws.parquet, from `trainer evaluate`) when any run has them.
     Merge {
         /// Directory holding the runs (searched recursively).
         src: PathBuf,
@@ -116,6 +119,16 @@ fn run(command: Command) -> anyhow::Result<()> {
                     r.files[i],
                     out.join(format!("{kind}.parquet")).display()
                 );
+            }
+            match r.evaluation_draws {
+                Some([files, rows]) => println!(
+                    "evaluation draws: {rows} rows from {files} file(s) -> {}",
+                    out.join(analysis::EvaluationDrawRow::FILE_NAME).display()
+                ),
+                None => println!(
+                    "evaluation draws: none under {} (no evaluation_draws.parquet written)",
+                    src.display()
+                ),
             }
             println!("runs: {}", r.runs);
             println!("{}", counted("diverged runs", &r.diverged));

@@ -4,7 +4,8 @@ use std::path::{Path, PathBuf};
 
 use analysis::commands::{load_metrics, merge, write_tables};
 use analysis::{
-    read_parquet, write_parquet, CommandError, Condition, CurveRow, MetricsRow, RunKey,
+    read_parquet, write_parquet, CommandError, Condition, CurveRow, EvaluationDrawRow, MetricsRow,
+    RunKey,
 };
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
@@ -286,4 +287,74 @@ fn user_errors_print_the_chain_once_without_a_backtrace() {
     assert!(err.contains("/nonexistent/results"), "{err}");
     assert!(!err.to_lowercase().contains("backtrace"), "{err}");
     assert_eq!(err.lines().count(), 1, "{err}");
+}
+
+/// `evaluation_draws.parquet` files under the source are merged into one, sorted by run id with
+/// each run's rows in file order; without any, no merged file is written and a previous merge's
+/// is removed; a run's draws in two files is an error.
+#[test]
+fn evaluation_draws_are_merged_when_present() {
+    let root = tmp("draws");
+    let mut ids = Vec::new();
+    for seed in [3, 1, 2] {
+        ids.push(write_run(
+            &root,
+            &run_rows(ModelSpec::Bilateral, seed, RunStatus::Done),
+        ));
+    }
+    let out = root.join("merged");
+    let draws = out.join("evaluation_draws.parquet");
+    let report = merge(&root.join("runs"), &out, None, false).unwrap();
+    assert_eq!(report.evaluation_draws, None);
+    assert!(!draws.exists());
+
+    // Two of the three runs have draws 1..=2 (in draw order).
+    let draw_rows = |id: &str| -> Vec<EvaluationDrawRow> {
+        let rows = read_parquet::<MetricsRow>(&root.join("runs").join(id).join("metrics.parquet"))
+            .unwrap();
+        (1..=2)
+            .flat_map(|draw| {
+                rows.iter().map(move |m| EvaluationDrawRow {
+                    metrics: MetricsRow {
+                        energy: m.energy.map(|e| e + f64::from(draw)),
+                        ..m.clone()
+                    },
+                    draw,
+                    parameters_verified: draw == 1,
+                })
+            })
+            .collect()
+    };
+    for id in [&ids[0], &ids[2]] {
+        let file = root.join("runs").join(id).join("evaluation_draws.parquet");
+        write_parquet(&file, &draw_rows(id)).unwrap();
+    }
+    let report = merge(&root.join("runs"), &out, None, false).unwrap();
+    assert_eq!(report.evaluation_draws, Some([2, 8]));
+    let merged: Vec<EvaluationDrawRow> = read_parquet(&draws).unwrap();
+    let mut want: Vec<EvaluationDrawRow> = [&ids[0], &ids[2]]
+        .iter()
+        .flat_map(|id| draw_rows(id))
+        .collect();
+    want.sort_by(|a, b| a.metrics.key.run_id.cmp(&b.metrics.key.run_id));
+    assert_eq!(merged, want);
+    assert!(leftovers(&out).is_empty(), "{:?}", leftovers(&out));
+
+    // A second copy of one run's draws elsewhere: refused, the merged set left as it was.
+    let before = std::fs::read(&draws).unwrap();
+    let copy = root.join("runs/copy/evaluation_draws.parquet");
+    write_parquet(&copy, &draw_rows(&ids[0])).unwrap();
+    let err = merge(&root.join("runs"), &out, None, false).unwrap_err();
+    assert!(matches!(err, CommandError::DuplicateRun { .. }), "{err}");
+    assert_eq!(std::fs::read(&draws).unwrap(), before);
+
+    // No draws left under the source: the previous merge's file goes.
+    for id in [&ids[0], &ids[2]] {
+        std::fs::remove_file(root.join("runs").join(id).join("evaluation_draws.parquet")).unwrap();
+    }
+    std::fs::remove_dir_all(root.join("runs/copy")).unwrap();
+    let report = merge(&root.join("runs"), &out, None, false).unwrap();
+    assert_eq!(report.evaluation_draws, None);
+    assert!(!draws.exists());
+    std::fs::remove_dir_all(&root).unwrap();
 }
