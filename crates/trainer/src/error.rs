@@ -85,6 +85,12 @@ pub enum TrainError {
     /// An evaluation-only command found no finished run under its directory.
     #[error("no finished run under {} (a run directory needs config.toml, a finished status and best.safetensors)", root.display())]
     NoFinishedRuns { root: PathBuf },
+    /// `trainer channel` found finished runs but none with the channel.
+    #[error("no finished bilateral_cc run under {}: the channel analyses need runs with the channel", root.display())]
+    NoChannelRuns { root: PathBuf },
+    /// A channel analysis failed.
+    #[error(transparent)]
+    Channel(#[from] analysis::channel::ChannelError),
     /// An I/O failure, with the path.
     #[error("{path}")]
     Io {

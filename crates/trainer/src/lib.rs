@@ -2,6 +2,7 @@
 //! stopping, checkpoints and resume. The binary (`main.rs`) is the thin entry point that joins
 //! this with `analysis` and writes each run's results.
 
+pub mod channel;
 pub mod checkpoint;
 pub mod early_stopping;
 pub mod error;

@@ -79,6 +79,23 @@ enum Command {
     /// Re-evaluate every finished run under RUNS_DIR from its best.safetensors under E extra
     /// evaluation draws (no training): writes evaluation_draws.parquet beside each metrics.parquet.
     Evaluate(EvaluateArgs),
+    /// The channel analyses (docs/channel.md) of every finished bilateral_cc run under RUNS_DIR,
+    /// from its best.safetensors (no training): DIR/channel.parquet, channel_probe.parquet and
+    /// channel.md, with each run's rows kept under DIR/runs/ so a stopped command resumes.
+    Channel(ChannelArgs),
+}
+
+#[derive(Args, Debug)]
+struct ChannelArgs {
+    /// The directory holding the run directories (searched recursively for finished runs).
+    #[arg(value_name = "RUNS_DIR")]
+    runs_dir: PathBuf,
+    /// The output directory.
+    #[arg(long, value_name = "DIR")]
+    out: PathBuf,
+    /// CPU threads for tensor ops (results are bit-identical for a given count).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
+    threads: u16,
 }
 
 #[derive(Args, Debug)]
@@ -320,11 +337,40 @@ fn main_evaluate(args: EvaluateArgs) -> Result<ExitCode> {
     }))
 }
 
+fn main_channel(args: ChannelArgs) -> Result<ExitCode> {
+    let summary =
+        trainer::channel::channel_all(&args.runs_dir, &args.out, |line| println!("{line}"))?;
+    match summary.interrupted {
+        Some(signal) => {
+            eprintln!(
+                "channel {}: stopped by {signal} after {} run(s); starting again resumes",
+                args.runs_dir.display(),
+                summary.analysed + summary.kept
+            );
+            Ok(ExitCode::from(EXIT_INTERRUPTED))
+        }
+        None => {
+            eprintln!(
+                "channel {}: {} run(s) analysed, {} kept from {}, {} without the channel skipped; \
+                 wrote {}",
+                args.runs_dir.display(),
+                summary.analysed,
+                summary.kept,
+                args.out.join("runs").display(),
+                summary.without_channel,
+                args.out.join("channel.md").display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let threads = match &cli.command {
         Some(Command::Sweep(args)) => args.threads,
         Some(Command::Evaluate(args)) => args.threads,
+        Some(Command::Channel(args)) => args.threads,
         None => cli.run.threads,
     };
     set_threads(threads);
@@ -335,6 +381,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Some(Command::Sweep(args)) => main_sweep(args),
         Some(Command::Evaluate(args)) => main_evaluate(args),
+        Some(Command::Channel(args)) => main_channel(args),
         None => main_run(cli.run),
     };
     match result {
