@@ -30,6 +30,7 @@ pub use error::{
 pub use metric::PerSide;
 pub use record::{RolloutRecord, StepInput, TapRecord, TrialLayout};
 pub use schema::{
-    assemble_rows, read_parquet, read_parquet_under, required_rollouts, write_parquet, Condition,
-    CurveRow, EvaluationDrawRow, EvaluationRecords, MetricsRow, RunInfo, RunKey, TrajectoryRow,
+    assemble_rows, read_parquet, read_parquet_under, required_rollouts, write_parquet, ChannelRow,
+    Condition, CurveRow, EvaluationDrawRow, EvaluationRecords, MetricsRow, ProbeRow, RunInfo,
+    RunKey, TrajectoryRow,
 };

@@ -3,6 +3,9 @@
 //! ```text
 //! analysis table DIR [--sweep FILE]          # DIR/table1.{md,parquet}, table_delta.*, table_ci_ddi.*,
 //!                                            # table_reach16.*, table_hold2.*, table_lambda.*
+//! analysis channel-report DIR [--out FILE] [--figures REL]
+//!                                            # the channel report from DIR/channel.parquet and
+//!                                            # DIR/channel_probe.parquet (default FILE DIR/channel.md)
 //! analysis merge SRC --out DST [--sweep FILE] [--allow-empty]
 //!                                            # DST/metrics.parquet, curves.parquet, trajectories.parquet,
 //!                                            # evaluation_draws.parquet (when SRC has any)
@@ -54,6 +57,18 @@ enum Command {
         #[arg(long)]
         allow_empty: bool,
     },
+    /// Render the channel analyses' report (docs/channel.md) from DIR/channel.parquet and
+    /// DIR/channel_probe.parquet, written by `trainer channel`.
+    ChannelReport {
+        /// The directory `trainer channel --out` wrote.
+        dir: PathBuf,
+        /// Where to write the report (default DIR/channel.md).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// The figures' directory relative to the report (adds the figure section).
+        #[arg(long)]
+        figures: Option<String>,
+    },
 }
 
 fn expected(sweep: Option<&Path>) -> anyhow::Result<Option<Vec<String>>> {
@@ -101,6 +116,26 @@ fn run(command: Command) -> anyhow::Result<()> {
                 "\n{lambda}: λ effect per variant\n  wrote {} and {}",
                 dir.join(format!("{lambda}.md")).display(),
                 dir.join(format!("{lambda}.parquet")).display()
+            );
+        }
+        Command::ChannelReport { dir, out, figures } => {
+            let rows: Vec<analysis::ChannelRow> =
+                analysis::read_parquet(&dir.join(analysis::ChannelRow::FILE_NAME))?;
+            let probes: Vec<analysis::ProbeRow> =
+                analysis::read_parquet(&dir.join(analysis::ProbeRow::FILE_NAME))?;
+            if rows.is_empty() {
+                anyhow::bail!("{} holds no channel rows", dir.display());
+            }
+            let text =
+                analysis::channel::report::channel_markdown(&rows, &probes, figures.as_deref());
+            let out = out.unwrap_or_else(|| dir.join("channel.md"));
+            experiment::atomic_write(&out, text.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!(
+                "{} channel rows, {} probe rows -> {}",
+                rows.len(),
+                probes.len(),
+                out.display()
             );
         }
         Command::Merge {

@@ -37,11 +37,78 @@ fn sr_by_run<'a>(
         .collect()
 }
 
-/// The report's Markdown. `title_note` is a line said under the title (e.g. which runs these are).
-pub fn channel_markdown(rows: &[ChannelRow], probes: &[ProbeRow], title_note: &str) -> String {
+/// What the analyses do, in words (the report's second section).
+const METHODS: &str = "## What was done\n\n\
+Every analysis is evaluation only: a trained bilateral w/ CC run's `best.safetensors`, the run's own \
+evaluation sets and draws (docs/protocol.md §5: 256 reach and 256 hold trials, its seed's streams), \
+so the intact rows here equal the run's `metrics.parquet` and every difference is paired on the same \
+trials and noise.\n\n\
+- **Channel lesions** (column `lesion`): `channel_cut` zeroes both messages c_L(t) = W_{R→L} h_R(t − ℓ) \
+and c_R(t) = W_{L→R} h_L(t − ℓ) at every step and leaves both hemispheres' motor contributions \
+intact; `channel_cut_left_to_right` zeroes c_R only (what the left sends), `channel_cut_right_to_left` \
+c_L only. Every condition of §5 is evaluated under each.\n\
+- **Delay mismatch**: the same parameters with the channel's lag set to max(δ', 1) for δ' ∈ {0, 5, 10, \
+20} steps (the delay buffer sized accordingly), `id` condition. δ' = δ is the intact model, bit for bit.\n\
+- **Noisy link**: Gaussian noise added to each message element at every step, std = multiple × that \
+element's RMS, the RMS taken once per run over its intact `id` rollouts (reach and hold, every trial, \
+steps t ≥ ℓ, each direction separately); multiples 0.1, 0.3, 1.0; `id` condition. The noise has its \
+own random streams (the same draws for every multiple), so motor and sensory noise are the intact \
+rollout's.\n\
+- **Linear probe**: from the intact `id` rollouts, for each direction, the 64 values of the message a \
+hemisphere reads at step t (t ≥ ℓ; earlier messages are zero by construction) are the regressors of \
+a ridge regression (penalty 10⁻³ × the mean feature variance × samples, features and targets centred \
+on the fitting samples) of each quantity below at the same sample; trials ≡ 3 (mod 4) are held out \
+and R² is 1 − ΣSSE / ΣSST over their samples and the quantity's dimensions (0: no better than the \
+mean). The quantities:\n\
+  - `active_target_offset_m` (2 values, reach trials): the active hand's target minus its start;\n\
+  - `left_active` (1 value, reach and hold trials): 1 when the left hand is active, else 0;\n\
+  - `sender_contribution` (12 values, reach and hold): the sending hemisphere's motor \
+contribution W h (logits) at the step it sent the message, t − ℓ;\n\
+  - `active_hand_velocity_m_s` (2 values, reach and hold): the active hand's velocity in s_t, the \
+plant's state when the message is read.\n\n\
+  In this protocol both hemispheres read the whole sensory vector x(t) (docs/protocol.md §1.6), \
+targets and context included, undelayed: the target offset and the active side are never private to \
+one side, so a high R² for them says the channel repeats task information the receiver already has, \
+not that it supplies it. The sender's motor contribution is the one quantity private to the sender; \
+the hand's present velocity reaches the receiver's own senses only 2 (proprioception) to 5 (vision) \
+steps later. With a message as wide as the hidden state (64) and a full-rank map W, the message is an \
+invertible linear image of the sender's state h(t − ℓ), so the probe reads what that state encodes \
+linearly, and R² ≈ 1 for `sender_contribution` (itself linear in h(t − ℓ)) is a check of the \
+pipeline rather than a finding; a narrower channel (`channel_width` < 64) makes it one.\n";
+
+/// The figures the report links, `(file stem, caption)`, drawn by `scripts/channel_figures.py`.
+pub const FIGURES: [(&str, &str); 4] = [
+    (
+        "channel_cut",
+        "SR intact and with the channel cut, per trained δ",
+    ),
+    (
+        "channel_delay",
+        "SR vs the delay δ' set at inference, per trained δ",
+    ),
+    (
+        "channel_noise",
+        "SR vs link noise (multiple of the message RMS), per trained δ",
+    ),
+    (
+        "channel_probe",
+        "Held-out probe R² per quantity, direction and trained δ",
+    ),
+];
+
+/// The report's Markdown (docs/channel.md). `figures`: the directory of the figures relative to
+/// where the report is written (links to `FIGURE.png` for each of [`FIGURES`]), or `None` for no
+/// figure section.
+pub fn channel_markdown(rows: &[ChannelRow], probes: &[ProbeRow], figures: Option<&str>) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Does the trained controller use its channel?\n");
-    let _ = writeln!(s, "{title_note}\n");
+    let _ = writeln!(
+        s,
+        "Generated from `channel.parquet` and `channel_probe.parquet` (written by `trainer channel RUNS_DIR --out DIR`; `analysis channel-report DIR` renders this file again from them, byte for byte). An analysis beyond the study (its title's question); the study itself lesions whole hemispheres only.\n"
+    );
+    s.push_str(METHODS);
+    s.push('\n');
+    let _ = writeln!(s, "## The runs\n");
     // Runs by trained δ.
     let mut runs: BTreeMap<usize, BTreeSet<&str>> = BTreeMap::new();
     let mut unverified = BTreeSet::new();
@@ -70,11 +137,17 @@ pub fn channel_markdown(rows: &[ChannelRow], probes: &[ProbeRow], title_note: &s
     );
     let _ = writeln!(
         s,
-        "- Every number is the `id` condition's success rate SR (docs/protocol.md §5) unless said otherwise; cells are mean ± sample SD over runs.\n"
+        "- Every number is the `id` condition's success rate SR (docs/protocol.md §5) unless said otherwise; cells are mean ± sample SD over runs."
     );
+    let _ = writeln!(s, "- Runs:");
+    for ids in runs.values() {
+        for id in ids {
+            let _ = writeln!(s, "  - `{id}`");
+        }
+    }
 
     // 1. Channel cut vs intact.
-    let _ = writeln!(s, "## SR with the channel cut, per trained δ\n");
+    let _ = writeln!(s, "\n## SR with the channel cut, per trained δ\n");
     let _ = writeln!(
         s,
         "Paired over runs (same run intact and cut, the same evaluation draws); Wilcoxon signed-rank test of cut − intact, two-sided.\n"
@@ -216,6 +289,12 @@ pub fn channel_markdown(rows: &[ChannelRow], probes: &[ProbeRow], title_note: &s
                 cell(&r2("to_left")),
                 cell(&r2("to_right"))
             );
+        }
+    }
+    if let Some(dir) = figures {
+        let _ = writeln!(s, "\n## Figures\n");
+        for (stem, caption) in FIGURES {
+            let _ = writeln!(s, "![{caption}]({dir}/{stem}.png)\n");
         }
     }
     s
