@@ -18,7 +18,7 @@ use crate::gru::{check_2d, GruCell};
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
-use crate::spec::{ModelSpec, COMMANDS, HEMISPHERE_HIDDEN};
+use crate::spec::{ModelSpec, COMMANDS, DEFAULT_CHANNEL_WIDTH, HEMISPHERE_HIDDEN};
 use crate::state::RecurrentState;
 use fused::Implementation;
 
@@ -46,8 +46,8 @@ pub struct Bilateral {
 
 impl Bilateral {
     /// Builds and initialises the model; `delay_steps` = `Some(δ)` adds the channel with lag
-    /// max(δ, 1). Draw order: gru_left W_ih, W_hh; gru_right W_ih, W_hh; readout_left;
-    /// readout_right; W_{R→L}; W_{L→R}.
+    /// max(δ, 1) and messages as wide as the hidden state ([`DEFAULT_CHANNEL_WIDTH`]). Draw order:
+    /// gru_left W_ih, W_hh; gru_right W_ih, W_hh; readout_left; readout_right; W_{R→L}; W_{L→R}.
     ///
     /// # Errors
     /// [`Error::UnsupportedDType`], [`Error::OutOfRange`] for `inputs == 0`, candle errors.
@@ -58,14 +58,46 @@ impl Bilateral {
         device: &Device,
         dtype: DType,
     ) -> Result<Self> {
+        Self::with_channel_width(
+            delay_steps,
+            DEFAULT_CHANNEL_WIDTH,
+            inputs,
+            rng,
+            device,
+            dtype,
+        )
+    }
+
+    /// As [`Bilateral::new`] with messages of `channel_width` values W (each GRU then reads
+    /// inputs + W values, each channel map is (W × 64)); ignored without the channel. The default
+    /// width gives exactly [`Bilateral::new`]'s model and draws.
+    ///
+    /// # Errors
+    /// As [`Bilateral::new`]; [`Error::OutOfRange`] for `channel_width == 0`.
+    pub fn with_channel_width(
+        delay_steps: Option<usize>,
+        channel_width: usize,
+        inputs: usize,
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+        dtype: DType,
+    ) -> Result<Self> {
         check_dtype("Bilateral::new", dtype)?;
+        if delay_steps.is_some() && channel_width == 0 {
+            return Err(Error::OutOfRange {
+                op: "Bilateral::with_channel_width",
+                name: "channel_width",
+                value: 0.0,
+                range: "[1, inf)",
+            });
+        }
         let spec = match delay_steps {
             Some(delay_steps) => ModelSpec::BilateralCc { delay_steps },
             None => ModelSpec::Bilateral,
         };
         let h = HEMISPHERE_HIDDEN;
         let gru_input = if delay_steps.is_some() {
-            inputs + h
+            inputs + channel_width
         } else {
             inputs
         };
@@ -78,7 +110,15 @@ impl Bilateral {
             ReadoutWeight::init(&mut params, "readout_right.weight", h, rng, device, dtype)?;
         let bias = ReadoutBias::init(&mut params, device, dtype)?;
         let channel = match delay_steps {
-            Some(d) => Some(Channel::init(&mut params, h, d, rng, device, dtype)?),
+            Some(d) => Some(Channel::init(
+                &mut params,
+                h,
+                channel_width,
+                d,
+                rng,
+                device,
+                dtype,
+            )?),
             None => None,
         };
         Ok(Self {

@@ -8,7 +8,7 @@ use crate::bilateral::Bilateral;
 use crate::controller::Controller;
 use crate::error::Result;
 use crate::monolithic::Monolithic;
-use crate::spec::ModelSpec;
+use crate::spec::{ModelSpec, DEFAULT_CHANNEL_WIDTH};
 use fused::Implementation;
 
 /// Builds and initialises a controller (docs/protocol.md §2 init), drawing every initial value from
@@ -43,6 +43,31 @@ pub fn build_with(
     dtype: DType,
     kernels: Implementation,
 ) -> Result<Box<dyn Controller>> {
+    build_with_channel_width(
+        spec,
+        DEFAULT_CHANNEL_WIDTH,
+        inputs,
+        rng,
+        device,
+        dtype,
+        kernels,
+    )
+}
+
+/// As [`build_with`], with the channel's messages `channel_width` values wide (config key
+/// `channel_width`, default [`DEFAULT_CHANNEL_WIDTH`]; ignored by the models without the channel).
+///
+/// # Errors
+/// As [`build`]; [`crate::Error::OutOfRange`] for a zero width on `bilateral_cc`.
+pub fn build_with_channel_width(
+    spec: ModelSpec,
+    channel_width: usize,
+    inputs: usize,
+    rng: &mut ChaCha8Rng,
+    device: &Device,
+    dtype: DType,
+    kernels: Implementation,
+) -> Result<Box<dyn Controller>> {
     Ok(match spec {
         ModelSpec::Monolithic => {
             Box::new(Monolithic::new(inputs, rng, device, dtype)?.with_implementation(kernels))
@@ -51,8 +76,15 @@ pub fn build_with(
             Box::new(Bilateral::new(None, inputs, rng, device, dtype)?.with_implementation(kernels))
         }
         ModelSpec::BilateralCc { delay_steps } => Box::new(
-            Bilateral::new(Some(delay_steps), inputs, rng, device, dtype)?
-                .with_implementation(kernels),
+            Bilateral::with_channel_width(
+                Some(delay_steps),
+                channel_width,
+                inputs,
+                rng,
+                device,
+                dtype,
+            )?
+            .with_implementation(kernels),
         ),
     })
 }

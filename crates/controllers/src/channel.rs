@@ -123,9 +123,9 @@ impl DelayLine {
     }
 }
 
-/// The learned, bias-free maps of the communication channel, each (H, H) in PyTorch's
-/// `Linear` layout (out, in): `channel_right_to_left.weight` W_{R→L} and
-/// `channel_left_to_right.weight` W_{L→R}.
+/// The learned, bias-free maps of the communication channel, each (W, H) in PyTorch's
+/// `Linear` layout (out, in), W the message width (64 = H by default): `channel_right_to_left.weight`
+/// W_{R→L} and `channel_left_to_right.weight` W_{L→R}.
 #[derive(Debug, Clone)]
 pub struct Channel {
     right_to_left: Var,
@@ -134,19 +134,20 @@ pub struct Channel {
 }
 
 impl Channel {
-    /// Registers both maps in `params` (W_{R→L} then W_{L→R}, each Xavier-uniform, drawn
-    /// row-major). `delay_steps` is δ; the lag is ℓ = max(δ, 1).
+    /// Registers both maps in `params` (W_{R→L} then W_{L→R}, each (`width`, `hidden`)
+    /// Xavier-uniform, drawn row-major). `delay_steps` is δ; the lag is ℓ = max(δ, 1).
     pub(crate) fn init(
         params: &mut Parameters,
         hidden: usize,
+        width: usize,
         delay_steps: usize,
         rng: &mut ChaCha8Rng,
         device: &Device,
         dtype: DType,
     ) -> Result<Self> {
         let mut map = |name: &str, rng: &mut ChaCha8Rng| -> Result<Var> {
-            let w = xavier_uniform(hidden, hidden, rng)?;
-            params.push(name, tensor_from_f64(w, &[hidden, hidden], device, dtype)?)
+            let w = xavier_uniform(width, hidden, rng)?;
+            params.push(name, tensor_from_f64(w, &[width, hidden], device, dtype)?)
         };
         let right_to_left = map("channel_right_to_left.weight", rng)?;
         let left_to_right = map("channel_left_to_right.weight", rng)?;
@@ -162,11 +163,12 @@ impl Channel {
         self.lag
     }
 
-    /// The messages of the coming step, each (B, H): (c_L, c_R) = (W_{R→L} h_R(t − ℓ),
+    /// The messages of the coming step, each (B, W): (c_L, c_R) = (W_{R→L} h_R(t − ℓ),
     /// W_{L→R} h_L(t − ℓ)) read from the oldest entries of the delay lines, with the chosen
     /// implementation of the maps (fused affine op or the composed `h.matmul(&w.t())`). A message
     /// whose direction `lesion` closes is zero; `noise` (c_L's, c_R's, each (B, H)), when given, is
     /// added to each message after the lesion (a noisy link transmits noise even when silent).
+    /// (Each noise tensor (B, W).)
     pub(crate) fn messages(
         &self,
         kernels: Implementation,
@@ -183,7 +185,12 @@ impl Channel {
                     Implementation::Reference => linear_reference(h, w, None),
                 }
             } else {
-                Ok(h.zeros_like()?)
+                // A silent message, (B, W): as wide as the map's output, not as the state.
+                Ok(Tensor::zeros(
+                    (h.dims()[0], w.dims()[0]),
+                    h.dtype(),
+                    h.device(),
+                )?)
             }
         };
         let to_left = send(lesion.right_to_left_open(), right, &self.right_to_left)?;

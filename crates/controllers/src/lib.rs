@@ -52,7 +52,7 @@ pub mod state;
 mod test_support;
 
 pub use bilateral::Bilateral;
-pub use build::{build, build_with};
+pub use build::{build, build_with, build_with_channel_width};
 pub use channel::{Channel, DelayLine};
 pub use controller::{Controller, Messages, StepOutput, TappedStepOutput, Taps};
 pub use deferred::backward;
@@ -66,7 +66,7 @@ pub use noise::{
 };
 pub use parameters::Parameters;
 pub use spec::{
-    channel_lag_steps, ModelSpec, COMMANDS, HEMISPHERE_HIDDEN, MONOLITHIC_HIDDEN, MUSCLES_PER_ARM,
-    OUTPUT_BIAS_INIT, SENSORY_INPUTS,
+    channel_lag_steps, ModelSpec, COMMANDS, DEFAULT_CHANNEL_WIDTH, HEMISPHERE_HIDDEN,
+    MONOLITHIC_HIDDEN, MUSCLES_PER_ARM, OUTPUT_BIAS_INIT, SENSORY_INPUTS,
 };
 pub use state::RecurrentState;

@@ -14,6 +14,9 @@ pub const COMMANDS: usize = 2 * MUSCLES_PER_ARM;
 pub const MONOLITHIC_HIDDEN: usize = 128;
 /// Hidden units of each hemisphere's GRU **\[paper\]**.
 pub const HEMISPHERE_HIDDEN: usize = 64;
+/// The channel's default message width W: the hemisphere's hidden size, as in the study (config key
+/// `channel_width`; a smaller W makes the channel a bottleneck).
+pub const DEFAULT_CHANNEL_WIDTH: usize = HEMISPHERE_HIDDEN;
 /// Initial value of the readout bias b (logit units; σ(−5) ≈ 0.0067) **[choice, MotorNet's GRU
 /// policy]**.
 pub const OUTPUT_BIAS_INIT: f64 = -5.0;
@@ -87,6 +90,13 @@ impl ModelSpec {
     /// (two bias vectors per GRU), from the architecture alone. With 34 inputs: 64,524 /
     /// 39,948 / 72,716.
     pub fn parameter_count(self, inputs: usize) -> usize {
+        self.parameter_count_with_channel_width(inputs, DEFAULT_CHANNEL_WIDTH)
+    }
+
+    /// As [`ModelSpec::parameter_count`], with messages of `channel_width` values (W): each GRU
+    /// then reads inputs + W values and each channel map is (W × 64). Models without the channel
+    /// ignore W.
+    pub fn parameter_count_with_channel_width(self, inputs: usize, channel_width: usize) -> usize {
         let gru = |input: usize, hidden: usize| 3 * hidden * (input + hidden) + 2 * 3 * hidden;
         match self {
             ModelSpec::Monolithic => {
@@ -96,10 +106,10 @@ impl ModelSpec {
                 2 * gru(inputs, HEMISPHERE_HIDDEN) + 2 * COMMANDS * HEMISPHERE_HIDDEN + COMMANDS
             }
             ModelSpec::BilateralCc { .. } => {
-                2 * gru(inputs + HEMISPHERE_HIDDEN, HEMISPHERE_HIDDEN)
+                2 * gru(inputs + channel_width, HEMISPHERE_HIDDEN)
                     + 2 * COMMANDS * HEMISPHERE_HIDDEN
                     + COMMANDS
-                    + 2 * HEMISPHERE_HIDDEN * HEMISPHERE_HIDDEN
+                    + 2 * channel_width * HEMISPHERE_HIDDEN
             }
         }
     }

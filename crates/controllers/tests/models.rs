@@ -10,6 +10,8 @@ use common::*;
 use controllers::{
     Controller, DelayLine, Error, Lesion, ModelSpec, RecurrentState, StepOutput, COMMANDS,
 };
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 const CC5: ModelSpec = ModelSpec::BilateralCc { delay_steps: 5 };
 const CC0: ModelSpec = ModelSpec::BilateralCc { delay_steps: 0 };
@@ -79,6 +81,74 @@ fn parameter_names_shapes_and_counts_match_the_protocol() {
         assert_eq!(from_vars, count);
     }
     println!("parameters = 64524 / 39948 / 72716 (monolithic / bilateral / bilateral_cc)");
+
+    // A narrower channel (`channel_width` W = 16): each GRU reads 34 + 16 values, each map is
+    // (16, 64): 2 · (3·64·(50 + 64) + 2·3·64) + 2·12·64 + 12 + 2·16·64
+    // = 44,544 + 1,536 + 12 + 2,048 = 48,140 by hand.
+    let mut narrow = bilateral(50);
+    narrow.push(("channel_right_to_left.weight".into(), vec![16, 64]));
+    narrow.push(("channel_left_to_right.weight".into(), vec![16, 64]));
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    let ctrl = controllers::build_with_channel_width(
+        CC5,
+        16,
+        34,
+        &mut rng,
+        &Device::Cpu,
+        DType::F32,
+        controllers::Implementation::Fused,
+    )
+    .unwrap();
+    let got: Vec<(String, Vec<usize>)> = ctrl
+        .parameters()
+        .iter()
+        .map(|(n, v)| (n.to_string(), v.dims().to_vec()))
+        .collect();
+    assert_eq!(got, narrow);
+    assert_eq!(ctrl.parameter_count(), 48_140);
+    assert_eq!(CC5.parameter_count_with_channel_width(34, 16), 48_140);
+    // The default width is exactly the default model, draw for draw.
+    let mut rng = ChaCha8Rng::seed_from_u64(9);
+    let wide = controllers::build_with_channel_width(
+        CC5,
+        64,
+        34,
+        &mut rng,
+        &Device::Cpu,
+        DType::F32,
+        controllers::Implementation::Fused,
+    )
+    .unwrap();
+    let plain = model(CC5, 9, DType::F32);
+    for ((n, a), (_, b)) in wide.parameters().iter().zip(plain.parameters().iter()) {
+        assert!(bits_equal(a.as_tensor(), b.as_tensor()), "{n}");
+    }
+    // A step of the narrow model works and reports W-wide messages; zero width is refused.
+    let x = &inputs(1, 1, 2, DType::F32)[0];
+    let out = ctrl
+        .step(x, &ctrl.zero_state(2).unwrap(), Lesion::None)
+        .unwrap();
+    assert_eq!(out.messages.unwrap().to_left.dims(), &[2, 16]);
+    // Silenced messages are W wide too (a lesioned or cut direction sends W zeros).
+    for lesion in [Lesion::Left, Lesion::Right, Lesion::ChannelCut] {
+        let out = ctrl.step(x, &ctrl.zero_state(2).unwrap(), lesion).unwrap();
+        let m = out.messages.unwrap();
+        assert_eq!(
+            (m.to_left.dims(), m.to_right.dims()),
+            (&[2, 16][..], &[2, 16][..])
+        );
+    }
+    let mut rng = ChaCha8Rng::seed_from_u64(0);
+    assert!(controllers::build_with_channel_width(
+        CC5,
+        0,
+        34,
+        &mut rng,
+        &Device::Cpu,
+        DType::F32,
+        controllers::Implementation::Fused
+    )
+    .is_err());
 }
 
 #[test]

@@ -25,9 +25,13 @@ impl RunConfig {
             .delay_steps()
             .map(|d| format!("-d{d}"))
             .unwrap_or_default();
+        let width = self
+            .non_default_channel_width()
+            .map(|w| format!("-w{w}"))
+            .unwrap_or_default();
         let hash = fnv1a_64(self.to_toml_string().as_bytes()) >> 16;
         format!(
-            "{}{delay}-lam{}-k{}-seed{}-{hash:012x}",
+            "{}{delay}{width}-lam{}-k{}-seed{}-{hash:012x}",
             self.model.name(),
             self.energy_lambda,
             self.noise_k,

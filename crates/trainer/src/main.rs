@@ -179,7 +179,10 @@ fn main_run(args: RunArgs) -> Result<ExitCode> {
         println!("run_id = \"{}\"", config.run_id());
         println!(
             "parameters = {}",
-            config.model.parameter_count(controllers::SENSORY_INPUTS)
+            config.model.parameter_count_with_channel_width(
+                controllers::SENSORY_INPUTS,
+                config.channel_width
+            )
         );
         return Ok(ExitCode::SUCCESS);
     }

@@ -11,7 +11,7 @@ use analysis::metric::success;
 use analysis::schema::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use candle_core::{DType, Device, Tensor};
 use closed_loop::Trajectory;
-use controllers::{build_with, Controller, Implementation, SENSORY_INPUTS};
+use controllers::{build_with_channel_width, Controller, Implementation, SENSORY_INPUTS};
 use experiment::{generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus};
 use plant::Task;
 use plant::{task, TrialBatch};
@@ -71,8 +71,9 @@ impl Trainer {
         implementation: Implementation,
     ) -> Result<Self, TrainError> {
         let mut init_rng = generator(config.seed, RngStream::Init);
-        let controller = build_with(
+        let controller = build_with_channel_width(
             config.model,
+            config.channel_width,
             SENSORY_INPUTS,
             &mut init_rng,
             device,

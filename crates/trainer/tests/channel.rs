@@ -216,3 +216,58 @@ fn runs_without_the_channel_are_refused_clearly() {
     let output = channel(&empty, &scratch.path("out"));
     assert_eq!(output.status.code(), Some(1));
 }
+
+/// `channel_width` (issue 19): a short run with a 16-value channel trains, names the width in its
+/// id, saves (16, 64) channel maps and goes through the channel analyses (link noise and probe on
+/// 16-value messages).
+#[test]
+fn a_narrow_channel_trains_and_is_analysed() {
+    let scratch = Scratch::new("channel", "narrow");
+    let runs = scratch.path("runs");
+    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/bilateral_cc.toml");
+    let mut args = vec![
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        runs.to_str().unwrap(),
+        "--set",
+        "channel_width=16",
+    ];
+    args.extend_from_slice(TINY);
+    let output = trainer(&args);
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let dir = run_dir(&runs);
+    let name = dir.file_name().unwrap().to_string_lossy().into_owned();
+    assert!(name.starts_with("bilateral_cc-d5-w16-"), "{name}");
+    let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
+    assert!(config.contains("\nchannel_width = 16\n"), "{config}");
+    let best = candle_core::safetensors::load(dir.join("best.safetensors"), &Device::Cpu).unwrap();
+    assert_eq!(best["channel_right_to_left.weight"].dims(), &[16, 64]);
+    assert_eq!(best["gru_left.weight_ih"].dims(), &[192, 34 + 16]);
+    let out = scratch.path("out");
+    let output = channel(&runs, &out);
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    let probes: Vec<ProbeRow> = read_parquet(&out.join("channel_probe.parquet")).unwrap();
+    assert_eq!(probes.len(), 2 * QUANTITIES.len());
+    assert!(probes.iter().all(|p| p.r2.is_some()));
+    // The dry run counts the narrow model's parameters.
+    let mut dry = vec![
+        "--config",
+        "../../configs/bilateral_cc.toml",
+        "--set",
+        "channel_width=16",
+        "--dry-run",
+    ];
+    dry.truncate(5);
+    let output = Command::new(TRAINER)
+        .args(&dry)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    assert!(
+        text(&output.stdout).contains("48140") || text(&output.stdout).contains("48,140"),
+        "{}",
+        text(&output.stdout)
+    );
+}

@@ -88,6 +88,8 @@ const fn positive(max: f64) -> Range {
 const KEYS: &[(&str, Range)] = &[
     ("model", Range::Choice(ModelSpec::NAMES)),
     ("delay_steps", int(0, 200)),
+    // A bottleneck: at most the hemisphere's hidden size (the study's width, the default).
+    ("channel_width", int(1, 64)),
     ("energy_lambda", float(0.0, 100.0)),
     ("noise_k", float(0.0, 5.0)),
     ("seed", int(0, i64::MAX)),

@@ -25,7 +25,7 @@ pub use key::key_names;
 pub use table::{apply_override, load_table, parse_table};
 
 use closed_loop::Truncation;
-use controllers::ModelSpec;
+use controllers::{ModelSpec, DEFAULT_CHANNEL_WIDTH};
 use plant::ForceSampling;
 
 use key::{check_float, check_unsigned, get_choice, get_float, get_int, get_name, get_usize};
@@ -43,6 +43,11 @@ pub struct RunConfig {
     /// Controller family (`model`) and, for `bilateral_cc`, the inter-hemispheric delay δ in
     /// steps of 10 ms (`delay_steps`, which no other family has).
     pub model: ModelSpec,
+    /// Values per message of the channel, W (`channel_width`, 1–64; default 64, the hidden size,
+    /// as in the study). Only `bilateral_cc` has a channel; the key is refused for the others. A
+    /// width other than the default appears in the run id (`-wW`) and the resolved config; the
+    /// default is written nowhere, so runs from before the key keep their ids.
+    pub channel_width: usize,
     /// Weight λ of the energy term (`energy_lambda`, dimensionless).
     pub energy_lambda: f64,
     /// Gain k of the signal-dependent motor noise (`noise_k`, dimensionless).
@@ -90,6 +95,7 @@ impl Default for RunConfig {
             model: ModelSpec::BilateralCc {
                 delay_steps: DEFAULT_DELAY_STEPS,
             },
+            channel_width: DEFAULT_CHANNEL_WIDTH,
             energy_lambda: 1e-3,
             noise_k: 0.1,
             seed: 0,
@@ -129,10 +135,12 @@ impl RunConfig {
         })?;
         let model = get_name("model", model, ModelSpec::NAMES)?;
         let mut delay_steps = None;
+        let mut channel_width = None;
         for (key, value) in table {
             match key.as_str() {
                 "model" => {}
                 "delay_steps" => delay_steps = Some(get_usize(key, value)?),
+                "channel_width" => channel_width = Some(get_usize(key, value)?),
                 "energy_lambda" => config.energy_lambda = get_float(key, value)?,
                 "noise_k" => config.noise_k = get_float(key, value)?,
                 "seed" => config.seed = get_int(key, value)? as u64,
@@ -183,6 +191,18 @@ impl RunConfig {
             }
             (other, None) => ModelSpec::named(other, 0).expect("a listed model name"),
         };
+        match (config.model, channel_width) {
+            (ModelSpec::BilateralCc { .. }, Some(width)) => config.channel_width = width,
+            (_, Some(_)) => {
+                return Err(ConfigError::Conflict {
+                    key: "channel_width".to_string(),
+                    message: format!(
+                        "applies only to model = \"bilateral_cc\", not to model = \"{model}\""
+                    ),
+                })
+            }
+            (_, None) => {}
+        }
         Ok(config)
     }
 
@@ -195,6 +215,7 @@ impl RunConfig {
     pub fn check(&self) -> Result<(), ConfigError> {
         if let Some(delay) = self.model.delay_steps() {
             check_unsigned("delay_steps", delay)?;
+            check_unsigned("channel_width", self.channel_width)?;
         }
         check_float("energy_lambda", self.energy_lambda)?;
         check_float("noise_k", self.noise_k)?;
@@ -231,8 +252,16 @@ impl RunConfig {
         Self::from_table(&load_table(path)?, &path.display().to_string())
     }
 
+    /// The channel width when the model has a channel and the width is not the default (64), the
+    /// only case in which the resolved config and the run id name it.
+    pub fn non_default_channel_width(&self) -> Option<usize> {
+        (self.model.delay_steps().is_some() && self.channel_width != DEFAULT_CHANNEL_WIDTH)
+            .then_some(self.channel_width)
+    }
+
     /// The resolved config as TOML: every key, in canonical order, `model` first on its own
-    /// unindented line; `delay_steps` only for `bilateral_cc`. The text is stable across versions
+    /// unindented line; `delay_steps` only for `bilateral_cc`, `channel_width` only for
+    /// `bilateral_cc` at a width other than 64. The text is stable across versions
     /// of the `toml` crate (written here, not by a serializer), because run ids hash it.
     pub fn to_toml_string(&self) -> String {
         let mut out = String::new();
@@ -240,6 +269,7 @@ impl RunConfig {
             let value = match key {
                 "model" => Some(quote(self.model.name())),
                 "delay_steps" => self.model.delay_steps().map(|d| d.to_string()),
+                "channel_width" => self.non_default_channel_width().map(|w| w.to_string()),
                 "energy_lambda" => Some(number(self.energy_lambda)),
                 "noise_k" => Some(number(self.noise_k)),
                 "seed" => Some(self.seed.to_string()),

@@ -181,3 +181,58 @@ fn check_refuses_what_parsing_refuses() {
         }
     }
 }
+
+/// `channel_width` (issue 19): 64 by default and then written nowhere (the run ids and resolved
+/// configs of every run from before the key are unchanged); another width is in the resolved
+/// config and in the readable run id; out of range or on a model without a channel, refused.
+#[test]
+fn channel_width_is_a_checked_key_that_the_default_leaves_out_of_the_run_id() {
+    let default = parse("model = \"bilateral_cc\"").unwrap();
+    assert_eq!(default.channel_width, 64);
+    let explicit = parse("model = \"bilateral_cc\"\nchannel_width = 64").unwrap();
+    assert_eq!(explicit, default);
+    assert_eq!(explicit.run_id(), default.run_id());
+    assert!(!default.to_toml_string().contains("channel_width"));
+    // The id of the default config is the one it had before the key existed (printed by
+    // `trainer --config configs/bilateral_cc.toml --dry-run` of build 96126f8, the converged
+    // sweep's).
+    assert_eq!(
+        default.run_id(),
+        "bilateral_cc-d5-lam0.001-k0.1-seed0-fa575030e074"
+    );
+    let narrow = parse("model = \"bilateral_cc\"\nchannel_width = 16").unwrap();
+    assert_eq!(narrow.channel_width, 16);
+    let text = narrow.to_toml_string();
+    assert!(text.contains("\nchannel_width = 16\n"), "{text}");
+    assert_eq!(parse(&text).unwrap(), narrow);
+    assert!(
+        narrow
+            .run_id()
+            .starts_with("bilateral_cc-d5-w16-lam0.001-k0.1-seed0-"),
+        "{}",
+        narrow.run_id()
+    );
+    assert_ne!(narrow.run_id(), default.run_id());
+    for (text, needle) in [
+        ("model = \"bilateral_cc\"\nchannel_width = 0", "1..=64"),
+        ("model = \"bilateral_cc\"\nchannel_width = 65", "1..=64"),
+        ("model = \"bilateral\"\nchannel_width = 16", "bilateral_cc"),
+        ("model = \"monolithic\"\nchannel_width = 64", "bilateral_cc"),
+    ] {
+        let err = parse(text).unwrap_err().to_string();
+        assert!(
+            err.contains("channel_width") && err.contains(needle),
+            "{text}: {err}"
+        );
+    }
+    // A config built in code is checked as a parsed one.
+    let built = RunConfig {
+        channel_width: 0,
+        ..RunConfig::default()
+    };
+    assert!(built
+        .check()
+        .unwrap_err()
+        .to_string()
+        .contains("channel_width"));
+}
