@@ -3,7 +3,7 @@
 //! ```text
 //! analysis table DIR [--sweep FILE]          # DIR/table1.{md,parquet}, table_delta.*, table_ci_ddi.*,
 //!                                            # table_reach16.*, table_hold2.*, table_lambda.*
-//! analysis channel-report DIR [--out FILE] [--figures REL]
+//! analysis channel-report DIR [--out FILE] [--note FILE] [--figures REL]
 //!                                            # the channel report from DIR/channel.parquet and
 //!                                            # DIR/channel_probe.parquet (default FILE DIR/channel.md)
 //! analysis merge SRC --out DST [--sweep FILE] [--allow-empty]
@@ -65,6 +65,9 @@ enum Command {
         /// Where to write the report (default DIR/channel.md).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// A Markdown file whose text goes under the title (which runs these are).
+        #[arg(long)]
+        note: Option<PathBuf>,
         /// The figures' directory relative to the report (adds the figure section).
         #[arg(long)]
         figures: Option<String>,
@@ -118,7 +121,17 @@ fn run(command: Command) -> anyhow::Result<()> {
                 dir.join(format!("{lambda}.parquet")).display()
             );
         }
-        Command::ChannelReport { dir, out, figures } => {
+        Command::ChannelReport {
+            dir,
+            out,
+            note,
+            figures,
+        } => {
+            let note = note
+                .map(|p| {
+                    std::fs::read_to_string(&p).with_context(|| format!("reading {}", p.display()))
+                })
+                .transpose()?;
             let rows: Vec<analysis::ChannelRow> =
                 analysis::read_parquet(&dir.join(analysis::ChannelRow::FILE_NAME))?;
             let probes: Vec<analysis::ProbeRow> =
@@ -126,8 +139,12 @@ fn run(command: Command) -> anyhow::Result<()> {
             if rows.is_empty() {
                 anyhow::bail!("{} holds no channel rows", dir.display());
             }
-            let text =
-                analysis::channel::report::channel_markdown(&rows, &probes, figures.as_deref());
+            let text = analysis::channel::report::channel_markdown(
+                &rows,
+                &probes,
+                note.as_deref(),
+                figures.as_deref(),
+            );
             let out = out.unwrap_or_else(|| dir.join("channel.md"));
             experiment::atomic_write(&out, text.as_bytes())
                 .with_context(|| format!("writing {}", out.display()))?;

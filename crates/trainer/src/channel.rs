@@ -156,7 +156,7 @@ pub fn write_report(out: &Path, results: &ChannelResults) -> Result<PathBuf, Tra
     write_parquet(&out.join(ChannelRow::FILE_NAME), &results.rows)?;
     write_parquet(&out.join(ProbeRow::FILE_NAME), &results.probes)?;
     let md = out.join("channel.md");
-    let text = report::channel_markdown(&results.rows, &results.probes, None);
+    let text = report::channel_markdown(&results.rows, &results.probes, None, None);
     experiment::atomic_write(&md, text.as_bytes()).map_err(|source| TrainError::Io {
         path: md.clone(),
         source,

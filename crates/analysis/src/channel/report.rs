@@ -54,19 +54,19 @@ element's RMS, the RMS taken once per run over its intact `id` rollouts (reach a
 steps t ≥ ℓ, each direction separately); multiples 0.1, 0.3, 1.0; `id` condition. The noise has its \
 own random streams (the same draws for every multiple), so motor and sensory noise are the intact \
 rollout's.\n\
-- **Linear probe**: from the intact `id` rollouts, for each direction, the 64 values of the message a \
+- **Linear probe**: from the intact `id` rollouts, for each direction, the W values (64 by default) of the message a \
 hemisphere reads at step t (t ≥ ℓ; earlier messages are zero by construction) are the regressors of \
 a ridge regression (penalty 10⁻³ × the mean feature variance × samples, features and targets centred \
 on the fitting samples) of each quantity below at the same sample; trials ≡ 3 (mod 4) are held out \
 and R² is 1 − ΣSSE / ΣSST over their samples and the quantity's dimensions (0: no better than the \
-mean). The quantities:\n\
-  - `active_target_offset_m` (2 values, reach trials): the active hand's target minus its start;\n\
-  - `left_active` (1 value, reach and hold trials): 1 when the left hand is active, else 0;\n\
-  - `sender_contribution` (12 values, reach and hold): the sending hemisphere's motor \
-contribution W h (logits) at the step it sent the message, t − ℓ;\n\
-  - `active_hand_velocity_m_s` (2 values, reach and hold): the active hand's velocity in s_t, the \
-plant's state when the message is read.\n\n\
-  In this protocol both hemispheres read the whole sensory vector x(t) (docs/protocol.md §1.6), \
+mean). The quantities:\n  \
+- `active_target_offset_m` (2 values, reach trials): the active hand's target minus its start;\n  \
+- `left_active` (1 value, reach and hold trials): 1 when the left hand is active, else 0;\n  \
+- `sender_contribution` (12 values, reach and hold): the sending hemisphere's motor \
+contribution W h (logits) at the step it sent the message, t − ℓ;\n  \
+- `active_hand_velocity_m_s` (2 values, reach and hold): the active hand's velocity in s_t, the \
+plant's state when the message is read.\n\n  \
+In this protocol both hemispheres read the whole sensory vector x(t) (docs/protocol.md §1.6), \
 targets and context included, undelayed: the target offset and the active side are never private to \
 one side, so a high R² for them says the channel repeats task information the receiver already has, \
 not that it supplies it. The sender's motor contribution is the one quantity private to the sender; \
@@ -96,16 +96,24 @@ pub const FIGURES: [(&str, &str); 4] = [
     ),
 ];
 
-/// The report's Markdown (docs/channel.md). `figures`: the directory of the figures relative to
-/// where the report is written (links to `FIGURE.png` for each of [`FIGURES`]), or `None` for no
-/// figure section.
-pub fn channel_markdown(rows: &[ChannelRow], probes: &[ProbeRow], figures: Option<&str>) -> String {
+/// The report's Markdown (docs/channel.md). `note`: Markdown placed under the title (which runs
+/// these are), if any. `figures`: the directory of the figures relative to where the report is
+/// written (links to `FIGURE.png` for each of [`FIGURES`]), or `None` for no figure section.
+pub fn channel_markdown(
+    rows: &[ChannelRow],
+    probes: &[ProbeRow],
+    note: Option<&str>,
+    figures: Option<&str>,
+) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Does the trained controller use its channel?\n");
     let _ = writeln!(
         s,
         "Generated from `channel.parquet` and `channel_probe.parquet` (written by `trainer channel RUNS_DIR --out DIR`; `analysis channel-report DIR` renders this file again from them, byte for byte). An analysis beyond the study (its title's question); the study itself lesions whole hemispheres only.\n"
     );
+    if let Some(note) = note {
+        let _ = writeln!(s, "{}\n", note.trim_end());
+    }
     s.push_str(METHODS);
     s.push('\n');
     let _ = writeln!(s, "## The runs\n");
@@ -266,7 +274,7 @@ pub fn channel_markdown(rows: &[ChannelRow], probes: &[ProbeRow], figures: Optio
     );
     let _ = writeln!(
         s,
-        "Ridge regression of each quantity on the 64 message values one hemisphere reads at step t (t ≥ ℓ), intact `id` rollouts; a quarter of the trials held out (docs/channel.md says exactly what is regressed on what). `to_left`: the messages c_L the left hemisphere reads (sent by the right), `to_right`: c_R.\n"
+        "Ridge regression of each quantity on the W message values (64 by default) one hemisphere reads at step t (t ≥ ℓ), intact `id` rollouts; a quarter of the trials held out (docs/channel.md says exactly what is regressed on what). `to_left`: the messages c_L the left hemisphere reads (sent by the right), `to_right`: c_R.\n"
     );
     let _ = writeln!(s, "| trained δ | quantity | to_left | to_right |");
     let _ = writeln!(s, "|---:|:---|---:|---:|");
