@@ -10,8 +10,8 @@
 //! - a directory holding only a bilateral run without the channel is refused with a clear message.
 
 use std::collections::HashMap;
-use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::path::Path;
+use std::process::Output;
 
 use analysis::channel::{EVAL_DELAYS, LINK_NOISE_MULTIPLES, QUANTITIES};
 use analysis::schema::read_parquet;
@@ -21,35 +21,7 @@ use candle_core::{Device, Tensor};
 use controllers::Lesion;
 
 mod common;
-use common::{run_dir, Scratch, TINY, TRAINER};
-
-fn trainer(args: &[&str]) -> Output {
-    Command::new(TRAINER)
-        .args(args)
-        .env("RAYON_NUM_THREADS", "1")
-        .output()
-        .expect("trainer runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-fn tiny_run(config: &str, out: &Path) -> PathBuf {
-    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/{config}"));
-    let mut args = vec![
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--seed",
-        "3",
-    ];
-    args.extend_from_slice(TINY);
-    let output = trainer(&args);
-    assert!(output.status.success(), "{}", text(&output.stderr));
-    run_dir(out)
-}
+use common::{configs, text, tiny_run, trainer, Scratch};
 
 fn channel(runs: &Path, out: &Path) -> Output {
     trainer(&[
@@ -72,7 +44,7 @@ fn metrics(row: &MetricsRow) -> MetricsRow {
 fn channel_analyses_of_a_tiny_run() {
     let scratch = Scratch::new("channel", "tiny");
     let runs = scratch.path("runs");
-    let dir = tiny_run("bilateral_cc.toml", &runs);
+    let dir = tiny_run("bilateral_cc.toml", "3", &runs, &[]);
     let out = scratch.path("out");
     let output = channel(&runs, &out);
     assert!(output.status.success(), "{}", text(&output.stderr));
@@ -203,7 +175,7 @@ fn channel_analyses_of_a_tiny_run() {
 fn runs_without_the_channel_are_refused_clearly() {
     let scratch = Scratch::new("channel", "no-channel");
     let runs = scratch.path("runs");
-    tiny_run("bilateral.toml", &runs);
+    tiny_run("bilateral.toml", "3", &runs, &[]);
     let output = channel(&runs, &scratch.path("out"));
     assert_eq!(output.status.code(), Some(1), "{}", text(&output.stderr));
     let err = text(&output.stderr);
@@ -224,19 +196,12 @@ fn runs_without_the_channel_are_refused_clearly() {
 fn a_narrow_channel_trains_and_is_analysed() {
     let scratch = Scratch::new("channel", "narrow");
     let runs = scratch.path("runs");
-    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/bilateral_cc.toml");
-    let mut args = vec![
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        runs.to_str().unwrap(),
-        "--set",
-        "channel_width=16",
-    ];
-    args.extend_from_slice(TINY);
-    let output = trainer(&args);
-    assert!(output.status.success(), "{}", text(&output.stderr));
-    let dir = run_dir(&runs);
+    let dir = tiny_run(
+        "bilateral_cc.toml",
+        "0",
+        &runs,
+        &["--set", "channel_width=16"],
+    );
     let name = dir.file_name().unwrap().to_string_lossy().into_owned();
     assert!(name.starts_with("bilateral_cc-d5-w16-"), "{name}");
     let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
@@ -251,19 +216,14 @@ fn a_narrow_channel_trains_and_is_analysed() {
     assert_eq!(probes.len(), 2 * QUANTITIES.len());
     assert!(probes.iter().all(|p| p.r2.is_some()));
     // The dry run counts the narrow model's parameters.
-    let mut dry = vec![
+    let config = configs().join("bilateral_cc.toml");
+    let output = trainer(&[
         "--config",
-        "../../configs/bilateral_cc.toml",
+        config.to_str().unwrap(),
         "--set",
         "channel_width=16",
         "--dry-run",
-    ];
-    dry.truncate(5);
-    let output = Command::new(TRAINER)
-        .args(&dry)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .unwrap();
+    ]);
     assert!(output.status.success(), "{}", text(&output.stderr));
     assert!(
         text(&output.stdout).contains("48140") || text(&output.stdout).contains("48,140"),

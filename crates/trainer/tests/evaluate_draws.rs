@@ -12,7 +12,7 @@
 //!   an error.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 use std::sync::Once;
 
 use analysis::schema::read_parquet;
@@ -21,42 +21,18 @@ use trainer::finished::FinishedRun;
 use trainer::redraw::draw_rows;
 
 mod common;
-use common::{run_dir, Scratch, TINY, TRAINER};
+use common::{text, trainer, Scratch};
+
+/// A finished tiny `bilateral_cc` run under `out` (seed 2), and its directory.
+fn tiny_run(out: &Path) -> PathBuf {
+    common::tiny_run("bilateral_cc.toml", "2", out, &[])
+}
 
 /// One tensor thread in this process too (the runs under test are trained with one), set once
 /// before any test does anything else.
 fn one_thread() {
     static ONCE: Once = Once::new();
     ONCE.call_once(|| std::env::set_var("RAYON_NUM_THREADS", "1"));
-}
-
-fn trainer(args: &[&str]) -> Output {
-    Command::new(TRAINER)
-        .args(args)
-        .env("RAYON_NUM_THREADS", "1")
-        .output()
-        .expect("trainer runs")
-}
-
-fn text(bytes: &[u8]) -> String {
-    String::from_utf8_lossy(bytes).into_owned()
-}
-
-/// A finished tiny `bilateral_cc` run under `out` (seed 2), and its directory.
-fn tiny_run(out: &Path) -> PathBuf {
-    let config = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs/bilateral_cc.toml");
-    let mut args = vec![
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--seed",
-        "2",
-    ];
-    args.extend_from_slice(TINY);
-    let output = trainer(&args);
-    assert!(output.status.success(), "{}", text(&output.stderr));
-    run_dir(out)
 }
 
 fn evaluate(runs: &Path, draws: &str) -> Output {

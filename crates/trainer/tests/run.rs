@@ -10,24 +10,17 @@ use std::time::{Duration, Instant};
 use analysis::schema::{read_parquet, CurveRow};
 
 mod common;
-use common::{run_dir, TINY, TRAINER};
+use common::{configs, run_dir, trainer, TINY, TRAINER};
 
-fn configs() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+/// A finished tiny `bilateral` run under `out` at `seed`, and its directory.
+fn tiny_run(out: &Path, seed: &str) -> PathBuf {
+    common::tiny_run("bilateral.toml", seed, out, &[])
 }
 
 fn scratch(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("trainer-run-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     dir
-}
-
-fn trainer(args: &[&str]) -> Output {
-    Command::new(TRAINER)
-        .args(args)
-        .env("RAYON_NUM_THREADS", "1")
-        .output()
-        .expect("trainer runs")
 }
 
 fn curve(dir: &Path) -> Vec<CurveRow> {
@@ -150,26 +143,6 @@ fn smoke_learns_and_a_killed_run_resumes_bit_for_bit() {
 
     let _ = std::fs::remove_dir_all(&whole);
     let _ = std::fs::remove_dir_all(&killed);
-}
-
-fn tiny_run(out: &Path, seed: &str) -> PathBuf {
-    let config = configs().join("bilateral.toml");
-    let mut args = vec![
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--seed",
-        seed,
-    ];
-    args.extend_from_slice(TINY);
-    let output = trainer(&args);
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    run_dir(out)
 }
 
 #[test]

@@ -3,6 +3,7 @@
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
 
 /// The binary under test (built by cargo for integration tests).
 pub const TRAINER: &str = env!("CARGO_BIN_EXE_trainer");
@@ -59,4 +60,43 @@ pub fn run_dir(out: &Path) -> PathBuf {
         .collect();
     assert_eq!(dirs.len(), 1, "{dirs:?}");
     dirs.into_iter().next().unwrap()
+}
+
+/// Runs the trainer binary with `args`, one tensor thread, and returns its output.
+pub fn trainer(args: &[&str]) -> Output {
+    Command::new(TRAINER)
+        .args(args)
+        .env("RAYON_NUM_THREADS", "1")
+        .output()
+        .expect("trainer runs")
+}
+
+/// Process output as text.
+pub fn text(bytes: &[u8]) -> String {
+    String::from_utf8_lossy(bytes).into_owned()
+}
+
+/// The repository's `configs/` directory.
+pub fn configs() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../configs")
+}
+
+/// A finished [`TINY`] run of `configs/CONFIG` at `seed` under `out`, with the `extra` arguments
+/// (e.g. `--set` overrides), and its directory (asserts the training succeeded and is the only
+/// run under `out`).
+pub fn tiny_run(config: &str, seed: &str, out: &Path, extra: &[&str]) -> PathBuf {
+    let config = configs().join(config);
+    let mut args = vec![
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--seed",
+        seed,
+    ];
+    args.extend_from_slice(TINY);
+    args.extend_from_slice(extra);
+    let output = trainer(&args);
+    assert!(output.status.success(), "{}", text(&output.stderr));
+    run_dir(out)
 }
