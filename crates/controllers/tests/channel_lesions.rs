@@ -10,17 +10,6 @@ use controllers::{Controller, Error, Lesion, Messages, ModelSpec, RecurrentState
 const CC5: ModelSpec = ModelSpec::BilateralCc { delay_steps: 5 };
 const CC0: ModelSpec = ModelSpec::BilateralCc { delay_steps: 0 };
 
-fn rollout(ctrl: &dyn Controller, xs: &[Tensor], lesion: Lesion) -> Vec<StepOutput> {
-    let mut state = ctrl.zero_state(xs[0].dims()[0]).unwrap();
-    xs.iter()
-        .map(|x| {
-            let out = ctrl.step(x, &state, lesion).unwrap();
-            state = out.state.clone();
-            out
-        })
-        .collect()
-}
-
 fn noisy_rollout(ctrl: &dyn Controller, xs: &[Tensor], noise: &[Messages]) -> Vec<StepOutput> {
     let mut state: RecurrentState = ctrl.zero_state(xs[0].dims()[0]).unwrap();
     xs.iter()

@@ -7,26 +7,11 @@ mod common;
 
 use candle_core::{DType, Device, Tensor, Var};
 use common::*;
-use controllers::{
-    Controller, DelayLine, Error, Lesion, ModelSpec, RecurrentState, StepOutput, COMMANDS,
-};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
+use controllers::{DelayLine, Error, Lesion, ModelSpec, RecurrentState, StepOutput, COMMANDS};
 
 const CC5: ModelSpec = ModelSpec::BilateralCc { delay_steps: 5 };
 const CC0: ModelSpec = ModelSpec::BilateralCc { delay_steps: 0 };
 const ALL_SPECS: [ModelSpec; 3] = [ModelSpec::Monolithic, ModelSpec::Bilateral, CC5];
-
-fn rollout(ctrl: &dyn Controller, xs: &[Tensor], lesion: Lesion) -> Vec<StepOutput> {
-    let mut state = ctrl.zero_state(xs[0].dim(0).unwrap()).unwrap();
-    xs.iter()
-        .map(|x| {
-            let out = ctrl.step(x, &state, lesion).unwrap();
-            state = out.state.clone();
-            out
-        })
-        .collect()
-}
 
 fn hidden(state: &RecurrentState) -> (Tensor, Tensor) {
     match state {
@@ -88,17 +73,7 @@ fn parameter_names_shapes_and_counts_match_the_protocol() {
     let mut narrow = bilateral(50);
     narrow.push(("channel_right_to_left.weight".into(), vec![16, 64]));
     narrow.push(("channel_left_to_right.weight".into(), vec![16, 64]));
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let ctrl = controllers::build_with_channel_width(
-        CC5,
-        16,
-        34,
-        &mut rng,
-        &Device::Cpu,
-        DType::F32,
-        controllers::Implementation::Fused,
-    )
-    .unwrap();
+    let ctrl = cc5_of_width(16, 0).unwrap();
     let got: Vec<(String, Vec<usize>)> = ctrl
         .parameters()
         .iter()
@@ -108,17 +83,7 @@ fn parameter_names_shapes_and_counts_match_the_protocol() {
     assert_eq!(ctrl.parameter_count(), 48_140);
     assert_eq!(CC5.parameter_count_with_channel_width(34, 16), 48_140);
     // The default width is exactly the default model, draw for draw.
-    let mut rng = ChaCha8Rng::seed_from_u64(9);
-    let wide = controllers::build_with_channel_width(
-        CC5,
-        64,
-        34,
-        &mut rng,
-        &Device::Cpu,
-        DType::F32,
-        controllers::Implementation::Fused,
-    )
-    .unwrap();
+    let wide = cc5_of_width(64, 9).unwrap();
     let plain = model(CC5, 9, DType::F32);
     for ((n, a), (_, b)) in wide.parameters().iter().zip(plain.parameters().iter()) {
         assert!(bits_equal(a.as_tensor(), b.as_tensor()), "{n}");
@@ -138,17 +103,7 @@ fn parameter_names_shapes_and_counts_match_the_protocol() {
             (&[2, 16][..], &[2, 16][..])
         );
     }
-    let mut rng = ChaCha8Rng::seed_from_u64(0);
-    assert!(controllers::build_with_channel_width(
-        CC5,
-        0,
-        34,
-        &mut rng,
-        &Device::Cpu,
-        DType::F32,
-        controllers::Implementation::Fused
-    )
-    .is_err());
+    assert!(cc5_of_width(0, 0).is_err());
 }
 
 #[test]

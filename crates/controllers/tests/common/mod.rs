@@ -257,3 +257,33 @@ pub fn reference_rollout(ctrl: &dyn Controller, xs: &[Tensor], lesion: Lesion) -
         }
     }
 }
+
+/// The steps of `ctrl` over the inputs `xs` (each (B, 34)) from the zero state under `lesion`.
+pub fn rollout(
+    ctrl: &dyn Controller,
+    xs: &[Tensor],
+    lesion: Lesion,
+) -> Vec<controllers::StepOutput> {
+    let mut state = ctrl.zero_state(xs[0].dim(0).unwrap()).unwrap();
+    xs.iter()
+        .map(|x| {
+            let out = ctrl.step(x, &state, lesion).unwrap();
+            state = out.state.clone();
+            out
+        })
+        .collect()
+}
+
+/// A bilateral w/ CC model at δ = 5 with `channel_width` W, drawn from seed `seed` (f32, fused).
+pub fn cc5_of_width(channel_width: usize, seed: u64) -> controllers::Result<Box<dyn Controller>> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    controllers::build_with_channel_width(
+        ModelSpec::BilateralCc { delay_steps: 5 },
+        channel_width,
+        SENSORY_INPUTS,
+        &mut rng,
+        &Device::Cpu,
+        DType::F32,
+        controllers::Implementation::Fused,
+    )
+}
