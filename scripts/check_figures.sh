@@ -10,7 +10,8 @@
 #   5. scripts/trim_trajectories.py on a copy: only the figures' runs remain, their rows unchanged,
 #      the same hand-path picks and start posture, every figure still promised and written;
 #   6. hand-computed cases of the aggregation (the d>0 average, partial flags, cell means, sd),
-#      the generator's schema rules and determinism, a schema error, and the notebook (valid nbformat 4
+#      the generator's schema rules (the Arrow schemas of crates/analysis/schemas.json, field for
+#      field) and determinism, a schema error, and the notebook (valid nbformat 4
 #      JSON without outputs, whose code cells run headless against the synthetic set).
 # Prints one line per check and "N passed, N failed"; exits non-zero if any check failed.
 # Usage: bash scripts/check_figures.sh   (from anywhere; env FIGURES_VENV overrides the venv path)
@@ -42,6 +43,7 @@ from PIL import Image
 sys.path.insert(0, "scripts")
 sys.path.insert(0, "scripts/lib")
 import figures
+import schemas
 import synthetic_results
 import checks
 from checks import check
@@ -128,6 +130,9 @@ def _():
     assert list(m.columns) == figures.METRICS_COLUMNS
     assert list(c.columns) == figures.CURVES_COLUMNS
     assert list(t.columns) == figures.TRAJECTORIES_COLUMNS
+    for name in ("metrics", "curves", "trajectories"):  # types and nullability as the Rust writer's
+        written = pq.read_schema(FULL / f"{name}.parquet").remove_metadata()
+        assert written.equals(schemas.arrow_schema(name)), (name, written)
     # 3 seeds x 2 lambda x 2 k = 12 settings; monolithic 5 conditions x 1 lesion, 5 bilateral variants x 15.
     assert len(m) == 12 * 5 + 5 * 12 * 15 == 960, len(m)
     assert m["run_id"].nunique() == 72

@@ -45,6 +45,9 @@ from matplotlib.figure import Figure  # figures are built without pyplot: no bac
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
+sys.path.insert(0, str(Path(__file__).resolve().parent / "lib"))
+import schemas  # noqa: E402  the column lists, one place
+
 # ---- published constants used by the drawings --------------------------------------------------
 TARGET_RADIUS_M = 0.08  # reach targets 0.08 m from the start [paper, docs/protocol.md §3]
 OOD_TARGET_RADIUS_M = 0.16  # reach16 condition: targets at 0.16 m [docs/protocol.md §5]
@@ -58,57 +61,12 @@ STEP_MS = 10  # one step is dt = 0.01 s [docs/protocol.md §1]
 FIGURE_FORMATS = ("png", "svg")
 PNG_DPI = 130
 
-# ---- schemas (the columns the figures read; extra columns are allowed) -------------------------
-RUN_KEYS = ["run_id", "model", "delay_steps", "energy_lambda", "noise_k", "seed"]
-METRICS_COLUMNS = RUN_KEYS + [
-    "condition",
-    "lesion",
-    "status",
-    "p_reach_left",
-    "p_reach_right",
-    "p_hold_left",
-    "p_hold_right",
-    "success_rate",
-    "endpoint_error_m",
-    "trajectory_error_m",
-    "movement_variance",
-    "hold_variance_m2",
-    "energy",
-    "cci",
-    "e_arm_left",
-    "e_arm_right",
-    "ci",
-    "ddi",
-    "rest_drift_reach_m",
-    "rest_drift_hold_m",
-]
-CURVES_COLUMNS = RUN_KEYS + [
-    "update",
-    "train_reach_loss",
-    "train_hold_loss",
-    "val_reach_loss",
-    "val_hold_loss",
-    "val_loss",
-    "val_success_rate",
-    "energy",
-    "wall_seconds",
-]
-TRAJECTORIES_COLUMNS = RUN_KEYS + [
-    "task",
-    "trial",
-    "left_active",
-    "target_index",
-    "step",
-    "hand",
-    "shoulder_x_m",
-    "shoulder_y_m",
-    "elbow_x_m",
-    "elbow_y_m",
-    "hand_x_m",
-    "hand_y_m",
-    "target_x_m",
-    "target_y_m",
-]
+# ---- schemas (every column of the Rust writer's files, from crates/analysis/schemas.json via
+# scripts/lib/schemas.py; extra columns are allowed) ---------------------------------------------
+RUN_KEYS = schemas.RUN_KEYS
+METRICS_COLUMNS = schemas.columns("metrics")
+CURVES_COLUMNS = schemas.columns("curves")
+TRAJECTORIES_COLUMNS = schemas.columns("trajectories")
 SCHEMAS = {
     "metrics": METRICS_COLUMNS,
     "curves": CURVES_COLUMNS,

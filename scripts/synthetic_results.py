@@ -38,13 +38,15 @@ from __future__ import annotations
 import argparse
 import hashlib
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from figures import CURVES_COLUMNS, METRICS_COLUMNS, RUN_KEYS
+sys.path.insert(0, str(Path(__file__).resolve().parent / "lib"))
+import schemas  # noqa: E402  the column lists, one place
 
 # ---- plant geometry, docs/protocol.md §1.1 and §1.5 ----------------------------------------------
 UPPER_ARM_M = 0.309  # L1, upper-arm length (m) [paper, MotorNet RigidTendonArm26]
@@ -88,66 +90,12 @@ _HOLD_DEGRADATION = {"hold1.5": (0.55, 0.80), "hold2": (0.35, 0.65), "hold4": (0
 _REACH16_DEGRADATION = (0.30, 0.45)  # multiplier of the reach success rate at 0.16 m
 
 
-# The Arrow schemas, field for field as the analysis crate writes them (crates/analysis/src/schema/:
-# strings UTF-8, integers Int64 except seed UInt64, measured values nullable Float64), so a Rust
-# reader that checks types and nullability accepts these files too.
-def _required(name: str, kind: pa.DataType) -> pa.Field:
-    return pa.field(name, kind, nullable=False)
-
-
-def _nullable(name: str, kind: pa.DataType) -> pa.Field:
-    return pa.field(name, kind, nullable=True)
-
-
-RUN_KEY_FIELDS = [
-    _required("run_id", pa.string()),
-    _required("model", pa.string()),
-    _nullable("delay_steps", pa.int64()),
-    _required("energy_lambda", pa.float64()),
-    _required("noise_k", pa.float64()),
-    _required("seed", pa.uint64()),
-]
-# The value columns, taken from the figures module's schema so the two never disagree.
-METRIC_VALUE_COLUMNS = tuple(
-    c for c in METRICS_COLUMNS if c not in RUN_KEYS + ["condition", "lesion", "status"]
-)
-CURVE_VALUE_COLUMNS = tuple(
-    c for c in CURVES_COLUMNS if c not in RUN_KEYS + ["update", "wall_seconds"]
-)
-POSITION_COLUMNS = (
-    "shoulder_x_m",
-    "shoulder_y_m",
-    "elbow_x_m",
-    "elbow_y_m",
-    "hand_x_m",
-    "hand_y_m",
-    "target_x_m",
-    "target_y_m",
-)
-
-METRICS_SCHEMA = pa.schema(
-    RUN_KEY_FIELDS
-    + [_required(name, pa.string()) for name in ("condition", "lesion", "status")]
-    + [_nullable(name, pa.float64()) for name in METRIC_VALUE_COLUMNS]
-)
-CURVES_SCHEMA = pa.schema(
-    RUN_KEY_FIELDS
-    + [_required("update", pa.int64())]
-    + [_nullable(name, pa.float64()) for name in CURVE_VALUE_COLUMNS]
-    + [_required("wall_seconds", pa.float64())]
-)
-TRAJECTORIES_SCHEMA = pa.schema(
-    RUN_KEY_FIELDS
-    + [
-        _required("task", pa.string()),
-        _required("trial", pa.int64()),
-        _required("left_active", pa.bool_()),
-        _nullable("target_index", pa.int64()),
-        _required("step", pa.int64()),
-        _required("hand", pa.string()),
-    ]
-    + [_required(name, pa.float64()) for name in POSITION_COLUMNS]
-)
+# The Arrow schemas, field for field as the analysis crate writes them (from
+# crates/analysis/schemas.json, via scripts/lib/schemas.py), so a Rust reader that checks types and
+# nullability accepts these files too.
+METRICS_SCHEMA = schemas.arrow_schema("metrics")
+CURVES_SCHEMA = schemas.arrow_schema("curves")
+TRAJECTORIES_SCHEMA = schemas.arrow_schema("trajectories")
 
 
 def run_id(model: str, delay: int | None, lam: float, k: float, seed: int) -> str:
