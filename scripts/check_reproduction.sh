@@ -17,7 +17,10 @@
 #      each have a verdict, and hand-made tables send each claim each way;
 #      hand-computed cases of the verdict rules, the stale-table and significance guards, the run
 #      list of the real `trainer sweep --list` (configs/sweeps/reduced.toml: 96 runs, cap 2000), and
-#      that reproduction.py types no number (only 0, 1, 2 and named module constants; no study number).
+#      that reproduction.py and scripts/reproduction_report/ type no number (only 0, 1, 2 and named
+#      module constants; no study number);
+#   6. --verdicts: the verdicts as TSV, one line per ordering and claim, as the report states them,
+#      deterministic, the report's bytes unchanged.
 # Prints one line per check and "check_reproduction: N passed, N failed"; exits non-zero on a failure.
 # Usage: bash scripts/check_reproduction.sh   (from anywhere; env FIGURES_VENV overrides the venv path)
 set -euo pipefail
@@ -50,7 +53,8 @@ import pyarrow.parquet as pq
 
 sys.path.insert(0, "scripts")
 sys.path.insert(0, "scripts/lib")
-import reproduction as rp
+import figures as fg
+import reproduction_report as rp
 import synthetic_results
 import checks
 from checks import check
@@ -413,13 +417,13 @@ def _():
     m = mono_metrics(
         {0.0: (0.9, 0.95, 0.95), 0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.7, 0.7, 0.8)}
     )
-    mono = rp.by_k(m, rp.fg.MONOLITHIC)
+    mono = rp.by_k(m, fg.MONOLITHIC)
     assert rp.at_k(mono, 0.1, "success_rate") == 0.5 and rp.at_k(mono, 0.1, "n") == 2
     assert rp.rebound_part(mono, study, "id", expect=True).verdict == rp.REPRODUCED
     assert rp.rebound_part(mono, study, "hold4", expect=False).verdict == rp.NOT_REPRODUCED
     # SR at 0.2 equal to the one at 0.1: no rebound → persists fails, collapses holds
     flat = rp.by_k(
-        mono_metrics({0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.5, 0.7, 0.8)}), rp.fg.MONOLITHIC
+        mono_metrics({0.05: (0.4, 0.6, 0.3), 0.1: (0.5, 0.6, 0.3), 0.2: (0.5, 0.7, 0.8)}), fg.MONOLITHIC
     )
     assert rp.rebound_part(flat, study, "id", expect=True).verdict == rp.NOT_REPRODUCED
     assert rp.rebound_part(flat, study, "hold4", expect=False).verdict == rp.REPRODUCED
@@ -495,12 +499,13 @@ def _():
     assert rp.sweep_cap(TMP / "plain.toml", 5000)[0] == 5000
 
 
-@check(
-    "reproduction.py types no number: literals only 0, 1, 2 or named module constants; no study number in it"
-)
-def _():
-    source = Path("scripts/reproduction.py").read_text()
-    tree = ast.parse(source)
+REPORT_SOURCES = [Path("scripts/reproduction.py"), *sorted(Path("scripts/reproduction_report").glob("*.py"))]
+
+
+def numbers_typed_in(path):
+    """Raise unless ``path`` types only 0, 1, 2 and NAME = <number> module constants, and no study number
+    in its text (every string constant but docstrings; section signs "§5" are references)."""
+    tree = ast.parse(path.read_text())
     constants = set()
     for node in tree.body:  # NAME = <number> at module level, NAME in capitals
         if isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant):
@@ -515,7 +520,7 @@ def _():
         ):
             if node.value not in (0, 1, 2) and id(node) not in constants:
                 bad.append((node.lineno, node.value))
-    assert not bad, f"numeric literals outside named constants: {bad}"
+    assert not bad, f"{path}: numeric literals outside named constants: {bad}"
 
     def numbers(value):
         if isinstance(value, dict):
@@ -527,7 +532,6 @@ def _():
         elif isinstance(value, (int, float)) and not isinstance(value, bool) and value not in (0, 1, 2):
             yield value
 
-    # the report's text: every string constant but docstrings (section signs "§5" are references)
     docstrings = {
         id(node.body[0].value)
         for node in ast.walk(tree)
@@ -543,7 +547,43 @@ def _():
     ]
     typed = sorted({repr(v) for v in numbers(STUDY)} | {f"{v:g}" for v in numbers(STUDY)})
     found = [(t, s) for t in typed for s in strings if re.search(rf"(?<![\w.§]){re.escape(t)}(?![\w])", s)]
-    assert not found, f"study numbers typed in reproduction.py's text: {found}"
+    assert not found, f"study numbers typed in {path}'s text: {found}"
+
+
+@check(
+    "reproduction.py and scripts/reproduction_report/ type no number: literals only 0, 1, 2 or named module "
+    "constants; no study number in them"
+)
+def _():
+    assert len(REPORT_SOURCES) > 2, REPORT_SOURCES  # the command and the package's modules
+    for path in REPORT_SOURCES:
+        numbers_typed_in(path)
+
+
+@check(
+    "--verdicts: a header and one line per ordering and claim, in number order, each verdict as its report "
+    "heading says; the report's bytes unchanged; a rerun gives identical bytes"
+)
+def _():
+    tsv = TMP / "verdicts_b.tsv"
+    again = TMP / "verdicts_b_again.tsv"
+    with_verdicts = DOCS / "reproduction_b_verdicts.md"
+    report(B, with_verdicts, *OPTIONS_B, "--verdicts", tsv)
+    report(B, with_verdicts, *OPTIONS_B, "--verdicts", again)
+    assert tsv.read_bytes() == again.read_bytes()
+    assert with_verdicts.read_text(encoding="utf-8").replace("reproduction_b_verdicts.md", "reproduction_b.md") == text_b
+    lines = tsv.read_text(encoding="utf-8").split("\n")
+    assert lines[-1] == "" and lines[0] == "number\ttitle\tverdict\tparts", lines[0]
+    rows = [line.split("\t") for line in lines[1:-1]]
+    assert [int(r[0]) for r in rows] == sorted(TITLES) and all(len(r) == 4 for r in rows)
+    for number, title, verdict, parts in rows:
+        assert title == TITLES[int(number)], (number, title)
+        assert re.search(rf"^### \({number}\) {re.escape(title)}: {re.escape(verdict)}$", text_b, re.M), number
+        assert re.search(rf"^\| \({number}\) \| {re.escape(title)} \| \*\*{re.escape(verdict)}\*\* \| {re.escape(parts)} \|$", text_b, re.M)
+    a = TMP / "verdicts_a.tsv"
+    report(A, DOCS / "reproduction_a_verdicts.md", "--verdicts", a)
+    verdicts_a = {r.split("\t")[0]: r.split("\t")[2] for r in a.read_text(encoding="utf-8").splitlines()[1:]}
+    assert verdicts_a["2"] == verdicts_a["3"] == "inconclusive", verdicts_a
 
 
 # ---- issue 14: the new tables, energy and λ, the cap, the further claims -------------------------
@@ -697,7 +737,7 @@ def _():
 def study_table(name, metric, means, ps, reference="Bi w/ CC, d>0"):
     """A table frame of the four study columns for one metric: means in STUDY_COLUMNS order, p×3 of the
     three non-reference columns; `best` flags as `analysis table` sets them."""
-    labels = [c.label for c in rp.fg.STUDY_COLUMNS]
+    labels = [c.label for c in fg.STUDY_COLUMNS]
     rows = [(metric, label, mean, p) for label, mean, p in zip(labels, means, [None, *ps])]
     t = table(rows, name=name, reference=reference)
     best = max(means) if metric in rp.HIGHER_IS_BETTER else min(means)
