@@ -41,6 +41,18 @@ def _mean_sd(values: pd.Series) -> tuple[float, float]:
     return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0
 
 
+def _finish_sr_figure(fig: Figure, ax, xlabel: str | None, title: str) -> Figure:
+    """Label an SR panel (the x label unless None, SR on [0, 1], the legend, the title) and lay it out."""
+    if xlabel is not None:
+        ax.set_xlabel(xlabel)
+    ax.set_ylabel("SR (id)")
+    ax.set_ylim(0, 1)
+    ax.legend(fontsize=7)
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
 def cut_figure(rows: pd.DataFrame) -> Figure:
     """SR per trained delta, intact and under each channel lesion (``id`` condition)."""
     fig = Figure(figsize=(7, 3.5))
@@ -54,12 +66,7 @@ def cut_figure(rows: pd.DataFrame) -> Figure:
         x = np.arange(len(delays)) + (i - (len(CHANNEL_LESIONS) - 1) / 2) * width
         ax.bar(x, [m for m, _ in stats], width, yerr=[s for _, s in stats], label=lesion)
     ax.set_xticks(np.arange(len(delays)), [f"δ = {d}" for d in delays])
-    ax.set_ylabel("SR (id)")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=7)
-    ax.set_title("SR with the channel cut")
-    fig.tight_layout()
-    return fig
+    return _finish_sr_figure(fig, ax, None, "SR with the channel cut")
 
 
 def _lines(ax, sel: pd.DataFrame, x_column: str, xs) -> None:
@@ -77,13 +84,7 @@ def delay_figure(rows: pd.DataFrame) -> Figure:
     sel["trained"] = _trained_delay(sel)
     xs = sorted(sel["eval_delay_steps"].unique())
     _lines(ax, sel, "eval_delay_steps", xs)
-    ax.set_xlabel("δ' at inference (steps of 10 ms)")
-    ax.set_ylabel("SR (id)")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=7)
-    ax.set_title("Channel delay changed at inference")
-    fig.tight_layout()
-    return fig
+    return _finish_sr_figure(fig, ax, "δ' at inference (steps of 10 ms)", "Channel delay changed at inference")
 
 
 def noise_figure(rows: pd.DataFrame) -> Figure:
@@ -97,13 +98,7 @@ def noise_figure(rows: pd.DataFrame) -> Figure:
     sel["trained"] = _trained_delay(sel)
     xs = sorted(sel["link_noise_multiple"].unique())
     _lines(ax, sel, "link_noise_multiple", xs)
-    ax.set_xlabel("link noise std / message RMS")
-    ax.set_ylabel("SR (id)")
-    ax.set_ylim(0, 1)
-    ax.legend(fontsize=7)
-    ax.set_title("Noise on the link")
-    fig.tight_layout()
-    return fig
+    return _finish_sr_figure(fig, ax, "link noise std / message RMS", "Noise on the link")
 
 
 def probe_figure(probes: pd.DataFrame) -> Figure:

@@ -414,6 +414,21 @@ def fig_hand_paths(trajectories: pd.DataFrame, columns: Sequence[Column] = STUDY
 
 
 # ---- figures: success rates --------------------------------------------------------------------
+def _box_with_dots(ax, x: int, values: np.ndarray, color: str, jitter: np.random.Generator, **dot_style) -> None:
+    """A box plot of ``values`` at ``x`` (no fliers, filled in ``color``) and every value as a dot,
+    jittered by ``jitter``; ``dot_style`` goes to the dots' ``plot``."""
+    ax.boxplot(
+        [values],
+        positions=[x],
+        widths=0.5,
+        showfliers=False,
+        patch_artist=True,
+        boxprops={"facecolor": color, "alpha": 0.35},
+        medianprops={"color": "k"},
+    )
+    ax.plot(x + jitter.uniform(-0.15, 0.15, values.size), values, ".", color=color, ms=4, **dot_style)
+
+
 def fig_sr_box(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS) -> Figure:
     """Box plot of the per-setting success rate of each column on the (id, none) rows, with every
     setting's value as a dot (deterministic jitter) and the mean as a diamond."""
@@ -425,16 +440,7 @@ def fig_sr_box(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS)
     for i, column in enumerate(present):
         values = column_values(metrics, column)
         sr = values["success_rate"].dropna().to_numpy()
-        ax.boxplot(
-            [sr],
-            positions=[i],
-            widths=0.5,
-            showfliers=False,
-            patch_artist=True,
-            boxprops={"facecolor": column.color, "alpha": 0.35},
-            medianprops={"color": "k"},
-        )
-        ax.plot(i + jitter.uniform(-0.15, 0.15, sr.size), sr, ".", color=column.color, ms=4, alpha=0.8)
+        _box_with_dots(ax, i, sr, column.color, jitter, alpha=0.8)
         mean, sd = mean_sd(values["success_rate"])
         ax.plot(i, mean, "D", color="k", ms=5)
         ax.annotate(f"{mean:.2f}±{sd:.2f}", (i, 1.02), ha="center", fontsize=8)
@@ -739,16 +745,7 @@ def fig_ci_ddi(metrics: pd.DataFrame, columns: Sequence[Column] = (CC_D0, BILATE
         for i, column in enumerate(present):
             values = column_values(metrics, column, metric_names=(name,))
             v = values[name].dropna().to_numpy()
-            ax.boxplot(
-                [v],
-                positions=[i],
-                widths=0.5,
-                showfliers=False,
-                patch_artist=True,
-                boxprops={"facecolor": column.color, "alpha": 0.35},
-                medianprops={"color": "k"},
-            )
-            ax.plot(i + jitter.uniform(-0.15, 0.15, v.size), v, ".", color=column.color, ms=4)
+            _box_with_dots(ax, i, v, column.color, jitter)
             mean, sd = mean_sd(values[name])
             ticks.append(f"{column.wrapped}\n{mean:.3f} ± {sd:.3f}\n(n={v.size})")
         ax.axhline(0, color="k", lw=0.6)

@@ -98,6 +98,12 @@ CURVES_SCHEMA = schemas.arrow_schema("curves")
 TRAJECTORIES_SCHEMA = schemas.arrow_schema("trajectories")
 
 
+def _run_key(rid: str, model: str, delay: int | None, lam: float, k: float, seed: int) -> dict:
+    """The identity columns of a row (``schemas.RUN_KEYS``: run_id, model, delay_steps,
+    energy_lambda, noise_k, seed)."""
+    return dict(zip(schemas.RUN_KEYS, (rid, model, delay, lam, k, seed), strict=True))
+
+
 def run_id(model: str, delay: int | None, lam: float, k: float, seed: int) -> str:
     """A run id shaped like the trainer's (``crates/experiment/src/run_id.rs``): readable part, then
     12 hex digits of a hash (here SHA-256 of the readable part; the real one hashes the config)."""
@@ -167,12 +173,7 @@ def _metric_rows(rng: np.random.Generator) -> list[dict]:
                             p_hold = 0.5 * (hl + hr)
                             is_id_none = condition == "id" and lesion == "none"
                             row = {
-                                "run_id": rid,
-                                "model": model,
-                                "delay_steps": delay,
-                                "energy_lambda": lam,
-                                "noise_k": k,
-                                "seed": seed,
+                                **_run_key(rid, model, delay, lam, k, seed),
                                 "condition": condition,
                                 "lesion": lesion,
                                 "status": status,
@@ -220,12 +221,7 @@ def _curve_rows(rng: np.random.Generator, metric_rows: list[dict]) -> list[dict]
             hold_loss = 0.02 - 0.012 * progress + abs(rng.normal(0.0, 0.001))
             rows.append(
                 {
-                    "run_id": rid,
-                    "model": m["model"],
-                    "delay_steps": m["delay_steps"],
-                    "energy_lambda": m["energy_lambda"],
-                    "noise_k": m["noise_k"],
-                    "seed": m["seed"],
+                    **{name: m[name] for name in schemas.RUN_KEYS},
                     "update": update,
                     "train_reach_loss": reach_loss * (1.0 + rng.normal(0.0, 0.03)),
                     "train_hold_loss": hold_loss * (1.0 + rng.normal(0.0, 0.03)),
@@ -310,12 +306,7 @@ def _trajectory_rows(rng: np.random.Generator) -> list[dict]:
                 for s in steps:
                     rows.append(
                         {
-                            "run_id": rid,
-                            "model": model,
-                            "delay_steps": delay,
-                            "energy_lambda": lam,
-                            "noise_k": k,
-                            "seed": seed,
+                            **_run_key(rid, model, delay, lam, k, seed),
                             "task": task,
                             "trial": trial,
                             "left_active": left_active,

@@ -206,6 +206,16 @@ def ordering_ci_ddi(inputs: Inputs, study: Study) -> Ordering:
     return o
 
 
+def d_positive_best(table: pd.DataFrame, metric: str, alpha: float) -> list[Part]:
+    """One part per other study column: d>0 has the better mean ``metric`` in ``table`` (higher
+    success_rate, lower otherwise), judged with the table's test of that column against d>0."""
+    return [
+        tested_better(table, metric, DPOS_LABEL, column.label, alpha)
+        for column in fg.STUDY_COLUMNS
+        if column.label != DPOS_LABEL
+    ]
+
+
 def claim_table1_row(inputs: Inputs, study: Study, metric: str) -> Ordering:
     """The study's Table 1 row ``metric``: Bi w/ CC, d>0 best, each other column significantly worse."""
     table = inputs.tables["table1"]
@@ -217,9 +227,7 @@ def claim_table1_row(inputs: Inputs, study: Study, metric: str) -> Ordering:
         f"Bonferroni ×{comparisons(table)} is below {num(study.alpha)} (the study's asterisks, read as "
         "our test being significant).",
     )
-    for column in fg.STUDY_COLUMNS:
-        if column.label != DPOS_LABEL:
-            o.parts.append(tested_better(table, metric, DPOS_LABEL, column.label, study.alpha))
+    o.parts += d_positive_best(table, metric, study.alpha)
     return o
 
 
@@ -249,9 +257,7 @@ def claim_ood(inputs: Inputs, study: Study, condition: str) -> Ordering:
         f"{DPOS_LABEL} has the {direction(metric)} mean {metric}, each other column's paired Wilcoxon "
         f"p against it after Bonferroni ×{comparisons(table)} below {num(study.alpha)}.",
     )
-    for column in fg.STUDY_COLUMNS:
-        if column.label != DPOS_LABEL:
-            o.parts.append(tested_better(table, metric, DPOS_LABEL, column.label, study.alpha))
+    o.parts += d_positive_best(table, metric, study.alpha)
     return o
 
 

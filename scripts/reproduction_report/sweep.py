@@ -74,6 +74,15 @@ def variant_order() -> list[str]:
 
 def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Path, figures_dir: Path) -> str:
     """Size, status counts (with missing runs), the update cap and the compute of the sweep."""
+    lines = _size_lines(inputs, study, runs, out_dir)
+    lines += _status_lines(inputs, runs)
+    lines += _cap_lines(inputs, study, runs, out_dir, figures_dir)
+    lines += _compute_lines(inputs, runs)
+    return "\n".join(lines)
+
+
+def _size_lines(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Path) -> list[str]:
+    """The heading, the builds (with ``--trained-by``), the grid and the runs per study column."""
     metrics = inputs.metrics
     lines = ["## The sweep", ""]
     grid = {
@@ -106,8 +115,12 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
         )
     lines.append(md_table(["column", "runs", "matched settings", "partial d>0 cells", "study"], rows))
     lines.append("")
+    return lines
 
-    # statuses per variant, with missing runs from the run list
+
+def _status_lines(inputs: Inputs, runs: pd.DataFrame) -> list[str]:
+    """Run statuses per variant, with the runs of the run list without results, and the diverged runs."""
+    lines: list[str] = []
     missing = pd.DataFrame(columns=["run_id", "variant"])
     extra: list[str] = []
     if inputs.run_list is not None:
@@ -162,8 +175,12 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
             + ", ".join(f"`{r}`" for r in diverged)
         )
     lines.append("")
+    return lines
 
-    # update cap
+
+def _cap_lines(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Path, figures_dir: Path) -> list[str]:
+    """The subsection "Update cap": where the cap comes from, how the runs ended, whether the capped ones still improved."""
+    lines: list[str] = []
     lines.append("### Update cap")
     lines.append("")
     done = runs[runs["status"] == "done"]
@@ -201,8 +218,12 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
     lines.append("")
     lines.append(_updates_table(runs))
     lines.append("")
+    return lines
 
-    # compute
+
+def _compute_lines(inputs: Inputs, runs: pd.DataFrame) -> list[str]:
+    """The subsection "Compute": core-hours from the curves' wall times, and what they leave out."""
+    lines: list[str] = []
     lines.append("### Compute")
     lines.append("")
     timed = runs.dropna(subset=["wall_seconds"])
@@ -232,7 +253,7 @@ def section_sweep(inputs: Inputs, study: Study, runs: pd.DataFrame, out_dir: Pat
                 f"(unfinished), {num(hours, '.2f')} core-hours so far."
             )
     lines.append("")
-    return "\n".join(lines)
+    return lines
 
 
 def _builds_text(inputs: Inputs, runs: pd.DataFrame, out_dir: Path) -> str:
