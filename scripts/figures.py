@@ -45,6 +45,9 @@ from matplotlib.figure import Figure  # figures are built without pyplot: no bac
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Patch
 
+sys.path.insert(0, str(Path(__file__).resolve().parent / "lib"))
+import schemas  # noqa: E402  the column lists, one place
+
 # ---- published constants used by the drawings --------------------------------------------------
 TARGET_RADIUS_M = 0.08  # reach targets 0.08 m from the start [paper, docs/protocol.md §3]
 OOD_TARGET_RADIUS_M = 0.16  # reach16 condition: targets at 0.16 m [docs/protocol.md §5]
@@ -58,57 +61,12 @@ STEP_MS = 10  # one step is dt = 0.01 s [docs/protocol.md §1]
 FIGURE_FORMATS = ("png", "svg")
 PNG_DPI = 130
 
-# ---- schemas (the columns the figures read; extra columns are allowed) -------------------------
-RUN_KEYS = ["run_id", "model", "delay_steps", "energy_lambda", "noise_k", "seed"]
-METRICS_COLUMNS = RUN_KEYS + [
-    "condition",
-    "lesion",
-    "status",
-    "p_reach_left",
-    "p_reach_right",
-    "p_hold_left",
-    "p_hold_right",
-    "success_rate",
-    "endpoint_error_m",
-    "trajectory_error_m",
-    "movement_variance",
-    "hold_variance_m2",
-    "energy",
-    "cci",
-    "e_arm_left",
-    "e_arm_right",
-    "ci",
-    "ddi",
-    "rest_drift_reach_m",
-    "rest_drift_hold_m",
-]
-CURVES_COLUMNS = RUN_KEYS + [
-    "update",
-    "train_reach_loss",
-    "train_hold_loss",
-    "val_reach_loss",
-    "val_hold_loss",
-    "val_loss",
-    "val_success_rate",
-    "energy",
-    "wall_seconds",
-]
-TRAJECTORIES_COLUMNS = RUN_KEYS + [
-    "task",
-    "trial",
-    "left_active",
-    "target_index",
-    "step",
-    "hand",
-    "shoulder_x_m",
-    "shoulder_y_m",
-    "elbow_x_m",
-    "elbow_y_m",
-    "hand_x_m",
-    "hand_y_m",
-    "target_x_m",
-    "target_y_m",
-]
+# ---- schemas (every column of the Rust writer's files, from crates/analysis/schemas.json via
+# scripts/lib/schemas.py; extra columns are allowed) ---------------------------------------------
+RUN_KEYS = schemas.RUN_KEYS
+METRICS_COLUMNS = schemas.columns("metrics")
+CURVES_COLUMNS = schemas.columns("curves")
+TRAJECTORIES_COLUMNS = schemas.columns("trajectories")
 SCHEMAS = {
     "metrics": METRICS_COLUMNS,
     "curves": CURVES_COLUMNS,
@@ -456,6 +414,21 @@ def fig_hand_paths(trajectories: pd.DataFrame, columns: Sequence[Column] = STUDY
 
 
 # ---- figures: success rates --------------------------------------------------------------------
+def _box_with_dots(ax, x: int, values: np.ndarray, color: str, jitter: np.random.Generator, **dot_style) -> None:
+    """A box plot of ``values`` at ``x`` (no fliers, filled in ``color``) and every value as a dot,
+    jittered by ``jitter``; ``dot_style`` goes to the dots' ``plot``."""
+    ax.boxplot(
+        [values],
+        positions=[x],
+        widths=0.5,
+        showfliers=False,
+        patch_artist=True,
+        boxprops={"facecolor": color, "alpha": 0.35},
+        medianprops={"color": "k"},
+    )
+    ax.plot(x + jitter.uniform(-0.15, 0.15, values.size), values, ".", color=color, ms=4, **dot_style)
+
+
 def fig_sr_box(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS) -> Figure:
     """Box plot of the per-setting success rate of each column on the (id, none) rows, with every
     setting's value as a dot (deterministic jitter) and the mean as a diamond."""
@@ -467,16 +440,7 @@ def fig_sr_box(metrics: pd.DataFrame, columns: Sequence[Column] = STUDY_COLUMNS)
     for i, column in enumerate(present):
         values = column_values(metrics, column)
         sr = values["success_rate"].dropna().to_numpy()
-        ax.boxplot(
-            [sr],
-            positions=[i],
-            widths=0.5,
-            showfliers=False,
-            patch_artist=True,
-            boxprops={"facecolor": column.color, "alpha": 0.35},
-            medianprops={"color": "k"},
-        )
-        ax.plot(i + jitter.uniform(-0.15, 0.15, sr.size), sr, ".", color=column.color, ms=4, alpha=0.8)
+        _box_with_dots(ax, i, sr, column.color, jitter, alpha=0.8)
         mean, sd = mean_sd(values["success_rate"])
         ax.plot(i, mean, "D", color="k", ms=5)
         ax.annotate(f"{mean:.2f}±{sd:.2f}", (i, 1.02), ha="center", fontsize=8)
@@ -781,16 +745,7 @@ def fig_ci_ddi(metrics: pd.DataFrame, columns: Sequence[Column] = (CC_D0, BILATE
         for i, column in enumerate(present):
             values = column_values(metrics, column, metric_names=(name,))
             v = values[name].dropna().to_numpy()
-            ax.boxplot(
-                [v],
-                positions=[i],
-                widths=0.5,
-                showfliers=False,
-                patch_artist=True,
-                boxprops={"facecolor": column.color, "alpha": 0.35},
-                medianprops={"color": "k"},
-            )
-            ax.plot(i + jitter.uniform(-0.15, 0.15, v.size), v, ".", color=column.color, ms=4)
+            _box_with_dots(ax, i, v, column.color, jitter)
             mean, sd = mean_sd(values[name])
             ticks.append(f"{column.wrapped}\n{mean:.3f} ± {sd:.3f}\n(n={v.size})")
         ax.axhline(0, color="k", lw=0.6)
