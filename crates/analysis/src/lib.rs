@@ -21,6 +21,7 @@ pub mod evaluate;
 pub mod metric;
 pub mod record;
 pub mod schema;
+pub mod sensitivity;
 pub mod statistic;
 pub mod table;
 

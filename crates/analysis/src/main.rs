@@ -9,6 +9,12 @@
 //! analysis merge SRC --out DST [--sweep FILE] [--allow-empty]
 //!                                            # DST/metrics.parquet, curves.parquet, trajectories.parquet,
 //!                                            # evaluation_draws.parquet (when SRC has any)
+//! analysis sensitivity SENS_RUNS DEFAULT_RUNS --out DIR [--draws RUNS_OR_MERGED] [--sweep FILE]
+//!                                            # DIR/sensitivity_{runs,alternatives,noise}.parquet
+//! analysis draw-means RUNS_OR_MERGED --out DIR
+//!                                            # DIR/metrics.parquet: each run's mean over 1 + E draws
+//! analysis sensitivity-report DIR [--out FILE] [--verdicts TSV] [--study FILE]
+//!                                            # docs/sensitivity.md from DIR's three tables
 //! ```
 //! Exit codes: 0 success, 1 an error (its message and each cause once, on stderr), 2 usage.
 
@@ -72,6 +78,49 @@ enum Command {
         #[arg(long)]
         figures: Option<String>,
     },
+    // ---- protocol sensitivity (issue 15), crate::sensitivity ----
+    /// Pair each sensitivity run under SENS_RUNS with its default-protocol counterpart under
+    /// DEFAULT_RUNS; write DIR/sensitivity_runs.parquet, sensitivity_alternatives.parquet and
+    /// sensitivity_noise.parquet (the within-run vs between-seed SD of the runs under --draws).
+    Sensitivity {
+        /// Directory of the sensitivity runs (searched recursively; may not exist yet).
+        sensitivity: PathBuf,
+        /// Directory of the default-protocol runs (searched recursively).
+        defaults: PathBuf,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Runs (or a merged directory) with evaluation_draws.parquet, for the noise table.
+        #[arg(long)]
+        draws: Option<PathBuf>,
+        /// The sensitivity sweep file: its runs not found are listed as not evaluated.
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+    },
+    /// Write DIR/metrics.parquet: every run's metrics as the mean over its 1 + E evaluation draws
+    /// (metrics.parquet and evaluation_draws.parquet), in the schema of metrics.parquet.
+    DrawMeans {
+        /// Runs directory or merged directory.
+        input: PathBuf,
+        /// Output directory (not the input nor inside it).
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Render docs/sensitivity.md from the tables `analysis sensitivity` wrote into DIR.
+    SensitivityReport {
+        /// The directory `analysis sensitivity --out` wrote.
+        dir: PathBuf,
+        /// Where to write the report (default DIR/sensitivity.md).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Verdict comparison TSV (id, claim, verdict_single_draw, verdict_draw_mean).
+        #[arg(long)]
+        verdicts: Option<PathBuf>,
+        /// The study's numbers.
+        #[arg(long, default_value = "docs/study_numbers.toml")]
+        study: PathBuf,
+    },
+    // ---- end protocol sensitivity ----
 }
 
 fn expected(sweep: Option<&Path>) -> anyhow::Result<Option<Vec<String>>> {
@@ -195,6 +244,75 @@ fn run(command: Command) -> anyhow::Result<()> {
                 );
             }
         }
+        // ---- protocol sensitivity (issue 15) ----
+        command @ (Command::Sensitivity { .. }
+        | Command::DrawMeans { .. }
+        | Command::SensitivityReport { .. }) => run_sensitivity(command)?,
+    }
+    Ok(())
+}
+
+/// The sensitivity commands (issue 15), see `analysis::sensitivity::command`.
+fn run_sensitivity(command: Command) -> anyhow::Result<()> {
+    use analysis::sensitivity::command as sc;
+    match command {
+        Command::Sensitivity {
+            sensitivity,
+            defaults,
+            out,
+            draws,
+            sweep,
+        } => {
+            let s = sc::write_sensitivity_tables(
+                &sensitivity,
+                &defaults,
+                draws.as_deref(),
+                sweep.as_deref(),
+                &out,
+            )?;
+            println!(
+                "sensitivity runs: {} found, {} listed (found or expected), {} paired; default runs: {}",
+                s.sensitivity_runs, s.runs, s.paired, s.default_runs
+            );
+            match s.draws {
+                Some((with, without)) => println!(
+                    "evaluation draws: {with} run(s) with extra draws, {without} with metrics only"
+                ),
+                None => println!("evaluation draws: none given (--draws), empty noise table"),
+            }
+            println!(
+                "wrote {} ({} rows), {} ({} rows), {} ({} rows)",
+                out.join("sensitivity_runs.parquet").display(),
+                s.runs,
+                out.join("sensitivity_alternatives.parquet").display(),
+                s.alternative_rows,
+                out.join("sensitivity_noise.parquet").display(),
+                s.noise_rows
+            );
+        }
+        Command::DrawMeans { input, out } => {
+            let s = sc::write_draw_means(&input, &out)?;
+            println!(
+                "{} runs, {} rows, means over {} draws -> {}",
+                s.runs,
+                s.rows,
+                s.draws,
+                s.path.display()
+            );
+        }
+        Command::SensitivityReport {
+            dir,
+            out,
+            verdicts,
+            study,
+        } => {
+            let text = sc::render_report(&dir, &study, verdicts.as_deref())?;
+            let out = out.unwrap_or_else(|| dir.join("sensitivity.md"));
+            experiment::atomic_write(&out, text.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!("-> {}", out.display());
+        }
+        _ => unreachable!("run_sensitivity is called for the sensitivity commands only"),
     }
     Ok(())
 }
