@@ -113,7 +113,7 @@ pub fn collect_draws(
             run_id: run_id.clone(),
             detail,
         };
-        let e = by_draw.len() as u32 - 1;
+        let e = by_draw.keys().copied().max().unwrap_or(0);
         if e == 0 {
             without_draws.push((run_id, key.model));
             continue;
