@@ -121,6 +121,25 @@ pub fn write_sensitivity_tables(
     })
 }
 
+/// `path` made absolute through its nearest existing ancestor (symlinks resolved there), the
+/// components that do not exist yet appended; `None` if no ancestor resolves.
+fn resolved(path: &Path) -> Option<PathBuf> {
+    let absolute = if path.is_absolute() {
+        path.to_path_buf()
+    } else {
+        std::env::current_dir().ok()?.join(path)
+    };
+    let mut rest = Vec::new();
+    let mut here = absolute.as_path();
+    loop {
+        if let Ok(base) = here.canonicalize() {
+            return Some(rest.iter().rev().fold(base, |p, c| p.join(c)));
+        }
+        rest.push(here.file_name()?.to_os_string());
+        here = here.parent()?;
+    }
+}
+
 /// What [`write_draw_means`] wrote.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DrawMeansSummary {
@@ -144,7 +163,7 @@ pub struct DrawMeansSummary {
 /// [`load_draws`]; [`SensitivityError::RunDir`] when `out` is `input` or inside it (it would
 /// shadow or join the draw-0 metrics); write errors.
 pub fn write_draw_means(input: &Path, out: &Path) -> Result<DrawMeansSummary, SensitivityError> {
-    if let (Ok(i), Ok(o)) = (input.canonicalize(), out.canonicalize()) {
+    if let (Ok(i), Some(o)) = (input.canonicalize(), resolved(out)) {
         if o.starts_with(&i) {
             return Err(SensitivityError::RunDir {
                 dir: out.to_path_buf(),
