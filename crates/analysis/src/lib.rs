@@ -13,6 +13,8 @@
 //!   `trajectories.parquet`; row assembly.
 //! - [`statistic`]: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
 //! - [`table`]: Table 1, the per-δ table and the CI/DDI table, as Markdown and Parquet.
+//! - [`sensitivity`]: protocol sensitivity (issue 15): each alternative run against its
+//!   default-protocol counterpart, the evaluation-noise table, draw means, `docs/sensitivity.md`.
 
 pub mod channel;
 pub mod commands;
