@@ -40,53 +40,27 @@ use controllers::ModelSpec;
 use crate::schema::MetricsRow;
 use crate::table::{ColumnKind, MetricSpec};
 
+macro_rules! metric {
+    ($name:ident, $higher:expr) => {
+        MetricSpec {
+            name: stringify!($name),
+            get: |r| r.$name,
+            higher_is_better: $higher,
+        }
+    };
+}
+
 /// The `metrics.parquet` columns compared, in report order (then [`UPDATES_TRAINED`]).
 pub const SENSITIVITY_METRICS: [MetricSpec; 9] = [
-    MetricSpec {
-        name: "success_rate",
-        get: |r| r.success_rate,
-        higher_is_better: true,
-    },
-    MetricSpec {
-        name: "p_reach_left",
-        get: |r| r.p_reach_left,
-        higher_is_better: true,
-    },
-    MetricSpec {
-        name: "p_reach_right",
-        get: |r| r.p_reach_right,
-        higher_is_better: true,
-    },
-    MetricSpec {
-        name: "p_hold_left",
-        get: |r| r.p_hold_left,
-        higher_is_better: true,
-    },
-    MetricSpec {
-        name: "p_hold_right",
-        get: |r| r.p_hold_right,
-        higher_is_better: true,
-    },
-    MetricSpec {
-        name: "endpoint_error_m",
-        get: |r| r.endpoint_error_m,
-        higher_is_better: false,
-    },
-    MetricSpec {
-        name: "hold_variance_m2",
-        get: |r| r.hold_variance_m2,
-        higher_is_better: false,
-    },
-    MetricSpec {
-        name: "energy",
-        get: |r| r.energy,
-        higher_is_better: false,
-    },
-    MetricSpec {
-        name: "cci",
-        get: |r| r.cci,
-        higher_is_better: false,
-    },
+    metric!(success_rate, true),
+    metric!(p_reach_left, true),
+    metric!(p_reach_right, true),
+    metric!(p_hold_left, true),
+    metric!(p_hold_right, true),
+    metric!(endpoint_error_m, false),
+    metric!(hold_variance_m2, false),
+    metric!(energy, false),
+    metric!(cci, false),
 ];
 
 /// The name of the one compared quantity that is not a metrics column: the `update` of the run's

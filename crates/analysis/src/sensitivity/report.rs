@@ -42,6 +42,17 @@ fn mean_sd(m: Option<f64>, sd: Option<f64>) -> String {
     }
 }
 
+/// One Markdown table row, `| a | b | … |`.
+fn md_row<S: AsRef<str>>(s: &mut String, cells: &[S]) {
+    s.push('|');
+    for c in cells {
+        s.push(' ');
+        s.push_str(c.as_ref());
+        s.push_str(" |");
+    }
+    s.push('\n');
+}
+
 fn listed(ids: &[String]) -> String {
     ids.iter()
         .map(|id| format!("`{id}`"))
@@ -472,22 +483,31 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    let _ = writeln!(
+    md_row(
         s,
-        "| metric | variant | runs | within-run SD | (λ, k) cells | between-seed SD | within / between |"
+        &[
+            "metric",
+            "variant",
+            "runs",
+            "within-run SD",
+            "(λ, k) cells",
+            "between-seed SD",
+            "within / between",
+        ],
     );
     let _ = writeln!(s, "|:---|:---|---:|---:|---:|---:|---:|");
     for r in noise {
-        let _ = writeln!(
+        md_row(
             s,
-            "| {} | {} | {} | {} | {} | {} | {} |",
-            r.metric,
-            r.variant,
-            r.n_runs,
-            opt(r.within_run_sd),
-            r.n_cells,
-            opt(r.between_seed_sd),
-            opt(r.within_to_between())
+            &[
+                r.metric.clone(),
+                r.variant.clone(),
+                r.n_runs.to_string(),
+                opt(r.within_run_sd),
+                r.n_cells.to_string(),
+                opt(r.between_seed_sd),
+                opt(r.within_to_between()),
+            ],
         );
     }
     let first: Vec<&NoiseRow> = noise
@@ -531,20 +551,27 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
         "{} claim(s); the verdict changes for {changed} when each run's metrics are the mean over its 1 + E draws.\n",
         rows.len()
     );
-    let _ = writeln!(
+    md_row(
         s,
-        "| id | claim | single draw | mean over 1 + E draws | changed |"
+        &[
+            "id",
+            "claim",
+            "single draw",
+            "mean over 1 + E draws",
+            "changed",
+        ],
     );
     let _ = writeln!(s, "|---:|:---|:---|:---|:---|");
     for r in rows {
-        let _ = writeln!(
+        md_row(
             s,
-            "| {} | {} | {} | {} | {} |",
-            r.id,
-            r.claim,
-            r.verdict_single_draw,
-            r.verdict_draw_mean,
-            if r.changed() { "**yes**" } else { "no" }
+            &[
+                r.id.as_str(),
+                &r.claim,
+                &r.verdict_single_draw,
+                &r.verdict_draw_mean,
+                if r.changed() { "**yes**" } else { "no" },
+            ],
         );
     }
     s.push('\n');

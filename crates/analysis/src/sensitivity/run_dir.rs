@@ -53,12 +53,12 @@ impl RunDir {
         };
         let id_row = if paths.metrics().is_file() {
             let rows: Vec<MetricsRow> = read_parquet(&paths.metrics())?;
-            if let Some(other) = rows.iter().find(|r| r.key.run_id != run_id) {
-                return Err(bad(format!(
-                    "metrics.parquet holds run {} but config.toml resolves to {run_id}",
-                    other.key.run_id
-                )));
-            }
+            same_run(
+                dir,
+                &run_id,
+                rows.iter().map(|r| &r.key.run_id),
+                "metrics.parquet",
+            )?;
             let row = rows
                 .into_iter()
                 .find(|r| r.condition == Condition::Id && r.lesion == Lesion::None)
@@ -69,12 +69,12 @@ impl RunDir {
         };
         let updates_trained = if paths.curves().is_file() {
             let curves: Vec<CurveRow> = read_parquet(&paths.curves())?;
-            if let Some(other) = curves.iter().find(|r| r.key.run_id != run_id) {
-                return Err(bad(format!(
-                    "curves.parquet holds run {} but config.toml resolves to {run_id}",
-                    other.key.run_id
-                )));
-            }
+            same_run(
+                dir,
+                &run_id,
+                curves.iter().map(|r| &r.key.run_id),
+                "curves.parquet",
+            )?;
             curves.iter().map(|r| r.update).max()
         } else {
             None
@@ -87,6 +87,22 @@ impl RunDir {
             id_row,
             updates_trained,
         })
+    }
+}
+
+/// Checks that every row of a run's `file` is of `run_id`, the run its config resolves to.
+fn same_run<'a>(
+    dir: &Path,
+    run_id: &str,
+    mut ids: impl Iterator<Item = &'a String>,
+    file: &str,
+) -> Result<(), SensitivityError> {
+    match ids.find(|id| *id != run_id) {
+        Some(other) => Err(SensitivityError::RunDir {
+            dir: dir.to_path_buf(),
+            detail: format!("{file} holds run {other} but config.toml resolves to {run_id}"),
+        }),
+        None => Ok(()),
     }
 }
 
