@@ -1,7 +1,11 @@
 //! What the fused kernels of `plant` and `controllers` share. Both crates keep, beside every fused
 //! custom op with a hand-written backward, the readable composed candle ops it is tested against;
 //! [`Implementation`] chooses between the two, for a plant state, a controller, or a whole run.
-//! The two crates do not depend on each other, so the choice lives in this crate below both.
+//! [`op`] holds the boilerplate every such CPU custom op needs around its arithmetic (reading the
+//! inputs' storage, dtype dispatch, building the output and gradient tensors). The two crates do
+//! not depend on each other, so both live in this crate below both.
+
+pub mod op;
 
 /// Which implementation of the arithmetic runs. Both compute the same function (the tests assert
 /// values and gradients agree); [`Implementation::Fused`] is the default and the one training and

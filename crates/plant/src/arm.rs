@@ -9,11 +9,12 @@ use fused::Implementation;
 
 use crate::checks;
 use crate::error::Result;
+use crate::fused::packed::{self, RowLayout};
+use crate::fused::step as fused_step;
 use crate::geometry::{self, Geometry, GeometryConstants};
 use crate::muscle::{self, MuscleConstants, MuscleState};
 use crate::params::{JOINTS, MUSCLES};
 use crate::skeleton::{self, JointState, SkeletonConstants};
-use crate::step_fused::{self, RowLayout};
 
 /// All constant tensors of one arm in one dtype on one device, built once per
 /// (device, dtype) and shared (behind an `Arc`) by every state derived from a reset.
@@ -44,7 +45,7 @@ impl ArmConstants {
 /// The packed tensor of a fused step and the ids of the fields read back from it.
 #[derive(Debug, Clone)]
 struct Packed {
-    /// The (14, N, 6) output of the fused step (see `step_fused`).
+    /// The (14, N, 6) output of the fused step (see `fused/packed.rs`).
     tensor: Tensor,
     /// Ids of θ, ω, a and F as views of `tensor`: a field replaced by the caller is noticed.
     ids: [TensorId; 4],
@@ -167,7 +168,7 @@ impl ArmState {
         layout: RowLayout,
         constants: &Arc<ArmConstants>,
     ) -> Result<Self> {
-        let v = step_fused::views(packed)?;
+        let v = packed::views(packed)?;
         let ids = [
             v.joint.angle_rad.id(),
             v.joint.velocity_rad_s.id(),
@@ -196,7 +197,7 @@ impl ArmState {
     fn fused_input(&self) -> Result<Tensor> {
         match self.current_packed() {
             Some(p) => Ok(p.tensor.clone()),
-            None => step_fused::pack(&self.joint, &self.muscle.activation, &self.muscle.force_n),
+            None => packed::pack(&self.joint, &self.muscle.activation, &self.muscle.force_n),
         }
     }
 
@@ -281,7 +282,7 @@ pub fn reset_using(
 /// 5. geometry and hand position of the new joint state.
 ///
 /// On the state's [`Implementation`]: [`Implementation::Fused`] runs all five stages as one custom op
-/// (forward and hand-derived backward, see `step_fused`), [`Implementation::Reference`] as composed
+/// (forward and hand-derived backward, see `fused/step.rs`), [`Implementation::Reference`] as composed
 /// tensor operations.
 ///
 /// # Errors
@@ -315,7 +316,7 @@ pub(crate) fn step_fused_rows(
     command: &Tensor,
     load: &Tensor,
 ) -> Result<ArmState> {
-    let packed = step_fused::apply(layout, &state.fused_input()?, command, load)?;
+    let packed = fused_step::apply(layout, &state.fused_input()?, command, load)?;
     ArmState::from_packed(&packed, layout, &state.constants)
 }
 

@@ -16,11 +16,11 @@ use fused::Implementation;
 use crate::arm::{self, ArmConstants, ArmState};
 use crate::checks;
 use crate::error::{PlantError, Result};
+use crate::fused::packed::RowLayout;
 use crate::params::{
     JOINTS, MUSCLES, SHOULDER_LEFT_WORLD_M, SHOULDER_RIGHT_WORLD_M, START_POSTURE_RAD,
 };
 use crate::skeleton::{self, JointState};
-use crate::step_fused::RowLayout;
 
 /// Which arm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -15,9 +15,11 @@
 //! Two step paths, chosen at reset ([`Implementation`], kept by every state derived from it):
 //! - [`Implementation::Fused`] (the default): on the CPU in f32/f64 the whole arm step (activation
 //!   dynamics, muscle, skeleton with joint limits, geometry, hand) is one candle custom op with a
-//!   hand-derived backward, over all 2B rows (private modules: the op in `step_fused`, its loops
-//!   over rows in `step_rows`, the per-row arithmetic in `step_kernel`); the state's fields are views of its one output tensor. Other devices and
-//!   dtypes fall back to the reference.
+//!   hand-derived backward, over all 2B rows; the state's fields are views of its one output
+//!   tensor. Other devices and dtypes fall back to the reference. The fused ops are the private
+//!   module `fused/` (`fused/step.rs` the op, `fused/rows.rs` its loops over rows,
+//!   `fused/arm_row.rs` the per-row arithmetic, `fused/packed.rs` the output's layout,
+//!   `fused/muscle.rs` and `fused/sensory.rs` the muscle and sensory ops).
 //! - [`Implementation::Reference`]: the readable composed tensor operations of [`skeleton`],
 //!   [`geometry`] and [`muscle::contraction_reference`]. `tests/fused.rs` asserts that both
 //!   paths agree on every field and every input gradient over a 30-step rollout (f64 to 1e-10,
@@ -34,23 +36,18 @@ pub mod arm;
 pub mod bimanual;
 mod checks;
 pub mod error;
+mod fused;
 pub mod geometry;
-mod lanes;
 pub mod muscle;
-mod muscle_fused;
 pub mod params;
 pub mod sensory;
-mod sensory_kernel;
 pub mod skeleton;
-mod step_fused;
-mod step_kernel;
-mod step_rows;
 pub mod task;
 
+pub use ::fused::Implementation;
 pub use arm::{ArmConstants, ArmState};
 pub use bimanual::{start_hand_world_m, Bimanual, BimanualState, Side};
 pub use error::{PlantError, Result};
-pub use fused::Implementation;
 pub use geometry::Geometry;
 pub use muscle::MuscleState;
 pub use sensory::{Sensory, SensorySettings};

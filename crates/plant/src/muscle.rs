@@ -11,7 +11,7 @@ use candle_core::{DType, Device, Tensor};
 
 use crate::checks;
 use crate::error::Result;
-use crate::muscle_fused::{self, HillMuscle};
+use crate::fused::muscle as fused_muscle;
 use crate::params::{
     A_MIN, DT_S, FL_MIN, FL_WIDTH, FV_A_REL, FV_B_REL, FV_B_REL_REDUCTION, FV_ECCENTRIC_ASYMPTOTE,
     FV_Q_CRIT, FV_Q_LOW, FV_SLOPE_AS, F_MAX_N, L_CE_OPT_M, L_SE_M, MUSCLES, PE_SLACK_RATIO,
@@ -122,7 +122,7 @@ pub fn next_activation(activation: &Tensor, rate: &Tensor) -> Result<Tensor> {
 /// velocity `mt_velocity_m_s` (m/s), all (N, 6), per docs/protocol.md §1.3 (formulas at
 /// [`contraction_reference`]).
 ///
-/// On the CPU in f32 or f64 this runs the fused kernel of `muscle_fused` (one custom op forward
+/// On the CPU in f32 or f64 this runs the fused kernel of `fused/muscle.rs` (one custom op forward
 /// and one backward: forward + backward about 2× faster than the composed operations, 124 vs
 /// 231 µs at 256 rows, f32, one thread); elsewhere it
 /// runs [`contraction_reference`]. Tests assert both agree in values and gradients.
@@ -142,20 +142,16 @@ pub fn contraction(
     if !fused {
         return contraction_reference(c, activation, mt_length_m, mt_velocity_m_s);
     }
-    let packed = activation.contiguous()?.apply_op3(
-        &mt_length_m.contiguous()?,
-        &mt_velocity_m_s.contiguous()?,
-        HillMuscle,
-    )?;
+    let packed = fused_muscle::apply(activation, mt_length_m, mt_velocity_m_s)?;
     let block = |k: usize| -> Result<Tensor> { Ok(packed.narrow(0, k, 1)?.squeeze(0)?) };
     Ok(MuscleState {
         activation: activation.clone(),
-        length_m: block(muscle_fused::LENGTH)?,
+        length_m: block(fused_muscle::LENGTH)?,
         velocity_m_s: mt_velocity_m_s.clone(),
-        f_pe: block(muscle_fused::F_PE)?,
-        f_ce: block(muscle_fused::F_CE)?,
-        active: block(muscle_fused::ACTIVE)?,
-        force_n: block(muscle_fused::FORCE)?,
+        f_pe: block(fused_muscle::F_PE)?,
+        f_ce: block(fused_muscle::F_CE)?,
+        active: block(fused_muscle::ACTIVE)?,
+        force_n: block(fused_muscle::FORCE)?,
     })
 }
 

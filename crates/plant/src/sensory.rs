@@ -15,7 +15,7 @@
 //! Pushing is O(1): it builds the (B, ·) sensory tensors of the new state and moves no others.
 //!
 //! With [`Implementation::Fused`] (on the CPU, f32/f64) the per-step sampling and the assembly of x are
-//! two ops with hand-written backwards (`sensory_kernel.rs`; 2 graph nodes per step instead of
+//! two ops with hand-written backwards (`fused/sensory.rs`; 2 graph nodes per step instead of
 //! 12), and both queues hold each state's whole (B, 28) sample; with [`Implementation::Reference`] they
 //! are the composed ops below. The values are bit-identical.
 
@@ -29,11 +29,11 @@ use rand_distr::StandardNormal;
 use crate::bimanual::BimanualState;
 use crate::checks;
 use crate::error::{PlantError, Result};
+use crate::fused::sensory as fused_sensory;
 use crate::params::{
     L_CE_OPT_M, MUSCLES, PROPRIO_DELAY_STEPS, SENSORY_NOISE_STD, SENSORY_SIZE, VISION_DELAY_STEPS,
     V_MAX_PER_L_CE_PER_S,
 };
-use crate::sensory_kernel;
 use fused::Implementation;
 
 /// Vision values per trial: [vision_L, vision_R].
@@ -94,7 +94,7 @@ pub struct Sensory {
     /// The same scale as host values, for the fused ops.
     proprio_scale_values: [f64; 2 * MUSCLES],
     /// Whether the fused sensory ops run (the state's [`Implementation::Fused`] on the CPU in f32/f64):
-    /// then both queues hold the whole (B, 28) sample of each state (`sensory_kernel.rs`).
+    /// then both queues hold the whole (B, 28) sample of each state (`fused/sensory.rs`).
     fused: bool,
     /// d_vision + 1 tensors (B, 4), or (B, 28) samples when fused; front = oldest.
     vision: VecDeque<Tensor>,
@@ -157,7 +157,7 @@ impl Sensory {
         )?;
         if self.fused {
             let m = &state.arms.muscle;
-            let sample = sensory_kernel::sample(
+            let sample = fused_sensory::sample(
                 state.hand_world_m(),
                 &m.length_m,
                 &m.velocity_m_s,
@@ -264,7 +264,7 @@ impl Sensory {
                 None => Tensor::zeros((b, NOISY_SIZE), self.dtype, goal_left_m.device())?,
             };
             let base = Tensor::cat(&[goal_left_m, goal_right_m, &sensed, context], 1)?.detach();
-            sensory_kernel::observe(&self.vision[0], &self.proprio[0], &base, noisy)?
+            fused_sensory::observe(&self.vision[0], &self.proprio[0], &base, noisy)?
         } else {
             match noise {
                 Some(noise) => {

@@ -1,30 +1,26 @@
-//! The CPU kernels of the fused step (`step_fused`): the loops over the rows of a batch that
-//! call `step_kernel`'s per-row arithmetic forward and backward, the per-muscle passes of the
+//! The CPU kernels of the fused step (`step`): the loops over the rows of a batch that
+//! call `arm_row`'s per-row arithmetic forward and backward, the per-muscle passes of the
 //! Hill muscle over four rows at a time, and their AVX2 builds (runtime detection).
 
-use candle_core::CpuStorage;
+use candle_core::WithDType;
 
-use crate::lanes::{F64x4, LANES};
-use crate::muscle_fused;
-use crate::params::{JOINTS, MUSCLES};
-use crate::step_fused::{
+use crate::fused::arm_row::{self, Bounds, MuscleGrad, Precision, RowGradOut, RowIn, Trig};
+use crate::fused::lanes::{F64x4, LANES};
+use crate::fused::muscle;
+use crate::fused::packed::{
     RowIo, RowLayout, ACTIVATION, ACTIVE, BLOCKS, FORCE, F_CE, F_PE, HAND, JOINT, LENGTH,
     MOMENT_ARM, MT_LENGTH, MT_VELOCITY, TRIG, VELOCITY, W,
 };
-use crate::step_kernel::{self, Bounds, MuscleGrad, Precision, RowGradOut, RowIn, Trig};
+use crate::params::{JOINTS, MUSCLES};
 
-/// f32 and f64 storage access.
-pub(crate) trait Float: Copy + Send + Sync + 'static {
+/// The storage types of the kernels, f32 and f64, read as and written from f64.
+pub(crate) trait Float: WithDType {
     /// The precision the kernel rounds to.
     const PRECISION: Precision;
     /// The value as f64.
     fn get(self) -> f64;
     /// An f64 rounded to this type.
     fn put(x: f64) -> Self;
-    /// The values of a storage of this type.
-    fn slice(s: &CpuStorage) -> Option<&[Self]>;
-    /// A storage of these values.
-    fn storage(v: Vec<Self>) -> CpuStorage;
 }
 
 impl Float for f32 {
@@ -37,15 +33,6 @@ impl Float for f32 {
     fn put(x: f64) -> Self {
         x as f32
     }
-    fn slice(s: &CpuStorage) -> Option<&[Self]> {
-        match s {
-            CpuStorage::F32(v) => Some(v),
-            _ => None,
-        }
-    }
-    fn storage(v: Vec<Self>) -> CpuStorage {
-        CpuStorage::F32(v)
-    }
 }
 
 impl Float for f64 {
@@ -57,15 +44,6 @@ impl Float for f64 {
     #[inline(always)]
     fn put(x: f64) -> Self {
         x
-    }
-    fn slice(s: &CpuStorage) -> Option<&[Self]> {
-        match s {
-            CpuStorage::F64(v) => Some(v),
-            _ => None,
-        }
-    }
-    fn storage(v: Vec<Self>) -> CpuStorage {
-        CpuStorage::F64(v)
     }
 }
 
@@ -125,14 +103,14 @@ fn row_in<T: Float>(inputs: StepInputs<'_, T>, io: &RowIo, r: usize) -> RowIn {
     }
 }
 
-/// The five muscle blocks of the output, per block index of `muscle_fused`.
-const MUSCLE_BLOCKS: [usize; muscle_fused::BLOCKS] = {
-    let mut b = [0; muscle_fused::BLOCKS];
-    b[muscle_fused::FORCE] = FORCE;
-    b[muscle_fused::F_PE] = F_PE;
-    b[muscle_fused::F_CE] = F_CE;
-    b[muscle_fused::ACTIVE] = ACTIVE;
-    b[muscle_fused::LENGTH] = LENGTH;
+/// The five muscle blocks of the output, per block index of the fused muscle (`muscle`).
+const MUSCLE_BLOCKS: [usize; muscle::BLOCKS] = {
+    let mut b = [0; muscle::BLOCKS];
+    b[muscle::FORCE] = FORCE;
+    b[muscle::F_PE] = F_PE;
+    b[muscle::F_CE] = F_CE;
+    b[muscle::ACTIVE] = ACTIVE;
+    b[muscle::LENGTH] = LENGTH;
     b
 };
 
@@ -154,7 +132,7 @@ impl MuscleInputs {
     }
 
     #[inline(always)]
-    fn set(&mut self, n: usize, r: usize, t: &step_kernel::Tape) {
+    fn set(&mut self, n: usize, r: usize, t: &arm_row::Tape) {
         for m in 0..MUSCLES {
             self.a_new[m * n + r] = t.a_new[m];
             self.l[m * n + r] = t.paths.l[m];
@@ -173,9 +151,9 @@ fn forward<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
     for r in 0..n {
         let io = inputs.layout.row(r, n);
         let x = row_in(inputs, &io, r);
-        let t = step_kernel::forward(&x, &bounds, T::PRECISION);
+        let t = arm_row::forward(&x, &bounds, T::PRECISION);
         mi.set(n, r, &t);
-        let d = step_kernel::derived(&t);
+        let d = arm_row::derived(&t);
         let mut put = |k: usize, values: &[f64; W]| {
             let base = (k * n + r) * W;
             for (o, &v) in out[base..base + W].iter_mut().zip(values) {
@@ -222,8 +200,8 @@ fn forward<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
         let mut r = 0;
         while r + LANES <= n {
             let ld = |v: &[f64]| F64x4(std::array::from_fn(|i| v[base + r + i]));
-            let e = muscle_fused::element(m, ld(&mi.a_new), ld(&mi.l), ld(&mi.v));
-            for k in 0..muscle_fused::BLOCKS {
+            let e = muscle::element(m, ld(&mi.a_new), ld(&mi.l), ld(&mi.v));
+            for k in 0..muscle::BLOCKS {
                 for i in 0..LANES {
                     put(r + i, k, e.out[k].0[i]);
                 }
@@ -232,8 +210,8 @@ fn forward<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
         }
         for r in r..n {
             let i = base + r;
-            let e = muscle_fused::element(m, mi.a_new[i], mi.l[i], mi.v[i]);
-            for k in 0..muscle_fused::BLOCKS {
+            let e = muscle::element(m, mi.a_new[i], mi.l[i], mi.v[i]);
+            for k in 0..muscle::BLOCKS {
                 put(r, k, e.out[k]);
             }
         }
@@ -264,7 +242,7 @@ fn backward<T: Float>(
     for r in 0..n {
         let io = inputs.layout.row(r, n);
         let x = row_in(inputs, &io, r);
-        let t = step_kernel::forward(&x, &bounds, T::PRECISION);
+        let t = arm_row::forward(&x, &bounds, T::PRECISION);
         mi.set(n, r, &t);
     }
     // The muscle's gradients, per muscle over all rows, LANES rows at a time (in place of its
@@ -275,7 +253,7 @@ fn backward<T: Float>(
         while r + LANES <= n {
             let ld = |v: &[f64]| F64x4(std::array::from_fn(|i| v[base + r + i]));
             let gl = |k: usize| F64x4(std::array::from_fn(|i| g_at(k, r + i, m)));
-            let out = step_kernel::muscle_grad(
+            let out = arm_row::muscle_grad(
                 m,
                 ld(&mi.a_new),
                 ld(&mi.l),
@@ -291,7 +269,7 @@ fn backward<T: Float>(
         }
         for r in r..n {
             let i = base + r;
-            let [ga, gl, gv] = step_kernel::muscle_grad(
+            let [ga, gl, gv] = arm_row::muscle_grad(
                 m,
                 mi.a_new[i],
                 mi.l[i],
@@ -309,7 +287,7 @@ fn backward<T: Float>(
     for r in 0..n {
         let io = inputs.layout.row(r, n);
         let x = &row_in(inputs, &io, r);
-        let t = &step_kernel::forward(x, &bounds, T::PRECISION);
+        let t = &arm_row::forward(x, &bounds, T::PRECISION);
         let trig_new = Trig::from_array(std::array::from_fn(|c| res[(TRIG * n + r) * W + c].get()));
         let blk = |k: usize| -> [f64; W] { std::array::from_fn(|c| g_at(k, r, c)) };
         let joint = blk(JOINT);
@@ -329,7 +307,7 @@ fn backward<T: Float>(
             l: std::array::from_fn(|m| mi.l[m * n + r]),
             v: std::array::from_fn(|m| mi.v[m * n + r]),
         };
-        let gi = step_kernel::backward(x, t, &trig_new, &g, &gm);
+        let gi = arm_row::backward(x, t, &trig_new, &g, &gm);
         if let Some(gs) = g_state.as_mut() {
             let mut set = |k: usize, c: usize, v: f64| gs[(k * n + r) * W + c] = T::put(v);
             for j in 0..JOINTS {

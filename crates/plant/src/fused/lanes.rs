@@ -122,7 +122,7 @@ impl Num for F64x4 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::muscle_fused::{element, BLOCKS};
+    use crate::fused::muscle::{element, BLOCKS};
     use crate::params::{L_CE_OPT_M, L_SE_M, MUSCLES, V_MAX_PER_L_CE_PER_S};
     use rand::{RngExt, SeedableRng};
 

@@ -1,5 +1,5 @@
 //! The sensory input's two per-step operations as candle ops with hand-written backwards, for
-//! [`crate::Implementation::Fused`] (`sensory.rs` keeps the composed ops as [`crate::Implementation::Reference`]).
+//! [`crate::Implementation::Fused`] (`crate::sensory` keeps the composed ops as [`crate::Implementation::Reference`]).
 //!
 //! - [`sample`]: one state's sensed values, (B, 28) per trial
 //!   `[hand_L (2), hand_R (2), len_L/l_opt (6), v_L/(v_max l_opt) (6), len_R/l_opt (6),
@@ -15,8 +15,8 @@
 //! the values are bit-identical; the tests compare values and gradients with the reference path
 //! and check the gradients against central finite differences.
 
-use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
+use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, Float};
 
 use crate::params::MUSCLES;
 
@@ -27,21 +27,6 @@ const X_COLUMNS: usize = 4 + SAMPLE_COLUMNS + 2;
 /// The first sensed column of x.
 const SENSED_START: usize = 4;
 
-fn error(op: &str, message: String) -> candle_core::Error {
-    candle_core::Error::Msg(format!("{op}: {message}")).bt()
-}
-
-fn contiguous<'a, T: WithDType>(
-    op: &str,
-    storage: &'a CpuStorage,
-    layout: &Layout,
-) -> candle_core::Result<&'a [T]> {
-    let (start, end) = layout
-        .contiguous_offsets()
-        .ok_or_else(|| error(op, "contiguous inputs required".into()))?;
-    Ok(&storage.as_slice::<T>()?[start..end])
-}
-
 /// The arithmetic of a three-input op on contiguous slices of one float dtype.
 trait Kernel3 {
     const NAME: &'static str;
@@ -51,75 +36,53 @@ trait Kernel3 {
     fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>>;
 }
 
-/// [`Kernel3::backward`] on `grad`'s dtype, each gradient a flat tensor.
-fn input_gradients<K: Kernel3>(kernel: &K, grad: &Tensor) -> candle_core::Result<Vec<Tensor>> {
-    let grad = grad.contiguous()?;
-    let (storage, layout) = grad.storage_and_layout();
-    let candle_core::Storage::Cpu(cpu) = &*storage else {
-        return Err(error(K::NAME, "CPU tensors required".into()));
-    };
-    let device = grad.device();
-    match grad.dtype() {
-        DType::F32 => kernel
-            .backward::<f32>(contiguous(K::NAME, cpu, layout)?)
-            .into_iter()
-            .map(|v| {
-                let n = v.len();
-                Tensor::from_vec(v, n, device)
-            })
-            .collect(),
-        DType::F64 => kernel
-            .backward::<f64>(contiguous(K::NAME, cpu, layout)?)
-            .into_iter()
-            .map(|v| {
-                let n = v.len();
-                Tensor::from_vec(v, n, device)
-            })
-            .collect(),
-        other => Err(error(K::NAME, format!("unsupported dtype {other:?}"))),
-    }
-}
-
-/// `gradient` reshaped to `dims` for a tracked `input`, `None` for an untracked one.
-fn tracked(input: &Tensor, gradient: &Tensor) -> candle_core::Result<Option<Tensor>> {
-    Ok(if input.track_op() {
-        Some(gradient.reshape(input.dims())?)
-    } else {
-        None
-    })
-}
-
 /// [`Kernel3::forward`] on the storages' dtype (F32 or F64, all three the same).
 fn forward3<K: Kernel3>(
     kernel: &K,
-    (s1, l1): (&CpuStorage, &Layout),
-    (s2, l2): (&CpuStorage, &Layout),
-    (s3, l3): (&CpuStorage, &Layout),
+    inputs: [(&CpuStorage, &Layout); 3],
 ) -> candle_core::Result<CpuStorage> {
-    let op = K::NAME;
-    Ok(match (s1, s2, s3) {
-        (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
-            CpuStorage::F32(kernel.forward::<f32>(
-                contiguous(op, s1, l1)?,
-                contiguous(op, s2, l2)?,
-                contiguous(op, s3, l3)?,
-            ))
+    fn typed<K: Kernel3, T: WithDType>(
+        kernel: &K,
+        [(s1, l1), (s2, l2), (s3, l3)]: [(&CpuStorage, &Layout); 3],
+    ) -> candle_core::Result<CpuStorage> {
+        let op = K::NAME;
+        Ok(T::to_cpu_storage_owned(kernel.forward::<T>(
+            op::contiguous(op, "input 1", s1, l1)?,
+            op::contiguous(op, "input 2", s2, l2)?,
+            op::contiguous(op, "input 3", s3, l3)?,
+        )))
+    }
+    let storages = inputs.map(|(s, _)| s);
+    match op::float_dtype(K::NAME, &storages)? {
+        Float::F32 => typed::<K, f32>(kernel, inputs),
+        Float::F64 => typed::<K, f64>(kernel, inputs),
+    }
+}
+
+/// [`Kernel3::backward`] on `grad`'s dtype: the gradient of each of the first N inputs, shaped
+/// like it, `None` for an untracked one.
+fn input_gradients<K: Kernel3, const N: usize>(
+    kernel: &K,
+    grad: &Tensor,
+    inputs: [&Tensor; N],
+) -> candle_core::Result<[Option<Tensor>; N]> {
+    fn typed<K: Kernel3, T: WithDType, const N: usize>(
+        kernel: &K,
+        (storage, layout): (&CpuStorage, &Layout),
+        inputs: [&Tensor; N],
+    ) -> candle_core::Result<[Option<Tensor>; N]> {
+        let grad = op::contiguous::<T>(K::NAME, "grad", storage, layout)?;
+        let mut out = std::array::from_fn(|_| None);
+        for ((slot, input), g) in out.iter_mut().zip(inputs).zip(kernel.backward(grad)) {
+            *slot = op::if_tracked(input, || op::tensor_like(g, input))?;
         }
-        (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
-            CpuStorage::F64(kernel.forward::<f64>(
-                contiguous(op, s1, l1)?,
-                contiguous(op, s2, l2)?,
-                contiguous(op, s3, l3)?,
-            ))
-        }
-        _ => {
-            return Err(error(
-                op,
-                format!(
-                    "F32 or F64 inputs of one dtype required, got {:?}",
-                    s1.dtype()
-                ),
-            ))
+        Ok(out)
+    }
+    let grad = grad.contiguous()?;
+    op::with_cpu(K::NAME, [&grad], |[g]| {
+        match op::float_dtype(K::NAME, &[g.0])? {
+            Float::F32 => typed::<K, f32, N>(kernel, g, inputs),
+            Float::F64 => typed::<K, f64, N>(kernel, g, inputs),
         }
     })
 }
@@ -241,7 +204,7 @@ impl CustomOp3 for Sample {
             || l2.shape().dims2()? != (rows, MUSCLES)
             || l3.shape().dims2()? != (rows, MUSCLES)
         {
-            return Err(error(
+            return Err(op::error(
                 OP,
                 format!(
                     "expected hand (2B, 2), length and velocity (2B, {MUSCLES}); got {:?}, {:?}, {:?}",
@@ -252,7 +215,7 @@ impl CustomOp3 for Sample {
             ));
         }
         let batch = rows / 2;
-        let out = forward3(self, (s1, l1), (s2, l2), (s3, l3))?;
+        let out = forward3(self, [(s1, l1), (s2, l2), (s3, l3)])?;
         Ok((out, Shape::from((batch, SAMPLE_COLUMNS))))
     }
 
@@ -264,12 +227,8 @@ impl CustomOp3 for Sample {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let gradients = input_gradients(self, grad)?;
-        Ok((
-            tracked(hand, &gradients[0])?,
-            tracked(length, &gradients[1])?,
-            tracked(velocity, &gradients[2])?,
-        ))
+        let [hand, length, velocity] = input_gradients(self, grad, [hand, length, velocity])?;
+        Ok((hand, length, velocity))
     }
 }
 
@@ -341,7 +300,7 @@ impl CustomOp3 for Observe {
             || l2.shape().dims2()? != (batch, SAMPLE_COLUMNS)
             || l3.shape().dims2()? != (batch, X_COLUMNS)
         {
-            return Err(error(
+            return Err(op::error(
                 OP,
                 format!(
                     "expected samples (B, {SAMPLE_COLUMNS}) and base (B, {X_COLUMNS}); got {:?}, {:?}, {:?}",
@@ -351,7 +310,7 @@ impl CustomOp3 for Observe {
                 ),
             ));
         }
-        let out = forward3(self, (s1, l1), (s2, l2), (s3, l3))?;
+        let out = forward3(self, [(s1, l1), (s2, l2), (s3, l3)])?;
         Ok((out, Shape::from((batch, X_COLUMNS))))
     }
 
@@ -363,14 +322,10 @@ impl CustomOp3 for Observe {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let gradients = input_gradients(self, grad)?;
         // The same sample may feed both inputs (vision and proprioception delays equal): candle
         // adds the two gradients into its slot.
-        Ok((
-            tracked(vision, &gradients[0])?,
-            tracked(proprio, &gradients[1])?,
-            None,
-        ))
+        let [vision, proprio] = input_gradients(self, grad, [vision, proprio])?;
+        Ok((vision, proprio, None))
     }
 }
 

@@ -10,10 +10,10 @@
 //!
 //! Output: one (5, N, 6) tensor, blocks [force (N), f_pe, f_ce, active, length (m)].
 
-use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, Float};
 
-use crate::lanes::Num;
-
+use crate::fused::lanes::Num;
 use crate::params::{
     FL_MIN, FL_WIDTH, FV_A_REL, FV_B_REL, FV_B_REL_REDUCTION, FV_ECCENTRIC_ASYMPTOTE, FV_Q_CRIT,
     FV_Q_LOW, FV_SLOPE_AS, F_MAX_N, L_CE_OPT_M, L_SE_M, MUSCLES, PE_SLACK_RATIO, PE_STIFFNESS,
@@ -33,7 +33,7 @@ pub(crate) const ACTIVE: usize = 3;
 /// Block index of the contractile length.
 pub(crate) const LENGTH: usize = 4;
 
-/// Outputs of one element (or of [`crate::lanes::LANES`] elements) and their partial
+/// Outputs of one element (or of [`crate::fused::lanes::LANES`] elements) and their partial
 /// derivatives with respect to (activation, musculotendon length, musculotendon velocity).
 pub(crate) struct Element<T = f64> {
     /// Outputs, per block index.
@@ -67,7 +67,7 @@ const INV_FL_WIDTH_SQ: f64 = 1.0 / (FL_WIDTH * FL_WIDTH);
 
 /// The Hill model of docs/protocol.md §1.3 for muscle `m` at activation `a`, musculotendon length
 /// `l` (m) and velocity `v` (m/s), with its partial derivatives (forward-mode, by hand), on one
-/// value or on [`crate::lanes::LANES`] values of the same muscle at once (the same IEEE operations
+/// value or on [`crate::fused::lanes::LANES`] values of the same muscle at once (the same IEEE operations
 /// per lane). Every branch is a select of both sides.
 #[inline(always)]
 pub(crate) fn element<T: Num>(m: usize, a: T, l: T, v: T) -> Element<T> {
@@ -186,18 +186,67 @@ pub(crate) fn element<T: Num>(m: usize, a: T, l: T, v: T) -> Element<T> {
     Element { out, d }
 }
 
-/// The elements of a contiguous f32/f64 storage as f64.
-fn values(s: &CpuStorage, l: &Layout) -> candle_core::Result<Vec<f64>> {
-    let (start, end) = l.contiguous_offsets().ok_or_else(|| {
-        candle_core::Error::Msg("hill muscle kernel: non-contiguous input".into())
-    })?;
-    match s {
-        CpuStorage::F32(v) => Ok(v[start..end].iter().map(|&x| x as f64).collect()),
-        CpuStorage::F64(v) => Ok(v[start..end].to_vec()),
-        _ => Err(candle_core::Error::Msg(
-            "hill muscle kernel: only f32 and f64".into(),
-        )),
+/// The op's name in errors.
+const OP: &str = "hill muscle kernel";
+
+/// The storages and layouts of the op's three inputs (activation, mt_length, mt_velocity).
+type Inputs<'a> = [(&'a CpuStorage, &'a Layout); 3];
+
+/// The contiguous values of the three inputs, as `T`.
+fn values<'a, T: WithDType>(inputs: Inputs<'a>) -> candle_core::Result<[&'a [T]; 3]> {
+    let [(sa, la), (sl, ll), (sv, lv)] = inputs;
+    Ok([
+        op::contiguous(OP, "activation", sa, la)?,
+        op::contiguous(OP, "mt_length", sl, ll)?,
+        op::contiguous(OP, "mt_velocity", sv, lv)?,
+    ])
+}
+
+/// The (5, N, 6) output in dtype `T` (computed in f64).
+fn forward<T: WithDType>(inputs: Inputs<'_>) -> candle_core::Result<CpuStorage> {
+    let [a, l, v] = values::<T>(inputs)?;
+    let n = a.len();
+    let mut out = vec![T::zero(); BLOCKS * n];
+    for i in 0..n {
+        let e = element(i % MUSCLES, a[i].to_f64(), l[i].to_f64(), v[i].to_f64());
+        for k in 0..BLOCKS {
+            out[k * n + i] = T::from_f64(e.out[k]);
+        }
     }
+    Ok(T::to_cpu_storage_owned(out))
+}
+
+/// The gradients of the tracked `tensors` (activation, mt_length, mt_velocity) in dtype `T`
+/// (computed in f64), from their storages `inputs` and the output gradient.
+fn backward<T: WithDType>(
+    inputs: Inputs<'_>,
+    (grad, grad_layout): (&CpuStorage, &Layout),
+    tensors: [&Tensor; 3],
+) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    let [av, lv, vv] = values::<T>(inputs)?;
+    let g = op::contiguous::<T>(OP, "grad", grad, grad_layout)?;
+    let n = av.len();
+    let mut ga = vec![0.0; n];
+    let mut gl = vec![0.0; n];
+    let mut gv = vec![0.0; n];
+    for i in 0..n {
+        let e = element(i % MUSCLES, av[i].to_f64(), lv[i].to_f64(), vv[i].to_f64());
+        for k in 0..BLOCKS {
+            let gk = g[k * n + i].to_f64();
+            if gk != 0.0 {
+                ga[i] += gk * e.d[k][0];
+                gl[i] += gk * e.d[k][1];
+                gv[i] += gk * e.d[k][2];
+            }
+        }
+    }
+    let [a, l, v] = tensors;
+    let back = |x: Vec<f64>, like: &Tensor| {
+        op::if_tracked(like, || {
+            op::tensor_like(x.into_iter().map(T::from_f64).collect(), like)
+        })
+    };
+    Ok((back(ga, a)?, back(gl, l)?, back(gv, v)?))
 }
 
 /// The custom op: (activation, mt_length, mt_velocity), each contiguous (N, 6) → (5, N, 6).
@@ -217,29 +266,19 @@ impl CustomOp3 for HillMuscle {
         s3: &CpuStorage,
         l3: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (a, l, v) = (values(s1, l1)?, values(s2, l2)?, values(s3, l3)?);
-        let n = a.len();
-        if l.len() != n || v.len() != n || n % MUSCLES != 0 {
-            return Err(candle_core::Error::Msg(format!(
-                "hill muscle kernel: shapes {:?}, {:?}, {:?}",
-                l1.dims(),
-                l2.dims(),
-                l3.dims()
-            )));
+        let n = l1.shape().elem_count();
+        if l2.shape().elem_count() != n || l3.shape().elem_count() != n || n % MUSCLES != 0 {
+            return Err(op::error(
+                OP,
+                format!("shapes {:?}, {:?}, {:?}", l1.dims(), l2.dims(), l3.dims()),
+            ));
         }
-        let mut out = vec![0.0f64; BLOCKS * n];
-        for i in 0..n {
-            let e = element(i % MUSCLES, a[i], l[i], v[i]);
-            for k in 0..BLOCKS {
-                out[k * n + i] = e.out[k];
-            }
-        }
-        let shape = Shape::from((BLOCKS, n / MUSCLES, MUSCLES));
-        let storage = match s1 {
-            CpuStorage::F32(_) => CpuStorage::F32(out.iter().map(|&x| x as f32).collect()),
-            _ => CpuStorage::F64(out),
+        let inputs = [(s1, l1), (s2, l2), (s3, l3)];
+        let storage = match op::float_dtype(OP, &[s1, s2, s3])? {
+            Float::F32 => forward::<f32>(inputs)?,
+            Float::F64 => forward::<f64>(inputs)?,
         };
-        Ok((storage, shape))
+        Ok((storage, Shape::from((BLOCKS, n / MUSCLES, MUSCLES))))
     }
 
     fn bwd(
@@ -250,26 +289,31 @@ impl CustomOp3 for HillMuscle {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let host = |t: &Tensor| t.to_dtype(DType::F64)?.flatten_all()?.to_vec1::<f64>();
-        let (av, lv, vv, g) = (host(a)?, host(l)?, host(v)?, host(grad)?);
-        let n = av.len();
-        let mut ga = vec![0.0; n];
-        let mut gl = vec![0.0; n];
-        let mut gv = vec![0.0; n];
-        for i in 0..n {
-            let e = element(i % MUSCLES, av[i], lv[i], vv[i]);
-            for k in 0..BLOCKS {
-                let gk = g[k * n + i];
-                if gk != 0.0 {
-                    ga[i] += gk * e.d[k][0];
-                    gl[i] += gk * e.d[k][1];
-                    gv[i] += gk * e.d[k][2];
-                }
-            }
-        }
-        let back = |x: Vec<f64>, like: &Tensor| {
-            Tensor::from_vec(x, like.shape(), like.device())?.to_dtype(like.dtype())
-        };
-        Ok((Some(back(ga, a)?), Some(back(gl, l)?), Some(back(gv, v)?)))
+        let grad = grad.contiguous()?;
+        op::with_cpu(
+            OP,
+            [a, l, v, &grad],
+            |[sa, sl, sv, g]| match op::float_dtype(OP, &[sa.0, sl.0, sv.0, g.0])? {
+                Float::F32 => backward::<f32>([sa, sl, sv], g, [a, l, v]),
+                Float::F64 => backward::<f64>([sa, sl, sv], g, [a, l, v]),
+            },
+        )
     }
+}
+
+/// The (5, N, 6) output of [`HillMuscle`] for activation, musculotendon length (m) and velocity
+/// (m/s), each (N, 6) on the CPU in one float dtype (f32 or f64).
+///
+/// # Errors
+/// candle errors naming the op for mismatched shapes or dtypes.
+pub(crate) fn apply(
+    activation: &Tensor,
+    mt_length_m: &Tensor,
+    mt_velocity_m_s: &Tensor,
+) -> candle_core::Result<Tensor> {
+    activation.contiguous()?.apply_op3(
+        &mt_length_m.contiguous()?,
+        &mt_velocity_m_s.contiguous()?,
+        HillMuscle,
+    )
 }

@@ -2,7 +2,7 @@
 //!
 //! This is [`crate::arm::step`] (docs/protocol.md §1.4) written out per arm instead of as tensor
 //! operations: [`forward`] records every intermediate value in a [`Tape`], [`backward`] replays the
-//! chain rule through it by hand (reverse mode). The custom op of `step_fused` calls both over the
+//! chain rule through it by hand (reverse mode). The custom op of `step` calls both (over the rows, in `rows`) over the
 //! rows of a batch. Formulas, branch conditions and gradient conventions at the kinks are those of
 //! the composed reference ([`crate::arm::step`] with [`crate::Implementation::Reference`]):
 //!
@@ -10,7 +10,7 @@
 //! - τ = τ_act s where e > â (strict), else τ_deact / s;
 //! - a clipped joint angle (θ' ≤ lower or θ' ≥ upper limit) and a blocked joint velocity get no
 //!   gradient; the velocity bound passes the gradient where |ω'| ≤ bound;
-//! - the muscle is [`crate::muscle_fused`]'s element, whose conventions match
+//! - the muscle is [`crate::fused::muscle`]'s element, whose conventions match
 //!   [`crate::muscle::contraction_reference`].
 //!
 //! The clip bounds are rounded to the storage precision first ([`Precision::round`]), as the
@@ -21,8 +21,8 @@
 // The per-muscle and per-joint loops index several parallel arrays at once, as the formulas do.
 #![allow(clippy::needless_range_loop)]
 
-use crate::lanes::Num;
-use crate::muscle_fused::{self, element};
+use crate::fused::lanes::Num;
+use crate::fused::muscle::{self, element};
 use crate::params::{
     A_MIN, DT_S, GEOMETRY_A0_M, GEOMETRY_A1_M, GEOMETRY_A2_M, GEOMETRY_ANGLE_OFFSET_RAD,
     INERTIA_C11_KG_M2, INERTIA_C12_KG_M2, INERTIA_D11_KG_M2, INERTIA_D12_KG_M2, JOINTS,
@@ -263,7 +263,7 @@ pub(crate) struct Tape {
 }
 
 /// The outputs of stage 5 of one row (the muscle state of stage 3 is computed per muscle over
-/// all rows, see `step_fused`).
+/// all rows, see `step`).
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Derived {
     /// Trigonometry, geometry, hand position and velocity of the new state (own frame).
@@ -425,21 +425,21 @@ pub(crate) struct MuscleGrad {
 }
 
 /// Gradients of (a', ℓ, v) of muscle `m` from the gradients `g` of the five muscle outputs
-/// (per block of `muscle_fused`) plus `g_activation` (the activation output) and `g_velocity`
-/// (the muscle velocity output); on one row or on [`crate::lanes::LANES`] rows at once.
+/// (per block of [`crate::fused::muscle`]) plus `g_activation` (the activation output) and `g_velocity`
+/// (the muscle velocity output); on one row or on [`crate::fused::lanes::LANES`] rows at once.
 #[inline(always)]
 pub(crate) fn muscle_grad<T: Num>(
     m: usize,
     a_new: T,
     l: T,
     v: T,
-    g: [T; muscle_fused::BLOCKS],
+    g: [T; muscle::BLOCKS],
     g_activation: T,
     g_velocity: T,
 ) -> [T; 3] {
     let e = element(m, a_new, l, v);
     let mut out = [g_activation, T::splat(0.0), g_velocity];
-    for k in 0..muscle_fused::BLOCKS {
+    for k in 0..muscle::BLOCKS {
         for (o, d) in out.iter_mut().zip(e.d[k]) {
             *o = *o + g[k] * d;
         }

@@ -1,0 +1,112 @@
+//! What every fused CPU custom op of `plant` and `controllers` does around its arithmetic: read
+//! its inputs' CPU storage (contiguous, of one float dtype), check them, and build the output and
+//! gradient tensors. Every error names the op.
+//!
+//! The shape of a typical op with this helper (`T` is `f32` or `f64`):
+//!
+//! ```text
+//! cpu_fwd(s1, l1, s2, l2):  match float_dtype(OP, &[s1, s2])? {
+//!                               Float::F32 => forward::<f32>(contiguous(OP, "x", s1, l1)?, …),
+//!                               Float::F64 => forward::<f64>(…),
+//!                           }                         (forward builds T::to_cpu_storage_owned(out))
+//! bwd(x, y, res, grad):     with_cpu(OP, [&grad.contiguous()?, x], |[(sg, lg), (sx, lx)]| …)
+//!                           if_tracked(x, || tensor_like(dx, x))
+//! ```
+
+use candle_core::backend::BackendStorage;
+use candle_core::{CpuStorage, Error, Layout, Result, Storage, Tensor, WithDType};
+
+/// An error of op `op`: `"{op}: {message}"`, with a backtrace when `RUST_BACKTRACE` is set.
+pub fn error(op: &str, message: impl std::fmt::Display) -> Error {
+    Error::Msg(format!("{op}: {message}")).bt()
+}
+
+/// The float dtypes the fused ops run in.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Float {
+    /// f32 storage.
+    F32,
+    /// f64 storage.
+    F64,
+}
+
+/// The dtype all of `storages` hold, f32 or f64.
+///
+/// # Errors
+/// An error of `op` naming the dtypes when they differ or are not f32 or f64.
+pub fn float_dtype(op: &str, storages: &[&CpuStorage]) -> Result<Float> {
+    let all = |f: fn(&CpuStorage) -> bool| storages.iter().all(|s| f(s));
+    if all(|s| matches!(s, CpuStorage::F32(_))) {
+        Ok(Float::F32)
+    } else if all(|s| matches!(s, CpuStorage::F64(_))) {
+        Ok(Float::F64)
+    } else {
+        let dtypes: Vec<_> = storages.iter().map(|s| s.dtype()).collect();
+        Err(error(
+            op,
+            format!("F32 or F64 inputs of one dtype required, got {dtypes:?}"),
+        ))
+    }
+}
+
+/// The values of the input `what` of `op`: the contiguous part of `storage` that `layout`
+/// describes, as `T`.
+///
+/// # Errors
+/// An error of `op` naming `what` for a strided layout or a storage of another dtype.
+pub fn contiguous<'a, T: WithDType>(
+    op: &str,
+    what: &str,
+    storage: &'a CpuStorage,
+    layout: &Layout,
+) -> Result<&'a [T]> {
+    let (start, end) = layout
+        .contiguous_offsets()
+        .ok_or_else(|| error(op, format!("`{what}` must be contiguous")))?;
+    let values = T::cpu_storage_as_slice(storage)
+        .map_err(|_| error(op, format!("`{what}` is not {:?}", T::DTYPE)))?;
+    Ok(&values[start..end])
+}
+
+/// `f` of the CPU storages and layouts of `tensors`, in order (a backward receives tensors, not
+/// storages). The storages stay locked for reading while `f` runs.
+///
+/// # Errors
+/// An error of `op` when a tensor is not on the CPU; `f`'s errors.
+pub fn with_cpu<const N: usize, R>(
+    op: &str,
+    tensors: [&Tensor; N],
+    f: impl FnOnce([(&CpuStorage, &Layout); N]) -> Result<R>,
+) -> Result<R> {
+    let guards = tensors.map(Tensor::storage_and_layout);
+    let mut cpu = Vec::with_capacity(N);
+    for (storage, layout) in &guards {
+        match &**storage {
+            Storage::Cpu(s) => cpu.push((s, *layout)),
+            _ => return Err(error(op, "CPU tensors required")),
+        }
+    }
+    let Ok(cpu) = cpu.try_into() else {
+        unreachable!("one entry per tensor")
+    };
+    f(cpu)
+}
+
+/// A tensor of `values` (row-major) with the shape and device of `like`.
+///
+/// # Errors
+/// candle's error when the number of values does not fit the shape.
+pub fn tensor_like<T: WithDType>(values: Vec<T>, like: &Tensor) -> Result<Tensor> {
+    Tensor::from_vec(values, like.shape(), like.device())
+}
+
+/// `gradient()` for an `input` the graph tracks, `None` (and no work) for one it does not.
+///
+/// # Errors
+/// `gradient`'s errors.
+pub fn if_tracked(
+    input: &Tensor,
+    gradient: impl FnOnce() -> Result<Tensor>,
+) -> Result<Option<Tensor>> {
+    input.track_op().then(gradient).transpose()
+}
