@@ -10,8 +10,8 @@
 use candle_core::{DType, Device, Tensor};
 use rand_chacha::ChaCha8Rng;
 
-use crate::channel::{Channel, DelayLine};
-use crate::controller::{Controller, Messages, StepOutput, Taps};
+use crate::channel::{Channel, DelayLine, Messages};
+use crate::controller::{Controller, StepOutput, Taps};
 use crate::error::check_dtype;
 use crate::error::{Error, Result};
 use crate::gru::{check_2d, GruCell};

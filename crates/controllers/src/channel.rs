@@ -12,7 +12,6 @@ use std::collections::VecDeque;
 use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
 
-use crate::controller::Messages;
 use crate::error::{Error, Result};
 use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::lesion::Lesion;
@@ -21,6 +20,17 @@ use crate::parameters::Parameters;
 use fused::Implementation;
 
 use crate::spec::channel_lag_steps;
+
+/// The messages of one step of the channel, each (B, H) in the GRUs' input units: c_L(t) received by
+/// the left hemisphere (from the right) and c_R(t) received by the right (from the left). Also the
+/// shape of link noise added to them ([`crate::Controller::step_on_noisy_link`]).
+#[derive(Debug, Clone)]
+pub struct Messages {
+    /// c_L(t) (B, H), what the left hemisphere reads.
+    pub to_left: Tensor,
+    /// c_R(t) (B, H), what the right hemisphere reads.
+    pub to_right: Tensor,
+}
 
 /// A hemisphere's last ℓ hidden states, each (B, H): after step t it holds
 /// h(t − ℓ + 1) … h(t), oldest first, so [`DelayLine::newest`] is the GRU's own recurrent state

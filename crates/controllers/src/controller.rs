@@ -4,6 +4,7 @@ use std::path::Path;
 
 use candle_core::{DType, Device, Tensor, Var};
 
+use crate::channel::Messages;
 use crate::error::{Error, Result};
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
@@ -20,17 +21,6 @@ pub struct Taps {
     pub left: Tensor,
     /// v_R (B, 12).
     pub right: Tensor,
-}
-
-/// The messages of one step of the channel, each (B, H) in the GRUs' input units: c_L(t) received by
-/// the left hemisphere (from the right) and c_R(t) received by the right (from the left). Also the
-/// shape of link noise added to them ([`Controller::step_on_noisy_link`]).
-#[derive(Debug, Clone)]
-pub struct Messages {
-    /// c_L(t) (B, H), what the left hemisphere reads.
-    pub to_left: Tensor,
-    /// c_R(t) (B, H), what the right hemisphere reads.
-    pub to_right: Tensor,
 }
 
 /// The result of one controller step.

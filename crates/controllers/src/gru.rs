@@ -13,7 +13,7 @@
 //! Three implementations of one step, which the tests assert agree in values and gradients:
 //! - [`GruCell::step`], the fast path used by the models: the whole step (both gate-stacked
 //!   projections with their biases and the gate arithmetic) as one CPU op with a hand-written
-//!   backward (`gru_step.rs`, gate kernel in `gru_kernel.rs`). Its weight gradients are
+//!   backward (`fused/gru.rs`, gate kernel in `fused/gates.rs`). Its weight gradients are
 //!   accumulated by [`crate::backward`], which models using it must be differentiated with (a
 //!   plain `Tensor::backward` fails with an error saying so). On a non-CPU device it falls back
 //!   to the composed path.
@@ -33,7 +33,7 @@ use rand_chacha::ChaCha8Rng;
 use fused::Implementation;
 
 use crate::error::{Error, Result};
-use crate::gru_step::GruStep;
+use crate::fused::gru::GruStep;
 use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
 use crate::parameters::Parameters;
 

@@ -12,11 +12,12 @@
 //! - Parameters have PyTorch-style names and layouts ([`Parameters`]) and are saved and loaded
 //!   as safetensors.
 //!
-//! Speed: each GRU step (both gate-stacked projections, biases and gates) is one fused op
-//! (`gru_step.rs`, gate arithmetic in `gru_kernel.rs`); readouts and channel maps are one fused
-//! affine op each (`linear.rs`); the readout's σ(v + b) and the motor noise's clip are fused too
-//! (`pointwise_kernel.rs`), all with hand-written backwards. **Differentiate the models with
-//! [`backward`]** (`deferred.rs`): it accumulates each weight's gradient over all steps in place
+//! Speed: the fused ops live in the private module `fused/`, each with a hand-written backward:
+//! each GRU step (both gate-stacked projections, biases and gates) is one op (`fused/gru.rs`,
+//! gate arithmetic in `fused/gates.rs`); readouts and channel maps are one affine op each
+//! (`fused/linear.rs`, behind `linear.rs`); the readout's σ(v + b) and the motor noise's clip are
+//! fused too (`fused/pointwise.rs`); `fused/gemm.rs` writes products into existing buffers.
+//! **Differentiate the models with [`backward`]** (`fused/deferred.rs`): it accumulates each weight's gradient over all steps in place
 //! (one buffer, gemm accumulating) instead of a product plus an add per step, and it is the only
 //! way to get the fused GRU step's weight gradients (a plain `Tensor::backward` through that op
 //! fails, naming [`backward`]). The
@@ -32,32 +33,28 @@ pub mod bilateral;
 mod build;
 pub mod channel;
 mod controller;
-pub mod deferred;
 pub mod error;
+mod fused;
 pub mod gru;
-mod gru_kernel;
-mod gru_step;
 pub mod init;
 pub mod lesion;
 mod linear;
 pub mod monolithic;
 pub mod noise;
 pub mod parameters;
-mod pointwise_kernel;
-mod product;
 pub mod readout;
 pub mod spec;
 pub mod state;
 #[cfg(test)]
 mod test_support;
 
+pub use crate::fused::deferred::backward;
+pub use ::fused::Implementation;
 pub use bilateral::Bilateral;
 pub use build::{build, build_with, build_with_channel_width};
-pub use channel::{Channel, DelayLine};
-pub use controller::{Controller, Messages, StepOutput, TappedStepOutput, Taps};
-pub use deferred::backward;
+pub use channel::{Channel, DelayLine, Messages};
+pub use controller::{Controller, StepOutput, TappedStepOutput, Taps};
 pub use error::{Error, Result};
-pub use fused::Implementation;
 pub use gru::GruCell;
 pub use lesion::{Lesion, UnknownLesion};
 pub use monolithic::Monolithic;

@@ -1,5 +1,5 @@
 //! The affine map y = x Wᵀ (+ b) of the readouts and channel maps (the GRU's projections are
-//! inside its fused step, `gru_step.rs`), as one candle custom op with a hand-written backward,
+//! inside its fused step, `fused/gru.rs`), as one candle custom op (`fused/linear.rs`) with a hand-written backward,
 //! and its composed-op reference.
 //!
 //! Shapes: x (B, in), W (out, in) in PyTorch's `Linear` layout, b (out), y (B, out).
@@ -20,18 +20,17 @@
 //! inputs that are tracked (a detached hidden state at a truncation boundary gets none, a
 //! parameter always does). Inside [`crate::backward`] the weight and bias gradients are not
 //! formed per call: the pair (g, x) goes to the deferred tape, which accumulates gᵀ x into one
-//! buffer per weight in place (`deferred.rs`). [`linear_reference`] is the plainest composed form
+//! buffer per weight in place (`fused/deferred.rs`). [`linear_reference`] is the plainest composed form
 //! (`x.matmul(&w.t())`, `broadcast_add`), the one the tests compare against.
 //!
 //! CPU, F32/F64 only; on another device [`linear`] falls back to the composed ops. The tests
 //! assert that both agree in values and gradients and check the gradients against central finite
 //! differences.
 
-use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor};
+use candle_core::Tensor;
 
-use crate::deferred;
 use crate::error::Result;
+use crate::fused::linear as fused_linear;
 
 /// y = x Wᵀ (+ b): x (B, in), W (out, in), b (out) → y (B, out). Fused custom op on the CPU
 /// (see the module docs), composed ops elsewhere.
@@ -42,10 +41,7 @@ pub(crate) fn linear(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Result<Tenso
     if !x.device().is_cpu() {
         return linear_reference(x, w, b);
     }
-    Ok(match b {
-        None => x.apply_op2(w, Linear)?,
-        Some(b) => x.apply_op3(w, b, LinearBias)?,
-    })
+    Ok(fused_linear::apply(x, w, b)?)
 }
 
 /// The composed reference of [`linear`]: `x.matmul(&w.t())`, plus `b` with `broadcast_add`.
@@ -58,177 +54,6 @@ pub(crate) fn linear_reference(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> Re
         None => y,
         Some(b) => y.broadcast_add(b)?,
     })
-}
-
-/// Checks x (B, in) against W (out, in); returns (B, in, out).
-fn check(op: &'static str, lx: &Layout, lw: &Layout) -> candle_core::Result<(usize, usize, usize)> {
-    let dims_error = || {
-        candle_core::Error::Msg(format!(
-            "{op}: expected x (batch, in) and weight (out, in), got x {:?} and weight {:?}",
-            lx.dims(),
-            lw.dims()
-        ))
-        .bt()
-    };
-    let (&[batch, input], &[out, w_in]) = (lx.dims(), lw.dims()) else {
-        return Err(dims_error());
-    };
-    if input != w_in {
-        return Err(dims_error());
-    }
-    Ok((batch, input, out))
-}
-
-/// x Wᵀ through candle's own CPU matmul (the weight read through a transposed layout, no copy).
-fn forward(
-    sx: &CpuStorage,
-    lx: &Layout,
-    sw: &CpuStorage,
-    lw: &Layout,
-    op: &'static str,
-) -> candle_core::Result<(CpuStorage, Shape)> {
-    let (batch, input, out) = check(op, lx, lw)?;
-    let wt = lw.transpose(0, 1)?;
-    let y = sx.matmul(sw, (1, batch, out, input), lx, &wt)?;
-    Ok((y, Shape::from((batch, out))))
-}
-
-/// Adds the bias row `b` (out) to every row of the row-major `y` (B, out).
-fn add_rows<T: candle_core::WithDType>(y: &mut [T], b: &[T]) {
-    for row in y.chunks_exact_mut(b.len()) {
-        for (v, &c) in row.iter_mut().zip(b) {
-            *v += c;
-        }
-    }
-}
-
-/// (∂x, ∂W, ∂b) of y = x Wᵀ (+ b) for the tracked inputs. Inside [`crate::backward`] the
-/// weight's (and bias's) share goes to the deferred tape (`deferred.rs`) and comes back as
-/// `None` here.
-fn backward_xwb(
-    x: &Tensor,
-    w: &Tensor,
-    b: Option<&Tensor>,
-    grad: &Tensor,
-) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-    let dx = if x.track_op() {
-        Some(grad.matmul(w)?)
-    } else {
-        None
-    };
-    let bias = b.filter(|b| b.track_op());
-    if w.track_op() && deferred::record(w, bias, grad, x)? {
-        return Ok((dx, None, None));
-    }
-    let dw = if w.track_op() {
-        Some(grad.t()?.matmul(x)?)
-    } else {
-        None
-    };
-    let db = match bias {
-        Some(b) => {
-            let batch = grad.dim(0)?;
-            let ones = Tensor::ones((1, batch), grad.dtype(), grad.device())?;
-            Some(ones.matmul(grad)?.reshape(b.dims())?)
-        }
-        None => None,
-    };
-    Ok((dx, dw, db))
-}
-
-/// The op y = x Wᵀ: (x (B, in), W (out, in)) → (B, out).
-#[derive(Debug, Clone, Copy)]
-struct Linear;
-
-impl CustomOp2 for Linear {
-    fn name(&self) -> &'static str {
-        "linear"
-    }
-
-    fn cpu_fwd(
-        &self,
-        sx: &CpuStorage,
-        lx: &Layout,
-        sw: &CpuStorage,
-        lw: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
-        forward(sx, lx, sw, lw, "linear")
-    }
-
-    fn bwd(
-        &self,
-        x: &Tensor,
-        w: &Tensor,
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
-        let (dx, dw, _) = backward_xwb(x, w, None, grad)?;
-        Ok((dx, dw))
-    }
-}
-
-/// The op y = x Wᵀ + b: (x (B, in), W (out, in), b (out)) → (B, out).
-#[derive(Debug, Clone, Copy)]
-struct LinearBias;
-
-impl CustomOp3 for LinearBias {
-    fn name(&self) -> &'static str {
-        "linear-bias"
-    }
-
-    fn cpu_fwd(
-        &self,
-        sx: &CpuStorage,
-        lx: &Layout,
-        sw: &CpuStorage,
-        lw: &Layout,
-        sb: &CpuStorage,
-        lb: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
-        let (y, shape) = forward(sx, lx, sw, lw, "linear-bias")?;
-        let out = shape.dims()[1];
-        let bias_range = match (lb.dims(), lb.contiguous_offsets()) {
-            (&[n], Some(range)) if n == out => range,
-            _ => {
-                return Err(candle_core::Error::Msg(format!(
-                    "linear-bias: expected a contiguous bias ({out}), got {:?}",
-                    lb.dims()
-                ))
-                .bt())
-            }
-        };
-        let (start, end) = bias_range;
-        let y = match (y, sb) {
-            (CpuStorage::F32(mut y), CpuStorage::F32(b)) => {
-                add_rows(&mut y, &b[start..end]);
-                CpuStorage::F32(y)
-            }
-            (CpuStorage::F64(mut y), CpuStorage::F64(b)) => {
-                add_rows(&mut y, &b[start..end]);
-                CpuStorage::F64(y)
-            }
-            (y, b) => {
-                return Err(candle_core::Error::Msg(format!(
-                    "linear-bias: F32 or F64 of one dtype required, got {:?} and bias {:?}",
-                    y.dtype(),
-                    b.dtype()
-                ))
-                .bt())
-            }
-        };
-        Ok((y, shape))
-    }
-
-    fn bwd(
-        &self,
-        x: &Tensor,
-        w: &Tensor,
-        b: &Tensor,
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        backward_xwb(x, w, Some(b), grad)
-    }
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::error::{Error, Result};
-use crate::pointwise_kernel::noise_clip;
+use crate::fused::pointwise::noise_clip;
 use crate::spec::COMMANDS;
 
 /// One step's ε: `batch · 12` standard-normal values, row-major (trial, muscle).
@@ -41,7 +41,7 @@ pub fn draw_motor_noise(
 /// ũ = clip(u ⊙ (1 + k ε), 0, 1): `u` and `eps` (B, 12) of the same shape and dtype, k ≥ 0 the
 /// noise scale (dimensionless). k = 0 returns `u` itself (bit-identical, same graph node).
 /// Gradients flow to `u` where the clip is inactive (half of it at an exact tie with a bound, as
-/// candle's clamp). On the CPU this is one fused op (`pointwise_kernel.rs`) with the same values,
+/// candle's clamp). On the CPU this is one fused op (`fused/pointwise.rs`) with the same values,
 /// bit for bit, as [`apply_motor_noise_reference`] and the same gradients.
 ///
 /// # Errors

@@ -7,11 +7,11 @@ use candle_nn::ops::sigmoid;
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::Result;
+use crate::fused::pointwise::sigmoid_bias;
 use crate::gru::{bias_rows, ones_column};
 use crate::init::{tensor_from_f64, xavier_uniform};
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
-use crate::pointwise_kernel::sigmoid_bias;
 use crate::spec::{COMMANDS, OUTPUT_BIAS_INIT};
 use fused::Implementation;
 
@@ -71,7 +71,7 @@ impl ReadoutBias {
 
     /// u = σ(v + b): `v` (B, 12) is the sum of the hemispheres' contributions (logit units);
     /// u (B, 12) ∈ (0, 1). On the CPU one fused op with a hand-written backward
-    /// (`pointwise_kernel.rs`); elsewhere [`ReadoutBias::command_reference`].
+    /// (`fused/pointwise.rs`); elsewhere [`ReadoutBias::command_reference`].
     pub fn command(&self, v: &Tensor) -> Result<Tensor> {
         if !v.device().is_cpu() {
             return self.command_reference(v);

@@ -1,7 +1,7 @@
 //! Matrix products written straight into caller-owned buffers with the gemm kernel candle itself
 //! uses (gemm 0.19): overwriting (dst ← A·B) or accumulating (dst ← dst + A·B), with operands
 //! read through arbitrary row and column strides. candle's own matmul always allocates a zeroed
-//! output and cannot accumulate; the fused GRU step (`gru_step.rs`) and the deferred weight
+//! output and cannot accumulate; the fused GRU step (`gru.rs`) and the deferred weight
 //! gradients (`deferred.rs`) need both.
 
 use candle_core::{Layout, WithDType};

@@ -16,76 +16,31 @@
 //! CPU only.
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, Float};
 
-/// The element types the ops support.
-trait Float: WithDType + num_like::Num {}
-impl Float for f32 {}
-impl Float for f64 {}
-
-/// Minimal arithmetic the kernels need (kept local: no extra dependency).
-mod num_like {
-    pub trait Num:
-        Copy
-        + PartialOrd
-        + std::ops::Add<Output = Self>
-        + std::ops::Sub<Output = Self>
-        + std::ops::Mul<Output = Self>
-        + std::ops::Div<Output = Self>
-        + std::ops::AddAssign
-    {
-        const ZERO: Self;
-        const ONE: Self;
-        const HALF: Self;
-        fn exp(self) -> Self;
-        fn from_f64(v: f64) -> Self;
-    }
-    impl Num for f32 {
-        const ZERO: Self = 0.0;
-        const ONE: Self = 1.0;
-        const HALF: Self = 0.5;
-        fn exp(self) -> Self {
-            f32::exp(self)
-        }
-        fn from_f64(v: f64) -> Self {
-            v as f32
-        }
-    }
-    impl Num for f64 {
-        const ZERO: Self = 0.0;
-        const ONE: Self = 1.0;
-        const HALF: Self = 0.5;
-        fn exp(self) -> Self {
-            f64::exp(self)
-        }
-        fn from_f64(v: f64) -> Self {
-            v
-        }
-    }
+/// The element types the ops support, with the exponential they use (the standard library's).
+trait Real: WithDType {
+    /// e^x.
+    fn exp(self) -> Self;
 }
-use num_like::Num;
 
-fn slice<'a, T: Float>(
-    s: &'a CpuStorage,
-    l: &Layout,
-    op: &'static str,
-) -> candle_core::Result<&'a [T]> {
-    match l.contiguous_offsets() {
-        Some((start, end)) => Ok(&s.as_slice::<T>()?[start..end]),
-        None => Err(candle_core::Error::RequiresContiguous { op }.bt()),
+impl Real for f32 {
+    fn exp(self) -> Self {
+        f32::exp(self)
     }
 }
 
-fn flat<T: Float>(t: &Tensor) -> candle_core::Result<Vec<T>> {
-    t.flatten_all()?.to_vec1::<T>()
+impl Real for f64 {
+    fn exp(self) -> Self {
+        f64::exp(self)
+    }
 }
 
-fn shape_error(op: &'static str, a: &Layout, b: &Layout) -> candle_core::Error {
-    candle_core::Error::Msg(format!(
-        "{op}: incompatible shapes {:?} and {:?}",
-        a.dims(),
-        b.dims()
-    ))
-    .bt()
+fn shape_error(name: &str, a: &Layout, b: &Layout) -> candle_core::Error {
+    op::error(
+        name,
+        format!("incompatible shapes {:?} and {:?}", a.dims(), b.dims()),
+    )
 }
 
 /// u = σ(v + b): v (B, N), b (N) → (B, N).
@@ -107,21 +62,63 @@ pub(crate) fn noise_clip(u: &Tensor, eps: &Tensor, k: f64) -> candle_core::Resul
 #[derive(Debug, Clone, Copy)]
 struct SigmoidBias;
 
-fn sigmoid_rows<T: Float>(v: &[T], b: &[T]) -> Vec<T> {
+fn sigmoid_rows<T: Real>(v: &[T], b: &[T]) -> Vec<T> {
     let mut out = Vec::with_capacity(v.len());
     for row in v.chunks_exact(b.len()) {
         out.extend(
             row.iter()
                 .zip(b)
-                .map(|(&x, &c)| T::ONE / (T::ONE + (T::ZERO - (x + c)).exp())),
+                .map(|(&x, &c)| T::one() / (T::one() + (T::zero() - (x + c)).exp())),
         );
     }
     out
 }
 
+/// The name of [`SigmoidBias`], in errors.
+const SIGMOID_BIAS: &str = "sigmoid-bias";
+
+/// A storage and its layout.
+type Input<'a> = (&'a CpuStorage, &'a Layout);
+
+/// σ(v + b) in dtype `T`.
+fn sigmoid_forward<T: Real>(
+    (sv, lv): Input<'_>,
+    (sb, lb): Input<'_>,
+) -> candle_core::Result<CpuStorage> {
+    let v = op::contiguous(SIGMOID_BIAS, "v", sv, lv)?;
+    let b = op::contiguous(SIGMOID_BIAS, "b", sb, lb)?;
+    Ok(T::to_cpu_storage_owned(sigmoid_rows::<T>(v, b)))
+}
+
+/// (∂v, ∂b) in dtype `T` from the result u (`like`'s storage, (B, cols)) and ∂u.
+fn sigmoid_backward<T: Real>(
+    (su, lu): Input<'_>,
+    (sg, lg): Input<'_>,
+    cols: usize,
+    like: &Tensor,
+) -> candle_core::Result<(Tensor, Tensor)> {
+    let u = op::contiguous::<T>(SIGMOID_BIAS, "result", su, lu)?;
+    let g = op::contiguous::<T>(SIGMOID_BIAS, "grad", sg, lg)?;
+    let dv: Vec<T> = u
+        .iter()
+        .zip(g)
+        .map(|(&u, &g)| g * u * (T::one() - u))
+        .collect();
+    let mut db = vec![T::zero(); cols];
+    for row in dv.chunks_exact(cols) {
+        for (s, &d) in db.iter_mut().zip(row) {
+            *s += d;
+        }
+    }
+    Ok((
+        op::tensor_like(dv, like)?,
+        Tensor::from_vec(db, cols, like.device())?,
+    ))
+}
+
 impl CustomOp2 for SigmoidBias {
     fn name(&self) -> &'static str {
-        "sigmoid-bias"
+        SIGMOID_BIAS
     }
 
     fn cpu_fwd(
@@ -131,21 +128,13 @@ impl CustomOp2 for SigmoidBias {
         sb: &CpuStorage,
         lb: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        const OP: &str = "sigmoid-bias";
         let (rows, cols) = lv.shape().dims2()?;
         if lb.dims() != [cols] {
-            return Err(shape_error(OP, lv, lb));
+            return Err(shape_error(SIGMOID_BIAS, lv, lb));
         }
-        let out = match (sv, sb) {
-            (CpuStorage::F32(_), CpuStorage::F32(_)) => {
-                CpuStorage::F32(sigmoid_rows(slice(sv, lv, OP)?, slice(sb, lb, OP)?))
-            }
-            (CpuStorage::F64(_), CpuStorage::F64(_)) => {
-                CpuStorage::F64(sigmoid_rows(slice(sv, lv, OP)?, slice(sb, lb, OP)?))
-            }
-            _ => {
-                return Err(candle_core::Error::Msg(format!("{OP}: F32 or F64 of one dtype")).bt())
-            }
+        let out = match op::float_dtype(SIGMOID_BIAS, &[sv, sb])? {
+            Float::F32 => sigmoid_forward::<f32>((sv, lv), (sb, lb))?,
+            Float::F64 => sigmoid_forward::<f64>((sv, lv), (sb, lb))?,
         };
         Ok((out, Shape::from((rows, cols))))
     }
@@ -157,36 +146,15 @@ impl CustomOp2 for SigmoidBias {
         res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
-        fn run<T: Float>(
-            res: &Tensor,
-            grad: &Tensor,
-            cols: usize,
-        ) -> candle_core::Result<(Tensor, Tensor)> {
-            let u = flat::<T>(res)?;
-            let g = flat::<T>(grad)?;
-            let dv: Vec<T> = u
-                .iter()
-                .zip(&g)
-                .map(|(&u, &g)| g * u * (T::ONE - u))
-                .collect();
-            let mut db = vec![T::ZERO; cols];
-            for row in dv.chunks_exact(cols) {
-                for (s, &d) in db.iter_mut().zip(row) {
-                    *s += d;
-                }
-            }
-            let dev = res.device();
-            Ok((
-                Tensor::from_vec(dv, res.dims(), dev)?,
-                Tensor::from_vec(db, cols, dev)?,
-            ))
-        }
         let cols = b.elem_count();
-        let (dv, db) = match res.dtype() {
-            candle_core::DType::F32 => run::<f32>(res, grad, cols)?,
-            candle_core::DType::F64 => run::<f64>(res, grad, cols)?,
-            other => candle_core::bail!("sigmoid-bias backward: unsupported dtype {other:?}"),
-        };
+        let grad = grad.contiguous()?;
+        let (dv, db) = op::with_cpu(SIGMOID_BIAS, [res, &grad], |[u, g]| match op::float_dtype(
+            SIGMOID_BIAS,
+            &[u.0, g.0],
+        )? {
+            Float::F32 => sigmoid_backward::<f32>(u, g, cols, res),
+            Float::F64 => sigmoid_backward::<f64>(u, g, cols, res),
+        })?;
         Ok((v.track_op().then_some(dv), b.track_op().then_some(db)))
     }
 }
@@ -198,19 +166,19 @@ struct NoiseClip {
 
 /// (1 + k ε) as candle's `affine(k, 1)` computes it: ε · k + 1 in T.
 #[inline(always)]
-fn gain<T: Float>(eps: T, k: T) -> T {
-    eps * k + T::ONE
+fn gain<T: Real>(eps: T, k: T) -> T {
+    eps * k + T::one()
 }
 
-fn noise_forward<T: Float>(u: &[T], eps: &[T], k: T) -> Vec<T> {
+fn noise_forward<T: Real>(u: &[T], eps: &[T], k: T) -> Vec<T> {
     u.iter()
         .zip(eps)
         .map(|(&u, &e)| {
             // candle's maximum then minimum, comparison for comparison (NaN propagates, −0 stays).
             let y = u * gain(e, k);
-            let m = if y < T::ZERO { T::ZERO } else { y };
-            if m > T::ONE {
-                T::ONE
+            let m = if y < T::zero() { T::zero() } else { y };
+            if m > T::one() {
+                T::one()
             } else {
                 m
             }
@@ -218,7 +186,7 @@ fn noise_forward<T: Float>(u: &[T], eps: &[T], k: T) -> Vec<T> {
         .collect()
 }
 
-fn noise_backward<T: Float>(u: &[T], eps: &[T], g: &[T], k: T) -> Vec<T> {
+fn noise_backward<T: Real>(u: &[T], eps: &[T], g: &[T], k: T) -> Vec<T> {
     u.iter()
         .zip(eps)
         .zip(g)
@@ -226,29 +194,61 @@ fn noise_backward<T: Float>(u: &[T], eps: &[T], g: &[T], k: T) -> Vec<T> {
             let gn = gain(e, k);
             let y = u * gn;
             // candle's maximum(y, 0) then minimum(·, 1) backward, ties split in half.
-            let a = if y > T::ZERO {
-                T::ONE
-            } else if y == T::ZERO {
-                T::HALF
+            let a = if y > T::zero() {
+                T::one()
+            } else if y == T::zero() {
+                T::from_f64(0.5)
             } else {
-                T::ZERO
+                T::zero()
             };
-            let m = if y < T::ZERO { T::ZERO } else { y };
-            let b = if m < T::ONE {
-                T::ONE
-            } else if m == T::ONE {
-                T::HALF
+            let m = if y < T::zero() { T::zero() } else { y };
+            let b = if m < T::one() {
+                T::one()
+            } else if m == T::one() {
+                T::from_f64(0.5)
             } else {
-                T::ZERO
+                T::zero()
             };
             g * gn * a * b
         })
         .collect()
 }
 
+/// The name of [`NoiseClip`], in errors.
+const NOISE_CLIP: &str = "motor-noise-clip";
+
+impl NoiseClip {
+    /// ũ in dtype `T`.
+    fn forward<T: Real>(
+        &self,
+        (su, lu): Input<'_>,
+        (se, le): Input<'_>,
+    ) -> candle_core::Result<CpuStorage> {
+        let u = op::contiguous(NOISE_CLIP, "u", su, lu)?;
+        let eps = op::contiguous(NOISE_CLIP, "eps", se, le)?;
+        Ok(T::to_cpu_storage_owned(noise_forward::<T>(
+            u,
+            eps,
+            T::from_f64(self.k),
+        )))
+    }
+
+    /// ∂u in dtype `T`, shaped like `like` (u).
+    fn backward<T: Real>(
+        &self,
+        [(su, lu), (se, le), (sg, lg)]: [Input<'_>; 3],
+        like: &Tensor,
+    ) -> candle_core::Result<Tensor> {
+        let u = op::contiguous(NOISE_CLIP, "u", su, lu)?;
+        let eps = op::contiguous(NOISE_CLIP, "eps", se, le)?;
+        let g = op::contiguous(NOISE_CLIP, "grad", sg, lg)?;
+        op::tensor_like(noise_backward::<T>(u, eps, g, T::from_f64(self.k)), like)
+    }
+}
+
 impl CustomOp2 for NoiseClip {
     fn name(&self) -> &'static str {
-        "motor-noise-clip"
+        NOISE_CLIP
     }
 
     fn cpu_fwd(
@@ -258,24 +258,12 @@ impl CustomOp2 for NoiseClip {
         se: &CpuStorage,
         le: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
-        const OP: &str = "motor-noise-clip";
         if lu.dims() != le.dims() {
-            return Err(shape_error(OP, lu, le));
+            return Err(shape_error(NOISE_CLIP, lu, le));
         }
-        let out = match (su, se) {
-            (CpuStorage::F32(_), CpuStorage::F32(_)) => CpuStorage::F32(noise_forward(
-                slice(su, lu, OP)?,
-                slice(se, le, OP)?,
-                <f32 as Num>::from_f64(self.k),
-            )),
-            (CpuStorage::F64(_), CpuStorage::F64(_)) => CpuStorage::F64(noise_forward(
-                slice(su, lu, OP)?,
-                slice(se, le, OP)?,
-                self.k,
-            )),
-            _ => {
-                return Err(candle_core::Error::Msg(format!("{OP}: F32 or F64 of one dtype")).bt())
-            }
+        let out = match op::float_dtype(NOISE_CLIP, &[su, se])? {
+            Float::F32 => self.forward::<f32>((su, lu), (se, le))?,
+            Float::F64 => self.forward::<f64>((su, lu), (se, le))?,
         };
         Ok((out, lu.shape().clone()))
     }
@@ -290,17 +278,14 @@ impl CustomOp2 for NoiseClip {
         if !u.track_op() {
             return Ok((None, None));
         }
-        let du = match u.dtype() {
-            candle_core::DType::F32 => {
-                let v = noise_backward(&flat(u)?, &flat(eps)?, &flat(grad)?, self.k as f32);
-                Tensor::from_vec(v, u.dims(), u.device())?
-            }
-            candle_core::DType::F64 => {
-                let v = noise_backward(&flat(u)?, &flat(eps)?, &flat(grad)?, self.k);
-                Tensor::from_vec(v, u.dims(), u.device())?
-            }
-            other => candle_core::bail!("motor-noise-clip backward: unsupported dtype {other:?}"),
-        };
+        let grad = grad.contiguous()?;
+        let du = op::with_cpu(NOISE_CLIP, [u, eps, &grad], |inputs| match op::float_dtype(
+            NOISE_CLIP,
+            &inputs.map(|(s, _)| s),
+        )? {
+            Float::F32 => self.backward::<f32>(inputs, u),
+            Float::F64 => self.backward::<f64>(inputs, u),
+        })?;
         Ok((Some(du), None))
     }
 }

@@ -6,7 +6,7 @@
 //! adds it into W's gradient slot, which allocates again and makes another pass over W: per
 //! step and weight, two allocations and three passes over a (out, in) array besides the
 //! product. Inside [`backward`] the fused affine op (`linear.rs`) and the fused GRU step
-//! (`gru_step.rs`, for both its projections) instead hand (g_t, x_t) to a tape and return no
+//! (`gru.rs`, for both its projections) instead hand (g_t, x_t) to a tape and return no
 //! weight or bias gradient; the tape accumulates into one buffer per weight
 //! with the same gemm kernel candle uses, in place (dst ← dst + gᵀ x, `read_dst`):
 //!
@@ -25,9 +25,11 @@
 use std::cell::RefCell;
 
 use candle_core::backprop::GradStore;
-use candle_core::{CpuStorage, Result, Storage, Tensor, WithDType};
+use candle_core::{CpuStorage, Layout, Result, Tensor, WithDType};
 
-use crate::product::{gemm_into, Operand};
+use fused::op::{self, Float};
+
+use crate::fused::gemm::{gemm_into, Operand};
 
 /// A gradient sum in the dtype of its parameter.
 enum Buffer {
@@ -214,29 +216,35 @@ fn add_pair(entry: &mut Entry, g: &Tensor, x: &Tensor) -> Result<bool> {
     if xb != batch || entry.weight.dims() != [out, input] {
         return Ok(false);
     }
-    let (g_storage, g_layout) = g.storage_and_layout();
-    let (x_storage, x_layout) = x.storage_and_layout();
-    Ok(match (&*g_storage, &*x_storage) {
-        (Storage::Cpu(CpuStorage::F32(g)), Storage::Cpu(CpuStorage::F32(x))) => {
-            match (
-                Operand::from_layout(g, g_layout),
-                Operand::from_layout(x, x_layout),
-            ) {
-                (Some(g), Some(x)) => add_pair_typed(entry, g, x),
-                _ => false,
-            }
-        }
-        (Storage::Cpu(CpuStorage::F64(g)), Storage::Cpu(CpuStorage::F64(x))) => {
-            match (
-                Operand::from_layout(g, g_layout),
-                Operand::from_layout(x, x_layout),
-            ) {
-                (Some(g), Some(x)) => add_pair_typed(entry, g, x),
-                _ => false,
-            }
-        }
-        _ => false,
+    if !g.device().is_cpu() || !x.device().is_cpu() {
+        return Ok(false);
+    }
+    op::with_cpu("deferred tape", [g, x], |[g, x]| {
+        Ok(match op::float_dtype("deferred tape", &[g.0, x.0]) {
+            Ok(Float::F32) => add_pair_from::<f32>(entry, g, x),
+            Ok(Float::F64) => add_pair_from::<f64>(entry, g, x),
+            Err(_) => false,
+        })
     })
+}
+
+/// [`add_pair_typed`] on the storages of g and x in dtype `T` (2-D, any strides): `false` for
+/// another rank.
+fn add_pair_from<T: Summed>(
+    entry: &mut Entry,
+    (g, g_layout): (&CpuStorage, &Layout),
+    (x, x_layout): (&CpuStorage, &Layout),
+) -> bool {
+    let (Ok(g), Ok(x)) = (T::cpu_storage_as_slice(g), T::cpu_storage_as_slice(x)) else {
+        return false;
+    };
+    match (
+        Operand::from_layout(g, g_layout),
+        Operand::from_layout(x, x_layout),
+    ) {
+        (Some(g), Some(x)) => add_pair_typed(entry, g, x),
+        _ => false,
+    }
 }
 
 /// Called by the affine op's backward with g = ∂L/∂y (B, out) and its input x (B, in). Returns
@@ -347,7 +355,7 @@ pub(crate) fn recording() -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::linear::linear;
+    use crate::fused::linear::apply as linear;
     use candle_core::{DType, Device, Var};
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;

@@ -1,5 +1,5 @@
 //! The element-wise part of a GRU step (PyTorch `GRUCell` equations) and its hand-written
-//! backward, as loops over rows for the fused step op (`gru_step.rs`).
+//! backward, as loops over rows for the fused step op (`gru.rs`).
 //!
 //! Inputs: the input projection gi = x W_ihᵀ + b_ih (B, 3H), the recurrent projection
 //! gh = h W_hhᵀ + b_hh (B, 3H), both gate-stacked (r, z, n), and h (B, H). Output h' (B, H):

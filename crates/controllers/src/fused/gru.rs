@@ -5,7 +5,7 @@
 //!
 //! ```text
 //! forward:   gi = b_ih + x W_ihᵀ,  gh = b_hh + h W_hhᵀ   (gemm accumulating onto the bias rows)
-//!            h' = gates(gi, gh, h)        (`gru_kernel.rs`; r, z, n, gh_n kept for the backward)
+//!            h' = gates(gi, gh, h)        (`gates.rs`; r, z, n, gh_n kept for the backward)
 //! backward:  (∂gi, ∂gh, ∂h_direct) = gates'(r, z, n, gh_n, h, g)
 //!            ∂x = ∂gi W_ih,  ∂h = ∂h_direct + ∂gh W_hh   (gemm accumulating onto ∂h_direct)
 //!            ∂W_ih += ∂giᵀ x, ∂b_ih += 1ᵀ ∂gi, ∂W_hh += ∂ghᵀ h, ∂b_hh += 1ᵀ ∂gh   (the tape of
@@ -26,13 +26,18 @@
 
 use std::sync::Mutex;
 
-use candle_core::backend::BackendStorage;
+use candle_core::{CpuStorage, CustomOp3, DType, Device, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, Float};
 
-use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Storage, Tensor, WithDType};
+use crate::fused::deferred;
+use crate::fused::gates::{backward_dispatch, forward_dispatch, GateFloat};
+use crate::fused::gemm::{gemm_into, Operand};
 
-use crate::deferred;
-use crate::gru_kernel::{backward_dispatch, forward_dispatch, GateFloat};
-use crate::product::{gemm_into, Operand};
+/// The op's name, in errors.
+const OP: &str = "gru-step";
+
+/// A storage and its layout.
+type Input<'a> = (&'a CpuStorage, &'a Layout);
 
 /// The gate values [r, z, n, gh_n] (B, 4H) of one forward, kept for the backward.
 enum Saved {
@@ -66,48 +71,55 @@ impl GruStep {
     }
 }
 
-fn error(message: String) -> candle_core::Error {
-    candle_core::Error::Msg(format!("gru-step: {message}")).bt()
-}
-
-/// A 2-D CPU tensor's storage as an [`Operand`] (`what` names it in errors).
+/// A 2-D input as an [`Operand`] of `T` (any strides; `what` names it in errors).
 fn operand<'a, T: WithDType>(
-    storage: &'a Storage,
-    layout: &Layout,
+    (storage, layout): Input<'a>,
     what: &str,
 ) -> candle_core::Result<Operand<'a, T>> {
-    let Storage::Cpu(cpu) = storage else {
-        return Err(error(format!("{what} must be on the CPU")));
-    };
-    Operand::from_layout(cpu.as_slice::<T>()?, layout)
-        .ok_or_else(|| error(format!("{what} must be 2-D, got {:?}", layout.dims())))
-}
-
-/// The values of a contiguous CPU tensor's storage (`what` names it in errors).
-fn contiguous_values<'a, T: WithDType>(
-    storage: &'a Storage,
-    layout: &Layout,
-    what: &str,
-) -> candle_core::Result<&'a [T]> {
-    let Storage::Cpu(cpu) = storage else {
-        return Err(error(format!("{what} must be on the CPU")));
-    };
-    let Some((start, end)) = layout.contiguous_offsets() else {
-        return Err(error(format!("{what} must be contiguous")));
-    };
-    Ok(&cpu.as_slice::<T>()?[start..end])
+    let values = T::cpu_storage_as_slice(storage)
+        .map_err(|_| op::error(OP, format!("{what} is not {:?}", T::DTYPE)))?;
+    Operand::from_layout(values, layout)
+        .ok_or_else(|| op::error(OP, format!("{what} must be 2-D, got {:?}", layout.dims())))
 }
 
 /// `rows` copies of the contiguous vector `bias` (the destination the projection accumulates
 /// onto).
-fn bias_rows<T: WithDType>(bias: &Tensor, rows: usize) -> candle_core::Result<Vec<T>> {
-    let (storage, layout) = bias.storage_and_layout();
-    let b = contiguous_values::<T>(&storage, layout, "a bias")?;
+fn bias_rows<T: WithDType>(
+    (storage, layout): Input<'_>,
+    rows: usize,
+) -> candle_core::Result<Vec<T>> {
+    let b = op::contiguous::<T>(OP, "a bias", storage, layout)?;
     let mut out = Vec::with_capacity(rows * b.len());
     for _ in 0..rows {
         out.extend_from_slice(b);
     }
     Ok(out)
+}
+
+/// `dst` ← g W (`accumulate = false`) or `dst` + g W (`accumulate = true`) as a (B, n) tensor,
+/// for the gradient g (B, 3H) of a projection with weight W (3H, n) (`what` names it).
+fn through_weight<T: WithDType>(
+    mut dst: Vec<T>,
+    accumulate: bool,
+    g: &[T],
+    weight: &Tensor,
+    what: &str,
+    device: &Device,
+) -> candle_core::Result<Tensor> {
+    let (width, n) = weight.dims2()?;
+    let batch = g.len() / width;
+    op::with_cpu(OP, [weight], |[w]| {
+        gemm_into(
+            &mut dst,
+            n,
+            1,
+            accumulate,
+            Operand::row_major(g, batch, width),
+            operand::<T>(w, what)?,
+        );
+        Ok(())
+    })?;
+    Tensor::from_vec(dst, (batch, n), device)
 }
 
 impl GruStep {
@@ -120,17 +132,20 @@ impl GruStep {
             && self.bias_ih.dims() == [3 * hs]
             && self.bias_hh.dims() == [3 * hs];
         if !ok {
-            return Err(error(format!(
-                "expected x (B, in), h (B, {hs}), W_ih ({}, in), W_hh ({}, {hs}), biases ({}); \
-                 got x {:?}, h {:?}, W_ih {:?}, W_hh {:?}",
-                3 * hs,
-                3 * hs,
-                3 * hs,
-                lx.dims(),
-                lh.dims(),
-                lw.dims(),
-                self.weight_hh.dims()
-            )));
+            return Err(op::error(
+                OP,
+                format!(
+                    "expected x (B, in), h (B, {hs}), W_ih ({}, in), W_hh ({}, {hs}), biases ({}); \
+                     got x {:?}, h {:?}, W_ih {:?}, W_hh {:?}",
+                    3 * hs,
+                    3 * hs,
+                    3 * hs,
+                    lx.dims(),
+                    lh.dims(),
+                    lw.dims(),
+                    self.weight_hh.dims()
+                ),
+            ));
         }
         Ok((batch, input))
     }
@@ -138,42 +153,37 @@ impl GruStep {
     /// h' and the saved gate values for dtype `T`.
     fn forward<T: GateFloat>(
         &self,
-        (sx, lx): (&CpuStorage, &Layout),
-        (sh, lh): (&CpuStorage, &Layout),
-        (sw, lw): (&CpuStorage, &Layout),
+        x: Input<'_>,
+        (sh, lh): Input<'_>,
+        w_ih: Input<'_>,
         batch: usize,
     ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
         let hs = self.hidden;
         let width = 3 * hs;
-        let x = Operand::from_layout(sx.as_slice::<T>()?, lx).ok_or_else(|| error("x".into()))?;
-        let w_ih =
-            Operand::from_layout(sw.as_slice::<T>()?, lw).ok_or_else(|| error("W_ih".into()))?;
-        let Some((h_start, h_end)) = lh.contiguous_offsets() else {
-            return Err(candle_core::Error::RequiresContiguous { op: "gru-step" }.bt());
-        };
-        let h = &sh.as_slice::<T>()?[h_start..h_end];
-        let mut gi = bias_rows::<T>(&self.bias_ih, batch)?;
-        gemm_into(&mut gi, width, 1, true, x, w_ih.t());
-        let mut gh = bias_rows::<T>(&self.bias_hh, batch)?;
-        {
-            let (whh_storage, whh_layout) = self.weight_hh.storage_and_layout();
-            let w_hh = operand::<T>(&whh_storage, whh_layout, "W_hh")?;
+        let x = operand::<T>(x, "x")?;
+        let w_ih = operand::<T>(w_ih, "W_ih")?;
+        let h = op::contiguous::<T>(OP, "h", sh, lh)?;
+        let held = [&self.weight_hh, &self.bias_ih, &self.bias_hh];
+        op::with_cpu(OP, held, |[w_hh, b_ih, b_hh]| {
+            let mut gi = bias_rows::<T>(b_ih, batch)?;
+            gemm_into(&mut gi, width, 1, true, x, w_ih.t());
+            let mut gh = bias_rows::<T>(b_hh, batch)?;
             gemm_into(
                 &mut gh,
                 width,
                 1,
                 true,
                 Operand::row_major(h, batch, hs),
-                w_hh.t(),
+                operand::<T>(w_hh, "W_hh")?.t(),
             );
-        }
-        Ok(forward_dispatch(&gi, &gh, h, hs))
+            Ok(forward_dispatch(&gi, &gh, h, hs))
+        })
     }
 }
 
 impl CustomOp3 for GruStep {
     fn name(&self) -> &'static str {
-        "gru-step"
+        OP
     }
 
     fn cpu_fwd(
@@ -186,25 +196,17 @@ impl CustomOp3 for GruStep {
         lw: &Layout,
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (batch, _) = self.check(lx, lh, lw)?;
-        let (saved, out) = match (sx, sh, sw) {
-            (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
+        let (saved, out) = match op::float_dtype(OP, &[sx, sh, sw])? {
+            Float::F32 => {
                 let (out, saved) = self.forward::<f32>((sx, lx), (sh, lh), (sw, lw), batch)?;
                 (Saved::F32(saved), CpuStorage::F32(out))
             }
-            (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
+            Float::F64 => {
                 let (out, saved) = self.forward::<f64>((sx, lx), (sh, lh), (sw, lw), batch)?;
                 (Saved::F64(saved), CpuStorage::F64(out))
             }
-            _ => {
-                return Err(error(format!(
-                    "F32 or F64 inputs of one dtype required, got {:?}, {:?}, {:?}",
-                    sx.dtype(),
-                    sh.dtype(),
-                    sw.dtype()
-                )))
-            }
         };
-        *self.saved.lock().map_err(|_| error("poisoned".into()))? = Some(saved);
+        *self.saved.lock().map_err(|_| op::error(OP, "poisoned"))? = Some(saved);
         Ok((out, Shape::from((batch, self.hidden))))
     }
 
@@ -216,22 +218,27 @@ impl CustomOp3 for GruStep {
         _res: &Tensor,
         grad: &Tensor,
     ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let saved = self.saved.lock().map_err(|_| error("poisoned".into()))?;
+        let saved = self.saved.lock().map_err(|_| op::error(OP, "poisoned"))?;
         let Some(saved) = saved.as_ref() else {
-            return Err(error("backward before forward".into()));
+            return Err(op::error(OP, "backward before forward"));
         };
         let (dx, dh, dgi, dgh) = match (saved, x.dtype()) {
             (Saved::F32(saved), DType::F32) => self.backward::<f32>(saved, x, h, w_ih, grad)?,
             (Saved::F64(saved), DType::F64) => self.backward::<f64>(saved, x, h, w_ih, grad)?,
-            (_, dtype) => return Err(error(format!("dtype {dtype:?} changed since the forward"))),
+            (_, dtype) => {
+                return Err(op::error(
+                    OP,
+                    format!("dtype {dtype:?} changed since the forward"),
+                ))
+            }
         };
         let recorded = deferred::record(w_ih, Some(&self.bias_ih), &dgi, x)?
             && deferred::record(&self.weight_hh, Some(&self.bias_hh), &dgh, h)?;
         if !recorded {
-            return Err(error(
+            return Err(op::error(
+                OP,
                 "the fused GRU step's weight gradients are accumulated by controllers::backward; \
-                 differentiate with controllers::backward(&loss) instead of loss.backward()"
-                    .into(),
+                 differentiate with controllers::backward(&loss) instead of loss.backward()",
             ));
         }
         Ok((dx, dh, None))
@@ -255,45 +262,18 @@ impl GruStep {
         let dev = x.device();
         let h = h.contiguous()?;
         let grad = grad.contiguous()?;
-        let [dgi, dgh, mut dh] = {
-            let (hs_storage, h_layout) = h.storage_and_layout();
-            let (g_storage, g_layout) = grad.storage_and_layout();
-            let h_values = contiguous_values::<T>(&hs_storage, h_layout, "h")?;
-            let g_values = contiguous_values::<T>(&g_storage, g_layout, "the gradient")?;
-            backward_dispatch(saved, h_values, g_values, hs)
-        };
+        let [dgi, dgh, dh] = op::with_cpu(OP, [&h, &grad], |[(sh, lh), (sg, lg)]| {
+            let h_values = op::contiguous::<T>(OP, "h", sh, lh)?;
+            let g_values = op::contiguous::<T>(OP, "the gradient", sg, lg)?;
+            Ok(backward_dispatch(saved, h_values, g_values, hs))
+        })?;
         let width = 3 * hs;
-        let dx = if x.track_op() {
-            let (w_storage, w_layout) = w_ih.storage_and_layout();
-            let w = operand::<T>(&w_storage, w_layout, "W_ih")?;
-            let mut dx = vec![T::ZERO; batch * input];
-            gemm_into(
-                &mut dx,
-                input,
-                1,
-                false,
-                Operand::row_major(&dgi, batch, width),
-                w,
-            );
-            Some(Tensor::from_vec(dx, (batch, input), dev)?)
-        } else {
-            None
-        };
-        let dh = if h.track_op() {
-            let (w_storage, w_layout) = self.weight_hh.storage_and_layout();
-            let w = operand::<T>(&w_storage, w_layout, "W_hh")?;
-            gemm_into(
-                &mut dh,
-                hs,
-                1,
-                true,
-                Operand::row_major(&dgh, batch, width),
-                w,
-            );
-            Some(Tensor::from_vec(dh, (batch, hs), dev)?)
-        } else {
-            None
-        };
+        let dx = op::if_tracked(x, || {
+            through_weight(vec![T::ZERO; batch * input], false, &dgi, w_ih, "W_ih", dev)
+        })?;
+        let dh = op::if_tracked(&h, || {
+            through_weight(dh, true, &dgh, &self.weight_hh, "W_hh", dev)
+        })?;
         let dgi = Tensor::from_vec(dgi, (batch, width), dev)?;
         let dgh = Tensor::from_vec(dgh, (batch, width), dev)?;
         Ok((dx, dh, dgi, dgh))
