@@ -39,7 +39,7 @@ impl ReadoutWeight {
         Ok(Self { weight })
     }
 
-    /// v = h Wᵀ: h (B, H) → (B, 12), in logit units (one fused op, `linear.rs`).
+    /// v = h Wᵀ: h (B, H) → (B, 12), in logit units (one fused op, `fused/linear.rs`).
     pub fn contribution(&self, h: &Tensor) -> Result<Tensor> {
         linear(h, &self.weight, None)
     }
