@@ -199,7 +199,7 @@ impl GruCell {
             self.bias_hh.as_tensor(),
             self.hidden_size,
         );
-        Ok(x.apply_op3(&h, self.weight_ih.as_tensor(), op)?)
+        Ok(x.apply_op3(&h, self.weight_ih.as_tensor(), fused::op::Op3(op))?)
     }
 
     /// One step with the gate arithmetic as composed candle ops: x (B, in), h (B, H) → h'

@@ -2,19 +2,22 @@
 //! its inputs' CPU storage (contiguous, of one float dtype), check them, and build the output and
 //! gradient tensors. Every error names the op.
 //!
-//! The shape of a typical op with this helper (`T` is `f32` or `f64`):
+//! A three-input op implements [`CpuOp3`] (inputs and gradients as arrays) and runs through
+//! [`apply3`]; the shape of a typical op with this helper (`T` is `f32` or `f64`):
 //!
 //! ```text
-//! cpu_fwd(s1, l1, s2, l2):  match float_dtype(OP, &[s1, s2])? {
-//!                               Float::F32 => forward::<f32>(contiguous(OP, "x", s1, l1)?, …),
-//!                               Float::F64 => forward::<f64>(…),
-//!                           }                         (forward builds T::to_cpu_storage_owned(out))
-//! bwd(x, y, res, grad):     with_cpu(OP, [&grad.contiguous()?, x], |[(sg, lg), (sx, lx)]| …)
-//!                           if_tracked(x, || tensor_like(dx, x))
+//! forward([(s1, l1), (s2, l2), ..]):  match float_dtype(OP, &[s1, s2])? {
+//!                                         Float::F32 => typed::<f32>(contiguous(OP, "x", s1, l1)?, …),
+//!                                         Float::F64 => typed::<f64>(…),
+//!                                     }         (typed builds T::to_cpu_storage_owned(out))
+//! backward([x, y, ..], res, grad):   with_cpu(OP, [&grad.contiguous()?, x], |[(sg, lg), (sx, lx)]| …)
+//!                                     if_tracked(x, || tensor_like(dx, x))
 //! ```
 
 use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, Error, Layout, Result, Storage, Tensor, WithDType};
+use candle_core::{
+    CpuStorage, CustomOp3, Error, Layout, Result, Shape, Storage, Tensor, WithDType,
+};
 
 /// An error of op `op`: `"{op}: {message}"`, with a backtrace when `RUST_BACKTRACE` is set.
 pub fn error(op: &str, message: impl std::fmt::Display) -> Error {
@@ -109,4 +112,72 @@ pub fn if_tracked(
     gradient: impl FnOnce() -> Result<Tensor>,
 ) -> Result<Option<Tensor>> {
     input.track_op().then(gradient).transpose()
+}
+
+/// A CPU custom op of three inputs, its storages and gradients as arrays in input order;
+/// [`Op3`] makes it a candle `CustomOp3`.
+pub trait CpuOp3: Send + Sync {
+    /// The op's name, for candle and in errors.
+    const NAME: &'static str;
+
+    /// The output's storage and shape from the inputs' storages and layouts.
+    ///
+    /// # Errors
+    /// The op's shape and dtype errors.
+    fn forward(&self, inputs: [(&CpuStorage, &Layout); 3]) -> Result<(CpuStorage, Shape)>;
+
+    /// The gradients of `inputs` (`None` for one without) from the op's `result` and ∂result
+    /// `grad`.
+    ///
+    /// # Errors
+    /// The op's shape and dtype errors.
+    fn backward(
+        &self,
+        inputs: [&Tensor; 3],
+        result: &Tensor,
+        grad: &Tensor,
+    ) -> Result<[Option<Tensor>; 3]>;
+}
+
+/// A [`CpuOp3`] as candle's `CustomOp3`.
+pub struct Op3<K>(pub K);
+
+impl<K: CpuOp3> CustomOp3 for Op3<K> {
+    fn name(&self) -> &'static str {
+        K::NAME
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        self.0.forward([(s1, l1), (s2, l2), (s3, l3)])
+    }
+
+    fn bwd(
+        &self,
+        a: &Tensor,
+        b: &Tensor,
+        c: &Tensor,
+        result: &Tensor,
+        grad: &Tensor,
+    ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let [ga, gb, gc] = self.0.backward([a, b, c], result, grad)?;
+        Ok((ga, gb, gc))
+    }
+}
+
+/// `op` of contiguous copies of `inputs` (no copy for an input that is contiguous already).
+///
+/// # Errors
+/// The op's errors; candle's error off the CPU.
+pub fn apply3<K: CpuOp3 + 'static>(inputs: [&Tensor; 3], op: K) -> Result<Tensor> {
+    let [a, b, c] = inputs;
+    a.contiguous()?
+        .apply_op3(&b.contiguous()?, &c.contiguous()?, Op3(op))
 }

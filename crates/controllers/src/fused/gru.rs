@@ -26,8 +26,8 @@
 
 use std::sync::Mutex;
 
-use candle_core::{CpuStorage, CustomOp3, DType, Device, Layout, Shape, Tensor, WithDType};
-use fused::op::{self, Float};
+use candle_core::{CpuStorage, DType, Device, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, CpuOp3, Float};
 
 use crate::fused::deferred;
 use crate::fused::gates::{backward_dispatch, forward_dispatch, GateFloat};
@@ -151,11 +151,9 @@ impl GruStep {
     }
 
     /// h' and the saved gate values for dtype `T`.
-    fn forward<T: GateFloat>(
+    fn typed_forward<T: GateFloat>(
         &self,
-        x: Input<'_>,
-        (sh, lh): Input<'_>,
-        w_ih: Input<'_>,
+        [x, (sh, lh), w_ih]: [Input<'_>; 3],
         batch: usize,
     ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
         let hs = self.hidden;
@@ -181,28 +179,19 @@ impl GruStep {
     }
 }
 
-impl CustomOp3 for GruStep {
-    fn name(&self) -> &'static str {
-        OP
-    }
+impl CpuOp3 for GruStep {
+    const NAME: &'static str = OP;
 
-    fn cpu_fwd(
-        &self,
-        sx: &CpuStorage,
-        lx: &Layout,
-        sh: &CpuStorage,
-        lh: &Layout,
-        sw: &CpuStorage,
-        lw: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: [Input<'_>; 3]) -> candle_core::Result<(CpuStorage, Shape)> {
+        let [(sx, lx), (sh, lh), (sw, lw)] = inputs;
         let (batch, _) = self.check(lx, lh, lw)?;
         let (saved, out) = match op::float_dtype(OP, &[sx, sh, sw])? {
             Float::F32 => {
-                let (out, saved) = self.forward::<f32>((sx, lx), (sh, lh), (sw, lw), batch)?;
+                let (out, saved) = self.typed_forward::<f32>(inputs, batch)?;
                 (Saved::F32(saved), CpuStorage::F32(out))
             }
             Float::F64 => {
-                let (out, saved) = self.forward::<f64>((sx, lx), (sh, lh), (sw, lw), batch)?;
+                let (out, saved) = self.typed_forward::<f64>(inputs, batch)?;
                 (Saved::F64(saved), CpuStorage::F64(out))
             }
         };
@@ -210,21 +199,23 @@ impl CustomOp3 for GruStep {
         Ok((out, Shape::from((batch, self.hidden))))
     }
 
-    fn bwd(
+    fn backward(
         &self,
-        x: &Tensor,
-        h: &Tensor,
-        w_ih: &Tensor,
+        [x, h, w_ih]: [&Tensor; 3],
         _res: &Tensor,
         grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    ) -> candle_core::Result<[Option<Tensor>; 3]> {
         let saved = self.saved.lock().map_err(|_| op::error(OP, "poisoned"))?;
         let Some(saved) = saved.as_ref() else {
             return Err(op::error(OP, "backward before forward"));
         };
         let (dx, dh, dgi, dgh) = match (saved, x.dtype()) {
-            (Saved::F32(saved), DType::F32) => self.backward::<f32>(saved, x, h, w_ih, grad)?,
-            (Saved::F64(saved), DType::F64) => self.backward::<f64>(saved, x, h, w_ih, grad)?,
+            (Saved::F32(saved), DType::F32) => {
+                self.typed_backward::<f32>(saved, x, h, w_ih, grad)?
+            }
+            (Saved::F64(saved), DType::F64) => {
+                self.typed_backward::<f64>(saved, x, h, w_ih, grad)?
+            }
             (_, dtype) => {
                 return Err(op::error(
                     OP,
@@ -241,7 +232,7 @@ impl CustomOp3 for GruStep {
                  differentiate with controllers::backward(&loss) instead of loss.backward()",
             ));
         }
-        Ok((dx, dh, None))
+        Ok([dx, dh, None])
     }
 }
 
@@ -249,7 +240,7 @@ impl CustomOp3 for GruStep {
 type StepGradients = (Option<Tensor>, Option<Tensor>, Tensor, Tensor);
 
 impl GruStep {
-    fn backward<T: GateFloat>(
+    fn typed_backward<T: GateFloat>(
         &self,
         saved: &[T],
         x: &Tensor,

@@ -4,8 +4,8 @@
 //! [`crate::backward`].
 
 use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp2, CustomOp3, Layout, Shape, Tensor, WithDType};
-use fused::op::{self, Float};
+use candle_core::{CpuStorage, CustomOp2, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, CpuOp3, Float, Op3};
 
 use crate::fused::deferred;
 
@@ -16,7 +16,7 @@ use crate::fused::deferred;
 pub(crate) fn apply(x: &Tensor, w: &Tensor, b: Option<&Tensor>) -> candle_core::Result<Tensor> {
     match b {
         None => x.apply_op2(w, Linear),
-        Some(b) => x.apply_op3(w, b, LinearBias),
+        Some(b) => x.apply_op3(w, b, Op3(LinearBias)),
     }
 }
 
@@ -143,19 +143,12 @@ impl CustomOp2 for Linear {
 #[derive(Debug, Clone, Copy)]
 struct LinearBias;
 
-impl CustomOp3 for LinearBias {
-    fn name(&self) -> &'static str {
-        LINEAR_BIAS
-    }
+impl CpuOp3 for LinearBias {
+    const NAME: &'static str = LINEAR_BIAS;
 
-    fn cpu_fwd(
+    fn forward(
         &self,
-        sx: &CpuStorage,
-        lx: &Layout,
-        sw: &CpuStorage,
-        lw: &Layout,
-        sb: &CpuStorage,
-        lb: &Layout,
+        [(sx, lx), (sw, lw), (sb, lb)]: [(&CpuStorage, &Layout); 3],
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         let (y, shape) = forward(sx, lx, sw, lw, LINEAR_BIAS)?;
         let out = shape.dims()[1];
@@ -172,14 +165,13 @@ impl CustomOp3 for LinearBias {
         Ok((y, shape))
     }
 
-    fn bwd(
+    fn backward(
         &self,
-        x: &Tensor,
-        w: &Tensor,
-        b: &Tensor,
+        [x, w, b]: [&Tensor; 3],
         _res: &Tensor,
         grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        backward_xwb(x, w, Some(b), grad)
+    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+        let (dx, dw, db) = backward_xwb(x, w, Some(b), grad)?;
+        Ok([dx, dw, db])
     }
 }

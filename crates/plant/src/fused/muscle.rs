@@ -10,8 +10,8 @@
 //!
 //! Output: one (5, N, 6) tensor, blocks [force (N), f_pe, f_ce, active, length (m)].
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor, WithDType};
-use fused::op::{self, Float};
+use candle_core::{CpuStorage, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, CpuOp3, Float};
 
 use crate::fused::lanes::Num;
 use crate::params::{
@@ -187,7 +187,7 @@ pub(crate) fn element<T: Num>(m: usize, a: T, l: T, v: T) -> Element<T> {
 }
 
 /// The op's name in errors.
-const OP: &str = "hill muscle kernel";
+const OP: &str = "hill-muscle";
 
 /// The storages and layouts of the op's three inputs (activation, mt_length, mt_velocity).
 type Inputs<'a> = [(&'a CpuStorage, &'a Layout); 3];
@@ -222,7 +222,7 @@ fn backward<T: WithDType>(
     inputs: Inputs<'_>,
     (grad, grad_layout): (&CpuStorage, &Layout),
     tensors: [&Tensor; 3],
-) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+) -> candle_core::Result<[Option<Tensor>; 3]> {
     let [av, lv, vv] = values::<T>(inputs)?;
     let g = op::contiguous::<T>(OP, "grad", grad, grad_layout)?;
     let n = av.len();
@@ -246,26 +246,17 @@ fn backward<T: WithDType>(
             op::tensor_like(x.into_iter().map(T::from_f64).collect(), like)
         })
     };
-    Ok((back(ga, a)?, back(gl, l)?, back(gv, v)?))
+    Ok([back(ga, a)?, back(gl, l)?, back(gv, v)?])
 }
 
 /// The custom op: (activation, mt_length, mt_velocity), each contiguous (N, 6) → (5, N, 6).
 pub(crate) struct HillMuscle;
 
-impl CustomOp3 for HillMuscle {
-    fn name(&self) -> &'static str {
-        "hill-muscle"
-    }
+impl CpuOp3 for HillMuscle {
+    const NAME: &'static str = OP;
 
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
+        let [(s1, l1), (s2, l2), (s3, l3)] = inputs;
         let n = l1.shape().elem_count();
         if l2.shape().elem_count() != n || l3.shape().elem_count() != n || n % MUSCLES != 0 {
             return Err(op::error(
@@ -273,7 +264,6 @@ impl CustomOp3 for HillMuscle {
                 format!("shapes {:?}, {:?}, {:?}", l1.dims(), l2.dims(), l3.dims()),
             ));
         }
-        let inputs = [(s1, l1), (s2, l2), (s3, l3)];
         let storage = match op::float_dtype(OP, &[s1, s2, s3])? {
             Float::F32 => forward::<f32>(inputs)?,
             Float::F64 => forward::<f64>(inputs)?,
@@ -281,14 +271,12 @@ impl CustomOp3 for HillMuscle {
         Ok((storage, Shape::from((BLOCKS, n / MUSCLES, MUSCLES))))
     }
 
-    fn bwd(
+    fn backward(
         &self,
-        a: &Tensor,
-        l: &Tensor,
-        v: &Tensor,
+        [a, l, v]: [&Tensor; 3],
         _res: &Tensor,
         grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    ) -> candle_core::Result<[Option<Tensor>; 3]> {
         let grad = grad.contiguous()?;
         op::with_cpu(
             OP,
@@ -311,9 +299,5 @@ pub(crate) fn apply(
     mt_length_m: &Tensor,
     mt_velocity_m_s: &Tensor,
 ) -> candle_core::Result<Tensor> {
-    activation.contiguous()?.apply_op3(
-        &mt_length_m.contiguous()?,
-        &mt_velocity_m_s.contiguous()?,
-        HillMuscle,
-    )
+    op::apply3([activation, mt_length_m, mt_velocity_m_s], HillMuscle)
 }

@@ -15,8 +15,8 @@
 //! the values are bit-identical; the tests compare values and gradients with the reference path
 //! and check the gradients against central finite differences.
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor, WithDType};
-use fused::op::{self, Float};
+use candle_core::{CpuStorage, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, CpuOp3, Float};
 
 use crate::params::MUSCLES;
 
@@ -28,15 +28,14 @@ const X_COLUMNS: usize = 4 + SAMPLE_COLUMNS + 2;
 const SENSED_START: usize = 4;
 
 /// The arithmetic of a three-input op on contiguous slices of one float dtype.
-trait Kernel3 {
-    const NAME: &'static str;
+trait Kernel3: CpuOp3 {
     /// The output from the three inputs.
-    fn forward<T: WithDType>(&self, a: &[T], b: &[T], c: &[T]) -> Vec<T>;
+    fn forward_values<T: WithDType>(&self, a: &[T], b: &[T], c: &[T]) -> Vec<T>;
     /// The gradients of the inputs that have one, flat, in input order, from ∂output.
-    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>>;
+    fn backward_values<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>>;
 }
 
-/// [`Kernel3::forward`] on the storages' dtype (F32 or F64, all three the same).
+/// [`Kernel3::forward_values`] on the storages' dtype (F32 or F64, all three the same).
 fn forward3<K: Kernel3>(
     kernel: &K,
     inputs: [(&CpuStorage, &Layout); 3],
@@ -46,7 +45,7 @@ fn forward3<K: Kernel3>(
         [(s1, l1), (s2, l2), (s3, l3)]: [(&CpuStorage, &Layout); 3],
     ) -> candle_core::Result<CpuStorage> {
         let op = K::NAME;
-        Ok(T::to_cpu_storage_owned(kernel.forward::<T>(
+        Ok(T::to_cpu_storage_owned(kernel.forward_values::<T>(
             op::contiguous(op, "input 1", s1, l1)?,
             op::contiguous(op, "input 2", s2, l2)?,
             op::contiguous(op, "input 3", s3, l3)?,
@@ -59,7 +58,7 @@ fn forward3<K: Kernel3>(
     }
 }
 
-/// [`Kernel3::backward`] on `grad`'s dtype: the gradient of each of the first N inputs, shaped
+/// [`Kernel3::backward_values`] on `grad`'s dtype: the gradient of each of the first N inputs, shaped
 /// like it, `None` for an untracked one.
 fn input_gradients<K: Kernel3, const N: usize>(
     kernel: &K,
@@ -73,7 +72,7 @@ fn input_gradients<K: Kernel3, const N: usize>(
     ) -> candle_core::Result<[Option<Tensor>; N]> {
         let grad = op::contiguous::<T>(K::NAME, "grad", storage, layout)?;
         let mut out = std::array::from_fn(|_| None);
-        for ((slot, input), g) in out.iter_mut().zip(inputs).zip(kernel.backward(grad)) {
+        for ((slot, input), g) in out.iter_mut().zip(inputs).zip(kernel.backward_values(grad)) {
             *slot = op::if_tracked(input, || op::tensor_like(g, input))?;
         }
         Ok(out)
@@ -96,11 +95,7 @@ pub(crate) fn sample(
     velocity: &Tensor,
     scale: [f64; 2 * MUSCLES],
 ) -> candle_core::Result<Tensor> {
-    hand.contiguous()?.apply_op3(
-        &length.contiguous()?,
-        &velocity.contiguous()?,
-        Sample { scale },
-    )
+    op::apply3([hand, length, velocity], Sample { scale })
 }
 
 /// x (B, 34) from the delayed samples and the constant columns (module docs). `noisy` says
@@ -112,11 +107,7 @@ pub(crate) fn observe(
     base: &Tensor,
     noisy: bool,
 ) -> candle_core::Result<Tensor> {
-    vision_sample.contiguous()?.apply_op3(
-        &proprio_sample.contiguous()?,
-        &base.contiguous()?,
-        Observe { noisy },
-    )
+    op::apply3([vision_sample, proprio_sample, base], Observe { noisy })
 }
 
 struct Sample {
@@ -124,10 +115,8 @@ struct Sample {
 }
 
 impl Kernel3 for Sample {
-    const NAME: &'static str = "sensory-sample";
-
     /// hand (2B, 2), length and velocity (2B, 6) → the (B, 28) samples.
-    fn forward<T: WithDType>(&self, hand: &[T], length: &[T], velocity: &[T]) -> Vec<T> {
+    fn forward_values<T: WithDType>(&self, hand: &[T], length: &[T], velocity: &[T]) -> Vec<T> {
         let batch = hand.len() / 4;
         let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
         let (len_scale, vel_scale) = scale.split_at(MUSCLES);
@@ -151,7 +140,7 @@ impl Kernel3 for Sample {
     }
 
     /// (∂hand, ∂length, ∂velocity) from ∂sample (B, 28).
-    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
+    fn backward_values<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
         let batch = grad.len() / SAMPLE_COLUMNS;
         let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
         let (len_scale, vel_scale) = scale.split_at(MUSCLES);
@@ -183,21 +172,15 @@ impl Kernel3 for Sample {
     }
 }
 
-impl CustomOp3 for Sample {
-    fn name(&self) -> &'static str {
-        Self::NAME
-    }
+impl CpuOp3 for Sample {
+    const NAME: &'static str = "sensory-sample";
 
-    fn cpu_fwd(
+    fn forward(
         &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
+        inputs: [(&CpuStorage, &Layout); 3],
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         const OP: &str = Sample::NAME;
+        let [(_, l1), (_, l2), (_, l3)] = inputs;
         let (rows, two) = l1.shape().dims2()?;
         if two != 2
             || rows % 2 != 0
@@ -215,20 +198,17 @@ impl CustomOp3 for Sample {
             ));
         }
         let batch = rows / 2;
-        let out = forward3(self, [(s1, l1), (s2, l2), (s3, l3)])?;
+        let out = forward3(self, inputs)?;
         Ok((out, Shape::from((batch, SAMPLE_COLUMNS))))
     }
 
-    fn bwd(
+    fn backward(
         &self,
-        hand: &Tensor,
-        length: &Tensor,
-        velocity: &Tensor,
+        inputs: [&Tensor; 3],
         _res: &Tensor,
         grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let [hand, length, velocity] = input_gradients(self, grad, [hand, length, velocity])?;
-        Ok((hand, length, velocity))
+    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+        input_gradients(self, grad, inputs)
     }
 }
 
@@ -237,10 +217,8 @@ struct Observe {
 }
 
 impl Kernel3 for Observe {
-    const NAME: &'static str = "sensory-observe";
-
     /// The delayed samples (B, 28) twice and base (B, 34) → x (B, 34).
-    fn forward<T: WithDType>(&self, vision: &[T], proprio: &[T], base: &[T]) -> Vec<T> {
+    fn forward_values<T: WithDType>(&self, vision: &[T], proprio: &[T], base: &[T]) -> Vec<T> {
         let mut x = base.to_vec();
         for ((row, v), p) in x
             .chunks_exact_mut(X_COLUMNS)
@@ -263,7 +241,7 @@ impl Kernel3 for Observe {
     }
 
     /// (∂vision sample, ∂proprio sample) from ∂x; the constant columns get none.
-    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
+    fn backward_values<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
         let rows = grad.len() / X_COLUMNS;
         let mut d_vision = vec![T::zero(); rows * SAMPLE_COLUMNS];
         let mut d_proprio = vec![T::zero(); rows * SAMPLE_COLUMNS];
@@ -280,21 +258,15 @@ impl Kernel3 for Observe {
     }
 }
 
-impl CustomOp3 for Observe {
-    fn name(&self) -> &'static str {
-        Self::NAME
-    }
+impl CpuOp3 for Observe {
+    const NAME: &'static str = "sensory-observe";
 
-    fn cpu_fwd(
+    fn forward(
         &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
+        inputs: [(&CpuStorage, &Layout); 3],
     ) -> candle_core::Result<(CpuStorage, Shape)> {
         const OP: &str = Observe::NAME;
+        let [(_, l1), (_, l2), (_, l3)] = inputs;
         let (batch, cols) = l1.shape().dims2()?;
         if cols != SAMPLE_COLUMNS
             || l2.shape().dims2()? != (batch, SAMPLE_COLUMNS)
@@ -310,22 +282,20 @@ impl CustomOp3 for Observe {
                 ),
             ));
         }
-        let out = forward3(self, [(s1, l1), (s2, l2), (s3, l3)])?;
+        let out = forward3(self, inputs)?;
         Ok((out, Shape::from((batch, X_COLUMNS))))
     }
 
-    fn bwd(
+    fn backward(
         &self,
-        vision: &Tensor,
-        proprio: &Tensor,
-        _base: &Tensor,
+        [vision, proprio, _base]: [&Tensor; 3],
         _res: &Tensor,
         grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    ) -> candle_core::Result<[Option<Tensor>; 3]> {
         // The same sample may feed both inputs (vision and proprioception delays equal): candle
         // adds the two gradients into its slot.
         let [vision, proprio] = input_gradients(self, grad, [vision, proprio])?;
-        Ok((vision, proprio, None))
+        Ok([vision, proprio, None])
     }
 }
 

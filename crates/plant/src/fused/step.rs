@@ -19,14 +19,14 @@
 //!
 //! The state input, the output and the row layouts are those of `packed`.
 
-use candle_core::{CpuStorage, CustomOp3, Layout, Shape, Tensor};
-use fused::op::{self, Float as Dtype};
+use candle_core::{CpuStorage, Layout, Shape, Tensor};
+use fused::op::{self, CpuOp3, Float as Dtype};
 
 use crate::fused::packed::{RowLayout, BLOCKS, STATE_BLOCKS, W};
 use crate::fused::rows::{self, Float, Grads, StepInputs};
 
 /// The op's name in errors.
-const OP: &str = "fused arm step";
+const OP: &str = "fused-arm-step";
 
 /// Rows N of a state tensor (K, N, 6) with K = 3 or 14, after checking its shape.
 fn state_rows(dims: &[usize]) -> candle_core::Result<usize> {
@@ -73,44 +73,32 @@ pub(crate) struct FusedStep {
     pub(crate) layout: RowLayout,
 }
 
-impl CustomOp3 for FusedStep {
-    fn name(&self) -> &'static str {
-        "fused-arm-step"
-    }
+impl CpuOp3 for FusedStep {
+    const NAME: &'static str = OP;
 
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
+        let [(s1, l1), (s2, l2), (s3, l3)] = inputs;
         let n = state_rows(l1.dims())?;
         check_io(self.layout, n, l2.dims(), l3.dims())?;
-        let inputs = [(s1, l1), (s2, l2), (s3, l3)];
         let storage = match op::float_dtype(OP, &[s1, s2, s3])? {
-            Dtype::F32 => self.forward::<f32>(inputs)?,
-            Dtype::F64 => self.forward::<f64>(inputs)?,
+            Dtype::F32 => self.typed_forward::<f32>(inputs)?,
+            Dtype::F64 => self.typed_forward::<f64>(inputs)?,
         };
         Ok((storage, Shape::from((BLOCKS, n, W))))
     }
 
-    fn bwd(
+    fn backward(
         &self,
-        state: &Tensor,
-        command: &Tensor,
-        load: &Tensor,
+        tensors: [&Tensor; 3],
         res: &Tensor,
         grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    ) -> candle_core::Result<[Option<Tensor>; 3]> {
         let grad = grad.contiguous()?;
-        let tensors = [state, command, load];
+        let [state, command, load] = tensors;
         op::with_cpu(OP, [state, command, load, res, &grad], |[s, c, l, r, g]| {
             match op::float_dtype(OP, &[s.0, c.0, l.0, r.0, g.0])? {
-                Dtype::F32 => self.backward::<f32>([s, c, l], r, g, tensors),
-                Dtype::F64 => self.backward::<f64>([s, c, l], r, g, tensors),
+                Dtype::F32 => self.typed_backward::<f32>([s, c, l], r, g, tensors),
+                Dtype::F64 => self.typed_backward::<f64>([s, c, l], r, g, tensors),
             }
         })
     }
@@ -130,7 +118,7 @@ impl FusedStep {
     }
 
     /// The packed new state in dtype `T`.
-    fn forward<T: Float>(&self, inputs: Inputs<'_>) -> candle_core::Result<CpuStorage> {
+    fn typed_forward<T: Float>(&self, inputs: Inputs<'_>) -> candle_core::Result<CpuStorage> {
         Ok(T::to_cpu_storage_owned(rows::forward_dispatch(
             self.inputs::<T>(inputs)?,
         )))
@@ -138,13 +126,13 @@ impl FusedStep {
 
     /// The gradients of the op's `tensors` (state, command, load; `None` for an untracked one) in
     /// dtype `T`, from their storages `inputs`, the result and the output gradient.
-    fn backward<T: Float>(
+    fn typed_backward<T: Float>(
         &self,
         inputs: Inputs<'_>,
         (result, result_layout): (&CpuStorage, &Layout),
         (grad, grad_layout): (&CpuStorage, &Layout),
         tensors: [&Tensor; 3],
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+    ) -> candle_core::Result<[Option<Tensor>; 3]> {
         let (g_state, g_command, g_load): Grads<T> = rows::backward_dispatch(
             self.inputs::<T>(inputs)?,
             op::contiguous(OP, "result", result, result_layout)?,
@@ -153,11 +141,11 @@ impl FusedStep {
         );
         let [state, command, load] = tensors;
         let like = |g: Option<Vec<T>>, t: &Tensor| g.map(|g| op::tensor_like(g, t)).transpose();
-        Ok((
+        Ok([
             like(g_state, state)?,
             like(g_command, command)?,
             like(g_load, load)?,
-        ))
+        ])
     }
 }
 
@@ -169,9 +157,5 @@ pub(crate) fn apply(
     command: &Tensor,
     load: &Tensor,
 ) -> crate::Result<Tensor> {
-    Ok(state.contiguous()?.apply_op3(
-        &command.contiguous()?,
-        &load.contiguous()?,
-        FusedStep { layout },
-    )?)
+    Ok(op::apply3([state, command, load], FusedStep { layout })?)
 }
