@@ -114,6 +114,12 @@ pub fn if_tracked(
     input.track_op().then(gradient).transpose()
 }
 
+/// The storages and layouts of a three-input op's inputs, in order.
+pub type Inputs3<'a> = [(&'a CpuStorage, &'a Layout); 3];
+
+/// The gradients of a three-input op's inputs, in order (`None` for one without).
+pub type Gradients3 = Result<[Option<Tensor>; 3]>;
+
 /// A CPU custom op of three inputs, its storages and gradients as arrays in input order;
 /// [`Op3`] makes it a candle `CustomOp3`.
 pub trait CpuOp3: Send + Sync {
@@ -124,19 +130,14 @@ pub trait CpuOp3: Send + Sync {
     ///
     /// # Errors
     /// The op's shape and dtype errors.
-    fn forward(&self, inputs: [(&CpuStorage, &Layout); 3]) -> Result<(CpuStorage, Shape)>;
+    fn forward(&self, inputs: Inputs3<'_>) -> Result<(CpuStorage, Shape)>;
 
     /// The gradients of `inputs` (`None` for one without) from the op's `result` and ∂result
     /// `grad`.
     ///
     /// # Errors
     /// The op's shape and dtype errors.
-    fn backward(
-        &self,
-        inputs: [&Tensor; 3],
-        result: &Tensor,
-        grad: &Tensor,
-    ) -> Result<[Option<Tensor>; 3]>;
+    fn backward(&self, inputs: [&Tensor; 3], result: &Tensor, grad: &Tensor) -> Gradients3;
 }
 
 /// A [`CpuOp3`] as candle's `CustomOp3`.

@@ -153,7 +153,7 @@ impl GruStep {
     /// h' and the saved gate values for dtype `T`.
     fn typed_forward<T: GateFloat>(
         &self,
-        [x, (sh, lh), w_ih]: [Input<'_>; 3],
+        [x, (sh, lh), w_ih]: op::Inputs3<'_>,
         batch: usize,
     ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
         let hs = self.hidden;
@@ -182,7 +182,7 @@ impl GruStep {
 impl CpuOp3 for GruStep {
     const NAME: &'static str = OP;
 
-    fn forward(&self, inputs: [Input<'_>; 3]) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: op::Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
         let [(sx, lx), (sh, lh), (sw, lw)] = inputs;
         let (batch, _) = self.check(lx, lh, lw)?;
         let (saved, out) = match op::float_dtype(OP, &[sx, sh, sw])? {
@@ -199,12 +199,8 @@ impl CpuOp3 for GruStep {
         Ok((out, Shape::from((batch, self.hidden))))
     }
 
-    fn backward(
-        &self,
-        [x, h, w_ih]: [&Tensor; 3],
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
+        let [x, h, w_ih] = inputs;
         let saved = self.saved.lock().map_err(|_| op::error(OP, "poisoned"))?;
         let Some(saved) = saved.as_ref() else {
             return Err(op::error(OP, "backward before forward"));

@@ -146,10 +146,8 @@ struct LinearBias;
 impl CpuOp3 for LinearBias {
     const NAME: &'static str = LINEAR_BIAS;
 
-    fn forward(
-        &self,
-        [(sx, lx), (sw, lw), (sb, lb)]: [(&CpuStorage, &Layout); 3],
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: op::Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
+        let [(sx, lx), (sw, lw), (sb, lb)] = inputs;
         let (y, shape) = forward(sx, lx, sw, lw, LINEAR_BIAS)?;
         let out = shape.dims()[1];
         if lb.dims() != [out] {
@@ -165,12 +163,8 @@ impl CpuOp3 for LinearBias {
         Ok((y, shape))
     }
 
-    fn backward(
-        &self,
-        [x, w, b]: [&Tensor; 3],
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
+        let [x, w, b] = inputs;
         let (dx, dw, db) = backward_xwb(x, w, Some(b), grad)?;
         Ok([dx, dw, db])
     }

@@ -11,7 +11,7 @@
 //! Output: one (5, N, 6) tensor, blocks [force (N), f_pe, f_ce, active, length (m)].
 
 use candle_core::{CpuStorage, Layout, Shape, Tensor, WithDType};
-use fused::op::{self, CpuOp3, Float};
+use fused::op::{self, CpuOp3, Float, Inputs3};
 
 use crate::fused::lanes::Num;
 use crate::params::{
@@ -189,11 +189,8 @@ pub(crate) fn element<T: Num>(m: usize, a: T, l: T, v: T) -> Element<T> {
 /// The op's name in errors.
 const OP: &str = "hill-muscle";
 
-/// The storages and layouts of the op's three inputs (activation, mt_length, mt_velocity).
-type Inputs<'a> = [(&'a CpuStorage, &'a Layout); 3];
-
 /// The contiguous values of the three inputs, as `T`.
-fn values<'a, T: WithDType>(inputs: Inputs<'a>) -> candle_core::Result<[&'a [T]; 3]> {
+fn values<'a, T: WithDType>(inputs: Inputs3<'a>) -> candle_core::Result<[&'a [T]; 3]> {
     let [(sa, la), (sl, ll), (sv, lv)] = inputs;
     Ok([
         op::contiguous(OP, "activation", sa, la)?,
@@ -203,7 +200,7 @@ fn values<'a, T: WithDType>(inputs: Inputs<'a>) -> candle_core::Result<[&'a [T];
 }
 
 /// The (5, N, 6) output in dtype `T` (computed in f64).
-fn forward<T: WithDType>(inputs: Inputs<'_>) -> candle_core::Result<CpuStorage> {
+fn forward<T: WithDType>(inputs: Inputs3<'_>) -> candle_core::Result<CpuStorage> {
     let [a, l, v] = values::<T>(inputs)?;
     let n = a.len();
     let mut out = vec![T::zero(); BLOCKS * n];
@@ -219,7 +216,7 @@ fn forward<T: WithDType>(inputs: Inputs<'_>) -> candle_core::Result<CpuStorage> 
 /// The gradients of the tracked `tensors` (activation, mt_length, mt_velocity) in dtype `T`
 /// (computed in f64), from their storages `inputs` and the output gradient.
 fn backward<T: WithDType>(
-    inputs: Inputs<'_>,
+    inputs: Inputs3<'_>,
     (grad, grad_layout): (&CpuStorage, &Layout),
     tensors: [&Tensor; 3],
 ) -> candle_core::Result<[Option<Tensor>; 3]> {
@@ -255,7 +252,7 @@ pub(crate) struct HillMuscle;
 impl CpuOp3 for HillMuscle {
     const NAME: &'static str = OP;
 
-    fn forward(&self, inputs: Inputs<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
         let [(s1, l1), (s2, l2), (s3, l3)] = inputs;
         let n = l1.shape().elem_count();
         if l2.shape().elem_count() != n || l3.shape().elem_count() != n || n % MUSCLES != 0 {
@@ -271,12 +268,8 @@ impl CpuOp3 for HillMuscle {
         Ok((storage, Shape::from((BLOCKS, n / MUSCLES, MUSCLES))))
     }
 
-    fn backward(
-        &self,
-        [a, l, v]: [&Tensor; 3],
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
+        let [a, l, v] = inputs;
         let grad = grad.contiguous()?;
         op::with_cpu(
             OP,

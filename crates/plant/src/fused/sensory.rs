@@ -16,7 +16,7 @@
 //! and check the gradients against central finite differences.
 
 use candle_core::{CpuStorage, Layout, Shape, Tensor, WithDType};
-use fused::op::{self, CpuOp3, Float};
+use fused::op::{self, CpuOp3, Float, Inputs3};
 
 use crate::params::MUSCLES;
 
@@ -36,13 +36,10 @@ trait Kernel3: CpuOp3 {
 }
 
 /// [`Kernel3::forward_values`] on the storages' dtype (F32 or F64, all three the same).
-fn forward3<K: Kernel3>(
-    kernel: &K,
-    inputs: [(&CpuStorage, &Layout); 3],
-) -> candle_core::Result<CpuStorage> {
+fn forward3<K: Kernel3>(kernel: &K, inputs: Inputs3<'_>) -> candle_core::Result<CpuStorage> {
     fn typed<K: Kernel3, T: WithDType>(
         kernel: &K,
-        [(s1, l1), (s2, l2), (s3, l3)]: [(&CpuStorage, &Layout); 3],
+        [(s1, l1), (s2, l2), (s3, l3)]: Inputs3<'_>,
     ) -> candle_core::Result<CpuStorage> {
         let op = K::NAME;
         Ok(T::to_cpu_storage_owned(kernel.forward_values::<T>(
@@ -175,10 +172,7 @@ impl Kernel3 for Sample {
 impl CpuOp3 for Sample {
     const NAME: &'static str = "sensory-sample";
 
-    fn forward(
-        &self,
-        inputs: [(&CpuStorage, &Layout); 3],
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
         const OP: &str = Sample::NAME;
         let [(_, l1), (_, l2), (_, l3)] = inputs;
         let (rows, two) = l1.shape().dims2()?;
@@ -202,12 +196,7 @@ impl CpuOp3 for Sample {
         Ok((out, Shape::from((batch, SAMPLE_COLUMNS))))
     }
 
-    fn backward(
-        &self,
-        inputs: [&Tensor; 3],
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
         input_gradients(self, grad, inputs)
     }
 }
@@ -261,10 +250,7 @@ impl Kernel3 for Observe {
 impl CpuOp3 for Observe {
     const NAME: &'static str = "sensory-observe";
 
-    fn forward(
-        &self,
-        inputs: [(&CpuStorage, &Layout); 3],
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
         const OP: &str = Observe::NAME;
         let [(_, l1), (_, l2), (_, l3)] = inputs;
         let (batch, cols) = l1.shape().dims2()?;
@@ -286,12 +272,8 @@ impl CpuOp3 for Observe {
         Ok((out, Shape::from((batch, X_COLUMNS))))
     }
 
-    fn backward(
-        &self,
-        [vision, proprio, _base]: [&Tensor; 3],
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
+        let [vision, proprio, _base] = inputs;
         // The same sample may feed both inputs (vision and proprioception delays equal): candle
         // adds the two gradients into its slot.
         let [vision, proprio] = input_gradients(self, grad, [vision, proprio])?;

@@ -20,7 +20,7 @@
 //! The state input, the output and the row layouts are those of `packed`.
 
 use candle_core::{CpuStorage, Layout, Shape, Tensor};
-use fused::op::{self, CpuOp3, Float as Dtype};
+use fused::op::{self, CpuOp3, Float as Dtype, Inputs3};
 
 use crate::fused::packed::{RowLayout, BLOCKS, STATE_BLOCKS, W};
 use crate::fused::rows::{self, Float, Grads, StepInputs};
@@ -65,9 +65,6 @@ fn check_io(
     Ok(())
 }
 
-/// The storages and layouts of the op's three inputs (state, command, load).
-type Inputs<'a> = [(&'a CpuStorage, &'a Layout); 3];
-
 /// The custom op: (state (K, N, 6), command, load) → the packed new state (14, N, 6).
 pub(crate) struct FusedStep {
     pub(crate) layout: RowLayout,
@@ -76,7 +73,7 @@ pub(crate) struct FusedStep {
 impl CpuOp3 for FusedStep {
     const NAME: &'static str = OP;
 
-    fn forward(&self, inputs: Inputs<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
         let [(s1, l1), (s2, l2), (s3, l3)] = inputs;
         let n = state_rows(l1.dims())?;
         check_io(self.layout, n, l2.dims(), l3.dims())?;
@@ -87,12 +84,7 @@ impl CpuOp3 for FusedStep {
         Ok((storage, Shape::from((BLOCKS, n, W))))
     }
 
-    fn backward(
-        &self,
-        tensors: [&Tensor; 3],
-        res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<[Option<Tensor>; 3]> {
+    fn backward(&self, tensors: [&Tensor; 3], res: &Tensor, grad: &Tensor) -> op::Gradients3 {
         let grad = grad.contiguous()?;
         let [state, command, load] = tensors;
         op::with_cpu(OP, [state, command, load, res, &grad], |[s, c, l, r, g]| {
@@ -106,7 +98,7 @@ impl CpuOp3 for FusedStep {
 
 impl FusedStep {
     /// The row kernels' view of the op's three inputs (state, command, load).
-    fn inputs<'a, T: Float>(&self, inputs: Inputs<'a>) -> candle_core::Result<StepInputs<'a, T>> {
+    fn inputs<'a, T: Float>(&self, inputs: Inputs3<'a>) -> candle_core::Result<StepInputs<'a, T>> {
         let [(state, state_layout), (command, command_layout), (load, load_layout)] = inputs;
         Ok(StepInputs {
             layout: self.layout,
@@ -118,7 +110,7 @@ impl FusedStep {
     }
 
     /// The packed new state in dtype `T`.
-    fn typed_forward<T: Float>(&self, inputs: Inputs<'_>) -> candle_core::Result<CpuStorage> {
+    fn typed_forward<T: Float>(&self, inputs: Inputs3<'_>) -> candle_core::Result<CpuStorage> {
         Ok(T::to_cpu_storage_owned(rows::forward_dispatch(
             self.inputs::<T>(inputs)?,
         )))
@@ -128,7 +120,7 @@ impl FusedStep {
     /// dtype `T`, from their storages `inputs`, the result and the output gradient.
     fn typed_backward<T: Float>(
         &self,
-        inputs: Inputs<'_>,
+        inputs: Inputs3<'_>,
         (result, result_layout): (&CpuStorage, &Layout),
         (grad, grad_layout): (&CpuStorage, &Layout),
         tensors: [&Tensor; 3],
