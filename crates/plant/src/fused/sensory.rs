@@ -1,5 +1,5 @@
 //! The sensory input's two per-step operations as candle ops with hand-written backwards, for
-//! [`crate::Implementation::Fused`] (`sensory.rs` keeps the composed ops as [`crate::Implementation::Reference`]).
+//! [`crate::Implementation::Fused`] (`crate::sensory` keeps the composed ops as [`crate::Implementation::Reference`]).
 //!
 //! - [`sample`]: one state's sensed values, (B, 28) per trial
 //!   `[hand_L (2), hand_R (2), len_L/l_opt (6), v_L/(v_max l_opt) (6), len_R/l_opt (6),
@@ -15,8 +15,8 @@
 //! the values are bit-identical; the tests compare values and gradients with the reference path
 //! and check the gradients against central finite differences.
 
-use candle_core::backend::BackendStorage;
-use candle_core::{CpuStorage, CustomOp3, DType, Layout, Shape, Tensor, WithDType};
+use candle_core::{CpuStorage, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, CpuOp3, Float, Inputs3};
 
 use crate::params::MUSCLES;
 
@@ -27,99 +27,58 @@ const X_COLUMNS: usize = 4 + SAMPLE_COLUMNS + 2;
 /// The first sensed column of x.
 const SENSED_START: usize = 4;
 
-fn error(op: &str, message: String) -> candle_core::Error {
-    candle_core::Error::Msg(format!("{op}: {message}")).bt()
-}
-
-fn contiguous<'a, T: WithDType>(
-    op: &str,
-    storage: &'a CpuStorage,
-    layout: &Layout,
-) -> candle_core::Result<&'a [T]> {
-    let (start, end) = layout
-        .contiguous_offsets()
-        .ok_or_else(|| error(op, "contiguous inputs required".into()))?;
-    Ok(&storage.as_slice::<T>()?[start..end])
-}
-
 /// The arithmetic of a three-input op on contiguous slices of one float dtype.
-trait Kernel3 {
-    const NAME: &'static str;
+trait Kernel3: CpuOp3 {
     /// The output from the three inputs.
-    fn forward<T: WithDType>(&self, a: &[T], b: &[T], c: &[T]) -> Vec<T>;
+    fn forward_values<T: WithDType>(&self, a: &[T], b: &[T], c: &[T]) -> Vec<T>;
     /// The gradients of the inputs that have one, flat, in input order, from ∂output.
-    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>>;
+    fn backward_values<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>>;
 }
 
-/// [`Kernel3::backward`] on `grad`'s dtype, each gradient a flat tensor.
-fn input_gradients<K: Kernel3>(kernel: &K, grad: &Tensor) -> candle_core::Result<Vec<Tensor>> {
-    let grad = grad.contiguous()?;
-    let (storage, layout) = grad.storage_and_layout();
-    let candle_core::Storage::Cpu(cpu) = &*storage else {
-        return Err(error(K::NAME, "CPU tensors required".into()));
-    };
-    let device = grad.device();
-    match grad.dtype() {
-        DType::F32 => kernel
-            .backward::<f32>(contiguous(K::NAME, cpu, layout)?)
-            .into_iter()
-            .map(|v| {
-                let n = v.len();
-                Tensor::from_vec(v, n, device)
-            })
-            .collect(),
-        DType::F64 => kernel
-            .backward::<f64>(contiguous(K::NAME, cpu, layout)?)
-            .into_iter()
-            .map(|v| {
-                let n = v.len();
-                Tensor::from_vec(v, n, device)
-            })
-            .collect(),
-        other => Err(error(K::NAME, format!("unsupported dtype {other:?}"))),
+/// [`Kernel3::forward_values`] on the storages' dtype (F32 or F64, all three the same).
+fn forward3<K: Kernel3>(kernel: &K, inputs: Inputs3<'_>) -> candle_core::Result<CpuStorage> {
+    fn typed<K: Kernel3, T: WithDType>(
+        kernel: &K,
+        [(s1, l1), (s2, l2), (s3, l3)]: Inputs3<'_>,
+    ) -> candle_core::Result<CpuStorage> {
+        let op = K::NAME;
+        Ok(T::to_cpu_storage_owned(kernel.forward_values::<T>(
+            op::contiguous(op, "input 1", s1, l1)?,
+            op::contiguous(op, "input 2", s2, l2)?,
+            op::contiguous(op, "input 3", s3, l3)?,
+        )))
+    }
+    let storages = inputs.map(|(s, _)| s);
+    match op::float_dtype(K::NAME, &storages)? {
+        Float::F32 => typed::<K, f32>(kernel, inputs),
+        Float::F64 => typed::<K, f64>(kernel, inputs),
     }
 }
 
-/// `gradient` reshaped to `dims` for a tracked `input`, `None` for an untracked one.
-fn tracked(input: &Tensor, gradient: &Tensor) -> candle_core::Result<Option<Tensor>> {
-    Ok(if input.track_op() {
-        Some(gradient.reshape(input.dims())?)
-    } else {
-        None
-    })
-}
-
-/// [`Kernel3::forward`] on the storages' dtype (F32 or F64, all three the same).
-fn forward3<K: Kernel3>(
+/// [`Kernel3::backward_values`] on `grad`'s dtype: the gradient of each of the first N inputs, shaped
+/// like it, `None` for an untracked one.
+fn input_gradients<K: Kernel3, const N: usize>(
     kernel: &K,
-    (s1, l1): (&CpuStorage, &Layout),
-    (s2, l2): (&CpuStorage, &Layout),
-    (s3, l3): (&CpuStorage, &Layout),
-) -> candle_core::Result<CpuStorage> {
-    let op = K::NAME;
-    Ok(match (s1, s2, s3) {
-        (CpuStorage::F32(_), CpuStorage::F32(_), CpuStorage::F32(_)) => {
-            CpuStorage::F32(kernel.forward::<f32>(
-                contiguous(op, s1, l1)?,
-                contiguous(op, s2, l2)?,
-                contiguous(op, s3, l3)?,
-            ))
+    grad: &Tensor,
+    inputs: [&Tensor; N],
+) -> candle_core::Result<[Option<Tensor>; N]> {
+    fn typed<K: Kernel3, T: WithDType, const N: usize>(
+        kernel: &K,
+        (storage, layout): (&CpuStorage, &Layout),
+        inputs: [&Tensor; N],
+    ) -> candle_core::Result<[Option<Tensor>; N]> {
+        let grad = op::contiguous::<T>(K::NAME, "grad", storage, layout)?;
+        let mut out = std::array::from_fn(|_| None);
+        for ((slot, input), g) in out.iter_mut().zip(inputs).zip(kernel.backward_values(grad)) {
+            *slot = op::if_tracked(input, || op::tensor_like(g, input))?;
         }
-        (CpuStorage::F64(_), CpuStorage::F64(_), CpuStorage::F64(_)) => {
-            CpuStorage::F64(kernel.forward::<f64>(
-                contiguous(op, s1, l1)?,
-                contiguous(op, s2, l2)?,
-                contiguous(op, s3, l3)?,
-            ))
-        }
-        _ => {
-            return Err(error(
-                op,
-                format!(
-                    "F32 or F64 inputs of one dtype required, got {:?}",
-                    s1.dtype()
-                ),
-            ))
+        Ok(out)
+    }
+    let grad = grad.contiguous()?;
+    op::with_cpu(K::NAME, [&grad], |[g]| {
+        match op::float_dtype(K::NAME, &[g.0])? {
+            Float::F32 => typed::<K, f32, N>(kernel, g, inputs),
+            Float::F64 => typed::<K, f64, N>(kernel, g, inputs),
         }
     })
 }
@@ -133,11 +92,7 @@ pub(crate) fn sample(
     velocity: &Tensor,
     scale: [f64; 2 * MUSCLES],
 ) -> candle_core::Result<Tensor> {
-    hand.contiguous()?.apply_op3(
-        &length.contiguous()?,
-        &velocity.contiguous()?,
-        Sample { scale },
-    )
+    op::apply3([hand, length, velocity], Sample { scale })
 }
 
 /// x (B, 34) from the delayed samples and the constant columns (module docs). `noisy` says
@@ -149,11 +104,7 @@ pub(crate) fn observe(
     base: &Tensor,
     noisy: bool,
 ) -> candle_core::Result<Tensor> {
-    vision_sample.contiguous()?.apply_op3(
-        &proprio_sample.contiguous()?,
-        &base.contiguous()?,
-        Observe { noisy },
-    )
+    op::apply3([vision_sample, proprio_sample, base], Observe { noisy })
 }
 
 struct Sample {
@@ -161,10 +112,8 @@ struct Sample {
 }
 
 impl Kernel3 for Sample {
-    const NAME: &'static str = "sensory-sample";
-
     /// hand (2B, 2), length and velocity (2B, 6) → the (B, 28) samples.
-    fn forward<T: WithDType>(&self, hand: &[T], length: &[T], velocity: &[T]) -> Vec<T> {
+    fn forward_values<T: WithDType>(&self, hand: &[T], length: &[T], velocity: &[T]) -> Vec<T> {
         let batch = hand.len() / 4;
         let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
         let (len_scale, vel_scale) = scale.split_at(MUSCLES);
@@ -188,7 +137,7 @@ impl Kernel3 for Sample {
     }
 
     /// (∂hand, ∂length, ∂velocity) from ∂sample (B, 28).
-    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
+    fn backward_values<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
         let batch = grad.len() / SAMPLE_COLUMNS;
         let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
         let (len_scale, vel_scale) = scale.split_at(MUSCLES);
@@ -220,28 +169,19 @@ impl Kernel3 for Sample {
     }
 }
 
-impl CustomOp3 for Sample {
-    fn name(&self) -> &'static str {
-        Self::NAME
-    }
+impl CpuOp3 for Sample {
+    const NAME: &'static str = "sensory-sample";
 
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
         const OP: &str = Sample::NAME;
+        let [(_, l1), (_, l2), (_, l3)] = inputs;
         let (rows, two) = l1.shape().dims2()?;
         if two != 2
             || rows % 2 != 0
             || l2.shape().dims2()? != (rows, MUSCLES)
             || l3.shape().dims2()? != (rows, MUSCLES)
         {
-            return Err(error(
+            return Err(op::error(
                 OP,
                 format!(
                     "expected hand (2B, 2), length and velocity (2B, {MUSCLES}); got {:?}, {:?}, {:?}",
@@ -252,24 +192,12 @@ impl CustomOp3 for Sample {
             ));
         }
         let batch = rows / 2;
-        let out = forward3(self, (s1, l1), (s2, l2), (s3, l3))?;
+        let out = forward3(self, inputs)?;
         Ok((out, Shape::from((batch, SAMPLE_COLUMNS))))
     }
 
-    fn bwd(
-        &self,
-        hand: &Tensor,
-        length: &Tensor,
-        velocity: &Tensor,
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let gradients = input_gradients(self, grad)?;
-        Ok((
-            tracked(hand, &gradients[0])?,
-            tracked(length, &gradients[1])?,
-            tracked(velocity, &gradients[2])?,
-        ))
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
+        input_gradients(self, grad, inputs)
     }
 }
 
@@ -278,10 +206,8 @@ struct Observe {
 }
 
 impl Kernel3 for Observe {
-    const NAME: &'static str = "sensory-observe";
-
     /// The delayed samples (B, 28) twice and base (B, 34) → x (B, 34).
-    fn forward<T: WithDType>(&self, vision: &[T], proprio: &[T], base: &[T]) -> Vec<T> {
+    fn forward_values<T: WithDType>(&self, vision: &[T], proprio: &[T], base: &[T]) -> Vec<T> {
         let mut x = base.to_vec();
         for ((row, v), p) in x
             .chunks_exact_mut(X_COLUMNS)
@@ -304,7 +230,7 @@ impl Kernel3 for Observe {
     }
 
     /// (∂vision sample, ∂proprio sample) from ∂x; the constant columns get none.
-    fn backward<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
+    fn backward_values<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
         let rows = grad.len() / X_COLUMNS;
         let mut d_vision = vec![T::zero(); rows * SAMPLE_COLUMNS];
         let mut d_proprio = vec![T::zero(); rows * SAMPLE_COLUMNS];
@@ -321,27 +247,18 @@ impl Kernel3 for Observe {
     }
 }
 
-impl CustomOp3 for Observe {
-    fn name(&self) -> &'static str {
-        Self::NAME
-    }
+impl CpuOp3 for Observe {
+    const NAME: &'static str = "sensory-observe";
 
-    fn cpu_fwd(
-        &self,
-        s1: &CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-        s3: &CpuStorage,
-        l3: &Layout,
-    ) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(&self, inputs: Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
         const OP: &str = Observe::NAME;
+        let [(_, l1), (_, l2), (_, l3)] = inputs;
         let (batch, cols) = l1.shape().dims2()?;
         if cols != SAMPLE_COLUMNS
             || l2.shape().dims2()? != (batch, SAMPLE_COLUMNS)
             || l3.shape().dims2()? != (batch, X_COLUMNS)
         {
-            return Err(error(
+            return Err(op::error(
                 OP,
                 format!(
                     "expected samples (B, {SAMPLE_COLUMNS}) and base (B, {X_COLUMNS}); got {:?}, {:?}, {:?}",
@@ -351,26 +268,16 @@ impl CustomOp3 for Observe {
                 ),
             ));
         }
-        let out = forward3(self, (s1, l1), (s2, l2), (s3, l3))?;
+        let out = forward3(self, inputs)?;
         Ok((out, Shape::from((batch, X_COLUMNS))))
     }
 
-    fn bwd(
-        &self,
-        vision: &Tensor,
-        proprio: &Tensor,
-        _base: &Tensor,
-        _res: &Tensor,
-        grad: &Tensor,
-    ) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
-        let gradients = input_gradients(self, grad)?;
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
+        let [vision, proprio, _base] = inputs;
         // The same sample may feed both inputs (vision and proprioception delays equal): candle
         // adds the two gradients into its slot.
-        Ok((
-            tracked(vision, &gradients[0])?,
-            tracked(proprio, &gradients[1])?,
-            None,
-        ))
+        let [vision, proprio] = input_gradients(self, grad, [vision, proprio])?;
+        Ok([vision, proprio, None])
     }
 }
 

@@ -1,0 +1,268 @@
+//! One whole GRU step, both gate-stacked projections and the gate arithmetic, as a single candle
+//! op with a hand-written backward: the fast path of [`crate::GruCell::step`].
+//!
+//! Shapes: x (B, in), h (B, H), W_ih (3H, in), W_hh (3H, H), b_ih, b_hh (3H) → h' (B, H).
+//!
+//! ```text
+//! forward:   gi = b_ih + x W_ihᵀ,  gh = b_hh + h W_hhᵀ   (gemm accumulating onto the bias rows)
+//!            h' = gates(gi, gh, h)        (`gates.rs`; r, z, n, gh_n kept for the backward)
+//! backward:  (∂gi, ∂gh, ∂h_direct) = gates'(r, z, n, gh_n, h, g)
+//!            ∂x = ∂gi W_ih,  ∂h = ∂h_direct + ∂gh W_hh   (gemm accumulating onto ∂h_direct)
+//!            ∂W_ih += ∂giᵀ x, ∂b_ih += 1ᵀ ∂gi, ∂W_hh += ∂ghᵀ h, ∂b_hh += 1ᵀ ∂gh   (the tape of
+//!            `deferred.rs`)
+//! ```
+//!
+//! Why one op: as three ops (two affine maps and the gate kernel) each step leaves the two
+//! (B, 3H) projections as graph nodes, and candle's backward allocates, zero-fills and adds into
+//! a gradient slot for each of them, and the gate kernel allocates their gradients again; here
+//! they are buffers of the op.
+//!
+//! The op's graph inputs are x, h and W_ih (candle ops take at most three); W_hh and the biases
+//! are held by the op. Their gradients, and W_ih's, therefore exist only through the tape:
+//! differentiate a model that uses this op with [`crate::backward`]. A plain `Tensor::backward`
+//! fails in this op's backward with an error that says so (never a silently missing gradient).
+//! The composed paths ([`crate::GruCell::step_composed`], [`crate::GruCell::step_reference`])
+//! work with either backward; the tests compare all of them.
+
+use std::sync::Mutex;
+
+use candle_core::{CpuStorage, DType, Device, Layout, Shape, Tensor, WithDType};
+use fused::op::{self, CpuOp3, Float};
+
+use crate::fused::deferred;
+use crate::fused::gates::{backward_dispatch, forward_dispatch, GateFloat};
+use crate::fused::gemm::{gemm_into, Operand};
+
+/// The op's name, in errors.
+const OP: &str = "gru-step";
+
+/// A storage and its layout.
+type Input<'a> = (&'a CpuStorage, &'a Layout);
+
+/// The gate values [r, z, n, gh_n] (B, 4H) of one forward, kept for the backward.
+enum Saved {
+    F32(Vec<f32>),
+    F64(Vec<f64>),
+}
+
+/// The fused step: graph inputs (x, h, W_ih), with W_hh, b_ih, b_hh held.
+pub(crate) struct GruStep {
+    weight_hh: Tensor,
+    bias_ih: Tensor,
+    bias_hh: Tensor,
+    hidden: usize,
+    saved: Mutex<Option<Saved>>,
+}
+
+impl GruStep {
+    pub(crate) fn new(
+        weight_hh: &Tensor,
+        bias_ih: &Tensor,
+        bias_hh: &Tensor,
+        hidden: usize,
+    ) -> Self {
+        Self {
+            weight_hh: weight_hh.clone(),
+            bias_ih: bias_ih.clone(),
+            bias_hh: bias_hh.clone(),
+            hidden,
+            saved: Mutex::new(None),
+        }
+    }
+}
+
+/// A 2-D input as an [`Operand`] of `T` (any strides; `what` names it in errors).
+fn operand<'a, T: WithDType>(
+    (storage, layout): Input<'a>,
+    what: &str,
+) -> candle_core::Result<Operand<'a, T>> {
+    let values = T::cpu_storage_as_slice(storage)
+        .map_err(|_| op::error(OP, format!("{what} is not {:?}", T::DTYPE)))?;
+    Operand::from_layout(values, layout)
+        .ok_or_else(|| op::error(OP, format!("{what} must be 2-D, got {:?}", layout.dims())))
+}
+
+/// `rows` copies of the contiguous vector `bias` (the destination the projection accumulates
+/// onto).
+fn bias_rows<T: WithDType>(
+    (storage, layout): Input<'_>,
+    rows: usize,
+) -> candle_core::Result<Vec<T>> {
+    let b = op::contiguous::<T>(OP, "a bias", storage, layout)?;
+    let mut out = Vec::with_capacity(rows * b.len());
+    for _ in 0..rows {
+        out.extend_from_slice(b);
+    }
+    Ok(out)
+}
+
+/// `dst` ← g W (`accumulate = false`) or `dst` + g W (`accumulate = true`) as a (B, n) tensor,
+/// for the gradient g (B, 3H) of a projection with weight W (3H, n) (`what` names it).
+fn through_weight<T: WithDType>(
+    mut dst: Vec<T>,
+    accumulate: bool,
+    g: &[T],
+    weight: &Tensor,
+    what: &str,
+    device: &Device,
+) -> candle_core::Result<Tensor> {
+    let (width, n) = weight.dims2()?;
+    let batch = g.len() / width;
+    op::with_cpu(OP, [weight], |[w]| {
+        gemm_into(
+            &mut dst,
+            n,
+            1,
+            accumulate,
+            Operand::row_major(g, batch, width),
+            operand::<T>(w, what)?,
+        );
+        Ok(())
+    })?;
+    Tensor::from_vec(dst, (batch, n), device)
+}
+
+impl GruStep {
+    fn check(&self, lx: &Layout, lh: &Layout, lw: &Layout) -> candle_core::Result<(usize, usize)> {
+        let hs = self.hidden;
+        let (batch, input) = lx.shape().dims2()?;
+        let ok = lh.shape().dims2()? == (batch, hs)
+            && lw.shape().dims2()? == (3 * hs, input)
+            && self.weight_hh.dims() == [3 * hs, hs]
+            && self.bias_ih.dims() == [3 * hs]
+            && self.bias_hh.dims() == [3 * hs];
+        if !ok {
+            return Err(op::error(
+                OP,
+                format!(
+                    "expected x (B, in), h (B, {hs}), W_ih ({}, in), W_hh ({}, {hs}), biases ({}); \
+                     got x {:?}, h {:?}, W_ih {:?}, W_hh {:?}",
+                    3 * hs,
+                    3 * hs,
+                    3 * hs,
+                    lx.dims(),
+                    lh.dims(),
+                    lw.dims(),
+                    self.weight_hh.dims()
+                ),
+            ));
+        }
+        Ok((batch, input))
+    }
+
+    /// h' and the saved gate values for dtype `T`.
+    fn typed_forward<T: GateFloat>(
+        &self,
+        [x, (sh, lh), w_ih]: op::Inputs3<'_>,
+        batch: usize,
+    ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
+        let hs = self.hidden;
+        let width = 3 * hs;
+        let x = operand::<T>(x, "x")?;
+        let w_ih = operand::<T>(w_ih, "W_ih")?;
+        let h = op::contiguous::<T>(OP, "h", sh, lh)?;
+        let held = [&self.weight_hh, &self.bias_ih, &self.bias_hh];
+        op::with_cpu(OP, held, |[w_hh, b_ih, b_hh]| {
+            let mut gi = bias_rows::<T>(b_ih, batch)?;
+            gemm_into(&mut gi, width, 1, true, x, w_ih.t());
+            let mut gh = bias_rows::<T>(b_hh, batch)?;
+            gemm_into(
+                &mut gh,
+                width,
+                1,
+                true,
+                Operand::row_major(h, batch, hs),
+                operand::<T>(w_hh, "W_hh")?.t(),
+            );
+            Ok(forward_dispatch(&gi, &gh, h, hs))
+        })
+    }
+}
+
+impl CpuOp3 for GruStep {
+    const NAME: &'static str = OP;
+
+    fn forward(&self, inputs: op::Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
+        let [(sx, lx), (sh, lh), (sw, lw)] = inputs;
+        let (batch, _) = self.check(lx, lh, lw)?;
+        let (saved, out) = match op::float_dtype(OP, &[sx, sh, sw])? {
+            Float::F32 => {
+                let (out, saved) = self.typed_forward::<f32>(inputs, batch)?;
+                (Saved::F32(saved), CpuStorage::F32(out))
+            }
+            Float::F64 => {
+                let (out, saved) = self.typed_forward::<f64>(inputs, batch)?;
+                (Saved::F64(saved), CpuStorage::F64(out))
+            }
+        };
+        *self.saved.lock().map_err(|_| op::error(OP, "poisoned"))? = Some(saved);
+        Ok((out, Shape::from((batch, self.hidden))))
+    }
+
+    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
+        let [x, h, w_ih] = inputs;
+        let saved = self.saved.lock().map_err(|_| op::error(OP, "poisoned"))?;
+        let Some(saved) = saved.as_ref() else {
+            return Err(op::error(OP, "backward before forward"));
+        };
+        let (dx, dh, dgi, dgh) = match (saved, x.dtype()) {
+            (Saved::F32(saved), DType::F32) => {
+                self.typed_backward::<f32>(saved, x, h, w_ih, grad)?
+            }
+            (Saved::F64(saved), DType::F64) => {
+                self.typed_backward::<f64>(saved, x, h, w_ih, grad)?
+            }
+            (_, dtype) => {
+                return Err(op::error(
+                    OP,
+                    format!("dtype {dtype:?} changed since the forward"),
+                ))
+            }
+        };
+        let recorded = deferred::record(w_ih, Some(&self.bias_ih), &dgi, x)?
+            && deferred::record(&self.weight_hh, Some(&self.bias_hh), &dgh, h)?;
+        if !recorded {
+            return Err(op::error(
+                OP,
+                "the fused GRU step's weight gradients are accumulated by controllers::backward; \
+                 differentiate with controllers::backward(&loss) instead of loss.backward()",
+            ));
+        }
+        Ok([dx, dh, None])
+    }
+}
+
+/// (∂x, ∂h, ∂gi, ∂gh) as tensors; ∂x and ∂h only for tracked inputs.
+type StepGradients = (Option<Tensor>, Option<Tensor>, Tensor, Tensor);
+
+impl GruStep {
+    fn typed_backward<T: GateFloat>(
+        &self,
+        saved: &[T],
+        x: &Tensor,
+        h: &Tensor,
+        w_ih: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<StepGradients> {
+        let hs = self.hidden;
+        let (batch, input) = x.dims2()?;
+        let dev = x.device();
+        let h = h.contiguous()?;
+        let grad = grad.contiguous()?;
+        let [dgi, dgh, dh] = op::with_cpu(OP, [&h, &grad], |[(sh, lh), (sg, lg)]| {
+            let h_values = op::contiguous::<T>(OP, "h", sh, lh)?;
+            let g_values = op::contiguous::<T>(OP, "the gradient", sg, lg)?;
+            Ok(backward_dispatch(saved, h_values, g_values, hs))
+        })?;
+        let width = 3 * hs;
+        let dx = op::if_tracked(x, || {
+            through_weight(vec![T::ZERO; batch * input], false, &dgi, w_ih, "W_ih", dev)
+        })?;
+        let dh = op::if_tracked(&h, || {
+            through_weight(dh, true, &dgh, &self.weight_hh, "W_hh", dev)
+        })?;
+        let dgi = Tensor::from_vec(dgi, (batch, width), dev)?;
+        let dgh = Tensor::from_vec(dgh, (batch, width), dev)?;
+        Ok((dx, dh, dgi, dgh))
+    }
+}
