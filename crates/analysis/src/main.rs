@@ -114,7 +114,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                     dir.join(format!("{}.parquet", t.name)).display()
                 );
             }
-            let lambda = analysis::table::lambda::LAMBDA_TABLE_NAME;
+            let lambda = analysis::table::LAMBDA_TABLE_NAME;
             println!(
                 "\n{lambda}: λ effect per variant\n  wrote {} and {}",
                 dir.join(format!("{lambda}.md")).display(),

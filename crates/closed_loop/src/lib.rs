@@ -10,18 +10,19 @@
 //!
 //! - `settings.rs`: [`LoopSettings`] (one rollout), [`EvaluationSettings`] (a run's evaluation),
 //!   [`Truncation`], [`Gradients`]. `experiment` builds them from a run config, in one place.
+//! - `error.rs`: [`RolloutError`], why a rollout failed.
 //! - `link.rs`: [`LinkNoise`], noise on the channel's messages (the channel analyses).
 //! - `rollout.rs`: [`run`] (and [`run_on_noisy_link`]) and its record, [`Trajectory`] (with [`Details`] for evaluation) and
 //!   the hands by role, [`Roles`].
 
+mod error;
 mod link;
 mod rollout;
 mod settings;
 
+pub use error::RolloutError;
 pub use link::LinkNoise;
-pub use rollout::{
-    run, run_on_noisy_link, run_with_plant_path, Details, Roles, RolloutError, Trajectory,
-};
+pub use rollout::{run, run_on_noisy_link, run_with_plant_path, Details, Roles, Trajectory};
 pub use settings::{EvaluationSettings, Gradients, LoopSettings, Truncation, CHUNK_STEPS};
 
 // The two crates this one joins define the widths of their interface independently (neither

@@ -6,7 +6,7 @@ use controllers::Messages;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
-use crate::RolloutError;
+use crate::error::RolloutError;
 
 /// Noise on the channel: at each step, c_L(t) gains σ_L[i] ε and c_R(t) gains σ_R[i] ε for every
 /// trial and message element i, with ε ~ N(0, 1) i.i.d. Draw order per step: c_L's (B, W) values

@@ -5,7 +5,9 @@ use std::collections::BTreeMap;
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
 
-use super::{lesion_index, lesions_for, Condition, MetricsRow, RunKey};
+use super::condition::{lesion_index, lesions_for, Condition};
+use super::metrics::MetricsRow;
+use super::run_key::RunKey;
 use crate::error::{AssemblyError, MetricError};
 use crate::metric::{effort, hemisphere, kinematics, success};
 use crate::record::RolloutRecord;

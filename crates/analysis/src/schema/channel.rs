@@ -23,7 +23,8 @@ use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
 use super::column::{float64, int64, opt_f64_array, run_key_arrays, run_key_fields, utf8, Columns};
 use super::io::ParquetTable;
-use super::{MetricsRow, RunKey, METRICS_COLUMNS};
+use super::metrics::{MetricsRow, METRICS_COLUMNS};
+use super::run_key::RunKey;
 use crate::error::SchemaError;
 
 /// Which channel analysis a row belongs to (column `analysis`).
@@ -131,7 +132,7 @@ impl ParquetTable for ChannelRow {
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns { batch, path };
+        let c = Columns::new(batch, path);
         let metrics = MetricsRow::from_columns(&c)?;
         let analysis = c.parsed("analysis", ChannelAnalysis::parse)?;
         let setting = c.str("setting")?;
@@ -220,7 +221,7 @@ impl ParquetTable for ProbeRow {
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns { batch, path };
+        let c = Columns::new(batch, path);
         let keys = c.run_keys()?;
         let direction = c.str("direction")?;
         let quantity = c.str("quantity")?;

@@ -11,7 +11,7 @@ use arrow_schema::{DataType, Field};
 
 use controllers::ModelSpec;
 
-use super::RunKey;
+use super::run_key::RunKey;
 use crate::error::SchemaError;
 
 /// A non-nullable or nullable UTF-8 field.
@@ -78,6 +78,11 @@ pub(crate) struct Columns<'a> {
 }
 
 impl<'a> Columns<'a> {
+    /// Typed access to `batch`, read from `path` (for [`super::ParquetTable::from_batch`]).
+    pub(crate) fn new(batch: &'a RecordBatch, path: &'a Path) -> Self {
+        Self { batch, path }
+    }
+
     fn column<T: Array + 'static>(&self, name: &'static str) -> Result<&'a T, SchemaError> {
         self.batch
             .column_by_name(name)

@@ -8,7 +8,7 @@ use arrow_schema::{Schema, SchemaRef};
 
 use super::column::{float64, int64, opt_f64_array, run_key_arrays, run_key_fields, Columns};
 use super::io::ParquetTable;
-use super::RunKey;
+use super::run_key::RunKey;
 use crate::error::SchemaError;
 
 /// One row of `curves.parquet`: columns `run_id, model, delay_steps, energy_lambda, noise_k, seed,
@@ -94,7 +94,7 @@ impl ParquetTable for CurveRow {
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns { batch, path };
+        let c = Columns::new(batch, path);
         let keys = c.run_keys()?;
         let update = c.u32("update")?;
         let mut values = Vec::with_capacity(CURVE_VALUE_COLUMNS.len());

@@ -10,7 +10,7 @@ use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
 use super::column::{int64, Columns};
 use super::io::ParquetTable;
-use super::MetricsRow;
+use super::metrics::MetricsRow;
 use crate::error::SchemaError;
 
 /// One row of `evaluation_draws.parquet`: the columns of `metrics.parquet` in its order, then
@@ -62,7 +62,7 @@ impl ParquetTable for EvaluationDrawRow {
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
         // The metrics columns are read by name; the two extra ones do not disturb them.
         let metrics = MetricsRow::from_batch(batch, path)?;
-        let c = Columns { batch, path };
+        let c = Columns::new(batch, path);
         let draw = c.u32("draw")?;
         let verified = c.bool("parameters_verified")?;
         Ok(metrics

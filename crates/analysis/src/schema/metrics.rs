@@ -7,9 +7,12 @@ use arrow_array::{ArrayRef, RecordBatch, StringArray};
 use arrow_schema::{Schema, SchemaRef};
 
 use super::column::{float64, opt_f64_array, run_key_arrays, run_key_fields, utf8, Columns};
+use super::condition::Condition;
 use super::io::ParquetTable;
-use super::{Condition, Lesion, RunKey, RunStatus};
+use super::run_key::RunKey;
 use crate::error::SchemaError;
+use controllers::Lesion;
+use experiment::RunStatus;
 
 macro_rules! metrics_row {
     ($( $(#[$doc:meta])* $field:ident ),* $(,)?) => {
@@ -129,6 +132,6 @@ impl ParquetTable for MetricsRow {
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        Self::from_columns(&Columns { batch, path })
+        Self::from_columns(&Columns::new(batch, path))
     }
 }

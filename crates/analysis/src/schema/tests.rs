@@ -3,7 +3,8 @@
 use super::*;
 use crate::error::{AssemblyError, SchemaError};
 use crate::record::{RolloutRecord, TapRecord, TrialLayout};
-use controllers::COMMANDS;
+use controllers::{Lesion, ModelSpec, COMMANDS};
+use experiment::RunStatus;
 use plant::Task;
 
 fn key(model: ModelSpec) -> RunKey {

@@ -8,7 +8,7 @@ use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
 use super::column::{float64, int64, run_key_arrays, run_key_fields, utf8, Columns};
 use super::io::ParquetTable;
-use super::RunKey;
+use super::run_key::RunKey;
 use crate::error::SchemaError;
 use plant::Task;
 
@@ -156,7 +156,7 @@ impl ParquetTable for TrajectoryRow {
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns { batch, path };
+        let c = Columns::new(batch, path);
         let keys = c.run_keys()?;
         let task = c.parsed("task", parse_task)?;
         let trial = c.u32("trial")?;

@@ -17,12 +17,12 @@ use std::sync::Arc;
 use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
+use super::paired::{pair_up, wilcoxon_bonferroni};
 use super::render::format_number;
-use super::{
-    pair_up, wilcoxon_bonferroni, ColumnKind, MetricSpec, RunSet, SIGNIFICANCE_LEVEL, TABLE_METRICS,
-};
+use super::runs::{Cell, MatchedSetting, RunSet};
+use super::spec::{ColumnKind, MetricSpec, SIGNIFICANCE_LEVEL, TABLE_METRICS};
 use crate::error::{SchemaError, TableError};
-use crate::schema::{Condition, ParquetTable};
+use crate::schema::{Columns, Condition, ParquetTable};
 use crate::statistic::{mean, sample_sd};
 
 /// The table's file stem.
@@ -125,7 +125,7 @@ pub struct LambdaTable {
 
 /// Per (k, seed), the `metric` values of `variant`'s runs at λ = `lambda`.
 fn values_at(
-    cells: &BTreeMap<super::MatchedSetting, super::runs::Cell>,
+    cells: &BTreeMap<MatchedSetting, Cell>,
     metric: usize,
     lambda: f64,
 ) -> BTreeMap<NoiseSeed, f64> {
@@ -476,7 +476,7 @@ impl ParquetTable for LambdaCellRow {
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = crate::schema::column_access(batch, path);
+        let c = Columns::new(batch, path);
         let table = c.str("table")?;
         let metric = c.str("metric")?;
         let variant = c.str("variant")?;

@@ -7,9 +7,10 @@ use std::sync::Arc;
 use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
 use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
-use super::{Table, SIGNIFICANCE_LEVEL};
+use super::spec::SIGNIFICANCE_LEVEL;
+use super::study::Table;
 use crate::error::SchemaError;
-use crate::schema::ParquetTable;
+use crate::schema::{Columns, ParquetTable};
 
 /// Significant digits of the Markdown numbers.
 const DIGITS: usize = 4;
@@ -267,7 +268,7 @@ impl ParquetTable for TableCellRow {
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = crate::schema::column_access(batch, path);
+        let c = Columns::new(batch, path);
         let table = c.str("table")?;
         let metric = c.str("metric")?;
         let column = c.str("column")?;

@@ -4,7 +4,7 @@
 use std::collections::BTreeMap;
 use std::fmt;
 
-use super::{ColumnKind, MetricSpec, ALL_DELAYS, POSITIVE_DELAYS};
+use super::spec::{ColumnKind, MetricSpec, ALL_DELAYS, POSITIVE_DELAYS};
 use crate::error::TableError;
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;

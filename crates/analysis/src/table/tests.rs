@@ -5,7 +5,7 @@ use super::*;
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
 
-use crate::schema::{read_parquet, write_parquet, Condition, RunKey};
+use crate::schema::{read_parquet, write_parquet, Condition, MetricsRow, RunKey};
 
 const N_SETTINGS: usize = 20;
 
