@@ -16,14 +16,13 @@
 //! dimensions), `parameters_verified`.
 
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
-use super::column::{float64, int64, opt_f64_array, run_key_arrays, run_key_fields, utf8, Columns};
+use super::column::ColumnList;
 use super::io::ParquetTable;
-use super::metrics::{MetricsRow, METRICS_COLUMNS};
+use super::metrics::MetricsRow;
+use super::read::Columns;
 use super::run_key::RunKey;
 use crate::error::SchemaError;
 
@@ -82,53 +81,20 @@ pub struct ChannelRow {
     pub metrics: MetricsRow,
 }
 
-const EXTRA_COLUMNS: usize = 7;
-
 impl ParquetTable for ChannelRow {
     const FILE_NAME: &'static str = "channel.parquet";
 
-    fn schema() -> SchemaRef {
-        let mut fields = run_key_fields();
-        fields.push(utf8("analysis", false));
-        fields.push(utf8("setting", false));
-        fields.push(int64("eval_delay_steps", false));
-        fields.push(float64("link_noise_multiple", true));
-        fields.push(float64("link_rms_to_left", true));
-        fields.push(float64("link_rms_to_right", true));
-        fields.push(Field::new("parameters_verified", DataType::Boolean, false));
-        debug_assert_eq!(fields.len(), 6 + EXTRA_COLUMNS);
-        fields.push(utf8("condition", false));
-        fields.push(utf8("lesion", false));
-        fields.push(utf8("status", false));
-        fields.extend(METRICS_COLUMNS.iter().map(|n| float64(n, true)));
-        Arc::new(Schema::new(fields))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let mut cols = run_key_arrays(rows.iter().map(|r| &r.metrics.key));
-        let text = |f: &dyn Fn(&ChannelRow) -> &str| -> ArrayRef {
-            Arc::new(StringArray::from_iter_values(rows.iter().map(f)))
-        };
-        cols.push(text(&|r| r.analysis.as_str()));
-        cols.push(text(&|r| r.setting.as_str()));
-        cols.push(Arc::new(Int64Array::from_iter_values(
-            rows.iter().map(|r| i64::from(r.eval_delay_steps)),
-        )));
-        cols.push(opt_f64_array(rows.iter().map(|r| r.link_noise_multiple)));
-        cols.push(opt_f64_array(rows.iter().map(|r| r.link_rms_to_left)));
-        cols.push(opt_f64_array(rows.iter().map(|r| r.link_rms_to_right)));
-        cols.push(Arc::new(BooleanArray::from_iter(
-            rows.iter().map(|r| Some(r.parameters_verified)),
-        )));
-        cols.push(text(&|r| r.metrics.condition.as_str()));
-        cols.push(text(&|r| r.metrics.lesion.as_str()));
-        cols.push(text(&|r| r.metrics.status.as_str()));
-        let metrics: Vec<MetricsRow> = rows.iter().map(|r| r.metrics.clone()).collect();
-        cols.extend(MetricsRow::metric_arrays(&metrics));
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "channel batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .run_key(|r: &Self| &r.metrics.key)
+            .text("analysis", |r| r.analysis.as_str())
+            .text("setting", |r| r.setting.as_str())
+            .column("eval_delay_steps", |r| i64::from(r.eval_delay_steps))
+            .column("link_noise_multiple", |r| r.link_noise_multiple)
+            .column("link_rms_to_left", |r| r.link_rms_to_left)
+            .column("link_rms_to_right", |r| r.link_rms_to_right)
+            .column("parameters_verified", |r| r.parameters_verified)
+            .metrics_from_condition(|r: &Self| &r.metrics)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
@@ -182,42 +148,16 @@ pub struct ProbeRow {
 impl ParquetTable for ProbeRow {
     const FILE_NAME: &'static str = "channel_probe.parquet";
 
-    fn schema() -> SchemaRef {
-        let mut fields = run_key_fields();
-        fields.push(utf8("direction", false));
-        fields.push(utf8("quantity", false));
-        fields.push(int64("dims", false));
-        fields.push(int64("train_samples", false));
-        fields.push(int64("test_samples", false));
-        fields.push(float64("r2", true));
-        fields.push(Field::new("parameters_verified", DataType::Boolean, false));
-        Arc::new(Schema::new(fields))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
-        cols.push(Arc::new(StringArray::from_iter_values(
-            rows.iter().map(|r| r.direction.as_str()),
-        )));
-        cols.push(Arc::new(StringArray::from_iter_values(
-            rows.iter().map(|r| r.quantity.as_str()),
-        )));
-        let ints = |f: &dyn Fn(&ProbeRow) -> i64| -> ArrayRef {
-            Arc::new(Int64Array::from_iter_values(rows.iter().map(f)))
-        };
-        cols.push(ints(&|r| i64::from(r.dims)));
-        cols.push(ints(&|r| r.train_samples as i64));
-        cols.push(ints(&|r| r.test_samples as i64));
-        cols.push(Arc::new(Float64Array::from_iter(
-            rows.iter().map(|r| r.r2.filter(|x| x.is_finite())),
-        )));
-        cols.push(Arc::new(BooleanArray::from_iter(
-            rows.iter().map(|r| Some(r.parameters_verified)),
-        )));
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "channel probe batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .run_key(|r: &Self| &r.key)
+            .text("direction", |r| r.direction.as_str())
+            .text("quantity", |r| r.quantity.as_str())
+            .column("dims", |r| i64::from(r.dims))
+            .column("train_samples", |r| r.train_samples as i64)
+            .column("test_samples", |r| r.test_samples as i64)
+            .column("r2", |r| r.r2)
+            .column("parameters_verified", |r| r.parameters_verified)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {

@@ -1,219 +1,174 @@
-//! Column helpers shared by the three schemas: field constructors, the run-identity columns,
-//! and typed column extraction from a record batch.
+//! [`ColumnList`]: the columns of a table as it is written (per column its name, Arrow type,
+//! nullability, and how a row gives its value). Each row type lists its columns once
+//! ([`super::ParquetTable::columns`]); the file's schema and its record batches are both made from
+//! that list, so the two cannot drift apart.
 
-use std::path::Path;
 use std::sync::Arc;
 
 use arrow_array::{
-    Array, ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
+    ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
 };
-use arrow_schema::{DataType, Field};
-
-use controllers::ModelSpec;
+use arrow_schema::{DataType, Field, Schema, SchemaRef};
 
 use super::run_key::RunKey;
 use crate::error::SchemaError;
 
-/// A non-nullable or nullable UTF-8 field.
-pub(crate) fn utf8(name: &str, nullable: bool) -> Field {
-    Field::new(name, DataType::Utf8, nullable)
+/// A Rust value type a column can hold; it fixes the column's Arrow type and nullability
+/// (`Option<T>` is the nullable column of `T`).
+pub(crate) trait ColumnValue: Sized {
+    /// The Arrow type.
+    const DATA_TYPE: DataType;
+    /// Whether the column may hold nulls.
+    const NULLABLE: bool;
+    /// The values as one Arrow array.
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef;
 }
 
-/// A Float64 field.
-pub(crate) fn float64(name: &str, nullable: bool) -> Field {
-    Field::new(name, DataType::Float64, nullable)
-}
-
-/// An Int64 field.
-pub(crate) fn int64(name: &str, nullable: bool) -> Field {
-    Field::new(name, DataType::Int64, nullable)
-}
-
-/// The six identity fields `run_id, model, delay_steps, energy_lambda, noise_k, seed`.
-pub(crate) fn run_key_fields() -> Vec<Field> {
-    vec![
-        utf8("run_id", false),
-        utf8("model", false),
-        int64("delay_steps", true),
-        float64("energy_lambda", false),
-        float64("noise_k", false),
-        Field::new("seed", DataType::UInt64, false),
-    ]
-}
-
-/// The six identity columns of `keys`, in [`run_key_fields`] order.
-pub(crate) fn run_key_arrays<'a>(keys: impl Iterator<Item = &'a RunKey> + Clone) -> Vec<ArrayRef> {
-    vec![
-        Arc::new(StringArray::from_iter_values(
-            keys.clone().map(|k| k.run_id.as_str()),
-        )),
-        Arc::new(StringArray::from_iter_values(
-            keys.clone().map(|k| k.model.name()),
-        )),
-        Arc::new(Int64Array::from_iter(
-            keys.clone()
-                .map(|k| k.model.delay_steps().map(|d| d as i64)),
-        )),
-        Arc::new(Float64Array::from_iter_values(
-            keys.clone().map(|k| k.energy_lambda),
-        )),
-        Arc::new(Float64Array::from_iter_values(
-            keys.clone().map(|k| k.noise_k),
-        )),
-        Arc::new(UInt64Array::from_iter_values(keys.map(|k| k.seed))),
-    ]
-}
-
-/// An Arrow array of optional f64, mapping non-finite values to null (never NaN in a file).
-pub(crate) fn opt_f64_array(values: impl Iterator<Item = Option<f64>>) -> ArrayRef {
-    Arc::new(Float64Array::from_iter(
-        values.map(|v| v.filter(|x| x.is_finite())),
-    ))
-}
-
-/// Typed access to the columns of one batch read from `path` (whose schema was checked).
-pub(crate) struct Columns<'a> {
-    pub batch: &'a RecordBatch,
-    pub path: &'a Path,
-}
-
-impl<'a> Columns<'a> {
-    /// Typed access to `batch`, read from `path` (for [`super::ParquetTable::from_batch`]).
-    pub(crate) fn new(batch: &'a RecordBatch, path: &'a Path) -> Self {
-        Self { batch, path }
+impl ColumnValue for i64 {
+    const DATA_TYPE: DataType = DataType::Int64;
+    const NULLABLE: bool = false;
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
+        Arc::new(Int64Array::from_iter_values(values))
     }
+}
 
-    fn column<T: Array + 'static>(&self, name: &'static str) -> Result<&'a T, SchemaError> {
-        self.batch
-            .column_by_name(name)
-            .and_then(|c| c.as_any().downcast_ref::<T>())
-            .ok_or_else(|| SchemaError::SchemaMismatch {
-                path: self.path.to_path_buf(),
-                detail: format!("column `{name}` missing or of the wrong type"),
-            })
+impl ColumnValue for Option<i64> {
+    const DATA_TYPE: DataType = DataType::Int64;
+    const NULLABLE: bool = true;
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
+        Arc::new(Int64Array::from_iter(values))
     }
+}
 
-    fn bad(&self, column: &'static str, row: usize, detail: impl Into<String>) -> SchemaError {
-        SchemaError::BadValue {
-            path: self.path.to_path_buf(),
-            column,
-            row,
-            detail: detail.into(),
+impl ColumnValue for u64 {
+    const DATA_TYPE: DataType = DataType::UInt64;
+    const NULLABLE: bool = false;
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
+        Arc::new(UInt64Array::from_iter_values(values))
+    }
+}
+
+impl ColumnValue for f64 {
+    const DATA_TYPE: DataType = DataType::Float64;
+    const NULLABLE: bool = false;
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
+        Arc::new(Float64Array::from_iter_values(values))
+    }
+}
+
+/// Null where the value is `None` or not finite: never NaN in a file.
+impl ColumnValue for Option<f64> {
+    const DATA_TYPE: DataType = DataType::Float64;
+    const NULLABLE: bool = true;
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
+        Arc::new(Float64Array::from_iter(
+            values.map(|v| v.filter(|x| x.is_finite())),
+        ))
+    }
+}
+
+impl ColumnValue for bool {
+    const DATA_TYPE: DataType = DataType::Boolean;
+    const NULLABLE: bool = false;
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
+        Arc::new(BooleanArray::from_iter(values.map(Some)))
+    }
+}
+
+impl ColumnValue for Option<bool> {
+    const DATA_TYPE: DataType = DataType::Boolean;
+    const NULLABLE: bool = true;
+    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
+        Arc::new(BooleanArray::from_iter(values))
+    }
+}
+
+/// One column of a table of `R` rows, as written: its field and how the rows give its array.
+struct Column<R> {
+    field: Field,
+    array: Box<dyn Fn(&[R]) -> ArrayRef>,
+}
+
+/// The columns of a table of `R` rows, in file order (built inside this crate only, one
+/// column per call: `ColumnList::<Row>::new().text("run_id", |r| &r.run_id).column("n", |r| r.n)…`).
+pub struct ColumnList<R> {
+    columns: Vec<Column<R>>,
+}
+
+impl<R: 'static> ColumnList<R> {
+    /// No columns.
+    pub(crate) fn new() -> Self {
+        Self {
+            columns: Vec::new(),
         }
     }
 
-    /// Optional f64 values of column `name`.
-    pub fn opt_f64(&self, name: &'static str) -> Result<Vec<Option<f64>>, SchemaError> {
-        let a = self.column::<Float64Array>(name)?;
-        Ok(a.iter().collect())
-    }
-
-    /// Required f64 values of column `name`.
-    pub fn f64(&self, name: &'static str) -> Result<Vec<f64>, SchemaError> {
-        self.required(name, self.opt_f64(name)?)
-    }
-
-    /// Optional i64 values of column `name`.
-    pub fn opt_i64(&self, name: &'static str) -> Result<Vec<Option<i64>>, SchemaError> {
-        Ok(self.column::<Int64Array>(name)?.iter().collect())
-    }
-
-    /// Required i64 values of column `name`.
-    pub fn i64(&self, name: &'static str) -> Result<Vec<i64>, SchemaError> {
-        self.required(name, self.opt_i64(name)?)
-    }
-
-    /// Required u64 values of column `name`.
-    pub fn u64(&self, name: &'static str) -> Result<Vec<u64>, SchemaError> {
-        let v = self.column::<UInt64Array>(name)?.iter().collect();
-        self.required(name, v)
-    }
-
-    /// Optional bool values of column `name`.
-    pub fn opt_bool(&self, name: &'static str) -> Result<Vec<Option<bool>>, SchemaError> {
-        Ok(self.column::<BooleanArray>(name)?.iter().collect())
-    }
-
-    /// Required bool values of column `name`.
-    pub fn bool(&self, name: &'static str) -> Result<Vec<bool>, SchemaError> {
-        let v = self.opt_bool(name)?;
-        self.required(name, v)
-    }
-
-    /// Required string values of column `name`.
-    pub fn str(&self, name: &'static str) -> Result<Vec<&'a str>, SchemaError> {
-        let v = self.column::<StringArray>(name)?.iter().collect();
-        self.required(name, v)
-    }
-
-    /// Required string values of column `name` parsed by `parse`.
-    pub fn parsed<T>(
-        &self,
+    /// Appends a required Utf8 column.
+    pub(crate) fn text(
+        mut self,
         name: &'static str,
-        parse: impl Fn(&str) -> Option<T>,
-    ) -> Result<Vec<T>, SchemaError> {
-        self.str(name)?
-            .into_iter()
-            .enumerate()
-            .map(|(row, s)| {
-                parse(s).ok_or_else(|| self.bad(name, row, format!("unknown value {s:?}")))
-            })
-            .collect()
+        get: impl for<'a> Fn(&'a R) -> &'a str + 'static,
+    ) -> Self {
+        self.columns.push(Column {
+            field: Field::new(name, DataType::Utf8, false),
+            array: Box::new(move |rows| {
+                Arc::new(StringArray::from_iter_values(rows.iter().map(|r| get(r))))
+            }),
+        });
+        self
     }
 
-    /// Required small non-negative integer values (Int64 column) as `u32`.
-    pub fn u32(&self, name: &'static str) -> Result<Vec<u32>, SchemaError> {
-        self.i64(name)?
-            .into_iter()
-            .enumerate()
-            .map(|(row, v)| {
-                u32::try_from(v).map_err(|_| self.bad(name, row, format!("{v} out of range")))
-            })
-            .collect()
+    /// Appends a column of the values `get` gives; their type `T` fixes the Arrow type and the
+    /// nullability ([`ColumnValue`]).
+    pub(crate) fn column<T: ColumnValue>(
+        mut self,
+        name: &'static str,
+        get: impl Fn(&R) -> T + 'static,
+    ) -> Self {
+        self.columns.push(Column {
+            field: Field::new(name, T::DATA_TYPE, T::NULLABLE),
+            array: Box::new(move |rows| T::array(rows.iter().map(&get))),
+        });
+        self
     }
 
-    fn required<T>(&self, name: &'static str, v: Vec<Option<T>>) -> Result<Vec<T>, SchemaError> {
-        v.into_iter()
-            .enumerate()
-            .map(|(row, x)| x.ok_or_else(|| self.bad(name, row, "null in a required column")))
-            .collect()
+    /// Appends the six identity columns `run_id, model, delay_steps, energy_lambda, noise_k,
+    /// seed` of the [`RunKey`] that `key` finds in a row.
+    pub(crate) fn run_key(
+        self,
+        key: impl for<'a> Fn(&'a R) -> &'a RunKey + Copy + 'static,
+    ) -> Self {
+        self.text("run_id", move |r| key(r).run_id.as_str())
+            .text("model", move |r| key(r).model.name())
+            .column("delay_steps", move |r| {
+                key(r).model.delay_steps().map(|d| d as i64)
+            })
+            .column("energy_lambda", move |r| key(r).energy_lambda)
+            .column("noise_k", move |r| key(r).noise_k)
+            .column("seed", move |r| key(r).seed)
     }
 
-    /// The six identity columns as [`RunKey`]s.
-    pub fn run_keys(&self) -> Result<Vec<RunKey>, SchemaError> {
-        let run_id = self.str("run_id")?;
-        let model = self.parsed("model", |s| {
-            ModelSpec::NAMES.iter().copied().find(|&name| name == s)
-        })?;
-        let delay = self.opt_i64("delay_steps")?;
-        let lambda = self.f64("energy_lambda")?;
-        let k = self.f64("noise_k")?;
-        let seed = self.u64("seed")?;
-        (0..self.batch.num_rows())
-            .map(|i| {
-                let delay_steps = delay[i]
-                    .map(|d| {
-                        usize::try_from(d)
-                            .map_err(|_| self.bad("delay_steps", i, format!("{d} out of range")))
-                    })
-                    .transpose()?;
-                let spec = ModelSpec::named(model[i], delay_steps.unwrap_or(0))
-                    .expect("a listed model name");
-                if spec.delay_steps() != delay_steps {
-                    return Err(self.bad(
-                        "delay_steps",
-                        i,
-                        format!("{delay_steps:?} (set for bilateral_cc only)"),
-                    ));
-                }
-                Ok(RunKey {
-                    run_id: run_id[i].to_string(),
-                    model: spec,
-                    energy_lambda: lambda[i],
-                    noise_k: k[i],
-                    seed: seed[i],
-                })
-            })
-            .collect()
+    /// The Arrow schema of the columns, in order.
+    pub(crate) fn schema(&self) -> SchemaRef {
+        Arc::new(Schema::new(
+            self.columns
+                .iter()
+                .map(|c| c.field.clone())
+                .collect::<Vec<_>>(),
+        ))
+    }
+
+    /// `rows` as one record batch of these columns (`table` names the file in an error).
+    ///
+    /// # Errors
+    /// [`SchemaError::Arrow`] if arrow rejects the columns.
+    pub(crate) fn batch(
+        &self,
+        table: &'static str,
+        rows: &[R],
+    ) -> Result<RecordBatch, SchemaError> {
+        let arrays = self.columns.iter().map(|c| (c.array)(rows)).collect();
+        RecordBatch::try_new(self.schema(), arrays)
+            .map_err(|source| SchemaError::Arrow { op: table, source })
     }
 }

@@ -1,13 +1,12 @@
 //! `curves.parquet`: the trainer's learning curve, one row per recorded update.
 
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{Float64Array, Int64Array, RecordBatch};
-use arrow_schema::{Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
-use super::column::{float64, int64, opt_f64_array, run_key_arrays, run_key_fields, Columns};
+use super::column::ColumnList;
 use super::io::ParquetTable;
+use super::read::Columns;
 use super::run_key::RunKey;
 use crate::error::SchemaError;
 
@@ -40,67 +39,34 @@ pub struct CurveRow {
     pub wall_seconds: f64,
 }
 
-/// The optional f64 columns after `update`, in file order.
-const CURVE_VALUE_COLUMNS: [&str; 7] = [
-    "train_reach_loss",
-    "train_hold_loss",
-    "val_reach_loss",
-    "val_hold_loss",
-    "val_loss",
-    "val_success_rate",
-    "energy",
-];
-
-impl CurveRow {
-    fn values(&self) -> [Option<f64>; 7] {
-        [
-            self.train_reach_loss,
-            self.train_hold_loss,
-            self.val_reach_loss,
-            self.val_hold_loss,
-            self.val_loss,
-            self.val_success_rate,
-            self.energy,
-        ]
-    }
-}
-
 impl ParquetTable for CurveRow {
     const FILE_NAME: &'static str = "curves.parquet";
 
-    fn schema() -> SchemaRef {
-        let mut fields = run_key_fields();
-        fields.push(int64("update", false));
-        fields.extend(CURVE_VALUE_COLUMNS.iter().map(|n| float64(n, true)));
-        fields.push(float64("wall_seconds", false));
-        Arc::new(Schema::new(fields))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
-        cols.push(Arc::new(Int64Array::from_iter_values(
-            rows.iter().map(|r| i64::from(r.update)),
-        )));
-        for i in 0..CURVE_VALUE_COLUMNS.len() {
-            cols.push(opt_f64_array(rows.iter().map(|r| r.values()[i])));
-        }
-        cols.push(Arc::new(Float64Array::from_iter_values(
-            rows.iter().map(|r| r.wall_seconds),
-        )));
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "curves batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .run_key(|r: &Self| &r.key)
+            .column("update", |r| i64::from(r.update))
+            .column("train_reach_loss", |r| r.train_reach_loss)
+            .column("train_hold_loss", |r| r.train_hold_loss)
+            .column("val_reach_loss", |r| r.val_reach_loss)
+            .column("val_hold_loss", |r| r.val_hold_loss)
+            .column("val_loss", |r| r.val_loss)
+            .column("val_success_rate", |r| r.val_success_rate)
+            .column("energy", |r| r.energy)
+            .column("wall_seconds", |r| r.wall_seconds)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
         let c = Columns::new(batch, path);
         let keys = c.run_keys()?;
         let update = c.u32("update")?;
-        let mut values = Vec::with_capacity(CURVE_VALUE_COLUMNS.len());
-        for name in CURVE_VALUE_COLUMNS {
-            values.push(c.opt_f64(name)?);
-        }
+        let train_reach = c.opt_f64("train_reach_loss")?;
+        let train_hold = c.opt_f64("train_hold_loss")?;
+        let val_reach = c.opt_f64("val_reach_loss")?;
+        let val_hold = c.opt_f64("val_hold_loss")?;
+        let val_loss = c.opt_f64("val_loss")?;
+        let val_success = c.opt_f64("val_success_rate")?;
+        let energy = c.opt_f64("energy")?;
         let wall = c.f64("wall_seconds")?;
         Ok(keys
             .into_iter()
@@ -108,13 +74,13 @@ impl ParquetTable for CurveRow {
             .map(|(i, k)| CurveRow {
                 key: k,
                 update: update[i],
-                train_reach_loss: values[0][i],
-                train_hold_loss: values[1][i],
-                val_reach_loss: values[2][i],
-                val_hold_loss: values[3][i],
-                val_loss: values[4][i],
-                val_success_rate: values[5][i],
-                energy: values[6][i],
+                train_reach_loss: train_reach[i],
+                train_hold_loss: train_hold[i],
+                val_reach_loss: val_reach[i],
+                val_hold_loss: val_hold[i],
+                val_loss: val_loss[i],
+                val_success_rate: val_success[i],
+                energy: energy[i],
                 wall_seconds: wall[i],
             })
             .collect())

@@ -3,14 +3,13 @@
 //! (draw, condition, lesion), beside the run's `metrics.parquet` (which is draw 0).
 
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, BooleanArray, Int64Array, RecordBatch};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
-use super::column::{int64, Columns};
+use super::column::ColumnList;
 use super::io::ParquetTable;
 use super::metrics::MetricsRow;
+use super::read::Columns;
 use crate::error::SchemaError;
 
 /// One row of `evaluation_draws.parquet`: the columns of `metrics.parquet` in its order, then
@@ -32,31 +31,11 @@ pub struct EvaluationDrawRow {
 impl ParquetTable for EvaluationDrawRow {
     const FILE_NAME: &'static str = "evaluation_draws.parquet";
 
-    fn schema() -> SchemaRef {
-        let metrics = MetricsRow::schema();
-        let mut fields: Vec<Field> = metrics
-            .fields()
-            .iter()
-            .map(|f| f.as_ref().clone())
-            .collect();
-        fields.push(int64("draw", false));
-        fields.push(Field::new("parameters_verified", DataType::Boolean, false));
-        Arc::new(Schema::new(fields))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let metrics: Vec<MetricsRow> = rows.iter().map(|r| r.metrics.clone()).collect();
-        let mut cols: Vec<ArrayRef> = MetricsRow::to_batch(&metrics)?.columns().to_vec();
-        cols.push(Arc::new(Int64Array::from_iter_values(
-            rows.iter().map(|r| i64::from(r.draw)),
-        )));
-        cols.push(Arc::new(BooleanArray::from_iter(
-            rows.iter().map(|r| Some(r.parameters_verified)),
-        )));
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "evaluation draws batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .metrics(|r: &Self| &r.metrics)
+            .column("draw", |r| i64::from(r.draw))
+            .column("parameters_verified", |r| r.parameters_verified)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {

@@ -11,19 +11,27 @@ use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 
+use super::column::ColumnList;
 use crate::error::SchemaError;
 
-/// A row type with a fixed Arrow schema, stored as one Parquet file.
-pub trait ParquetTable: Sized {
+/// A row type with a fixed Arrow schema, stored as one Parquet file. Its columns are listed once
+/// ([`ParquetTable::columns`]); the schema and the batches written follow from that list.
+pub trait ParquetTable: Sized + 'static {
     /// The conventional file name (`metrics.parquet`, …).
     const FILE_NAME: &'static str;
-    /// The Arrow schema, columns in file order.
-    fn schema() -> SchemaRef;
+    /// The columns, in file order: name, Arrow type, nullability and how a row gives the value.
+    fn columns() -> ColumnList<Self>;
+    /// The Arrow schema of [`ParquetTable::columns`].
+    fn schema() -> SchemaRef {
+        Self::columns().schema()
+    }
     /// The rows as one record batch of [`ParquetTable::schema`].
     ///
     /// # Errors
     /// [`SchemaError::Arrow`] if arrow rejects the columns.
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError>;
+    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
+        Self::columns().batch(Self::FILE_NAME, rows)
+    }
     /// Rows from a batch whose schema equals [`ParquetTable::schema`], read from `path`.
     ///
     /// # Errors

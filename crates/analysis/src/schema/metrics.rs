@@ -1,14 +1,13 @@
 //! `metrics.parquet`: one row per (condition, lesion) of a run (issue 4, docs/protocol.md §5).
 
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, RecordBatch, StringArray};
-use arrow_schema::{Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
-use super::column::{float64, opt_f64_array, run_key_arrays, run_key_fields, utf8, Columns};
+use super::column::ColumnList;
 use super::condition::Condition;
 use super::io::ParquetTable;
+use super::read::Columns;
 use super::run_key::RunKey;
 use crate::error::SchemaError;
 use controllers::Lesion;
@@ -38,11 +37,6 @@ macro_rules! metrics_row {
         pub const METRICS_COLUMNS: &[&str] = &[$(stringify!($field)),*];
 
         impl MetricsRow {
-            /// The metric columns of `rows`, in file order.
-            pub(crate) fn metric_arrays(rows: &[Self]) -> Vec<ArrayRef> {
-                vec![$( opt_f64_array(rows.iter().map(|r| r.$field)) ),*]
-            }
-
             /// The rows of a batch holding the run key, `condition`, `lesion`, `status` and the
             /// metric columns (other columns are ignored).
             pub(crate) fn from_columns(c: &Columns<'_>) -> Result<Vec<Self>, SchemaError> {
@@ -62,6 +56,30 @@ macro_rules! metrics_row {
                         $( $field: $field[i], )*
                     })
                     .collect())
+            }
+        }
+
+        impl<R: 'static> ColumnList<R> {
+            /// Appends the columns of `metrics.parquet` from `condition` on (condition, lesion,
+            /// status, the metrics) of the [`MetricsRow`] that `metrics` finds in a row.
+            pub(crate) fn metrics_from_condition(
+                self,
+                metrics: impl for<'a> Fn(&'a R) -> &'a MetricsRow + Copy + 'static,
+            ) -> Self {
+                self.text("condition", move |r| metrics(r).condition.as_str())
+                    .text("lesion", move |r| metrics(r).lesion.as_str())
+                    .text("status", move |r| metrics(r).status.as_str())
+                    $( .column(stringify!($field), move |r| metrics(r).$field) )*
+            }
+
+            /// Appends every column of `metrics.parquet` (the run key first) of the
+            /// [`MetricsRow`] that `metrics` finds in a row.
+            pub(crate) fn metrics(
+                self,
+                metrics: impl for<'a> Fn(&'a R) -> &'a MetricsRow + Copy + 'static,
+            ) -> Self {
+                self.run_key(move |r| &metrics(r).key)
+                    .metrics_from_condition(metrics)
             }
         }
     };
@@ -107,28 +125,8 @@ metrics_row! {
 impl ParquetTable for MetricsRow {
     const FILE_NAME: &'static str = "metrics.parquet";
 
-    fn schema() -> SchemaRef {
-        let mut fields = run_key_fields();
-        fields.push(utf8("condition", false));
-        fields.push(utf8("lesion", false));
-        fields.push(utf8("status", false));
-        fields.extend(METRICS_COLUMNS.iter().map(|n| float64(n, true)));
-        Arc::new(Schema::new(fields))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
-        let strings = |f: fn(&MetricsRow) -> &'static str| -> ArrayRef {
-            Arc::new(StringArray::from_iter_values(rows.iter().map(f)))
-        };
-        cols.push(strings(|r| r.condition.as_str()));
-        cols.push(strings(|r| r.lesion.as_str()));
-        cols.push(strings(|r| r.status.as_str()));
-        cols.extend(Self::metric_arrays(rows));
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "metrics batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::new().metrics(|r: &Self| r)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {

@@ -19,6 +19,7 @@ mod curves;
 mod evaluation_draws;
 mod io;
 mod metrics;
+mod read;
 mod run_key;
 mod trajectories;
 
@@ -28,7 +29,7 @@ mod tests;
 pub(crate) use assembly::metrics_of;
 pub use assembly::{assemble_rows, required_rollouts, EvaluationRecords, RunInfo};
 pub use channel::{ChannelAnalysis, ChannelRow, ProbeRow};
-pub(crate) use column::Columns;
+pub use column::ColumnList;
 pub use condition::{
     lesions_for, Condition, HOLD_FORCE_STD_N, HOLD_OOD_FORCE_STD_N, REACH16_RADIUS_M,
     REACH_RADIUS_M,
@@ -39,5 +40,6 @@ pub use io::{
     find_files, read_parquet, read_parquet_under, write_parquet, ParquetSink, ParquetTable,
 };
 pub use metrics::{MetricsRow, METRICS_COLUMNS};
+pub(crate) use read::Columns;
 pub use run_key::RunKey;
 pub use trajectories::{Hand, TrajectoryRow};

@@ -1,13 +1,12 @@
 //! `trajectories.parquet`: joint and hand positions of evaluation trials, for figures.
 
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
-use super::column::{float64, int64, run_key_arrays, run_key_fields, utf8, Columns};
+use super::column::ColumnList;
 use super::io::ParquetTable;
+use super::read::Columns;
 use super::run_key::RunKey;
 use crate::error::SchemaError;
 use plant::Task;
@@ -82,77 +81,26 @@ pub struct TrajectoryRow {
     pub target_y_m: f64,
 }
 
-/// The position columns, in file order.
-const POSITION_COLUMNS: [&str; 8] = [
-    "shoulder_x_m",
-    "shoulder_y_m",
-    "elbow_x_m",
-    "elbow_y_m",
-    "hand_x_m",
-    "hand_y_m",
-    "target_x_m",
-    "target_y_m",
-];
-
-impl TrajectoryRow {
-    fn positions(&self) -> [f64; 8] {
-        [
-            self.shoulder_x_m,
-            self.shoulder_y_m,
-            self.elbow_x_m,
-            self.elbow_y_m,
-            self.hand_x_m,
-            self.hand_y_m,
-            self.target_x_m,
-            self.target_y_m,
-        ]
-    }
-}
-
 impl ParquetTable for TrajectoryRow {
     const FILE_NAME: &'static str = "trajectories.parquet";
 
-    fn schema() -> SchemaRef {
-        let mut fields = run_key_fields();
-        fields.push(utf8("task", false));
-        fields.push(int64("trial", false));
-        fields.push(Field::new("left_active", DataType::Boolean, false));
-        fields.push(int64("target_index", true));
-        fields.push(int64("step", false));
-        fields.push(utf8("hand", false));
-        fields.extend(POSITION_COLUMNS.iter().map(|n| float64(n, false)));
-        Arc::new(Schema::new(fields))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let mut cols = run_key_arrays(rows.iter().map(|r| &r.key));
-        cols.push(Arc::new(StringArray::from_iter_values(
-            rows.iter().map(|r| r.task.as_str()),
-        )));
-        cols.push(Arc::new(Int64Array::from_iter_values(
-            rows.iter().map(|r| i64::from(r.trial)),
-        )));
-        cols.push(Arc::new(BooleanArray::from_iter(
-            rows.iter().map(|r| Some(r.left_active)),
-        )));
-        cols.push(Arc::new(Int64Array::from_iter(
-            rows.iter().map(|r| r.target_index.map(i64::from)),
-        )));
-        cols.push(Arc::new(Int64Array::from_iter_values(
-            rows.iter().map(|r| i64::from(r.step)),
-        )));
-        cols.push(Arc::new(StringArray::from_iter_values(
-            rows.iter().map(|r| r.hand.as_str()),
-        )));
-        for i in 0..POSITION_COLUMNS.len() {
-            cols.push(Arc::new(Float64Array::from_iter_values(
-                rows.iter().map(|r| r.positions()[i]),
-            )));
-        }
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "trajectories batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .run_key(|r: &Self| &r.key)
+            .text("task", |r| r.task.as_str())
+            .column("trial", |r| i64::from(r.trial))
+            .column("left_active", |r| r.left_active)
+            .column("target_index", |r| r.target_index.map(i64::from))
+            .column("step", |r| i64::from(r.step))
+            .text("hand", |r| r.hand.as_str())
+            .column("shoulder_x_m", |r| r.shoulder_x_m)
+            .column("shoulder_y_m", |r| r.shoulder_y_m)
+            .column("elbow_x_m", |r| r.elbow_x_m)
+            .column("elbow_y_m", |r| r.elbow_y_m)
+            .column("hand_x_m", |r| r.hand_x_m)
+            .column("hand_y_m", |r| r.hand_y_m)
+            .column("target_x_m", |r| r.target_x_m)
+            .column("target_y_m", |r| r.target_y_m)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
@@ -161,44 +109,37 @@ impl ParquetTable for TrajectoryRow {
         let task = c.parsed("task", parse_task)?;
         let trial = c.u32("trial")?;
         let left_active = c.bool("left_active")?;
-        let target_index = c.opt_i64("target_index")?;
+        let target_index = c.opt_u32("target_index")?;
         let step = c.u32("step")?;
         let hand = c.parsed("hand", Hand::parse)?;
-        let mut pos = Vec::with_capacity(POSITION_COLUMNS.len());
-        for name in POSITION_COLUMNS {
-            pos.push(c.f64(name)?);
-        }
-        keys.into_iter()
+        let shoulder_x = c.f64("shoulder_x_m")?;
+        let shoulder_y = c.f64("shoulder_y_m")?;
+        let elbow_x = c.f64("elbow_x_m")?;
+        let elbow_y = c.f64("elbow_y_m")?;
+        let hand_x = c.f64("hand_x_m")?;
+        let hand_y = c.f64("hand_y_m")?;
+        let target_x = c.f64("target_x_m")?;
+        let target_y = c.f64("target_y_m")?;
+        Ok(keys
+            .into_iter()
             .enumerate()
-            .map(|(i, k)| {
-                let target_index = target_index[i]
-                    .map(|v| {
-                        u32::try_from(v).map_err(|_| SchemaError::BadValue {
-                            path: path.to_path_buf(),
-                            column: "target_index",
-                            row: i,
-                            detail: format!("{v} out of range"),
-                        })
-                    })
-                    .transpose()?;
-                Ok(TrajectoryRow {
-                    key: k,
-                    task: task[i],
-                    trial: trial[i],
-                    left_active: left_active[i],
-                    target_index,
-                    step: step[i],
-                    hand: hand[i],
-                    shoulder_x_m: pos[0][i],
-                    shoulder_y_m: pos[1][i],
-                    elbow_x_m: pos[2][i],
-                    elbow_y_m: pos[3][i],
-                    hand_x_m: pos[4][i],
-                    hand_y_m: pos[5][i],
-                    target_x_m: pos[6][i],
-                    target_y_m: pos[7][i],
-                })
+            .map(|(i, key)| TrajectoryRow {
+                key,
+                task: task[i],
+                trial: trial[i],
+                left_active: left_active[i],
+                target_index: target_index[i],
+                step: step[i],
+                hand: hand[i],
+                shoulder_x_m: shoulder_x[i],
+                shoulder_y_m: shoulder_y[i],
+                elbow_x_m: elbow_x[i],
+                elbow_y_m: elbow_y[i],
+                hand_x_m: hand_x[i],
+                hand_y_m: hand_y[i],
+                target_x_m: target_x[i],
+                target_y_m: target_y[i],
             })
-            .collect()
+            .collect())
     }
 }

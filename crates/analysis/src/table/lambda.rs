@@ -12,17 +12,15 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
 use super::paired::{pair_up, wilcoxon_bonferroni};
 use super::render::format_number;
 use super::runs::{Cell, MatchedSetting, RunSet};
 use super::spec::{ColumnKind, MetricSpec, SIGNIFICANCE_LEVEL, TABLE_METRICS};
 use crate::error::{SchemaError, TableError};
-use crate::schema::{Columns, Condition, ParquetTable};
+use crate::schema::{ColumnList, Columns, Condition, ParquetTable};
 use crate::statistic::{mean, sample_sd};
 
 /// The table's file stem.
@@ -389,90 +387,28 @@ pub struct LambdaCellRow {
     pub comparisons: i64,
 }
 
-/// The columns of `table_lambda.parquet`, in order.
-pub const LAMBDA_CELL_COLUMNS: [&str; 17] = [
-    "table",
-    "metric",
-    "variant",
-    "energy_lambda",
-    "reference_lambda",
-    "n",
-    "mean",
-    "sd",
-    "n_paired",
-    "n_excluded",
-    "mean_difference",
-    "sd_difference",
-    "statistic",
-    "p_value",
-    "p_adjusted",
-    "significant",
-    "comparisons",
-];
-
 impl ParquetTable for LambdaCellRow {
     const FILE_NAME: &'static str = "table_lambda.parquet";
 
-    fn schema() -> SchemaRef {
-        let f =
-            |i: usize, t: DataType, nullable: bool| Field::new(LAMBDA_CELL_COLUMNS[i], t, nullable);
-        Arc::new(Schema::new(vec![
-            f(0, DataType::Utf8, false),
-            f(1, DataType::Utf8, false),
-            f(2, DataType::Utf8, false),
-            f(3, DataType::Float64, false),
-            f(4, DataType::Float64, false),
-            f(5, DataType::Int64, false),
-            f(6, DataType::Float64, true),
-            f(7, DataType::Float64, true),
-            f(8, DataType::Int64, true),
-            f(9, DataType::Int64, true),
-            f(10, DataType::Float64, true),
-            f(11, DataType::Float64, true),
-            f(12, DataType::Float64, true),
-            f(13, DataType::Float64, true),
-            f(14, DataType::Float64, true),
-            f(15, DataType::Boolean, true),
-            f(16, DataType::Int64, false),
-        ]))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let s = |g: fn(&LambdaCellRow) -> &str| -> ArrayRef {
-            Arc::new(StringArray::from_iter_values(rows.iter().map(g)))
-        };
-        let i = |g: fn(&LambdaCellRow) -> Option<i64>| -> ArrayRef {
-            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
-        };
-        let x = |g: fn(&LambdaCellRow) -> Option<f64>| -> ArrayRef {
-            Arc::new(Float64Array::from_iter(rows.iter().map(g)))
-        };
-        let b = |g: fn(&LambdaCellRow) -> Option<bool>| -> ArrayRef {
-            Arc::new(BooleanArray::from_iter(rows.iter().map(g)))
-        };
-        let cols = vec![
-            s(|r| &r.table),
-            s(|r| &r.metric),
-            s(|r| &r.variant),
-            x(|r| Some(r.energy_lambda)),
-            x(|r| Some(r.reference_lambda)),
-            i(|r| Some(r.n)),
-            x(|r| r.mean),
-            x(|r| r.sd),
-            i(|r| r.n_paired),
-            i(|r| r.n_excluded),
-            x(|r| r.mean_difference),
-            x(|r| r.sd_difference),
-            x(|r| r.statistic),
-            x(|r| r.p_value),
-            x(|r| r.p_adjusted),
-            b(|r| r.significant),
-            i(|r| Some(r.comparisons)),
-        ];
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "lambda table batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .text("table", |r| &r.table)
+            .text("metric", |r| &r.metric)
+            .text("variant", |r| &r.variant)
+            .column("energy_lambda", |r| r.energy_lambda)
+            .column("reference_lambda", |r| r.reference_lambda)
+            .column("n", |r| r.n)
+            .column("mean", |r| r.mean)
+            .column("sd", |r| r.sd)
+            .column("n_paired", |r| r.n_paired)
+            .column("n_excluded", |r| r.n_excluded)
+            .column("mean_difference", |r| r.mean_difference)
+            .column("sd_difference", |r| r.sd_difference)
+            .column("statistic", |r| r.statistic)
+            .column("p_value", |r| r.p_value)
+            .column("p_adjusted", |r| r.p_adjusted)
+            .column("significant", |r| r.significant)
+            .column("comparisons", |r| r.comparisons)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {

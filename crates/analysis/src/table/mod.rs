@@ -28,11 +28,8 @@ mod study;
 #[cfg(test)]
 mod tests;
 
-pub use lambda::{
-    table_lambda, LambdaCellRow, LambdaTable, LAMBDA_CELL_COLUMNS, LAMBDA_METRICS,
-    LAMBDA_TABLE_NAME,
-};
-pub use render::{format_number, TableCellRow, TABLE_CELL_COLUMNS};
+pub use lambda::{table_lambda, LambdaCellRow, LambdaTable, LAMBDA_METRICS, LAMBDA_TABLE_NAME};
+pub use render::{format_number, TableCellRow};
 pub use runs::{MatchedSetting, RunSet};
 pub use spec::{
     ColumnKind, MetricSpec, ALL_DELAYS, CI_DDI_METRICS, OOD_CONDITIONS, POSITIVE_DELAYS,

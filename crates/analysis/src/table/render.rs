@@ -2,15 +2,13 @@
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
 use super::spec::SIGNIFICANCE_LEVEL;
 use super::study::Table;
 use crate::error::SchemaError;
-use crate::schema::{Columns, ParquetTable};
+use crate::schema::{ColumnList, Columns, ParquetTable};
 
 /// Significant digits of the Markdown numbers.
 const DIGITS: usize = 4;
@@ -184,87 +182,27 @@ pub struct TableCellRow {
     pub partial_cells: i64,
 }
 
-/// The columns of a table's Parquet file, in order.
-pub const TABLE_CELL_COLUMNS: [&str; 16] = [
-    "table",
-    "metric",
-    "column",
-    "reference",
-    "n",
-    "mean",
-    "sd",
-    "n_paired",
-    "n_excluded",
-    "statistic",
-    "p_value",
-    "p_adjusted",
-    "significant",
-    "best",
-    "comparisons",
-    "partial_cells",
-];
-
 impl ParquetTable for TableCellRow {
     const FILE_NAME: &'static str = "table1.parquet";
 
-    fn schema() -> SchemaRef {
-        let f =
-            |i: usize, t: DataType, nullable: bool| Field::new(TABLE_CELL_COLUMNS[i], t, nullable);
-        Arc::new(Schema::new(vec![
-            f(0, DataType::Utf8, false),
-            f(1, DataType::Utf8, false),
-            f(2, DataType::Utf8, false),
-            f(3, DataType::Utf8, false),
-            f(4, DataType::Int64, false),
-            f(5, DataType::Float64, true),
-            f(6, DataType::Float64, true),
-            f(7, DataType::Int64, true),
-            f(8, DataType::Int64, true),
-            f(9, DataType::Float64, true),
-            f(10, DataType::Float64, true),
-            f(11, DataType::Float64, true),
-            f(12, DataType::Boolean, true),
-            f(13, DataType::Boolean, false),
-            f(14, DataType::Int64, false),
-            f(15, DataType::Int64, false),
-        ]))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let s = |g: fn(&TableCellRow) -> &str| -> ArrayRef {
-            Arc::new(StringArray::from_iter_values(rows.iter().map(g)))
-        };
-        let i = |g: fn(&TableCellRow) -> Option<i64>| -> ArrayRef {
-            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
-        };
-        let x = |g: fn(&TableCellRow) -> Option<f64>| -> ArrayRef {
-            Arc::new(Float64Array::from_iter(rows.iter().map(g)))
-        };
-        let b = |g: fn(&TableCellRow) -> Option<bool>| -> ArrayRef {
-            Arc::new(BooleanArray::from_iter(rows.iter().map(g)))
-        };
-        let cols = vec![
-            s(|r| &r.table),
-            s(|r| &r.metric),
-            s(|r| &r.column),
-            s(|r| &r.reference),
-            i(|r| Some(r.n)),
-            x(|r| r.mean),
-            x(|r| r.sd),
-            i(|r| r.n_paired),
-            i(|r| r.n_excluded),
-            x(|r| r.statistic),
-            x(|r| r.p_value),
-            x(|r| r.p_adjusted),
-            b(|r| r.significant),
-            b(|r| Some(r.best)),
-            i(|r| Some(r.comparisons)),
-            i(|r| Some(r.partial_cells)),
-        ];
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "table batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .text("table", |r| &r.table)
+            .text("metric", |r| &r.metric)
+            .text("column", |r| &r.column)
+            .text("reference", |r| &r.reference)
+            .column("n", |r| r.n)
+            .column("mean", |r| r.mean)
+            .column("sd", |r| r.sd)
+            .column("n_paired", |r| r.n_paired)
+            .column("n_excluded", |r| r.n_excluded)
+            .column("statistic", |r| r.statistic)
+            .column("p_value", |r| r.p_value)
+            .column("p_adjusted", |r| r.p_adjusted)
+            .column("significant", |r| r.significant)
+            .column("best", |r| r.best)
+            .column("comparisons", |r| r.comparisons)
+            .column("partial_cells", |r| r.partial_cells)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
