@@ -4,12 +4,13 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::error::CommandError;
-use crate::schema::Condition;
 use crate::schema::{
     find_files, read_parquet, CurveRow, EvaluationDrawRow, MetricsRow, ParquetSink, ParquetTable,
     TrajectoryRow,
 };
-use crate::table::{table1, table_ci_ddi, table_delta, table_lambda, table_ood, RunSet, Table};
+use crate::table::{
+    table1, table_ci_ddi, table_delta, table_lambda, table_ood, RunSet, Table, OOD_CONDITIONS,
+};
 use experiment::RunStatus;
 
 /// The run ids a sweep file expects, in sweep order.
@@ -71,13 +72,11 @@ pub fn write_tables(
         return Err(CommandError::NoRuns(dir.to_path_buf()));
     }
     let runs = RunSet::from_rows(rows, expected)?;
-    let tables = vec![
-        table1(&runs)?,
-        table_delta(&runs)?,
-        table_ci_ddi(&runs)?,
-        table_ood(&runs, Condition::Reach16)?,
-        table_ood(&runs, Condition::Hold2)?,
-    ];
+    let tables = vec![table1(&runs)?, table_delta(&runs)?, table_ci_ddi(&runs)?];
+    let mut tables = tables;
+    for condition in OOD_CONDITIONS {
+        tables.push(table_ood(&runs, condition)?);
+    }
     for t in &tables {
         write_text(&dir.join(format!("{}.md", t.name)), &t.to_markdown())?;
         crate::schema::write_parquet(&dir.join(format!("{}.parquet", t.name)), &t.to_rows())?;

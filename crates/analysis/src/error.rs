@@ -1,12 +1,18 @@
-//! Error types of the crate, one enum per concern.
+//! The crate's errors, one enum per layer: [`MetricError`] (rollout records, the metrics of
+//! them and a run's rows assembled from them), [`EvaluationError`] (the evaluation and channel
+//! rollouts), [`SchemaError`] (the Parquet files), [`TableError`] (statistics and tables) and
+//! [`CommandError`] (the `table` and `merge` commands).
 
 use std::path::PathBuf;
 
+use controllers::ModelSpec;
 use plant::Task;
 
-/// A rollout record whose vectors do not have the documented shapes.
+/// Why a rollout record, a metric of it, or a run's metrics rows could not be made: a record
+/// whose vectors do not have the documented shapes, a metric applied to a record it is not
+/// defined for, or a set of rollouts that does not fit the rows of docs/protocol.md §5.
 #[derive(Debug, thiserror::Error, PartialEq)]
-pub enum RecordError {
+pub enum MetricError {
     /// A per-trial vector of the layout does not have B entries.
     #[error("record layout: `{field}` has {actual} entries, expected {expected} (one per trial)")]
     Layout {
@@ -35,14 +41,6 @@ pub enum RecordError {
     /// No step recorded.
     #[error("record has no steps (T = 0)")]
     Empty,
-}
-
-/// A metric applied to a record it is not defined for.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum MetricError {
-    /// The record is malformed.
-    #[error(transparent)]
-    Record(#[from] RecordError),
     /// The metric needs a record of another task.
     #[error("{metric}: needs a {} rollout, got a {} rollout", expected.as_str(), actual.as_str())]
     WrongTask {
@@ -61,6 +59,61 @@ pub enum MetricError {
     Mismatch {
         metric: &'static str,
         detail: String,
+    },
+    /// A metric failed on a rollout of the row (`condition`, `lesion`).
+    #[error("row ({condition}, {lesion})")]
+    InRow {
+        condition: &'static str,
+        lesion: &'static str,
+        source: Box<MetricError>,
+    },
+    /// A rollout §5 needs for some row is not in the set.
+    #[error("missing {task} rollout for ({condition}, {lesion})", task = task.as_str())]
+    MissingRollout {
+        condition: &'static str,
+        lesion: &'static str,
+        task: Task,
+    },
+    /// A rollout no row uses (e.g. a hold rollout under `reach16`, or a lesion of a monolithic run).
+    #[error("unexpected {task} rollout for ({condition}, {lesion}) of a {model} run", task = task.as_str())]
+    UnexpectedRollout {
+        condition: &'static str,
+        lesion: &'static str,
+        task: Task,
+        model: &'static str,
+    },
+}
+
+/// Why an evaluation or channel-analysis rollout failed.
+#[derive(Debug, thiserror::Error)]
+pub enum EvaluationError {
+    /// A rollout failed.
+    #[error(transparent)]
+    Rollout(#[from] closed_loop::RolloutError),
+    /// A trial set could not be made.
+    #[error(transparent)]
+    Plant(#[from] plant::PlantError),
+    /// A record was malformed, or a metric rejected it.
+    #[error(transparent)]
+    Metric(#[from] MetricError),
+    /// A tensor operation failed.
+    #[error(transparent)]
+    Candle(#[from] candle_core::Error),
+    /// The channel analyses were asked of a model without the channel.
+    #[error("the channel analyses need a bilateral_cc run; {run_id} is {model}")]
+    NoChannel {
+        /// The run.
+        run_id: String,
+        /// Its model.
+        model: ModelSpec,
+    },
+    /// The model at another delay could not be built (the channel's delay analysis).
+    #[error("building the model at delay {delay_steps}: {message}")]
+    Model {
+        /// δ'.
+        delay_steps: usize,
+        /// Why.
+        message: String,
     },
 }
 
@@ -88,10 +141,10 @@ pub enum SchemaError {
         path: PathBuf,
         source: arrow_schema::ArrowError,
     },
-    /// Arrow error building a batch.
-    #[error("arrow {op}")]
+    /// Arrow rejected the columns of a batch of the file `table`.
+    #[error("building a record batch of {table}")]
     Arrow {
-        op: &'static str,
+        table: &'static str,
         source: arrow_schema::ArrowError,
     },
     /// The file's schema is not the expected one.
@@ -107,36 +160,9 @@ pub enum SchemaError {
     },
 }
 
-/// Building a run's metrics rows from its rollout records.
+/// Why a statistic or a table could not be computed.
 #[derive(Debug, thiserror::Error, PartialEq)]
-pub enum AssemblyError {
-    /// A metric failed on a rollout.
-    #[error("row ({condition}, {lesion})")]
-    Metric {
-        condition: &'static str,
-        lesion: &'static str,
-        source: MetricError,
-    },
-    /// A rollout §5 needs for some row is not in the set.
-    #[error("missing {task} rollout for ({condition}, {lesion})", task = task.as_str())]
-    MissingRollout {
-        condition: &'static str,
-        lesion: &'static str,
-        task: Task,
-    },
-    /// A rollout no row uses (e.g. a hold rollout under `reach16`, or a lesion of a monolithic run).
-    #[error("unexpected {task} rollout for ({condition}, {lesion}) of a {model} run", task = task.as_str())]
-    UnexpectedRollout {
-        condition: &'static str,
-        lesion: &'static str,
-        task: Task,
-        model: &'static str,
-    },
-}
-
-/// A statistic applied to inputs it is not defined for.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum StatError {
+pub enum TableError {
     /// Paired samples of different lengths.
     #[error("{op}: paired samples have lengths {x} and {y}")]
     Unpaired {
@@ -147,11 +173,6 @@ pub enum StatError {
     /// A non-finite value in the input.
     #[error("{op}: non-finite value at index {index}")]
     NonFinite { op: &'static str, index: usize },
-}
-
-/// Building a table from metrics rows.
-#[derive(Debug, thiserror::Error, PartialEq)]
-pub enum TableError {
     /// Two rows with the same (run_id, condition, lesion).
     #[error("duplicate metrics row for run {run_id} ({condition}, {lesion})")]
     DuplicateRow {
@@ -173,9 +194,6 @@ pub enum TableError {
         first: String,
         second: String,
     },
-    /// The paired test failed.
-    #[error(transparent)]
-    Stat(#[from] StatError),
     /// An out-of-distribution table was asked for a condition that is not one.
     #[error("no out-of-distribution table for condition {0} (only reach16 and hold2)")]
     NotOod(&'static str),

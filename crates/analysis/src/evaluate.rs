@@ -17,32 +17,16 @@ use plant::bimanual::Side;
 use plant::params::L1_M;
 use plant::{task, TrialBatch};
 
+use crate::error::EvaluationError;
 use crate::record::{RolloutRecord, StepInput, TrialLayout};
 use crate::schema::{required_rollouts, Condition, EvaluationRecords, Hand, RunKey, TrajectoryRow};
-use closed_loop::{EvaluationSettings, RolloutError, Trajectory};
+use closed_loop::{EvaluationSettings, Trajectory};
 use plant::Task;
 
 /// Repetitions of every target × side in the reach evaluation set (8 × 2 × 16 = 256 trials).
 pub const REACH_REPETITIONS: usize = 16;
 /// Trials of the hold evaluation set (128 per side).
 pub const HOLD_TRIALS: usize = 256;
-
-/// Why an evaluation failed.
-#[derive(Debug, thiserror::Error)]
-pub enum EvaluationError {
-    /// A rollout failed.
-    #[error(transparent)]
-    Rollout(#[from] RolloutError),
-    /// A trial set could not be made.
-    #[error(transparent)]
-    Plant(#[from] plant::PlantError),
-    /// A record was malformed.
-    #[error(transparent)]
-    Record(#[from] crate::error::RecordError),
-    /// A tensor operation failed.
-    #[error(transparent)]
-    Candle(#[from] candle_core::Error),
-}
 
 /// A run's evaluation: the records of every required rollout and the trajectory rows.
 pub struct Evaluation {
@@ -58,7 +42,7 @@ pub struct Evaluation {
 ///
 /// # Errors
 /// Plant parameter errors.
-pub fn evaluation_trials(
+pub(crate) fn evaluation_trials(
     task: Task,
     condition: Condition,
     settings: &EvaluationSettings,
@@ -118,7 +102,11 @@ pub fn evaluate_run(
         if condition == Condition::Id && lesion == Lesion::None {
             trajectories.extend(trajectory_rows(key, task, &trials, &trajectory)?);
         }
-        records.insert(condition, lesion, record_of(task, &trials, &trajectory)?);
+        records.insert(
+            condition,
+            lesion,
+            rollout_record(task, &trials, &trajectory)?,
+        );
     }
     Ok(Evaluation {
         records,
@@ -134,7 +122,7 @@ fn host_pairs(t: &Tensor) -> candle_core::Result<Vec<f64>> {
 ///
 /// # Errors
 /// Tensor and record failures.
-pub fn record_of(
+pub fn rollout_record(
     task: Task,
     trials: &TrialBatch,
     trajectory: &Trajectory,
@@ -279,7 +267,7 @@ fn trajectory_rows(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::schema::HOLD_FORCE_STD_N;
+    use plant::params::HOLD_FORCE_STD_N;
     use plant::{ForceSampling, SensorySettings};
     use rand::Rng;
 

@@ -1,36 +1,56 @@
-//! A run's evaluation records, the metrics, the metrics / evaluation draws / curves / trajectories
-//! Parquet schemas, statistics and the study's tables (docs/protocol.md §5–§6).
+//! A run's evaluation records, the metrics, the Parquet files (metrics, evaluation draws,
+//! channel analyses, curves, trajectories), statistics and the study's tables (docs/protocol.md
+//! §5–§6).
 //!
-//! The closed loop itself is the `closed_loop` crate; [`evaluate`] runs it on the fixed
+//! The closed loop itself is the `closed_loop` crate; [`evaluate_run`] runs it on the fixed
 //! evaluation sets and turns each rollout into a [`RolloutRecord`], from which [`assemble_rows`]
 //! builds a run's [`MetricsRow`]s.
 //!
-//! - [`evaluate`]: the evaluation rollouts of a run, as records and trajectory rows.
-//! - [`channel`]: the channel analyses of a run with the channel (lesions, delay, link noise, probe).
-//! - [`record`]: the plain-data record of one evaluation rollout.
-//! - [`metric`]: one function per metric of §5.
-//! - [`schema`]: `metrics.parquet`, `evaluation_draws.parquet`, `curves.parquet`,
-//!   `trajectories.parquet`; row assembly.
-//! - [`statistic`]: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
-//! - [`table`]: Table 1, the per-δ table and the CI/DDI table, as Markdown and Parquet.
+//! Modules (private; what other crates use is re-exported below):
+//! - `evaluate`: the evaluation rollouts of a run, as records and trajectory rows.
+//! - `channel`: the channel analyses of a run with the channel (lesions, delay, link noise, probe)
+//!   and their Markdown report.
+//! - `record`: the plain-data record of one evaluation rollout.
+//! - `metric`: one function per metric of §5.
+//! - `schema`: the Parquet files ([`ParquetTable`], one row type per file, each listing its
+//!   columns once), row assembly, the evaluation conditions.
+//! - `statistic`: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
+//! - `table`: Table 1, the per-δ, CI/DDI, out-of-distribution and λ tables, as Markdown and
+//!   Parquet.
+//! - `commands`: the binary's `table` and `merge` commands.
+//! - `error`: one error enum per layer.
 
-pub mod channel;
-pub mod commands;
-pub mod error;
-pub mod evaluate;
-pub mod metric;
-pub mod record;
-pub mod schema;
-pub mod statistic;
-pub mod table;
+mod channel;
+mod commands;
+mod error;
+mod evaluate;
+mod metric;
+mod record;
+mod schema;
+mod statistic;
+mod table;
 
-pub use error::{
-    AssemblyError, CommandError, MetricError, RecordError, SchemaError, StatError, TableError,
-};
-pub use metric::PerSide;
+// A run's evaluation and the record of one rollout.
+pub use evaluate::{evaluate_run, rollout_record, Evaluation, HOLD_TRIALS, REACH_REPETITIONS};
 pub use record::{RolloutRecord, StepInput, TapRecord, TrialLayout};
+// The success rate, also used by training's validation.
+pub use metric::success::{hold_success_rate_per_side, reach_success_rate_per_side, success_rate};
+pub use metric::PerSide;
+// The rows, their files and their assembly.
 pub use schema::{
-    assemble_rows, read_parquet, read_parquet_under, required_rollouts, write_parquet, ChannelRow,
-    Condition, CurveRow, EvaluationDrawRow, EvaluationRecords, MetricsRow, ProbeRow, RunInfo,
-    RunKey, TrajectoryRow,
+    assemble_rows, find_files, lesions_for, read_parquet, required_rollouts, write_parquet,
+    ChannelAnalysis, ChannelRow, ColumnList, Condition, CurveRow, EvaluationDrawRow,
+    EvaluationRecords, Hand, MetricsRow, ParquetTable, ProbeRow, RunInfo, RunKey, TrajectoryRow,
 };
+// The channel analyses.
+pub use channel::{
+    analyse_channel, channel_markdown, ChannelResults, ChannelRun, CHANNEL_EVAL_DELAYS,
+    LINK_NOISE_MULTIPLES, PROBE_QUANTITIES,
+};
+// Statistics and tables.
+pub use statistic::{wilcoxon_signed_rank, Wilcoxon, WilcoxonMethod};
+pub use table::{CellStats, MatchedSetting, PairedTest, Table, LAMBDA_TABLE_NAME};
+// The binary's commands.
+pub use commands::{load_metrics, merge, sweep_run_ids, write_tables, MergeReport};
+// Errors, one per layer.
+pub use error::{CommandError, EvaluationError, MetricError, SchemaError, TableError};

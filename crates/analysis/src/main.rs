@@ -15,8 +15,7 @@
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-use analysis::commands::{load_metrics, merge, sweep_run_ids, write_tables};
-use analysis::schema::ParquetTable;
+use analysis::{load_metrics, merge, sweep_run_ids, write_tables, ParquetTable};
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
@@ -114,7 +113,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                     dir.join(format!("{}.parquet", t.name)).display()
                 );
             }
-            let lambda = analysis::table::LAMBDA_TABLE_NAME;
+            let lambda = analysis::LAMBDA_TABLE_NAME;
             println!(
                 "\n{lambda}: λ effect per variant\n  wrote {} and {}",
                 dir.join(format!("{lambda}.md")).display(),
@@ -139,12 +138,8 @@ fn run(command: Command) -> anyhow::Result<()> {
             if rows.is_empty() {
                 anyhow::bail!("{} holds no channel rows", dir.display());
             }
-            let text = analysis::channel::report::channel_markdown(
-                &rows,
-                &probes,
-                note.as_deref(),
-                figures.as_deref(),
-            );
+            let text =
+                analysis::channel_markdown(&rows, &probes, note.as_deref(), figures.as_deref());
             let out = out.unwrap_or_else(|| dir.join("channel.md"));
             experiment::atomic_write(&out, text.as_bytes())
                 .with_context(|| format!("writing {}", out.display()))?;

@@ -13,7 +13,7 @@
 //! left one. [`RolloutRecord::push_step`] takes both hands' (B, 2) values in row-major order, as
 //! `tensor.flatten_all()?.to_vec1::<f32>()?` gives them, and picks active and rest per trial.
 
-use crate::error::RecordError;
+use crate::error::MetricError;
 
 use controllers::COMMANDS;
 use plant::Task;
@@ -88,13 +88,13 @@ impl RolloutRecord {
     /// An empty record for B = `layout.left_active.len()` trials, with room for `expected_steps`.
     ///
     /// # Errors
-    /// [`RecordError::Layout`] if the layout's vectors differ in length or B = 0.
+    /// [`MetricError::Layout`] if the layout's vectors differ in length or B = 0.
     pub fn new(
         task: Task,
         layout: TrialLayout,
         expected_steps: usize,
         with_taps: bool,
-    ) -> Result<Self, RecordError> {
+    ) -> Result<Self, MetricError> {
         let trials = layout.left_active.len();
         let lens = [
             ("target_index", layout.target_index.len()),
@@ -103,7 +103,7 @@ impl RolloutRecord {
             ("rest_start_m", layout.rest_start_m.len()),
         ];
         if trials == 0 {
-            return Err(RecordError::Layout {
+            return Err(MetricError::Layout {
                 field: "left_active",
                 expected: 1,
                 actual: 0,
@@ -111,7 +111,7 @@ impl RolloutRecord {
         }
         for (field, len) in lens {
             if len != trials {
-                return Err(RecordError::Layout {
+                return Err(MetricError::Layout {
                     field,
                     expected: trials,
                     actual: len,
@@ -138,18 +138,18 @@ impl RolloutRecord {
     /// Appends one step (the sample s_{t+1} and the command u(t)) of all B trials.
     ///
     /// # Errors
-    /// [`RecordError::StepShape`] if a slice is not B·2 or B·12 long, [`RecordError::Taps`] if
+    /// [`MetricError::StepShape`] if a slice is not B·2 or B·12 long, [`MetricError::Taps`] if
     /// taps are given to a record made without them or missing from one made with them.
     pub fn push_step<F: Copy + Into<f64>>(
         &mut self,
         step: StepInput<'_, F>,
-    ) -> Result<(), RecordError> {
+    ) -> Result<(), MetricError> {
         let b = self.trials;
         let check = |field: &'static str, slice: &[F], width: usize| {
             if slice.len() == b * width {
                 Ok(())
             } else {
-                Err(RecordError::StepShape {
+                Err(MetricError::StepShape {
                     field,
                     trials: b,
                     width,
@@ -169,7 +169,7 @@ impl RolloutRecord {
             }
             (None, None) => {}
             (has, _) => {
-                return Err(RecordError::Taps {
+                return Err(MetricError::Taps {
                     record_has_taps: has.is_some(),
                     step: self.steps,
                 })
@@ -203,11 +203,11 @@ impl RolloutRecord {
     /// Checks that every per-step vector holds `steps · trials` entries and that T ≥ 1.
     ///
     /// # Errors
-    /// [`RecordError::Length`] naming the first inconsistent field, [`RecordError::Empty`] if no
+    /// [`MetricError::Length`] naming the first inconsistent field, [`MetricError::Empty`] if no
     /// step was recorded.
-    pub fn check(&self) -> Result<(), RecordError> {
+    pub fn check(&self) -> Result<(), MetricError> {
         if self.steps == 0 {
-            return Err(RecordError::Empty);
+            return Err(MetricError::Empty);
         }
         let n = self.steps * self.trials;
         let mut lens = vec![
@@ -222,7 +222,7 @@ impl RolloutRecord {
         }
         for (field, len) in lens {
             if len != n {
-                return Err(RecordError::Length {
+                return Err(MetricError::Length {
                     field,
                     expected: n,
                     actual: len,
@@ -237,7 +237,7 @@ impl RolloutRecord {
             ("rest_start_m", self.layout.rest_start_m.len()),
         ] {
             if len != self.trials {
-                return Err(RecordError::Layout {
+                return Err(MetricError::Layout {
                     field,
                     expected: self.trials,
                     actual: len,
@@ -314,7 +314,7 @@ mod tests {
             command: &cmd,
             taps: Some((&cmd, &cmd)),
         });
-        assert!(matches!(bad, Err(RecordError::StepShape { len: 3, .. })));
+        assert!(matches!(bad, Err(MetricError::StepShape { len: 3, .. })));
         let no_taps = rec.push_step(StepInput {
             left_hand_m: &two,
             right_hand_m: &two,
@@ -323,7 +323,7 @@ mod tests {
             command: &cmd,
             taps: None,
         });
-        assert!(matches!(no_taps, Err(RecordError::Taps { .. })));
-        assert!(matches!(rec.check(), Err(RecordError::Empty)));
+        assert!(matches!(no_taps, Err(MetricError::Taps { .. })));
+        assert!(matches!(rec.check(), Err(MetricError::Empty)));
     }
 }

@@ -5,10 +5,10 @@
 //! and checked against SciPy 1.17's `scipy.stats.wilcoxon` p-values in
 //! `tests/data/wilcoxon_scipy.json` by the test `wilcoxon` (tests/wilcoxon.rs).
 
-use crate::error::StatError;
+use crate::error::TableError;
 
 /// Largest number of pairs for which the exact null distribution is used (docs/protocol.md §6).
-pub const WILCOXON_EXACT_MAX_N: usize = 50;
+pub(crate) const WILCOXON_EXACT_MAX_N: usize = 50;
 
 /// How a Wilcoxon p-value was computed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -44,10 +44,10 @@ pub struct Wilcoxon {
 /// If every difference is zero, p = 1.
 ///
 /// # Errors
-/// [`StatError::Unpaired`] if the lengths differ, [`StatError::NonFinite`] on NaN or ±∞.
-pub fn wilcoxon_signed_rank(x: &[f64], y: &[f64]) -> Result<Wilcoxon, StatError> {
+/// [`TableError::Unpaired`] if the lengths differ, [`TableError::NonFinite`] on NaN or ±∞.
+pub fn wilcoxon_signed_rank(x: &[f64], y: &[f64]) -> Result<Wilcoxon, TableError> {
     if x.len() != y.len() {
-        return Err(StatError::Unpaired {
+        return Err(TableError::Unpaired {
             op: "wilcoxon_signed_rank",
             x: x.len(),
             y: y.len(),
@@ -57,7 +57,7 @@ pub fn wilcoxon_signed_rank(x: &[f64], y: &[f64]) -> Result<Wilcoxon, StatError>
     for (i, (a, b)) in x.iter().zip(y).enumerate() {
         let v = a - b;
         if !v.is_finite() {
-            return Err(StatError::NonFinite {
+            return Err(TableError::NonFinite {
                 op: "wilcoxon_signed_rank",
                 index: i,
             });
@@ -210,17 +210,17 @@ fn erfc(x: f64) -> f64 {
 }
 
 /// Bonferroni correction: min(1, p · m) for `m` comparisons.
-pub fn bonferroni(p: f64, m: usize) -> f64 {
+pub(crate) fn bonferroni(p: f64, m: usize) -> f64 {
     (p * m as f64).min(1.0)
 }
 
 /// Arithmetic mean, `None` for an empty slice.
-pub fn mean(values: &[f64]) -> Option<f64> {
+pub(crate) fn mean(values: &[f64]) -> Option<f64> {
     (!values.is_empty()).then(|| values.iter().sum::<f64>() / values.len() as f64)
 }
 
 /// Sample standard deviation (divides by n − 1), `None` for fewer than two values.
-pub fn sample_sd(values: &[f64]) -> Option<f64> {
+pub(crate) fn sample_sd(values: &[f64]) -> Option<f64> {
     if values.len() < 2 {
         return None;
     }
@@ -300,7 +300,7 @@ mod tests {
     fn errors_name_the_problem() {
         assert_eq!(
             wilcoxon_signed_rank(&[1.0], &[1.0, 2.0]),
-            Err(StatError::Unpaired {
+            Err(TableError::Unpaired {
                 op: "wilcoxon_signed_rank",
                 x: 1,
                 y: 2
@@ -308,7 +308,7 @@ mod tests {
         );
         assert!(matches!(
             wilcoxon_signed_rank(&[f64::NAN], &[1.0]),
-            Err(StatError::NonFinite { index: 0, .. })
+            Err(TableError::NonFinite { index: 0, .. })
         ));
     }
 

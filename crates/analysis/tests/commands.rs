@@ -2,10 +2,9 @@
 
 use std::path::{Path, PathBuf};
 
-use analysis::commands::{load_metrics, merge, write_tables};
 use analysis::{
-    read_parquet, write_parquet, CommandError, Condition, CurveRow, EvaluationDrawRow, MetricsRow,
-    RunKey,
+    load_metrics, merge, read_parquet, write_parquet, write_tables, CommandError, Condition,
+    CurveRow, EvaluationDrawRow, MetricsRow, RunKey,
 };
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;

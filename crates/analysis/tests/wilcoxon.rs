@@ -7,7 +7,7 @@
 
 use std::path::PathBuf;
 
-use analysis::statistic::wilcoxon_signed_rank;
+use analysis::wilcoxon_signed_rank;
 
 /// Relative tolerance on every p-value and statistic (issue 4's proof).
 const REL_TOL: f64 = 1e-6;

@@ -10,7 +10,7 @@
 //! does not depend on the weights' values):
 //! - `closed loop`: [`closed_loop::run`] on the 256-trial reach evaluation set
 //!   (100 steps), `record_details = false`;
-//! - `evaluate_run`: the whole evaluation of a run ([`analysis::evaluate::evaluate_run`]: every
+//! - `evaluate_run`: the whole evaluation of a run ([`analysis::evaluate_run`]: every
 //!   condition × lesion rollout of docs/protocol.md §5 with details, records and trajectory rows),
 //!   as trials per second summed over its rollouts.
 //!
@@ -23,9 +23,7 @@ mod common;
 
 use std::time::Instant;
 
-use analysis::evaluate::{evaluate_run, HOLD_TRIALS, REACH_REPETITIONS};
-use analysis::schema::{required_rollouts, REACH_RADIUS_M};
-use analysis::RunKey;
+use analysis::{evaluate_run, required_rollouts, RunKey, HOLD_TRIALS, REACH_REPETITIONS};
 use anyhow::Result;
 use candle_core::{DType, Device};
 use clap::Parser;
@@ -34,6 +32,7 @@ use common::{bench_config, median, peak_rss_mib};
 use controllers::ModelSpec;
 use controllers::{build, Controller, SENSORY_INPUTS};
 use experiment::{evaluation_generators, generator, RngStream, RunConfig};
+use plant::params::REACH_RADIUS_M;
 use plant::task;
 use plant::Task;
 

@@ -5,14 +5,15 @@
 //! `DIR/runs/RUN_ID/channel_probe.parquet` (atomically; a run whose two files exist and belong to it
 //! is skipped, so a stopped command resumes), then all runs' rows are merged into
 //! `DIR/channel.parquet` and `DIR/channel_probe.parquet` and the report `DIR/channel.md` is
-//! rendered from them ([`analysis::channel::report`]). Runs of the other models are skipped and
+//! rendered from them ([`analysis::channel_markdown`]). Runs of the other models are skipped and
 //! counted.
 
 use std::path::{Path, PathBuf};
 
-use analysis::channel::{analyse_run, report, ChannelResults, ChannelRun};
-use analysis::schema::{read_parquet, write_parquet, ParquetTable};
-use analysis::{ChannelRow, ProbeRow, RunInfo, RunKey};
+use analysis::{
+    analyse_channel, channel_markdown, read_parquet, write_parquet, ChannelResults, ChannelRow,
+    ChannelRun, ParquetTable, ProbeRow, RunInfo, RunKey,
+};
 use controllers::ModelSpec;
 
 use crate::error::TrainError;
@@ -65,7 +66,7 @@ fn run_rows(dir: &Path, cache: &Path) -> Result<Option<(ChannelResults, bool)>, 
         run.controller_as(ModelSpec::BilateralCc { delay_steps })
             .map_err(|e| e.to_string())
     };
-    let analysed = analyse_run(
+    let analysed = analyse_channel(
         controller.as_ref(),
         &mut at_delay,
         &ChannelRun {
@@ -156,7 +157,7 @@ pub fn write_report(out: &Path, results: &ChannelResults) -> Result<PathBuf, Tra
     write_parquet(&out.join(ChannelRow::FILE_NAME), &results.rows)?;
     write_parquet(&out.join(ProbeRow::FILE_NAME), &results.probes)?;
     let md = out.join("channel.md");
-    let text = report::channel_markdown(&results.rows, &results.probes, None, None);
+    let text = channel_markdown(&results.rows, &results.probes, None, None);
     experiment::atomic_write(&md, text.as_bytes()).map_err(|source| TrainError::Io {
         path: md.clone(),
         source,

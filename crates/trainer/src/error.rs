@@ -19,17 +19,11 @@ pub enum TrainError {
     Rollout(#[from] closed_loop::RolloutError),
     /// Evaluation failed.
     #[error(transparent)]
-    Evaluation(#[from] analysis::evaluate::EvaluationError),
+    Evaluation(#[from] analysis::EvaluationError),
     /// A result file could not be written or read.
     #[error(transparent)]
     Schema(#[from] analysis::SchemaError),
-    /// The run's metrics rows could not be assembled.
-    #[error(transparent)]
-    Assembly(#[from] analysis::AssemblyError),
-    /// A validation record was malformed.
-    #[error(transparent)]
-    Record(#[from] analysis::RecordError),
-    /// A validation metric failed.
+    /// A validation record or metric, or the run's metrics rows, could not be made.
     #[error(transparent)]
     Metric(#[from] analysis::MetricError),
     /// A checkpoint could not be read or written.
@@ -88,9 +82,6 @@ pub enum TrainError {
     /// `trainer channel` found finished runs but none with the channel.
     #[error("no finished bilateral_cc run under {}: the channel analyses need runs with the channel", root.display())]
     NoChannelRuns { root: PathBuf },
-    /// A channel analysis failed.
-    #[error(transparent)]
-    Channel(#[from] analysis::channel::ChannelError),
     /// An I/O failure, with the path.
     #[error("{path}")]
     Io {

@@ -116,7 +116,7 @@ impl FinishedRun {
 /// A directory that cannot be listed; an unreadable status file.
 pub fn finished_run_dirs(root: &Path) -> Result<Vec<PathBuf>, TrainError> {
     let mut out = Vec::new();
-    for status in analysis::schema::find_files(root, "status")? {
+    for status in analysis::find_files(root, "status")? {
         let dir = status.parent().expect("a file has a parent").to_path_buf();
         let paths = run_paths(&dir)?;
         let finished = paths

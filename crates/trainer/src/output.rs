@@ -1,7 +1,6 @@
 //! A run's result files, written through `analysis`'s schemas (all atomic).
 
-use analysis::evaluate::Evaluation;
-use analysis::schema::{assemble_rows, write_parquet, CurveRow, RunInfo, RunKey};
+use analysis::{assemble_rows, write_parquet, CurveRow, Evaluation, RunInfo, RunKey};
 use experiment::{RunConfig, RunPaths, RunStatus};
 
 use crate::checkpoint::{Checkpoint, CurvePoint};

@@ -3,7 +3,7 @@
 //!
 //! A run's `metrics.parquet` is one draw of the evaluation's trials and noise (draw 0, the
 //! protocol's, whose numbers stay the headline). Draws 1..=E are the same evaluation
-//! ([`analysis::evaluate::evaluate_run`], [`analysis::assemble_rows`]) under other trials and noise,
+//! ([`analysis::evaluate_run`], [`analysis::assemble_rows`]) under other trials and noise,
 //! from streams that depend on (seed, draw) only (`experiment::evaluation_streams`): the runs of
 //! one seed (every model, λ, k, δ) meet the same trials in each draw, as they do in draw 0.
 //!
@@ -18,9 +18,10 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use analysis::evaluate::evaluate_run;
-use analysis::schema::{lesions_for, read_parquet, write_parquet, ParquetTable};
-use analysis::{assemble_rows, Condition, EvaluationDrawRow, MetricsRow, RunInfo, RunKey};
+use analysis::{
+    assemble_rows, evaluate_run, lesions_for, read_parquet, write_parquet, Condition,
+    EvaluationDrawRow, MetricsRow, ParquetTable, RunInfo, RunKey,
+};
 use closed_loop::EvaluationSettings;
 use controllers::Controller;
 

@@ -17,8 +17,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-use analysis::evaluate::evaluate_run;
-use analysis::RunKey;
+use analysis::{evaluate_run, RunKey};
 use candle_core::{DType, Device};
 use experiment::{atomic_write, RunConfig, RunPaths, RunStatus};
 use indicatif::{ProgressBar, ProgressStyle};

@@ -6,13 +6,14 @@
 
 use std::time::Instant;
 
-use analysis::evaluate::record_of;
-use analysis::metric::success;
-use analysis::schema::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
+use analysis::{
+    hold_success_rate_per_side, reach_success_rate_per_side, rollout_record, success_rate,
+};
 use candle_core::{DType, Device, Tensor};
 use closed_loop::Trajectory;
 use controllers::{build_with_channel_width, Controller, Implementation, SENSORY_INPUTS};
 use experiment::{generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus};
+use plant::params::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use plant::Task;
 use plant::{task, TrialBatch};
 use rand_chacha::ChaCha8Rng;
@@ -377,11 +378,11 @@ impl Trainer {
         let val_reach_loss = scalar(&reach_loss.total)?;
         let val_hold_loss = scalar(&hold_loss.total)?;
         let energy = 0.5 * (scalar(&reach_loss.energy)? + scalar(&hold_loss.energy)?);
-        let reach_record = record_of(Task::Reach, &sets.reach, &reach)?;
-        let hold_record = record_of(Task::Hold, &sets.hold, &hold)?;
-        let success_rate = success::success_rate(
-            success::reach_success_rate_per_side(&reach_record)?,
-            success::hold_success_rate_per_side(&hold_record)?,
+        let reach_record = rollout_record(Task::Reach, &sets.reach, &reach)?;
+        let hold_record = rollout_record(Task::Hold, &sets.hold, &hold)?;
+        let success_rate = success_rate(
+            reach_success_rate_per_side(&reach_record)?,
+            hold_success_rate_per_side(&hold_record)?,
         )
         .expect("validation sets have trials on both sides");
         let val_loss = val_reach_loss + val_hold_loss;

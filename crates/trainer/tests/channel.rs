@@ -13,10 +13,10 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::process::Output;
 
-use analysis::channel::{EVAL_DELAYS, LINK_NOISE_MULTIPLES, QUANTITIES};
-use analysis::schema::read_parquet;
-use analysis::schema::ChannelAnalysis;
-use analysis::{ChannelRow, MetricsRow, ProbeRow};
+use analysis::{
+    read_parquet, ChannelAnalysis, ChannelRow, MetricsRow, ProbeRow, CHANNEL_EVAL_DELAYS,
+    LINK_NOISE_MULTIPLES, PROBE_QUANTITIES,
+};
 use candle_core::{Device, Tensor};
 use controllers::Lesion;
 
@@ -53,9 +53,9 @@ fn channel_analyses_of_a_tiny_run() {
     // 4 lesions × 5 conditions + 4 delays + 3 noise levels; 2 directions × 4 quantities.
     assert_eq!(
         rows.len(),
-        4 * 5 + EVAL_DELAYS.len() + LINK_NOISE_MULTIPLES.len()
+        4 * 5 + CHANNEL_EVAL_DELAYS.len() + LINK_NOISE_MULTIPLES.len()
     );
-    assert_eq!(probes.len(), 2 * QUANTITIES.len());
+    assert_eq!(probes.len(), 2 * PROBE_QUANTITIES.len());
     assert!(rows.iter().all(|r| r.parameters_verified));
 
     // The intact rows are the run's own metrics.
@@ -213,7 +213,7 @@ fn a_narrow_channel_trains_and_is_analysed() {
     let output = channel(&runs, &out);
     assert!(output.status.success(), "{}", text(&output.stderr));
     let probes: Vec<ProbeRow> = read_parquet(&out.join("channel_probe.parquet")).unwrap();
-    assert_eq!(probes.len(), 2 * QUANTITIES.len());
+    assert_eq!(probes.len(), 2 * PROBE_QUANTITIES.len());
     assert!(probes.iter().all(|p| p.r2.is_some()));
     // The dry run counts the narrow model's parameters.
     let config = configs().join("bilateral_cc.toml");

@@ -15,8 +15,7 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::sync::Once;
 
-use analysis::schema::read_parquet;
-use analysis::{EvaluationDrawRow, MetricsRow};
+use analysis::{read_parquet, EvaluationDrawRow, MetricsRow};
 use trainer::finished::FinishedRun;
 use trainer::redraw::draw_rows;
 

@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use analysis::schema::{read_parquet, CurveRow};
+use analysis::{read_parquet, CurveRow};
 use trainer::lock::RunLock;
 
 mod common;

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use analysis::schema::{read_parquet, CurveRow};
+use analysis::{read_parquet, CurveRow};
 
 mod common;
 use common::{configs, run_dir, trainer, TINY, TRAINER};

@@ -22,7 +22,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use analysis::schema::{read_parquet, CurveRow, MetricsRow};
+use analysis::{read_parquet, CurveRow, MetricsRow};
 use experiment::{RunPaths, RunStatus};
 
 mod common;

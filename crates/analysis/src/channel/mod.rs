@@ -5,32 +5,35 @@
 //! - **Lesions**: the channel cut in both directions and in each one ([`Lesion::CHANNEL`]), every
 //!   condition, beside the intact model (`none`), as [`ChannelRow`]s of analysis `lesion`.
 //! - **Delay mismatch**: the same parameters with the channel's lag set to max(δ', 1) for each
-//!   δ' of [`EVAL_DELAYS`], `id` condition (analysis `delay`).
+//!   δ' of [`CHANNEL_EVAL_DELAYS`], `id` condition (analysis `delay`).
 //! - **Noisy link**: Gaussian noise on each message element with std a multiple
 //!   ([`LINK_NOISE_MULTIPLES`]) of that element's RMS over the intact `id` rollouts (steps t ≥ ℓ,
 //!   reach and hold pooled), `id` condition (analysis `link_noise`); the noise has its own
 //!   generators (`RngStream::LinkNoiseReach`, `LinkNoiseHold`), the same for every multiple.
-//! - **Probe**: ridge regressions on the messages each hemisphere reads ([`probe`], [`QUANTITIES`]).
+//! - **Probe**: ridge regressions on the messages each hemisphere reads ([`probe`], [`PROBE_QUANTITIES`]).
 //!
 //! - `probe.rs`: the ridge probe and its held-out R².
 //! - `report.rs`: the Markdown report from the Parquet rows.
 
-pub mod probe;
-pub mod report;
+mod probe;
+mod report;
+
+pub use report::channel_markdown;
 
 use candle_core::{DType, Tensor};
 use closed_loop::{EvaluationSettings, LinkNoise, Trajectory};
-use controllers::{Controller, Lesion, ModelSpec};
+use controllers::{Controller, Lesion};
 use experiment::{generator, RngStream};
 use plant::{Task, TrialBatch};
 
-use crate::evaluate::{evaluation_trials, record_of, EvaluationError};
+use crate::error::EvaluationError;
+use crate::evaluate::{evaluation_trials, rollout_record};
 use crate::record::RolloutRecord;
 use crate::schema::{ChannelAnalysis, ChannelRow, Condition, MetricsRow, ProbeRow, RunInfo};
 use probe::ProbeData;
 
 /// The delays δ' (steps of 10 ms) the channel's lag is set to at inference (lag max(δ', 1)).
-pub const EVAL_DELAYS: [usize; 4] = [0, 5, 10, 20];
+pub const CHANNEL_EVAL_DELAYS: [usize; 4] = [0, 5, 10, 20];
 
 /// Link-noise std as multiples of each message element's RMS.
 pub const LINK_NOISE_MULTIPLES: [f64; 3] = [0.1, 0.3, 1.0];
@@ -43,45 +46,12 @@ pub const LINK_NOISE_MULTIPLES: [f64; 3] = [0.1, 0.3, 1.0];
 ///   the step it sent the message, t − ℓ, reach and hold trials;
 /// - `active_hand_velocity_m_s` (2): the active hand's velocity in s_t, the state the plant is in
 ///   when the message is read, reach and hold trials.
-pub const QUANTITIES: [(&str, usize); 4] = [
+pub const PROBE_QUANTITIES: [(&str, usize); 4] = [
     ("active_target_offset_m", 2),
     ("left_active", 1),
     ("sender_contribution", 12),
     ("active_hand_velocity_m_s", 2),
 ];
-
-/// Why a channel analysis failed.
-#[derive(Debug, thiserror::Error)]
-pub enum ChannelError {
-    /// The run's model has no channel.
-    #[error("the channel analyses need a bilateral_cc run; {run_id} is {model}")]
-    NoChannel {
-        /// The run.
-        run_id: String,
-        /// Its model.
-        model: ModelSpec,
-    },
-    /// An evaluation rollout failed.
-    #[error(transparent)]
-    Evaluation(#[from] EvaluationError),
-    /// A rollout failed.
-    #[error(transparent)]
-    Rollout(#[from] closed_loop::RolloutError),
-    /// A metric rejected a rollout.
-    #[error(transparent)]
-    Metric(#[from] crate::error::MetricError),
-    /// A tensor operation failed.
-    #[error(transparent)]
-    Candle(#[from] candle_core::Error),
-    /// The model at another delay could not be built.
-    #[error("building the model at delay {delay_steps}: {message}")]
-    Model {
-        /// δ'.
-        delay_steps: usize,
-        /// Why.
-        message: String,
-    },
-}
 
 /// The run a channel analysis is of.
 #[derive(Debug, Clone)]
@@ -118,7 +88,7 @@ fn rollout(
     lesion: Lesion,
     settings: &EvaluationSettings,
     link: Option<&mut LinkNoise>,
-) -> Result<Rollout, ChannelError> {
+) -> Result<Rollout, EvaluationError> {
     let (trials, mut rng) = evaluation_trials(
         task,
         condition,
@@ -137,8 +107,8 @@ fn rollout(
 }
 
 impl Rollout {
-    fn record(&self) -> Result<RolloutRecord, ChannelError> {
-        Ok(record_of(self.trials.kind, &self.trials, &self.trajectory)?)
+    fn record(&self) -> Result<RolloutRecord, EvaluationError> {
+        rollout_record(self.trials.kind, &self.trials, &self.trajectory)
     }
 }
 
@@ -147,15 +117,15 @@ impl Rollout {
 /// max(δ', 1).
 ///
 /// # Errors
-/// [`ChannelError::NoChannel`] for a model without the channel; rollout, metric and model errors.
-pub fn analyse_run(
+/// [`EvaluationError::NoChannel`] for a model without the channel; rollout, metric and model errors.
+pub fn analyse_channel(
     controller: &dyn Controller,
     at_delay: &mut dyn FnMut(usize) -> Result<Box<dyn Controller>, String>,
     run: &ChannelRun,
-) -> Result<ChannelResults, ChannelError> {
+) -> Result<ChannelResults, EvaluationError> {
     let key = &run.run.key;
     let Some(own_delay) = key.model.delay_steps() else {
-        return Err(ChannelError::NoChannel {
+        return Err(EvaluationError::NoChannel {
             run_id: key.run_id.clone(),
             model: key.model,
         });
@@ -222,8 +192,8 @@ pub fn analyse_run(
     let (reach_id, hold_id) = intact.expect("the intact model is analysed first");
 
     // Delay mismatch: the same parameters at each δ'.
-    for delay in EVAL_DELAYS {
-        let model = at_delay(delay).map_err(|message| ChannelError::Model {
+    for delay in CHANNEL_EVAL_DELAYS {
+        let model = at_delay(delay).map_err(|message| EvaluationError::Model {
             delay_steps: delay,
             message,
         })?;
@@ -270,7 +240,7 @@ pub fn analyse_run(
 
     // The probe.
     for (direction, data) in probe_data(&reach_id, &hold_id, lag)? {
-        for ((quantity, dims), d) in QUANTITIES.iter().zip(data) {
+        for ((quantity, dims), d) in PROBE_QUANTITIES.iter().zip(data) {
             let score = d.fit_and_score();
             out.probes.push(ProbeRow {
                 key: key.clone(),
@@ -293,7 +263,7 @@ fn id_metrics(
     run: &ChannelRun,
     lesion: Lesion,
     links: Option<(LinkNoise, LinkNoise)>,
-) -> Result<MetricsRow, ChannelError> {
+) -> Result<MetricsRow, EvaluationError> {
     let (mut reach_link, mut hold_link) = match links {
         Some((r, h)) => (Some(r), Some(h)),
         None => (None, None),
@@ -331,7 +301,7 @@ fn host(t: &Tensor) -> candle_core::Result<Vec<f64>> {
     t.to_dtype(DType::F64)?.flatten_all()?.to_vec1::<f64>()
 }
 
-fn messages(r: &Rollout) -> Result<(Vec<f64>, Vec<f64>, usize), ChannelError> {
+fn messages(r: &Rollout) -> Result<(Vec<f64>, Vec<f64>, usize), EvaluationError> {
     let (l, r_) = r
         .trajectory
         .details
@@ -343,7 +313,7 @@ fn messages(r: &Rollout) -> Result<(Vec<f64>, Vec<f64>, usize), ChannelError> {
 }
 
 /// Per-element RMS of c_L and of c_R over the rollouts' steps t ≥ `lag` and trials.
-fn message_rms(rollouts: &[&Rollout], lag: usize) -> Result<(Vec<f64>, Vec<f64>), ChannelError> {
+fn message_rms(rollouts: &[&Rollout], lag: usize) -> Result<(Vec<f64>, Vec<f64>), EvaluationError> {
     let mut sums: Option<(Vec<f64>, Vec<f64>)> = None;
     let mut count = 0usize;
     for r in rollouts {
@@ -370,19 +340,19 @@ fn message_rms(rollouts: &[&Rollout], lag: usize) -> Result<(Vec<f64>, Vec<f64>)
     Ok((rms(sl), rms(sr)))
 }
 
-/// The probe's samples for each direction, one [`ProbeData`] per [`QUANTITIES`] entry.
+/// The probe's samples for each direction, one [`ProbeData`] per [`PROBE_QUANTITIES`] entry.
 fn probe_data(
     reach: &Rollout,
     hold: &Rollout,
     lag: usize,
-) -> Result<Vec<(&'static str, Vec<ProbeData>)>, ChannelError> {
+) -> Result<Vec<(&'static str, Vec<ProbeData>)>, EvaluationError> {
     let mut out = Vec::new();
     for (direction, to_left) in [("to_left", true), ("to_right", false)] {
         let mut data: Vec<ProbeData> = Vec::new();
         for (r, trial_offset) in [(reach, 0usize), (hold, reach.trials.batch)] {
             let (ml, mr, w) = messages(r)?;
             if data.is_empty() {
-                data = QUANTITIES
+                data = PROBE_QUANTITIES
                     .iter()
                     .map(|(_, d)| ProbeData::new(w, *d))
                     .collect();

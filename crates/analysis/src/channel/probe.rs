@@ -13,12 +13,12 @@
 use nalgebra::{DMatrix, DVector};
 
 /// α / (tr(XᵀX) / p): the ridge penalty relative to the features' mean variance × n.
-pub const RIDGE_SCALE: f64 = 1e-3;
+pub(crate) const RIDGE_SCALE: f64 = 1e-3;
 
 /// Samples of one probe: features (one row of p values per sample) and targets (d per sample),
 /// each with its trial index (for the held-out split).
 #[derive(Debug, Clone, Default)]
-pub struct ProbeData {
+pub(crate) struct ProbeData {
     /// Feature width p.
     pub features: usize,
     /// Target width d.
@@ -30,7 +30,7 @@ pub struct ProbeData {
 
 /// A fitted probe's held-out score.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ProbeScore {
+pub(crate) struct ProbeScore {
     /// Fitting samples.
     pub train_samples: usize,
     /// Held-out samples.
@@ -65,11 +65,6 @@ impl ProbeData {
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.trial.len()
-    }
-
-    /// Whether there are no samples.
-    pub fn is_empty(&self) -> bool {
-        self.trial.is_empty()
     }
 
     /// Whether sample `i` is held out.

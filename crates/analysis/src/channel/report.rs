@@ -6,7 +6,7 @@ use std::fmt::Write as _;
 
 use controllers::Lesion;
 
-use super::{EVAL_DELAYS, LINK_NOISE_MULTIPLES, QUANTITIES};
+use super::{CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES, PROBE_QUANTITIES};
 use crate::schema::{ChannelAnalysis, ChannelRow, Condition, ProbeRow};
 use crate::statistic::{mean, sample_sd, wilcoxon_signed_rank};
 use crate::table::format_number;
@@ -77,7 +77,7 @@ linearly, and R² ≈ 1 for `sender_contribution` (itself linear in h(t − ℓ)
 pipeline rather than a finding; a narrower channel (`channel_width` < 64) makes it one.\n";
 
 /// The figures the report links, `(file stem, caption)`, drawn by `scripts/channel_figures.py`.
-pub const FIGURES: [(&str, &str); 4] = [
+pub(crate) const FIGURES: [(&str, &str); 4] = [
     (
         "channel_cut",
         "SR intact and with the channel cut, per trained δ",
@@ -199,17 +199,17 @@ pub fn channel_markdown(
         "Rows: the δ the run was trained at; columns: the δ' its channel's lag is set to (lag max(δ', 1)).\n"
     );
     let _ = write!(s, "| trained δ |");
-    for d in EVAL_DELAYS {
+    for d in CHANNEL_EVAL_DELAYS {
         let _ = write!(s, " δ' = {d} |");
     }
     let _ = write!(s, "\n|---:|");
-    for _ in EVAL_DELAYS {
+    for _ in CHANNEL_EVAL_DELAYS {
         s.push_str("---:|");
     }
     s.push('\n');
     for (d, ids) in &runs {
         let _ = write!(s, "| {d} |");
-        for e in EVAL_DELAYS {
+        for e in CHANNEL_EVAL_DELAYS {
             let by = sr_by_run(rows, ChannelAnalysis::Delay, &e.to_string());
             let v: Vec<f64> = ids.iter().filter_map(|id| by.get(id).copied()).collect();
             let _ = write!(s, " {} |", cell(&v));
@@ -279,7 +279,7 @@ pub fn channel_markdown(
     let _ = writeln!(s, "| trained δ | quantity | to_left | to_right |");
     let _ = writeln!(s, "|---:|:---|---:|---:|");
     for (d, ids) in &runs {
-        for (quantity, _) in QUANTITIES {
+        for (quantity, _) in PROBE_QUANTITIES {
             let r2 = |direction: &str| -> Vec<f64> {
                 probes
                     .iter()

@@ -8,7 +8,7 @@ use plant::params::MUSCLES;
 
 /// Antagonist pairs within one arm's 6 muscles (SF, SE, EF, EE, BF, BE): (SF, SE), (EF, EE),
 /// (BF, BE) [choice, docs/protocol.md §5].
-pub const ANTAGONIST_PAIRS: [(usize, usize); 3] = [(0, 1), (2, 3), (4, 5)];
+pub(crate) const ANTAGONIST_PAIRS: [(usize, usize); 3] = [(0, 1), (2, 3), (4, 5)];
 
 /// Energetic cost of one rollout (dimensionless, excitation²): (1/BT) Σ_b Σ_t Σ_{i=1..12} u_i²,
 /// the sum over the 12 muscles, mean over steps and trials [paper, docs/protocol.md §5]. A metrics
@@ -16,7 +16,7 @@ pub const ANTAGONIST_PAIRS: [(usize, usize); 3] = [(0, 1), (2, 3), (4, 5)];
 ///
 /// # Errors
 /// Record shape errors.
-pub fn energy_sum_u2(rec: &RolloutRecord) -> Result<f64, MetricError> {
+pub(crate) fn energy_sum_u2(rec: &RolloutRecord) -> Result<f64, MetricError> {
     rec.check()?;
     let total: f64 = rec
         .command
@@ -28,7 +28,7 @@ pub fn energy_sum_u2(rec: &RolloutRecord) -> Result<f64, MetricError> {
 
 /// Co-contraction of one command row: 2 min(a1, a2) / (a1 + a2 + 1e−8) for the 3 antagonist pairs
 /// of each of the 2 arms, mean over the 6 pairs (0..1, dimensionless).
-pub fn cci_of_command(u: &[f64; COMMANDS]) -> f64 {
+pub(crate) fn cci_of_command(u: &[f64; COMMANDS]) -> f64 {
     let mut sum = 0.0;
     for arm in 0..2 {
         let o = arm * MUSCLES;
@@ -47,7 +47,7 @@ pub fn cci_of_command(u: &[f64; COMMANDS]) -> f64 {
 ///
 /// # Errors
 /// Record shape errors.
-pub fn cci(records: &[&RolloutRecord]) -> Result<Option<f64>, MetricError> {
+pub(crate) fn cci(records: &[&RolloutRecord]) -> Result<Option<f64>, MetricError> {
     for rec in records {
         rec.check()?;
     }

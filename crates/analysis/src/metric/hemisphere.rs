@@ -9,9 +9,9 @@ use plant::params::MUSCLES;
 use plant::Task;
 
 /// Reach-error scale of e_arm (m): e_final is divided by it [choice, docs/protocol.md §5].
-pub const E_ARM_REACH_SCALE_M: f64 = 0.02;
+pub(crate) const E_ARM_REACH_SCALE_M: f64 = 0.02;
 /// Hold-error scale of e_arm (m): e_hold is divided by it [choice, docs/protocol.md §5].
-pub const E_ARM_HOLD_SCALE_M: f64 = 0.005;
+pub(crate) const E_ARM_HOLD_SCALE_M: f64 = 0.005;
 
 /// (C − I) / (C + I + 1e−8) of pooled mean contributions.
 fn lateral_ratio(contra: f64, ipsi: f64) -> f64 {
@@ -26,7 +26,9 @@ fn lateral_ratio(contra: f64, ipsi: f64) -> f64 {
 ///
 /// # Errors
 /// [`MetricError::MissingTaps`] if a record has no taps; record shape errors.
-pub fn contralaterality_index(records: &[&RolloutRecord]) -> Result<Option<f64>, MetricError> {
+pub(crate) fn contralaterality_index(
+    records: &[&RolloutRecord],
+) -> Result<Option<f64>, MetricError> {
     // Sums of |v| per (hemisphere, arm): [L on left arm, L on right arm, R on left, R on right].
     let mut sums = [0.0f64; 4];
     let mut rows = 0usize;
@@ -67,7 +69,10 @@ pub fn contralaterality_index(records: &[&RolloutRecord]) -> Result<Option<f64>,
 ///
 /// # Errors
 /// [`MetricError::WrongTask`] unless `reach` is a reach and `hold` a hold rollout; shape errors.
-pub fn arm_error(reach: &RolloutRecord, hold: &RolloutRecord) -> Result<PerSide, MetricError> {
+pub(crate) fn arm_error(
+    reach: &RolloutRecord,
+    hold: &RolloutRecord,
+) -> Result<PerSide, MetricError> {
     expect_task(reach, Task::Reach, "arm_error")?;
     expect_task(hold, Task::Hold, "arm_error")?;
     let last = reach.steps - 1;
@@ -99,7 +104,7 @@ pub fn arm_error(reach: &RolloutRecord, hold: &RolloutRecord) -> Result<PerSide,
 /// Δ^L_contra = e_R(left) − e_R(none), Δ^L_ipsi = e_L(left) − e_L(none),
 /// DDI_L = (Δ_contra − Δ_ipsi)/(|Δ_contra| + |Δ_ipsi| + 1e−8); DDI_R mirrored (lesion `right`,
 /// contra = the left arm); DDI = (DDI_L + DDI_R)/2. `None` if any e_arm is undefined.
-pub fn dissociation_index(
+pub(crate) fn dissociation_index(
     none: PerSide,
     lesion_left: PerSide,
     lesion_right: PerSide,

@@ -1,7 +1,7 @@
 //! Kinematic metrics of the active and the resting hand (docs/protocol.md §5), averaged over
 //! trials.
 
-use super::{distance, expect_task, mean, planar_variance, trial_series, MOVEMENT_VARIANCE_SCALE};
+use super::{distance, expect_task, mean, planar_variance, trial_series};
 use crate::error::MetricError;
 use crate::record::RolloutRecord;
 use plant::Task;
@@ -10,7 +10,7 @@ use plant::Task;
 ///
 /// # Errors
 /// [`MetricError::WrongTask`] unless `rec` is a reach rollout; record shape errors.
-pub fn endpoint_error_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
+pub(crate) fn endpoint_error_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
     expect_task(rec, Task::Reach, "endpoint_error_m")?;
     let last = rec.steps - 1;
     Ok(mean((0..rec.trials).map(|b| {
@@ -23,7 +23,7 @@ pub fn endpoint_error_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError>
 
 /// Perpendicular distance (m) from `p` to the infinite line through `a` and `b` (`a ≠ b`):
 /// |(b − a) × (p − a)| / ‖b − a‖.
-pub fn distance_to_line_m(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+pub(crate) fn distance_to_line_m(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
     let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
     (dx * (p[1] - a[1]) - dy * (p[0] - a[0])).abs() / dx.hypot(dy)
 }
@@ -35,7 +35,7 @@ pub fn distance_to_line_m(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
 /// # Errors
 /// [`MetricError::DegenerateLine`] if a trial's target is at its start;
 /// [`MetricError::WrongTask`] unless `rec` is a reach rollout; record shape errors.
-pub fn trajectory_error_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
+pub(crate) fn trajectory_error_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
     expect_task(rec, Task::Reach, "trajectory_error_m")?;
     let mut per_trial = Vec::with_capacity(rec.trials);
     for b in 0..rec.trials {
@@ -61,7 +61,7 @@ pub fn trajectory_error_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricErro
 ///
 /// # Errors
 /// [`MetricError::WrongTask`] unless `rec` is a reach rollout; record shape errors.
-pub fn movement_variance_m2_s2(
+pub(crate) fn movement_variance_m2_s2(
     rec: &RolloutRecord,
     scale: f64,
 ) -> Result<Option<f64>, MetricError> {
@@ -71,20 +71,12 @@ pub fn movement_variance_m2_s2(
     })))
 }
 
-/// [`movement_variance_m2_s2`] with the protocol's default scale [`MOVEMENT_VARIANCE_SCALE`].
-///
-/// # Errors
-/// As [`movement_variance_m2_s2`].
-pub fn movement_variance_default_m2_s2(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
-    movement_variance_m2_s2(rec, MOVEMENT_VARIANCE_SCALE)
-}
-
 /// Hold variance (m²): Var_t(x) + Var_t(y) of the active hand over the samples s_1 … s_T of a
 /// hold trial, mean over trials.
 ///
 /// # Errors
 /// [`MetricError::WrongTask`] unless `rec` is a hold rollout; record shape errors.
-pub fn hold_variance_m2(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
+pub(crate) fn hold_variance_m2(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
     expect_task(rec, Task::Hold, "hold_variance_m2")?;
     Ok(mean((0..rec.trials).map(|b| {
         planar_variance(&trial_series(rec, &rec.active_position_m, b))
@@ -96,7 +88,7 @@ pub fn hold_variance_m2(rec: &RolloutRecord) -> Result<Option<f64>, MetricError>
 ///
 /// # Errors
 /// Record shape errors.
-pub fn rest_drift_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
+pub(crate) fn rest_drift_m(rec: &RolloutRecord) -> Result<Option<f64>, MetricError> {
     rec.check()?;
     Ok(mean((0..rec.trials).filter_map(|b| {
         let start = rec.layout.rest_start_m[b];
@@ -159,10 +151,7 @@ mod tests {
         // vy = 0.1, 0.1, −0.1, −0.1: Var = 0.01. Scaled by 0.1: 0.003; by 1: 0.03.
         let mut rec = RecordBuilder::new(Task::Reach, vec![true], 4).zeros();
         rec.active_velocity_m_s = vec![[0.0, 0.1], [0.2, 0.1], [0.4, -0.1], [0.2, -0.1]];
-        assert_close(
-            movement_variance_default_m2_s2(&rec).unwrap().unwrap(),
-            0.003,
-        );
+        assert_close(movement_variance_m2_s2(&rec, 0.1).unwrap().unwrap(), 0.003);
         assert_close(movement_variance_m2_s2(&rec, 1.0).unwrap().unwrap(), 0.03);
     }
 

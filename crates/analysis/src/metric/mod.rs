@@ -10,10 +10,10 @@
 //! - [`effort`]: energetic cost and the co-contraction index CCI.
 //! - [`hemisphere`]: the contralaterality index CI, the per-arm error e_arm and the DDI.
 
-pub mod effort;
-pub mod hemisphere;
-pub mod kinematics;
-pub mod success;
+pub(crate) mod effort;
+pub(crate) mod hemisphere;
+pub(crate) mod kinematics;
+pub(crate) mod success;
 
 use crate::error::MetricError;
 use crate::record::RolloutRecord;
@@ -21,14 +21,12 @@ use plant::Task;
 
 /// Reach success threshold on the final endpoint error ‖p(T) − target‖ (m) [paper,
 /// docs/protocol.md §5].
-pub const REACH_TOLERANCE_M: f64 = 0.02;
+pub(crate) const REACH_TOLERANCE_M: f64 = 0.02;
 /// Hold success threshold on Var_t(x) + Var_t(y) of the active hand (m²) [paper,
 /// docs/protocol.md §5].
-pub const HOLD_VARIANCE_THRESHOLD_M2: f64 = 2.5e-5;
-/// Default `movement_variance_scale` multiplying Var_t(vx) + Var_t(vy) (dimensionless) [paper, §5].
-pub const MOVEMENT_VARIANCE_SCALE: f64 = 0.1;
+pub(crate) const HOLD_VARIANCE_THRESHOLD_M2: f64 = 2.5e-5;
 /// Regulariser of the CCI, CI and DDI ratios' denominators (same unit as the numerator) [§5].
-pub const RATIO_EPS: f64 = 1e-8;
+pub(crate) const RATIO_EPS: f64 = 1e-8;
 
 /// A rate or mean computed separately over the left-active and the right-active trials.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

@@ -9,14 +9,14 @@ use crate::record::RolloutRecord;
 use plant::Task;
 
 /// Whether reach trial `b` succeeded: ‖p(s_T) − target‖ < [`REACH_TOLERANCE_M`].
-pub fn reach_succeeded(rec: &RolloutRecord, b: usize) -> bool {
+pub(crate) fn reach_succeeded(rec: &RolloutRecord, b: usize) -> bool {
     let last = rec.index(rec.steps - 1, b);
     distance(rec.active_position_m[last], rec.layout.active_target_m[b]) < REACH_TOLERANCE_M
 }
 
 /// Whether hold trial `b` succeeded: Var_t(x) + Var_t(y) of the active hand over s_1 … s_T
 /// below [`HOLD_VARIANCE_THRESHOLD_M2`].
-pub fn hold_succeeded(rec: &RolloutRecord, b: usize) -> bool {
+pub(crate) fn hold_succeeded(rec: &RolloutRecord, b: usize) -> bool {
     planar_variance(&trial_series(rec, &rec.active_position_m, b)) < HOLD_VARIANCE_THRESHOLD_M2
 }
 

@@ -8,7 +8,7 @@ use experiment::RunStatus;
 use super::condition::{lesion_index, lesions_for, Condition};
 use super::metrics::MetricsRow;
 use super::run_key::RunKey;
-use crate::error::{AssemblyError, MetricError};
+use crate::error::MetricError;
 use crate::metric::{effort, hemisphere, kinematics, success};
 use crate::record::RolloutRecord;
 use plant::Task;
@@ -100,20 +100,20 @@ fn finite(v: Option<f64>) -> Option<f64> {
 /// `movement_variance_scale` is the config's scale (docs/protocol.md default 0.1).
 ///
 /// # Errors
-/// [`AssemblyError::MissingRollout`] / [`AssemblyError::UnexpectedRollout`] if the
-/// set is not exactly [`required_rollouts`]; [`AssemblyError::Metric`] if a metric rejects a rollout
+/// [`MetricError::MissingRollout`] / [`MetricError::UnexpectedRollout`] if the
+/// set is not exactly [`required_rollouts`]; [`MetricError::Metric`] if a metric rejects a rollout
 /// (wrong task, malformed record, no taps for CI).
 pub fn assemble_rows(
     run: &RunInfo,
     records: &EvaluationRecords,
     movement_variance_scale: f64,
-) -> Result<Vec<MetricsRow>, AssemblyError> {
+) -> Result<Vec<MetricsRow>, MetricError> {
     let model = run.key.model;
     let required = required_rollouts(model);
     for &(condition, li, task) in records.records.keys() {
         let lesion = Lesion::ALL[li];
         if !required.contains(&(condition, lesion, task)) {
-            return Err(AssemblyError::UnexpectedRollout {
+            return Err(MetricError::UnexpectedRollout {
                 condition: condition.as_str(),
                 lesion: lesion.as_str(),
                 task,
@@ -124,7 +124,7 @@ pub fn assemble_rows(
     let get = |condition: Condition, lesion: Lesion, task: Task| {
         records
             .get(condition, lesion, task)
-            .ok_or(AssemblyError::MissingRollout {
+            .ok_or(MetricError::MissingRollout {
                 condition: condition.as_str(),
                 lesion: lesion.as_str(),
                 task,
@@ -136,13 +136,13 @@ pub fn assemble_rows(
 
     // DDI needs e_arm of `id` under every lesion.
     let ddi = if model.is_bilateral() {
-        let e = |lesion: Lesion| -> Result<_, AssemblyError> {
+        let e = |lesion: Lesion| -> Result<_, MetricError> {
             let reach = get(Condition::Id, lesion, Task::Reach)?;
             let hold = get(Condition::Id, lesion, Task::Hold)?;
-            hemisphere::arm_error(reach, hold).map_err(|source| AssemblyError::Metric {
+            hemisphere::arm_error(reach, hold).map_err(|source| MetricError::InRow {
                 condition: Condition::Id.as_str(),
                 lesion: lesion.as_str(),
-                source,
+                source: Box::new(source),
             })
         };
         hemisphere::dissociation_index(e(Lesion::None)?, e(Lesion::Left)?, e(Lesion::Right)?)
@@ -166,10 +166,10 @@ pub fn assemble_rows(
                 movement_variance_scale,
                 headline,
             )
-            .map_err(|source| AssemblyError::Metric {
+            .map_err(|source| MetricError::InRow {
                 condition: condition.as_str(),
                 lesion: lesion.as_str(),
-                source,
+                source: Box::new(source),
             })?;
             rows.push(MetricsRow {
                 ddi: if headline { finite(ddi) } else { None },

@@ -83,10 +83,13 @@ impl ColumnValue for Option<bool> {
     }
 }
 
+/// How a column's array is made from the rows.
+type ArrayOf<R> = Box<dyn Fn(&[R]) -> ArrayRef>;
+
 /// One column of a table of `R` rows, as written: its field and how the rows give its array.
 struct Column<R> {
     field: Field,
-    array: Box<dyn Fn(&[R]) -> ArrayRef>,
+    array: ArrayOf<R>,
 }
 
 /// The columns of a table of `R` rows, in file order (built inside this crate only, one
@@ -112,7 +115,7 @@ impl<R: 'static> ColumnList<R> {
         self.columns.push(Column {
             field: Field::new(name, DataType::Utf8, false),
             array: Box::new(move |rows| {
-                Arc::new(StringArray::from_iter_values(rows.iter().map(|r| get(r))))
+                Arc::new(StringArray::from_iter_values(rows.iter().map(&get)))
             }),
         });
         self
@@ -169,6 +172,6 @@ impl<R: 'static> ColumnList<R> {
     ) -> Result<RecordBatch, SchemaError> {
         let arrays = self.columns.iter().map(|c| (c.array)(rows)).collect();
         RecordBatch::try_new(self.schema(), arrays)
-            .map_err(|source| SchemaError::Arrow { op: table, source })
+            .map_err(|source| SchemaError::Arrow { table, source })
     }
 }

@@ -5,11 +5,11 @@
 use controllers::{Lesion, ModelSpec};
 
 /// The in-distribution reach radius (m) and hold force std (N), defined once in the plant crate.
-pub use plant::params::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
+pub(crate) use plant::params::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 /// Reach target radius of the `reach16` condition (m) [docs/protocol.md §5].
-pub const REACH16_RADIUS_M: f64 = 0.16;
+pub(crate) const REACH16_RADIUS_M: f64 = 0.16;
 /// Hold endpoint-force std of `hold1.5`, `hold2`, `hold4` (N) [docs/protocol.md §5].
-pub const HOLD_OOD_FORCE_STD_N: [f64; 3] = [1.5, 2.0, 4.0];
+pub(crate) const HOLD_OOD_FORCE_STD_N: [f64; 3] = [1.5, 2.0, 4.0];
 
 /// The lesions a run's evaluation covers, in row order: the study's three
 /// ([`Lesion::HEMISPHERE`]) for bilateral models, `none` only for the monolithic one. (The channel

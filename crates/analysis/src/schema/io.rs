@@ -62,7 +62,7 @@ fn pq_err<'a>(
 /// beside the target ([`experiment::temporary_path`]), which [`ParquetSink::finish`] syncs and
 /// renames over the target. Dropped unfinished, it removes the temporary file. UNCOMPRESSED, the
 /// writer's default encodings, no timestamp: the same sequence of rows gives the same bytes.
-pub struct ParquetSink<T: ParquetTable> {
+pub(crate) struct ParquetSink<T: ParquetTable> {
     path: PathBuf,
     tmp: PathBuf,
     writer: Option<ArrowWriter<File>>,
@@ -223,17 +223,4 @@ pub fn find_files(dir: &Path, file_name: &str) -> Result<Vec<PathBuf>, SchemaErr
     }
     out.sort();
     Ok(out)
-}
-
-/// The rows of every `T::FILE_NAME` under `dir` ([`find_files`] order), with the file of each.
-///
-/// # Errors
-/// As [`find_files`] and [`read_parquet`].
-pub fn read_parquet_under<T: ParquetTable>(
-    dir: &Path,
-) -> Result<Vec<(PathBuf, Vec<T>)>, SchemaError> {
-    find_files(dir, T::FILE_NAME)?
-        .into_iter()
-        .map(|p| read_parquet::<T>(&p).map(|rows| (p, rows)))
-        .collect()
 }

@@ -33,9 +33,6 @@ macro_rules! metrics_row {
             $( $(#[$doc])* pub $field: Option<f64>, )*
         }
 
-        /// The metric columns (after `status`), in file order.
-        pub const METRICS_COLUMNS: &[&str] = &[$(stringify!($field)),*];
-
         impl MetricsRow {
             /// The rows of a batch holding the run key, `condition`, `lesion`, `status` and the
             /// metric columns (other columns are ignored).

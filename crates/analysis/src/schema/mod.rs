@@ -30,16 +30,12 @@ pub(crate) use assembly::metrics_of;
 pub use assembly::{assemble_rows, required_rollouts, EvaluationRecords, RunInfo};
 pub use channel::{ChannelAnalysis, ChannelRow, ProbeRow};
 pub use column::ColumnList;
-pub use condition::{
-    lesions_for, Condition, HOLD_FORCE_STD_N, HOLD_OOD_FORCE_STD_N, REACH16_RADIUS_M,
-    REACH_RADIUS_M,
-};
+pub use condition::{lesions_for, Condition};
 pub use curves::CurveRow;
 pub use evaluation_draws::EvaluationDrawRow;
-pub use io::{
-    find_files, read_parquet, read_parquet_under, write_parquet, ParquetSink, ParquetTable,
-};
-pub use metrics::{MetricsRow, METRICS_COLUMNS};
+pub(crate) use io::ParquetSink;
+pub use io::{find_files, read_parquet, write_parquet, ParquetTable};
+pub use metrics::MetricsRow;
 pub(crate) use read::Columns;
 pub use run_key::RunKey;
 pub use trajectories::{Hand, TrajectoryRow};

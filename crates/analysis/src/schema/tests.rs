@@ -1,7 +1,7 @@
 //! Tests of the schemas, the Parquet round trip and determinism, and the row assembly.
 
 use super::*;
-use crate::error::{AssemblyError, SchemaError};
+use crate::error::{MetricError, SchemaError};
 use crate::record::{RolloutRecord, TapRecord, TrialLayout};
 use controllers::{Lesion, ModelSpec, COMMANDS};
 use experiment::RunStatus;
@@ -174,11 +174,6 @@ fn metrics_round_trip_nan_to_null_and_identical_bytes() {
     want[1].cci = None;
     want[2].energy = None;
     assert_eq!(back, want);
-
-    let under = read_parquet_under::<MetricsRow>(&dir).unwrap();
-    assert_eq!(under.len(), 2);
-    assert_eq!(under[0].0, a);
-    assert_eq!(under[1].0, b);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -469,7 +464,7 @@ fn assembly_rejects_incomplete_or_extra_sets() {
     set.remove(Condition::Hold2, Lesion::Right, Task::Hold);
     assert_eq!(
         assemble_rows(&run, &set, 0.1).unwrap_err(),
-        AssemblyError::MissingRollout {
+        MetricError::MissingRollout {
             condition: "hold2",
             lesion: "right",
             task: Task::Hold
@@ -483,7 +478,7 @@ fn assembly_rejects_incomplete_or_extra_sets() {
     );
     assert!(matches!(
         assemble_rows(&run, &set, 0.1),
-        Err(AssemblyError::UnexpectedRollout {
+        Err(MetricError::UnexpectedRollout {
             condition: "reach16",
             ..
         })
@@ -493,7 +488,7 @@ fn assembly_rejects_incomplete_or_extra_sets() {
     set.insert(Condition::Id, Lesion::None, record(Task::Reach, 1.0, false));
     assert!(matches!(
         assemble_rows(&run, &set, 0.1),
-        Err(AssemblyError::Metric {
+        Err(MetricError::InRow {
             condition: "id",
             lesion: "none",
             ..

@@ -27,10 +27,10 @@ use crate::statistic::{mean, sample_sd};
 pub const LAMBDA_TABLE_NAME: &str = "table_lambda";
 
 /// The metrics of the λ table: success rate and energy (Table 1's rows of those names).
-pub const LAMBDA_METRICS: [MetricSpec; 2] = [TABLE_METRICS[0], TABLE_METRICS[5]];
+pub(crate) const LAMBDA_METRICS: [MetricSpec; 2] = [TABLE_METRICS[0], TABLE_METRICS[5]];
 
 /// The model variants, one row group each: Bi w/ CC at each δ, Bi w/o CC, Monolithic.
-pub const LAMBDA_VARIANTS: [ColumnKind; 6] = [
+pub(crate) const LAMBDA_VARIANTS: [ColumnKind; 6] = [
     ColumnKind::CcDelay(0),
     ColumnKind::CcDelay(5),
     ColumnKind::CcDelay(10),
@@ -41,7 +41,7 @@ pub const LAMBDA_VARIANTS: [ColumnKind; 6] = [
 
 /// What a λ pairs on: the matched setting without λ, ordered by k, then seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct NoiseSeed {
+pub(crate) struct NoiseSeed {
     /// Motor-noise gain k.
     pub noise_k: f64,
     /// Seed.
@@ -66,7 +66,7 @@ impl PartialOrd for NoiseSeed {
 
 /// The paired test of one λ against the reference λ, for one variant and metric.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LambdaTest {
+pub(crate) struct LambdaTest {
     /// (k, seed) with a value at both λ.
     pub n_paired: usize,
     /// (k, seed) with a value at only one of the two λ (left out of the test).
@@ -87,7 +87,7 @@ pub struct LambdaTest {
 
 /// One cell: a metric of one variant at one λ.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LambdaCell {
+pub(crate) struct LambdaCell {
     /// The metric (a `metrics.parquet` column).
     pub metric: &'static str,
     /// The variant's label (as the other tables' column labels, e.g. `Bi w/ CC, d=5`).
@@ -106,7 +106,7 @@ pub struct LambdaCell {
 
 /// The finished λ table.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LambdaTable {
+pub(crate) struct LambdaTable {
     /// File stem, [`LAMBDA_TABLE_NAME`].
     pub name: &'static str,
     /// Title line.
@@ -192,7 +192,7 @@ fn exclusion_note(cell: &LambdaCell, reference_lambda: f64) -> Option<String> {
 ///
 /// # Errors
 /// [`TableError::DuplicateCell`] for two runs of one variant at one setting; a failing test.
-pub fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
+pub(crate) fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
     let lambdas = runs.energy_lambdas();
     let comparisons = LAMBDA_VARIANTS.len() * lambdas.len().saturating_sub(1);
     let by_variant: Vec<_> = LAMBDA_VARIANTS
@@ -350,7 +350,7 @@ impl LambdaTable {
 /// One cell of the λ table as stored in `table_lambda.parquet`. Test columns are null at the
 /// reference λ.
 #[derive(Debug, Clone, PartialEq)]
-pub struct LambdaCellRow {
+pub(crate) struct LambdaCellRow {
     /// `table_lambda`.
     pub table: String,
     /// The metric (`success_rate` or `energy`).

@@ -28,11 +28,12 @@ mod study;
 #[cfg(test)]
 mod tests;
 
-pub use lambda::{table_lambda, LambdaCellRow, LambdaTable, LAMBDA_METRICS, LAMBDA_TABLE_NAME};
-pub use render::{format_number, TableCellRow};
-pub use runs::{MatchedSetting, RunSet};
-pub use spec::{
-    ColumnKind, MetricSpec, ALL_DELAYS, CI_DDI_METRICS, OOD_CONDITIONS, POSITIVE_DELAYS,
-    SIGNIFICANCE_LEVEL, TABLE_METRICS,
-};
-pub use study::{table1, table_ci_ddi, table_delta, table_ood, CellStats, PairedTest, Table};
+pub use lambda::LAMBDA_TABLE_NAME;
+
+pub(crate) use lambda::table_lambda;
+pub(crate) use render::format_number;
+pub use runs::MatchedSetting;
+pub(crate) use runs::RunSet;
+pub(crate) use spec::OOD_CONDITIONS;
+pub(crate) use study::{table1, table_ci_ddi, table_delta, table_ood};
+pub use study::{CellStats, PairedTest, Table};

@@ -14,7 +14,7 @@ use crate::schema::{ColumnList, Columns, ParquetTable};
 const DIGITS: usize = 4;
 
 /// `x` with [`DIGITS`] significant digits: fixed for 1e−3 ≤ |x| < 1e4, else scientific.
-pub fn format_number(x: f64) -> String {
+pub(crate) fn format_number(x: f64) -> String {
     if x == 0.0 {
         return "0".to_string();
     }
@@ -34,7 +34,7 @@ fn opt(x: Option<f64>) -> String {
 impl Table {
     /// The Markdown text: title, header notes, the table (mean ± sd, `\*` where significant,
     /// bold best mean), the legend and the tests' details.
-    pub fn to_markdown(&self) -> String {
+    pub(crate) fn to_markdown(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "# {}\n", self.title);
         for note in &self.notes {
@@ -115,7 +115,7 @@ impl Table {
     }
 
     /// One [`TableCellRow`] per (metric, column), metric-major.
-    pub fn to_rows(&self) -> Vec<TableCellRow> {
+    pub(crate) fn to_rows(&self) -> Vec<TableCellRow> {
         let mut rows = Vec::new();
         for (mi, metric) in self.metrics.iter().enumerate() {
             for (j, cell) in self.cells[mi].iter().enumerate() {
@@ -147,7 +147,7 @@ impl Table {
 /// One cell of a table as stored in `table1.parquet`, `table_delta.parquet`,
 /// `table_ci_ddi.parquet`. Test columns are null for the reference column.
 #[derive(Debug, Clone, PartialEq)]
-pub struct TableCellRow {
+pub(crate) struct TableCellRow {
     /// `table1`, `table_delta` or `table_ci_ddi`.
     pub table: String,
     /// The metric (a `metrics.parquet` column).

@@ -100,7 +100,7 @@ pub(crate) struct Cell {
 
 /// The runs found in one or more `metrics.parquet` files, with the sweep's expectations.
 #[derive(Debug, Clone)]
-pub struct RunSet {
+pub(crate) struct RunSet {
     runs: BTreeMap<String, RunEntry>,
     expected: Option<Vec<String>>,
 }
@@ -154,16 +154,6 @@ impl RunSet {
             runs,
             expected: expected.map(|e| e.to_vec()),
         })
-    }
-
-    /// Number of runs with at least one row.
-    pub fn len(&self) -> usize {
-        self.runs.len()
-    }
-
-    /// Whether no run has a row.
-    pub fn is_empty(&self) -> bool {
-        self.runs.is_empty()
     }
 
     /// Run ids with status `diverged`, sorted.

@@ -5,17 +5,17 @@
 use crate::schema::{Condition, MetricsRow};
 
 /// Significance level on the Bonferroni-adjusted p-value (docs/protocol.md §6).
-pub const SIGNIFICANCE_LEVEL: f64 = 0.05;
+pub(crate) const SIGNIFICANCE_LEVEL: f64 = 0.05;
 /// The channel delays averaged into "Bi w/ CC, d>0" (steps) [paper, docs/protocol.md §6].
-pub const POSITIVE_DELAYS: [usize; 3] = [5, 10, 20];
+pub(crate) const POSITIVE_DELAYS: [usize; 3] = [5, 10, 20];
 /// All channel delays of the sweep (steps) [paper, docs/protocol.md §2].
-pub const ALL_DELAYS: [usize; 4] = [0, 5, 10, 20];
+pub(crate) const ALL_DELAYS: [usize; 4] = [0, 5, 10, 20];
 /// The out-of-distribution conditions of the study's OOD comparison (docs/protocol.md §5–§6).
-pub const OOD_CONDITIONS: [Condition; 2] = [Condition::Reach16, Condition::Hold2];
+pub(crate) const OOD_CONDITIONS: [Condition; 2] = [Condition::Reach16, Condition::Hold2];
 
 /// A metric of the tables: its column name and how it is read from a row.
 #[derive(Clone, Copy)]
-pub struct MetricSpec {
+pub(crate) struct MetricSpec {
     /// The `metrics.parquet` column.
     pub name: &'static str,
     /// Reads the value from a row.
@@ -41,7 +41,7 @@ macro_rules! spec {
 }
 
 /// The metrics of Table 1 and the per-δ table, in row order.
-pub const TABLE_METRICS: [MetricSpec; 9] = [
+pub(crate) const TABLE_METRICS: [MetricSpec; 9] = [
     spec!(success_rate, true),
     spec!(endpoint_error_m, false),
     spec!(trajectory_error_m, false),
@@ -54,11 +54,11 @@ pub const TABLE_METRICS: [MetricSpec; 9] = [
 ];
 
 /// The metrics of the CI/DDI table (no best mean is marked: neither sign is better).
-pub const CI_DDI_METRICS: [MetricSpec; 2] = [spec!(ci, true), spec!(ddi, true)];
+pub(crate) const CI_DDI_METRICS: [MetricSpec; 2] = [spec!(ci, true), spec!(ddi, true)];
 
 /// Which runs a table column holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum ColumnKind {
+pub(crate) enum ColumnKind {
     /// `bilateral_cc` with δ ∈ [`POSITIVE_DELAYS`], averaged per matched setting.
     CcPositiveDelay,
     /// `bilateral_cc` with this δ.

@@ -294,7 +294,7 @@ fn mark_best_mean(row: &mut [CellStats], higher_is_better: bool) {
 ///
 /// # Errors
 /// [`TableError`] on duplicate runs in a cell or a failing test.
-pub fn table1(runs: &RunSet) -> Result<Table, TableError> {
+pub(crate) fn table1(runs: &RunSet) -> Result<Table, TableError> {
     let columns = [
         ColumnKind::CcPositiveDelay,
         ColumnKind::CcDelay(0),
@@ -321,7 +321,7 @@ pub fn table1(runs: &RunSet) -> Result<Table, TableError> {
 ///
 /// # Errors
 /// As [`table1`].
-pub fn table_delta(runs: &RunSet) -> Result<Table, TableError> {
+pub(crate) fn table_delta(runs: &RunSet) -> Result<Table, TableError> {
     let mut columns: Vec<ColumnKind> = ALL_DELAYS.iter().map(|&d| ColumnKind::CcDelay(d)).collect();
     columns.push(ColumnKind::Bilateral);
     build(
@@ -343,7 +343,7 @@ pub fn table_delta(runs: &RunSet) -> Result<Table, TableError> {
 ///
 /// # Errors
 /// As [`table1`].
-pub fn table_ci_ddi(runs: &RunSet) -> Result<Table, TableError> {
+pub(crate) fn table_ci_ddi(runs: &RunSet) -> Result<Table, TableError> {
     build(
         runs,
         TableSpec {
@@ -365,7 +365,7 @@ pub fn table_ci_ddi(runs: &RunSet) -> Result<Table, TableError> {
 ///
 /// # Errors
 /// As [`table1`]; [`TableError::NotOod`] for a condition outside [`OOD_CONDITIONS`](super::OOD_CONDITIONS).
-pub fn table_ood(runs: &RunSet, condition: Condition) -> Result<Table, TableError> {
+pub(crate) fn table_ood(runs: &RunSet, condition: Condition) -> Result<Table, TableError> {
     let name = match condition {
         Condition::Reach16 => "table_reach16",
         Condition::Hold2 => "table_hold2",

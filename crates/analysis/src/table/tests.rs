@@ -1,6 +1,9 @@
 //! Tables on a synthetic set of runs whose columns differ by construction.
 
-use super::render::format_number;
+use super::lambda::LambdaCellRow;
+use super::render::{format_number, TableCellRow};
+use super::spec::*;
+use super::study::*;
 use super::*;
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
