@@ -43,9 +43,10 @@ pub use schema::{
     EvaluationRecords, Hand, MetricsRow, ParquetTable, ProbeRow, RunInfo, RunKey, TrajectoryRow,
 };
 // The channel analyses.
+pub use channel::report::channel_markdown;
 pub use channel::{
-    analyse_channel, channel_markdown, ChannelResults, ChannelRun, CHANNEL_EVAL_DELAYS,
-    LINK_NOISE_MULTIPLES, PROBE_QUANTITIES,
+    analyse_channel, ChannelResults, ChannelRun, CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES,
+    PROBE_QUANTITIES,
 };
 // Statistics and tables.
 pub use statistic::{wilcoxon_signed_rank, Wilcoxon, WilcoxonMethod};

@@ -16,9 +16,7 @@
 //! - `report.rs`: the Markdown report from the Parquet rows.
 
 mod probe;
-mod report;
-
-pub use report::channel_markdown;
+pub(crate) mod report;
 
 use candle_core::{DType, Tensor};
 use closed_loop::{EvaluationSettings, LinkNoise, Trajectory};
