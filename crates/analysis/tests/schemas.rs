@@ -6,9 +6,6 @@
 
 use std::path::PathBuf;
 
-use analysis::schema::ParquetTable;
-use analysis::table::{LambdaCellRow, TableCellRow};
-use analysis::{ChannelRow, CurveRow, EvaluationDrawRow, MetricsRow, ProbeRow, TrajectoryRow};
 use arrow_schema::{DataType, SchemaRef};
 
 /// The committed file, beside this crate's Cargo.toml.
@@ -19,22 +16,7 @@ fn committed_path() -> PathBuf {
 /// Every file's schema under its file stem, in the order the file lists them. `table1`'s columns
 /// are those of every `table_*` file but `table_lambda` (one row type, `TableCellRow`).
 fn schemas() -> Vec<(&'static str, SchemaRef)> {
-    fn of<T: ParquetTable>() -> (&'static str, SchemaRef) {
-        let stem = T::FILE_NAME
-            .strip_suffix(".parquet")
-            .expect("a Parquet file name");
-        (stem, T::schema())
-    }
-    vec![
-        of::<MetricsRow>(),
-        of::<EvaluationDrawRow>(),
-        of::<CurveRow>(),
-        of::<TrajectoryRow>(),
-        of::<ChannelRow>(),
-        of::<ProbeRow>(),
-        of::<TableCellRow>(),
-        of::<LambdaCellRow>(),
-    ]
+    analysis::parquet_schemas()
 }
 
 /// The type's name in the file; each is also a `pyarrow.type_for_alias` alias.
@@ -112,7 +94,8 @@ fn every_per_run_file_begins_with_the_run_key() {
         6,
         "run_id, model, delay_steps, energy_lambda, noise_k, seed"
     );
-    for (stem, schema) in schemas.iter().filter(|(s, _)| !s.starts_with("table")) {
+    let per_run = |s: &str| !s.starts_with("table") && !s.starts_with("sensitivity");
+    for (stem, schema) in schemas.iter().filter(|(s, _)| per_run(s)) {
         let names: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
         assert_eq!(names[..key.len()], key[..], "{stem}");
     }

@@ -6,10 +6,11 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use analysis::commands::{load_metrics, write_tables};
 use analysis::sensitivity::command::{render_report, write_draw_means, write_sensitivity_tables};
+use analysis::{load_metrics, write_tables};
 use analysis::{
-    read_parquet, write_parquet, Condition, CurveRow, EvaluationDrawRow, MetricsRow, RunKey,
+    read_parquet, write_parquet, Condition, CurveRow, EvaluationDrawRow, MetricsRow, ParquetTable,
+    RunKey,
 };
 use controllers::{Lesion, ModelSpec};
 use experiment::{LossNormalization, RunConfig, RunStatus};
@@ -274,7 +275,8 @@ fn draw_means_equal_the_hand_mean_and_feed_the_tables_and_the_noise_section() {
     // Without draws, draw-means refuses.
     assert!(write_draw_means(&defs, &root.join("means")).is_err());
     // Draws 1 and 2 of every default run: SR + 0.03 and SR + 0.06 on every row.
-    for (path, rows) in analysis::read_parquet_under::<MetricsRow>(&defs).unwrap() {
+    for path in analysis::find_files(&defs, MetricsRow::FILE_NAME).unwrap() {
+        let rows: Vec<MetricsRow> = analysis::read_parquet(&path).unwrap();
         let draws: Vec<EvaluationDrawRow> = (1..=2u32)
             .flat_map(|d| {
                 rows.iter().map(move |r| EvaluationDrawRow {

@@ -11,19 +11,27 @@ use parquet::arrow::ArrowWriter;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 
+use super::column::ColumnList;
 use crate::error::SchemaError;
 
-/// A row type with a fixed Arrow schema, stored as one Parquet file.
-pub trait ParquetTable: Sized {
+/// A row type with a fixed Arrow schema, stored as one Parquet file. Its columns are listed once
+/// ([`ParquetTable::columns`]); the schema and the batches written follow from that list.
+pub trait ParquetTable: Sized + 'static {
     /// The conventional file name (`metrics.parquet`, …).
     const FILE_NAME: &'static str;
-    /// The Arrow schema, columns in file order.
-    fn schema() -> SchemaRef;
+    /// The columns, in file order: name, Arrow type, nullability and how a row gives the value.
+    fn columns() -> ColumnList<Self>;
+    /// The Arrow schema of [`ParquetTable::columns`].
+    fn schema() -> SchemaRef {
+        Self::columns().schema()
+    }
     /// The rows as one record batch of [`ParquetTable::schema`].
     ///
     /// # Errors
     /// [`SchemaError::Arrow`] if arrow rejects the columns.
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError>;
+    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
+        Self::columns().batch(Self::FILE_NAME, rows)
+    }
     /// Rows from a batch whose schema equals [`ParquetTable::schema`], read from `path`.
     ///
     /// # Errors
@@ -54,7 +62,7 @@ fn pq_err<'a>(
 /// beside the target ([`experiment::temporary_path`]), which [`ParquetSink::finish`] syncs and
 /// renames over the target. Dropped unfinished, it removes the temporary file. UNCOMPRESSED, the
 /// writer's default encodings, no timestamp: the same sequence of rows gives the same bytes.
-pub struct ParquetSink<T: ParquetTable> {
+pub(crate) struct ParquetSink<T: ParquetTable> {
     path: PathBuf,
     tmp: PathBuf,
     writer: Option<ArrowWriter<File>>,
@@ -215,17 +223,4 @@ pub fn find_files(dir: &Path, file_name: &str) -> Result<Vec<PathBuf>, SchemaErr
     }
     out.sort();
     Ok(out)
-}
-
-/// The rows of every `T::FILE_NAME` under `dir` ([`find_files`] order), with the file of each.
-///
-/// # Errors
-/// As [`find_files`] and [`read_parquet`].
-pub fn read_parquet_under<T: ParquetTable>(
-    dir: &Path,
-) -> Result<Vec<(PathBuf, Vec<T>)>, SchemaError> {
-    find_files(dir, T::FILE_NAME)?
-        .into_iter()
-        .map(|p| read_parquet::<T>(&p).map(|rows| (p, rows)))
-        .collect()
 }

@@ -12,12 +12,8 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{
-    ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray, UInt64Array,
-};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::{RecordBatch, StringArray};
 use controllers::ModelSpec;
 use experiment::{RunStatus, SweepRun};
 
@@ -26,7 +22,7 @@ use super::error::SensitivityError;
 use super::run_dir::RunDir;
 use super::{variant_label, variant_order, SENSITIVITY_METRICS, UPDATES_TRAINED};
 use crate::error::SchemaError;
-use crate::schema::ParquetTable;
+use crate::schema::{ColumnList, Columns, ParquetTable};
 use crate::statistic::{bonferroni, mean, sample_sd, wilcoxon_signed_rank};
 use crate::table::SIGNIFICANCE_LEVEL;
 
@@ -282,7 +278,7 @@ pub fn alternatives_table(
 // ---- Parquet --------------------------------------------------------------------------------
 
 pub(super) fn arrow_err(op: &'static str) -> impl FnOnce(arrow_schema::ArrowError) -> SchemaError {
-    move |source| SchemaError::Arrow { op, source }
+    move |source| SchemaError::Arrow { table: op, source }
 }
 
 pub(super) fn bad(path: &Path, column: &'static str, row: usize, detail: String) -> SchemaError {
@@ -359,75 +355,34 @@ pub const SENSITIVITY_RUN_COLUMNS: [&str; 18] = [
 impl ParquetTable for SensitivityRunRow {
     const FILE_NAME: &'static str = "sensitivity_runs.parquet";
 
-    fn schema() -> SchemaRef {
-        use DataType::{Boolean, Float64, Int64, UInt64, Utf8};
-        let types = [
-            (Utf8, false),
-            (Utf8, false),
-            (Utf8, false),
-            (Utf8, false),
-            (Int64, true),
-            (Float64, false),
-            (Float64, false),
-            (UInt64, false),
-            (Utf8, false),
-            (Boolean, false),
-            (Utf8, true),
-            (Int64, true),
-            (Utf8, false),
-            (Boolean, false),
-            (Boolean, false),
-            (Utf8, true),
-            (Int64, true),
-            (Boolean, false),
-        ];
-        Arc::new(Schema::new(
-            SENSITIVITY_RUN_COLUMNS
-                .iter()
-                .zip(types)
-                .map(|(n, (t, nullable))| Field::new(*n, t, nullable))
-                .collect::<Vec<_>>(),
-        ))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let s = |g: &dyn Fn(&Self) -> Option<String>| -> ArrayRef {
-            Arc::new(StringArray::from_iter(rows.iter().map(g)))
-        };
-        let i = |g: &dyn Fn(&Self) -> Option<i64>| -> ArrayRef {
-            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
-        };
-        let x = |g: &dyn Fn(&Self) -> f64| -> ArrayRef {
-            Arc::new(Float64Array::from_iter_values(rows.iter().map(g)))
-        };
-        let b = |g: &dyn Fn(&Self) -> bool| -> ArrayRef {
-            Arc::new(BooleanArray::from_iter(rows.iter().map(|r| Some(g(r)))))
-        };
-        let cols = vec![
-            s(&|r| Some(r.run_id.clone())),
-            s(&|r| Some(r.alternative.choice.key().to_string())),
-            s(&|r| Some(r.alternative.value.clone())),
-            s(&|r| Some(r.model.name().to_string())),
-            i(&|r| r.model.delay_steps().map(|d| d as i64)),
-            x(&|r| r.energy_lambda),
-            x(&|r| r.noise_k),
-            Arc::new(UInt64Array::from_iter_values(rows.iter().map(|r| r.seed))),
-            s(&|r| Some(r.hold_force_sampling.clone())),
-            b(&|r| r.evaluated),
-            s(&|r| r.status.map(|st| st.as_str().to_string())),
-            i(&|r| r.updates_trained.map(i64::from)),
-            s(&|r| Some(r.counterpart_run_id.clone())),
-            b(&|r| r.counterpart_found),
-            b(&|r| r.counterpart_evaluated),
-            s(&|r| r.counterpart_status.map(|st| st.as_str().to_string())),
-            i(&|r| r.counterpart_updates_trained.map(i64::from)),
-            b(&|r| r.paired()),
-        ];
-        RecordBatch::try_new(Self::schema(), cols).map_err(arrow_err("sensitivity runs batch"))
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .text("run_id", |r| r.run_id.as_str())
+            .text("choice", |r| r.alternative.choice.key())
+            .text("value", |r| r.alternative.value.as_str())
+            .text("model", |r| r.model.name())
+            .column("delay_steps", |r| r.model.delay_steps().map(|d| d as i64))
+            .column("energy_lambda", |r| r.energy_lambda)
+            .column("noise_k", |r| r.noise_k)
+            .column("seed", |r| r.seed)
+            .text("hold_force_sampling", |r| r.hold_force_sampling.as_str())
+            .column("evaluated", |r| r.evaluated)
+            .column("status", |r| r.status.map(|st| st.as_str().to_string()))
+            .column("updates_trained", |r| r.updates_trained.map(i64::from))
+            .text("counterpart_run_id", |r| r.counterpart_run_id.as_str())
+            .column("counterpart_found", |r| r.counterpart_found)
+            .column("counterpart_evaluated", |r| r.counterpart_evaluated)
+            .column("counterpart_status", |r| {
+                r.counterpart_status.map(|st| st.as_str().to_string())
+            })
+            .column("counterpart_updates_trained", |r| {
+                r.counterpart_updates_trained.map(i64::from)
+            })
+            .column("paired", |r| r.paired())
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = crate::schema::column_access(batch, path);
+        let c = Columns::new(batch, path);
         let run_id = c.str("run_id")?;
         let choice = c.str("choice")?;
         let value = c.str("value")?;
@@ -505,74 +460,31 @@ pub const ALTERNATIVE_COLUMNS: [&str; 17] = [
 impl ParquetTable for AlternativeRow {
     const FILE_NAME: &'static str = "sensitivity_alternatives.parquet";
 
-    fn schema() -> SchemaRef {
-        use DataType::{Boolean, Float64, Int64, Utf8};
-        let types = [
-            (Utf8, false),
-            (Utf8, false),
-            (Utf8, false),
-            (Utf8, true),
-            (Int64, true),
-            (Utf8, false),
-            (Int64, false),
-            (Float64, true),
-            (Float64, true),
-            (Float64, true),
-            (Float64, true),
-            (Float64, true),
-            (Float64, true),
-            (Float64, true),
-            (Boolean, true),
-            (Int64, false),
-            (Boolean, false),
-        ];
-        Arc::new(Schema::new(
-            ALTERNATIVE_COLUMNS
-                .iter()
-                .zip(types)
-                .map(|(n, (t, nullable))| Field::new(*n, t, nullable))
-                .collect::<Vec<_>>(),
-        ))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let s = |g: &dyn Fn(&Self) -> Option<String>| -> ArrayRef {
-            Arc::new(StringArray::from_iter(rows.iter().map(g)))
-        };
-        let i = |g: &dyn Fn(&Self) -> Option<i64>| -> ArrayRef {
-            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
-        };
-        let x = |g: &dyn Fn(&Self) -> Option<f64>| -> ArrayRef {
-            Arc::new(Float64Array::from_iter(rows.iter().map(g)))
-        };
-        let b = |g: &dyn Fn(&Self) -> Option<bool>| -> ArrayRef {
-            Arc::new(BooleanArray::from_iter(rows.iter().map(g)))
-        };
-        let cols = vec![
-            s(&|r| Some(r.alternative.choice.key().to_string())),
-            s(&|r| Some(r.alternative.value.clone())),
-            s(&|r| Some(r.variant.clone())),
-            s(&|r| r.model.map(|m| m.name().to_string())),
-            i(&|r| r.model.and_then(|m| m.delay_steps()).map(|d| d as i64)),
-            s(&|r| Some(r.metric.clone())),
-            i(&|r| Some(r.n_pairs as i64)),
-            x(&|r| r.mean_default),
-            x(&|r| r.mean_alternative),
-            x(&|r| r.mean_difference),
-            x(&|r| r.sd_difference),
-            x(&|r| r.statistic),
-            x(&|r| r.p_value),
-            x(&|r| r.p_adjusted),
-            b(&|r| r.significant),
-            i(&|r| Some(r.comparisons as i64)),
-            b(&|r| Some(r.model.is_none())),
-        ];
-        RecordBatch::try_new(Self::schema(), cols)
-            .map_err(arrow_err("sensitivity alternatives batch"))
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .text("choice", |r| r.alternative.choice.key())
+            .text("value", |r| r.alternative.value.as_str())
+            .text("variant", |r| r.variant.as_str())
+            .column("model", |r| r.model.map(|m| m.name().to_string()))
+            .column("delay_steps", |r| {
+                r.model.and_then(|m| m.delay_steps()).map(|d| d as i64)
+            })
+            .text("metric", |r| r.metric.as_str())
+            .column("n_pairs", |r| r.n_pairs as i64)
+            .column("mean_default", |r| r.mean_default)
+            .column("mean_alternative", |r| r.mean_alternative)
+            .column("mean_difference", |r| r.mean_difference)
+            .column("sd_difference", |r| r.sd_difference)
+            .column("statistic", |r| r.statistic)
+            .column("p_value", |r| r.p_value)
+            .column("p_adjusted", |r| r.p_adjusted)
+            .column("significant", |r| r.significant)
+            .column("comparisons", |r| r.comparisons as i64)
+            .column("pooled", |r| r.model.is_none())
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = crate::schema::column_access(batch, path);
+        let c = Columns::new(batch, path);
         let choice = c.str("choice")?;
         let value = c.str("value")?;
         let variant = c.str("variant")?;

@@ -2,7 +2,7 @@
 
 use std::path::PathBuf;
 
-use crate::error::{SchemaError, StatError};
+use crate::error::{SchemaError, TableError};
 
 /// Reading run directories, pairing runs, the evaluation draws, the study file and the verdict
 /// TSV; each variant names the run or file.
@@ -13,7 +13,7 @@ pub enum SensitivityError {
     Schema(#[from] SchemaError),
     /// The paired test failed.
     #[error(transparent)]
-    Stat(#[from] StatError),
+    Stat(#[from] TableError),
     /// A run's `config.toml` does not parse or check.
     #[error("reading the run config {path}")]
     Config {

@@ -51,7 +51,7 @@ macro_rules! metric {
 }
 
 /// The `metrics.parquet` columns compared, in report order (then [`UPDATES_TRAINED`]).
-pub const SENSITIVITY_METRICS: [MetricSpec; 9] = [
+pub(crate) const SENSITIVITY_METRICS: [MetricSpec; 9] = [
     metric!(success_rate, true),
     metric!(p_reach_left, true),
     metric!(p_reach_right, true),

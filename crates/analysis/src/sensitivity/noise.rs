@@ -17,8 +17,7 @@ use std::collections::BTreeMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use arrow_array::{Array, ArrayRef, Float64Array, Int64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch};
 use controllers::{Lesion, ModelSpec};
 
 use super::alternatives::{arrow_err, bad};
@@ -26,7 +25,8 @@ use super::error::SensitivityError;
 use super::{variant_label, variant_order, SENSITIVITY_METRICS};
 use crate::error::SchemaError;
 use crate::schema::{
-    lesion_index, Condition, EvaluationDrawRow, MetricsRow, ParquetTable, RunKey, METRICS_COLUMNS,
+    lesion_index, ColumnList, Columns, Condition, EvaluationDrawRow, MetricsRow, ParquetTable,
+    RunKey, METRICS_COLUMNS,
 };
 use crate::statistic::{mean, sample_sd};
 
@@ -316,62 +316,25 @@ pub const NOISE_COLUMNS: [&str; 12] = [
 impl ParquetTable for NoiseRow {
     const FILE_NAME: &'static str = "sensitivity_noise.parquet";
 
-    fn schema() -> SchemaRef {
-        use DataType::{Float64, Int64, Utf8};
-        let types = [
-            (Utf8, false),
-            (Utf8, false),
-            (Utf8, false),
-            (Int64, true),
-            (Int64, false),
-            (Int64, false),
-            (Int64, false),
-            (Int64, false),
-            (Float64, true),
-            (Int64, false),
-            (Float64, true),
-            (Float64, true),
-        ];
-        Arc::new(Schema::new(
-            NOISE_COLUMNS
-                .iter()
-                .zip(types)
-                .map(|(n, (t, nullable))| Field::new(*n, t, nullable))
-                .collect::<Vec<_>>(),
-        ))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let s = |g: &dyn Fn(&Self) -> String| -> ArrayRef {
-            Arc::new(StringArray::from_iter_values(rows.iter().map(g)))
-        };
-        let i = |g: &dyn Fn(&Self) -> Option<i64>| -> ArrayRef {
-            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
-        };
-        let x = |g: &dyn Fn(&Self) -> Option<f64>| -> ArrayRef {
-            Arc::new(Float64Array::from_iter(
-                rows.iter().map(|r| g(r).filter(|v| v.is_finite())),
-            ))
-        };
-        let cols = vec![
-            s(&|r| r.metric.clone()),
-            s(&|r| r.variant.clone()),
-            s(&|r| r.model.name().to_string()),
-            i(&|r| r.model.delay_steps().map(|d| d as i64)),
-            i(&|r| Some(i64::from(r.draws))),
-            i(&|r| Some(r.n_runs as i64)),
-            i(&|r| Some(r.runs_without_draws as i64)),
-            i(&|r| Some(r.runs_unverified as i64)),
-            x(&|r| r.within_run_sd),
-            i(&|r| Some(r.n_cells as i64)),
-            x(&|r| r.between_seed_sd),
-            x(&|r| r.within_to_between()),
-        ];
-        RecordBatch::try_new(Self::schema(), cols).map_err(arrow_err("sensitivity noise batch"))
+    fn columns() -> ColumnList<Self> {
+        let finite = |v: Option<f64>| v.filter(|v| v.is_finite());
+        ColumnList::<Self>::new()
+            .text("metric", |r| r.metric.as_str())
+            .text("variant", |r| r.variant.as_str())
+            .text("model", |r| r.model.name())
+            .column("delay_steps", |r| r.model.delay_steps().map(|d| d as i64))
+            .column("draws", |r| i64::from(r.draws))
+            .column("n_runs", |r| r.n_runs as i64)
+            .column("runs_without_draws", |r| r.runs_without_draws as i64)
+            .column("runs_unverified", |r| r.runs_unverified as i64)
+            .column("within_run_sd", move |r| finite(r.within_run_sd))
+            .column("n_cells", |r| r.n_cells as i64)
+            .column("between_seed_sd", move |r| finite(r.between_seed_sd))
+            .column("within_to_between", move |r| finite(r.within_to_between()))
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = crate::schema::column_access(batch, path);
+        let c = Columns::new(batch, path);
         let metric = c.str("metric")?;
         let variant = c.str("variant")?;
         let model = c.str("model")?;

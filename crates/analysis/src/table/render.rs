@@ -2,20 +2,19 @@
 
 use std::fmt::Write as _;
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, BooleanArray, Float64Array, Int64Array, RecordBatch, StringArray};
-use arrow_schema::{DataType, Field, Schema, SchemaRef};
+use arrow_array::RecordBatch;
 
-use super::{Table, SIGNIFICANCE_LEVEL};
+use super::spec::SIGNIFICANCE_LEVEL;
+use super::study::Table;
 use crate::error::SchemaError;
-use crate::schema::ParquetTable;
+use crate::schema::{ColumnList, Columns, ParquetTable};
 
 /// Significant digits of the Markdown numbers.
 const DIGITS: usize = 4;
 
 /// `x` with [`DIGITS`] significant digits: fixed for 1e−3 ≤ |x| < 1e4, else scientific.
-pub fn format_number(x: f64) -> String {
+pub(crate) fn format_number(x: f64) -> String {
     if x == 0.0 {
         return "0".to_string();
     }
@@ -35,7 +34,7 @@ fn opt(x: Option<f64>) -> String {
 impl Table {
     /// The Markdown text: title, header notes, the table (mean ± sd, `\*` where significant,
     /// bold best mean), the legend and the tests' details.
-    pub fn to_markdown(&self) -> String {
+    pub(crate) fn to_markdown(&self) -> String {
         let mut s = String::new();
         let _ = writeln!(s, "# {}\n", self.title);
         for note in &self.notes {
@@ -116,7 +115,7 @@ impl Table {
     }
 
     /// One [`TableCellRow`] per (metric, column), metric-major.
-    pub fn to_rows(&self) -> Vec<TableCellRow> {
+    pub(crate) fn to_rows(&self) -> Vec<TableCellRow> {
         let mut rows = Vec::new();
         for (mi, metric) in self.metrics.iter().enumerate() {
             for (j, cell) in self.cells[mi].iter().enumerate() {
@@ -148,7 +147,7 @@ impl Table {
 /// One cell of a table as stored in `table1.parquet`, `table_delta.parquet`,
 /// `table_ci_ddi.parquet`. Test columns are null for the reference column.
 #[derive(Debug, Clone, PartialEq)]
-pub struct TableCellRow {
+pub(crate) struct TableCellRow {
     /// `table1`, `table_delta` or `table_ci_ddi`.
     pub table: String,
     /// The metric (a `metrics.parquet` column).
@@ -183,91 +182,31 @@ pub struct TableCellRow {
     pub partial_cells: i64,
 }
 
-/// The columns of a table's Parquet file, in order.
-pub const TABLE_CELL_COLUMNS: [&str; 16] = [
-    "table",
-    "metric",
-    "column",
-    "reference",
-    "n",
-    "mean",
-    "sd",
-    "n_paired",
-    "n_excluded",
-    "statistic",
-    "p_value",
-    "p_adjusted",
-    "significant",
-    "best",
-    "comparisons",
-    "partial_cells",
-];
-
 impl ParquetTable for TableCellRow {
     const FILE_NAME: &'static str = "table1.parquet";
 
-    fn schema() -> SchemaRef {
-        let f =
-            |i: usize, t: DataType, nullable: bool| Field::new(TABLE_CELL_COLUMNS[i], t, nullable);
-        Arc::new(Schema::new(vec![
-            f(0, DataType::Utf8, false),
-            f(1, DataType::Utf8, false),
-            f(2, DataType::Utf8, false),
-            f(3, DataType::Utf8, false),
-            f(4, DataType::Int64, false),
-            f(5, DataType::Float64, true),
-            f(6, DataType::Float64, true),
-            f(7, DataType::Int64, true),
-            f(8, DataType::Int64, true),
-            f(9, DataType::Float64, true),
-            f(10, DataType::Float64, true),
-            f(11, DataType::Float64, true),
-            f(12, DataType::Boolean, true),
-            f(13, DataType::Boolean, false),
-            f(14, DataType::Int64, false),
-            f(15, DataType::Int64, false),
-        ]))
-    }
-
-    fn to_batch(rows: &[Self]) -> Result<RecordBatch, SchemaError> {
-        let s = |g: fn(&TableCellRow) -> &str| -> ArrayRef {
-            Arc::new(StringArray::from_iter_values(rows.iter().map(g)))
-        };
-        let i = |g: fn(&TableCellRow) -> Option<i64>| -> ArrayRef {
-            Arc::new(Int64Array::from_iter(rows.iter().map(g)))
-        };
-        let x = |g: fn(&TableCellRow) -> Option<f64>| -> ArrayRef {
-            Arc::new(Float64Array::from_iter(rows.iter().map(g)))
-        };
-        let b = |g: fn(&TableCellRow) -> Option<bool>| -> ArrayRef {
-            Arc::new(BooleanArray::from_iter(rows.iter().map(g)))
-        };
-        let cols = vec![
-            s(|r| &r.table),
-            s(|r| &r.metric),
-            s(|r| &r.column),
-            s(|r| &r.reference),
-            i(|r| Some(r.n)),
-            x(|r| r.mean),
-            x(|r| r.sd),
-            i(|r| r.n_paired),
-            i(|r| r.n_excluded),
-            x(|r| r.statistic),
-            x(|r| r.p_value),
-            x(|r| r.p_adjusted),
-            b(|r| r.significant),
-            b(|r| Some(r.best)),
-            i(|r| Some(r.comparisons)),
-            i(|r| Some(r.partial_cells)),
-        ];
-        RecordBatch::try_new(Self::schema(), cols).map_err(|source| SchemaError::Arrow {
-            op: "table batch",
-            source,
-        })
+    fn columns() -> ColumnList<Self> {
+        ColumnList::<Self>::new()
+            .text("table", |r| &r.table)
+            .text("metric", |r| &r.metric)
+            .text("column", |r| &r.column)
+            .text("reference", |r| &r.reference)
+            .column("n", |r| r.n)
+            .column("mean", |r| r.mean)
+            .column("sd", |r| r.sd)
+            .column("n_paired", |r| r.n_paired)
+            .column("n_excluded", |r| r.n_excluded)
+            .column("statistic", |r| r.statistic)
+            .column("p_value", |r| r.p_value)
+            .column("p_adjusted", |r| r.p_adjusted)
+            .column("significant", |r| r.significant)
+            .column("best", |r| r.best)
+            .column("comparisons", |r| r.comparisons)
+            .column("partial_cells", |r| r.partial_cells)
     }
 
     fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = crate::schema::column_access(batch, path);
+        let c = Columns::new(batch, path);
         let table = c.str("table")?;
         let metric = c.str("metric")?;
         let column = c.str("column")?;
