@@ -248,6 +248,8 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    use crate::test_support::{assert_central_differences, values};
+
     fn sig(v: f64) -> f64 {
         1.0 / (1.0 + (-v).exp())
     }
@@ -479,37 +481,25 @@ mod tests {
         let grads = crate::backward(&two_step_loss(&cell, Path::Fused, &x, &h0, &c)).unwrap();
         let eps = 1e-6;
         for (name, var) in params.iter() {
-            let analytic: Vec<f64> = grads
-                .get(var)
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1()
-                .unwrap();
-            let base: Vec<f64> = var.as_tensor().flatten_all().unwrap().to_vec1().unwrap();
-            for i in 0..base.len() {
-                let eval = |delta: f64| {
-                    let mut v = base.clone();
-                    v[i] += delta;
-                    params
-                        .set(
-                            name,
-                            &Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap(),
-                        )
-                        .unwrap();
-                    two_step_loss(&cell, Path::Fused, &x, &h0, &c)
-                        .to_scalar::<f64>()
-                        .unwrap()
-                };
-                let numeric = (eval(eps) - eval(-eps)) / (2.0 * eps);
-                eval(0.0);
-                let err = (numeric - analytic[i]).abs();
-                assert!(
-                    err < 1e-7 * (1.0 + numeric.abs()),
-                    "{name}[{i}]: analytic {} vs numeric {numeric}",
-                    analytic[i]
-                );
-            }
+            let analytic = values(grads.get(var).unwrap());
+            let base = values(var.as_tensor());
+            let set = |v: Vec<f64>| {
+                params
+                    .set(
+                        name,
+                        &Tensor::from_vec(v, var.dims(), &Device::Cpu).unwrap(),
+                    )
+                    .unwrap();
+            };
+            assert_central_differences(name, &analytic, eps, 1e-7, |i, delta| {
+                let mut v = base.clone();
+                v[i] += delta;
+                set(v);
+                two_step_loss(&cell, Path::Fused, &x, &h0, &c)
+                    .to_scalar::<f64>()
+                    .unwrap()
+            });
+            set(base);
         }
     }
 

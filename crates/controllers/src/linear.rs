@@ -63,7 +63,7 @@ mod tests {
     use rand::SeedableRng;
     use rand_chacha::ChaCha8Rng;
 
-    use crate::test_support::{max_rel, uniform};
+    use crate::test_support::{assert_central_differences, max_rel, uniform, values};
 
     fn random(rng: &mut ChaCha8Rng, shape: &[usize], dtype: DType) -> Tensor {
         uniform(rng, shape, 1.5, dtype)
@@ -134,33 +134,19 @@ mod tests {
                 1 => (&w0, &w),
                 _ => (&b0, &b),
             };
-            let analytic: Vec<f64> = grads
-                .get(var)
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1()
-                .unwrap();
-            let flat: Vec<f64> = base.flatten_all().unwrap().to_vec1().unwrap();
-            for i in 0..flat.len() {
-                let shifted = |d: f64| {
-                    let mut v = flat.clone();
-                    v[i] += d;
-                    let t = Tensor::from_vec(v, base.dims(), &Device::Cpu).unwrap();
-                    match which {
-                        0 => eval(&t, &w0, &b0),
-                        1 => eval(&x0, &t, &b0),
-                        _ => eval(&x0, &w0, &t),
-                    }
-                };
-                let numeric = (shifted(eps) - shifted(-eps)) / (2.0 * eps);
-                let err = (numeric - analytic[i]).abs();
-                assert!(
-                    err < 1e-8 * (1.0 + numeric.abs()),
-                    "input {which} entry {i}: analytic {} vs numeric {numeric}",
-                    analytic[i]
-                );
-            }
+            let analytic = values(grads.get(var).unwrap());
+            let flat = values(base);
+            let label = format!("input {which}");
+            assert_central_differences(&label, &analytic, eps, 1e-8, |i, d| {
+                let mut v = flat.clone();
+                v[i] += d;
+                let t = Tensor::from_vec(v, base.dims(), &Device::Cpu).unwrap();
+                match which {
+                    0 => eval(&t, &w0, &b0),
+                    1 => eval(&x0, &t, &b0),
+                    _ => eval(&x0, &w0, &t),
+                }
+            });
         }
     }
 

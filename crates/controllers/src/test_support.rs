@@ -32,3 +32,23 @@ pub(crate) fn max_rel(a: &Tensor, b: &Tensor) -> f64 {
         .zip(&b)
         .fold(0.0, |m, (x, y)| m.max((x - y).abs() / scale))
 }
+
+/// Asserts that every entry i of `analytic` matches the central difference
+/// (loss(i, +eps) − loss(i, −eps)) / (2 eps), where `loss(i, δ)` is the loss with entry i of the
+/// input shifted by δ: |numeric − analytic| < `tol` · (1 + |numeric|). `label` names the input
+/// in the failure message.
+pub(crate) fn assert_central_differences(
+    label: &str,
+    analytic: &[f64],
+    eps: f64,
+    tol: f64,
+    mut loss: impl FnMut(usize, f64) -> f64,
+) {
+    for (i, &a) in analytic.iter().enumerate() {
+        let numeric = (loss(i, eps) - loss(i, -eps)) / (2.0 * eps);
+        assert!(
+            (numeric - a).abs() < tol * (1.0 + numeric.abs()),
+            "{label} entry {i}: analytic {a} vs numeric {numeric}"
+        );
+    }
+}

@@ -128,24 +128,12 @@ mod tests {
         let omega = [1.0, -2.0];
         let j = JointState::uniform(1, theta, omega, &dev, DType::F64).unwrap();
         let g = compute(&c, &j).unwrap();
-        let len = g
-            .mt_length_m
-            .flatten_all()
-            .unwrap()
-            .to_vec1::<f64>()
-            .unwrap();
-        let vel = g
-            .mt_velocity_m_s
-            .flatten_all()
-            .unwrap()
-            .to_vec1::<f64>()
-            .unwrap();
-        let r = g
-            .moment_arm_m
-            .flatten_all()
-            .unwrap()
-            .to_vec1::<f64>()
-            .unwrap();
+        let flat = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        let (len, vel, r) = (
+            flat(&g.mt_length_m),
+            flat(&g.mt_velocity_m_s),
+            flat(&g.moment_arm_m),
+        );
         let phi = [0.2, 0.5];
         for i in 0..MUSCLES {
             let mut want_len = GEOMETRY_A0_M[i];

@@ -250,8 +250,12 @@ pub fn reset(
     mt_length_m: &Tensor,
     mt_velocity_m_s: &Tensor,
 ) -> Result<MuscleState> {
-    let activation = mt_length_m.ones_like()?.affine(A_MIN, 0.0)?.detach();
-    contraction(c, &activation, mt_length_m, mt_velocity_m_s)
+    contraction(
+        c,
+        &reset_activation(mt_length_m)?,
+        mt_length_m,
+        mt_velocity_m_s,
+    )
 }
 
 /// [`reset`] with the composed [`contraction_reference`] (the reference step path).
@@ -263,8 +267,17 @@ pub fn reset_reference(
     mt_length_m: &Tensor,
     mt_velocity_m_s: &Tensor,
 ) -> Result<MuscleState> {
-    let activation = mt_length_m.ones_like()?.affine(A_MIN, 0.0)?.detach();
-    contraction_reference(c, &activation, mt_length_m, mt_velocity_m_s)
+    contraction_reference(
+        c,
+        &reset_activation(mt_length_m)?,
+        mt_length_m,
+        mt_velocity_m_s,
+    )
+}
+
+/// The activation after a reset: a_min everywhere, shaped as `mt_length_m` (N, 6), detached.
+fn reset_activation(mt_length_m: &Tensor) -> Result<Tensor> {
+    Ok(mt_length_m.ones_like()?.affine(A_MIN, 0.0)?.detach())
 }
 
 #[cfg(test)]

@@ -326,15 +326,7 @@ pub fn reach_training(
     let target_index = (0..batch)
         .map(|_| Some((rng.next_u32() >> 29) as usize))
         .collect();
-    build(
-        Task::Reach,
-        steps,
-        target_index,
-        Some(radius_m),
-        None,
-        device,
-        dtype,
-    )
+    reach_batch(steps, target_index, radius_m, device, dtype)
 }
 
 /// The fixed reach evaluation set: every target × both sides × `repetitions`, B = 16 ·
@@ -366,6 +358,17 @@ pub fn reach_evaluation(
     let target_index = (0..2 * half)
         .map(|i| Some((i % half) % TARGET_COUNT))
         .collect();
+    reach_batch(steps, target_index, radius_m, device, dtype)
+}
+
+/// Reach trials to the targets `target_index` (one per trial, all `Some`) at `radius_m`.
+fn reach_batch(
+    steps: usize,
+    target_index: Vec<Option<usize>>,
+    radius_m: f64,
+    device: &Device,
+    dtype: DType,
+) -> Result<TrialBatch> {
     build(
         Task::Reach,
         steps,

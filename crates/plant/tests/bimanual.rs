@@ -260,39 +260,17 @@ fn bad_inputs_are_typed_errors() {
     let inf_load = with(&zero, 0, 1, f32::INFINITY);
     let neg_inf_load = with(&zero, 1, 0, f32::NEG_INFINITY);
 
-    let err = Bimanual::step(&s, &nan_cmd, &zero, &zero).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            PlantError::NonFinite {
-                input: "command",
-                ..
-            }
-        ),
-        "{err}"
-    );
-    let err = Bimanual::step(&s, &ok_cmd, &inf_load, &zero).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            PlantError::NonFinite {
-                input: "load_left_world_n",
-                ..
-            }
-        ),
-        "{err}"
-    );
-    let err = Bimanual::step(&s, &ok_cmd, &zero, &neg_inf_load).unwrap_err();
-    assert!(
-        matches!(
-            err,
-            PlantError::NonFinite {
-                input: "load_right_world_n",
-                ..
-            }
-        ),
-        "{err}"
-    );
+    for (command, load_left, load_right, input) in [
+        (&nan_cmd, &zero, &zero, "command"),
+        (&ok_cmd, &inf_load, &zero, "load_left_world_n"),
+        (&ok_cmd, &zero, &neg_inf_load, "load_right_world_n"),
+    ] {
+        let err = Bimanual::step(&s, command, load_left, load_right).unwrap_err();
+        assert!(
+            matches!(err, PlantError::NonFinite { input: i, .. } if i == input),
+            "{err}"
+        );
+    }
 
     let short = Tensor::full(0.3f32, (b, 11), &dev).unwrap();
     let err = Bimanual::step(&s, &short, &zero, &zero).unwrap_err();

@@ -94,25 +94,18 @@ fn reach_training_layout_and_draws() {
         "{counts:?}"
     );
     // Seeded: the same seed gives the same batch.
-    let a = reach_training(
-        &mut ChaCha8Rng::seed_from_u64(5),
-        16,
-        3,
-        0.08,
-        &dev(),
-        DType::F32,
-    )
-    .unwrap();
-    let b = reach_training(
-        &mut ChaCha8Rng::seed_from_u64(5),
-        16,
-        3,
-        0.08,
-        &dev(),
-        DType::F32,
-    )
-    .unwrap();
-    assert_eq!(a.target_index, b.target_index);
+    let seeded = || {
+        reach_training(
+            &mut ChaCha8Rng::seed_from_u64(5),
+            16,
+            3,
+            0.08,
+            &dev(),
+            DType::F32,
+        )
+        .unwrap()
+    };
+    assert_eq!(seeded().target_index, seeded().target_index);
 }
 
 #[test]
@@ -170,26 +163,19 @@ fn hold_forces_layout_draws_and_scaling() {
     );
 
     // Per trial: one force per trial, constant over the steps; same seed, σ doubled → 2× forces.
-    let a = hold(
-        &mut ChaCha8Rng::seed_from_u64(4),
-        b,
-        steps,
-        1.0,
-        ForceSampling::PerTrial,
-        &dev(),
-        DType::F64,
-    )
-    .unwrap();
-    let c = hold(
-        &mut ChaCha8Rng::seed_from_u64(4),
-        b,
-        steps,
-        2.0,
-        ForceSampling::PerTrial,
-        &dev(),
-        DType::F64,
-    )
-    .unwrap();
+    let per_trial = |std_n: f64| {
+        hold(
+            &mut ChaCha8Rng::seed_from_u64(4),
+            b,
+            steps,
+            std_n,
+            ForceSampling::PerTrial,
+            &dev(),
+            DType::F64,
+        )
+        .unwrap()
+    };
+    let (a, c) = (per_trial(1.0), per_trial(2.0));
     let first = rows(&a.load_world_n(0).0);
     for t in 1..steps {
         assert_eq!(rows(&a.load_world_n(t).0), first);

@@ -295,7 +295,7 @@ mod tests {
     use super::*;
     use candle_core::{Device, Var};
 
-    use crate::test_support::values;
+    use crate::test_support::{assert_central_differences, values};
 
     /// σ(v + b) by hand and its gradients against central differences (f64, step 1e-6), for
     /// every entry of v and b, with a loss Σ c ⊙ u² so the gradient depends on u.
@@ -329,30 +329,23 @@ mod tests {
         let eps = 1e-6;
         for (which, base) in [(0usize, &v0), (1, &b0)] {
             let analytic = values(grads.get(if which == 0 { &v } else { &b }).unwrap());
-            for i in 0..base.len() {
-                let at = |d: f64| {
-                    let mut x = base.clone();
-                    x[i] += d;
-                    let (vv, bb) = if which == 0 {
-                        (
-                            Tensor::from_vec(x, (rows, cols), &Device::Cpu).unwrap(),
-                            Tensor::from_vec(b0.clone(), cols, &Device::Cpu).unwrap(),
-                        )
-                    } else {
-                        (
-                            Tensor::from_vec(v0.clone(), (rows, cols), &Device::Cpu).unwrap(),
-                            Tensor::from_vec(x, cols, &Device::Cpu).unwrap(),
-                        )
-                    };
-                    loss(&vv, &bb).to_scalar::<f64>().unwrap()
+            let label = format!("input {which}");
+            assert_central_differences(&label, &analytic, eps, 1e-8, |i, d| {
+                let mut x = base.clone();
+                x[i] += d;
+                let (vv, bb) = if which == 0 {
+                    (
+                        Tensor::from_vec(x, (rows, cols), &Device::Cpu).unwrap(),
+                        Tensor::from_vec(b0.clone(), cols, &Device::Cpu).unwrap(),
+                    )
+                } else {
+                    (
+                        Tensor::from_vec(v0.clone(), (rows, cols), &Device::Cpu).unwrap(),
+                        Tensor::from_vec(x, cols, &Device::Cpu).unwrap(),
+                    )
                 };
-                let numeric = (at(eps) - at(-eps)) / (2.0 * eps);
-                assert!(
-                    (numeric - analytic[i]).abs() < 1e-8 * (1.0 + numeric.abs()),
-                    "input {which} entry {i}: {} vs {numeric}",
-                    analytic[i]
-                );
-            }
+                loss(&vv, &bb).to_scalar::<f64>().unwrap()
+            });
         }
     }
 }
