@@ -20,7 +20,7 @@ use trainer::finished::FinishedRun;
 use trainer::redraw::draw_rows;
 
 mod common;
-use common::{text, trainer, Scratch};
+use common::{assert_no_leftovers, text, trainer, Scratch};
 
 /// A finished tiny `bilateral_cc` run under `out` (seed 2), and its directory.
 fn tiny_run(out: &Path) -> PathBuf {
@@ -148,12 +148,7 @@ fn evaluate_writes_the_draws_then_skips_and_extends() {
     assert_eq!(&three[..2 * n], &rows[..]);
     assert!(three[2 * n..].iter().all(|r| r.draw == 3));
     // No temporary file is left beside it.
-    let leftovers: Vec<_> = std::fs::read_dir(&dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.ends_with(".tmp") || n == "lock")
-        .collect();
-    assert!(leftovers.is_empty(), "{leftovers:?}");
+    assert_no_leftovers(&dir);
 }
 
 #[test]

@@ -16,13 +16,14 @@
 use std::os::unix::fs::PermissionsExt;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-use analysis::{read_parquet, CurveRow};
 use trainer::lock::RunLock;
 
 mod common;
-use common::{run_dir, Scratch, TINY, TRAINER};
+use common::{
+    assert_same_files, curve_values, run_dir, spawn_until_validations, Scratch, TINY, TRAINER,
+};
 
 /// A run of several seconds, long enough to be signalled while it trains.
 const LONGER: &[&str] = &[
@@ -82,42 +83,29 @@ fn assert_ok(o: &Output) {
     assert!(o.status.success(), "{:?}: {}", o.status, stderr(o));
 }
 
-fn assert_same_files(a: &Path, b: &Path) {
-    for file in REPRODUCIBLE {
-        assert!(
-            std::fs::read(a.join(file)).unwrap() == std::fs::read(b.join(file)).unwrap(),
-            "{file} differs between {} and {}",
-            a.display(),
-            b.display()
-        );
-    }
+/// Restarting the run under `out` fails (exit 1) naming the untrusted `checkpoint`; its stderr.
+fn refused_resume(out: &Path, checkpoint: &Path) -> String {
+    let output = train(out, TINY, &[]);
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let err = stderr(&output);
+    assert!(err.contains(&checkpoint.display().to_string()), "{err}");
+    err
 }
 
-/// Curves without the wall clock.
-fn curve_values(dir: &Path) -> Vec<CurveRow> {
-    read_parquet::<CurveRow>(&dir.join("curves.parquet"))
-        .unwrap()
-        .into_iter()
-        .map(|r| CurveRow {
-            wall_seconds: 0.0,
-            ..r
-        })
-        .collect()
-}
-
-/// A finished tiny run under `out`, made to look interrupted (status `running`).
-fn unfinished_tiny_run(out: &Path) -> PathBuf {
-    assert_ok(&train(out, TINY, &[]));
-    let dir = run_dir(out);
+/// A scratch folder for `case`, and in its `runs` (the second path) a finished tiny run made to
+/// look interrupted (status `running`), the third path.
+fn unfinished_tiny_run(case: &str) -> (Scratch, PathBuf, PathBuf) {
+    let scratch = Scratch::new("reliability", case);
+    let out = scratch.path("runs");
+    assert_ok(&train(&out, TINY, &[]));
+    let dir = run_dir(&out);
     std::fs::write(dir.join("status"), "running\n").unwrap();
-    dir
+    (scratch, out, dir)
 }
 
 #[test]
 fn a_flipped_bit_in_the_checkpoint_is_refused_naming_the_file_and_the_way_out() {
-    let scratch = Scratch::new("reliability", "flip");
-    let out = scratch.path("runs");
-    let dir = unfinished_tiny_run(&out);
+    let (scratch, out, dir) = unfinished_tiny_run("flip");
     let checkpoint = dir.join("checkpoint.safetensors");
     let mut bytes = std::fs::read(&checkpoint).unwrap();
     let header = 8 + u64::from_le_bytes(bytes[..8].try_into().unwrap()) as usize;
@@ -125,10 +113,7 @@ fn a_flipped_bit_in_the_checkpoint_is_refused_naming_the_file_and_the_way_out() 
     let at = header + (bytes.len() - header) / 2;
     bytes[at] ^= 0x04;
     std::fs::write(&checkpoint, &bytes).unwrap();
-    let output = train(&out, TINY, &[]);
-    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
-    let err = stderr(&output);
-    assert!(err.contains(&checkpoint.display().to_string()), "{err}");
+    let err = refused_resume(&out, &checkpoint);
     assert!(err.contains("corrupt") && err.contains("--force"), "{err}");
     assert_eq!(
         std::fs::read_to_string(dir.join("status")).unwrap(),
@@ -138,22 +123,17 @@ fn a_flipped_bit_in_the_checkpoint_is_refused_naming_the_file_and_the_way_out() 
     let clean = scratch.path("clean");
     assert_ok(&train(&clean, TINY, &[]));
     assert_ok(&train(&out, TINY, &["--force"]));
-    assert_same_files(&run_dir(&clean), &dir);
+    assert_same_files(&run_dir(&clean), &dir, REPRODUCIBLE);
 }
 
 #[test]
 fn a_checkpoint_without_checksum_is_refused_naming_the_file_and_the_way_out() {
-    let scratch = Scratch::new("reliability", "old");
-    let out = scratch.path("runs");
-    let dir = unfinished_tiny_run(&out);
+    let (_scratch, out, dir) = unfinished_tiny_run("old");
     let checkpoint = dir.join("checkpoint.safetensors");
     // As an earlier build wrote it: the same tensors, no metadata.
     let tensors = candle_core::safetensors::load(&checkpoint, &candle_core::Device::Cpu).unwrap();
     candle_core::safetensors::save(&tensors, &checkpoint).unwrap();
-    let output = train(&out, TINY, &[]);
-    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
-    let err = stderr(&output);
-    assert!(err.contains(&checkpoint.display().to_string()), "{err}");
+    let err = refused_resume(&out, &checkpoint);
     assert!(
         err.contains("no checksum") && err.contains("--force"),
         "{err}"
@@ -167,28 +147,7 @@ fn sigterm_mid_run_checkpoints_and_the_restart_equals_an_uninterrupted_run() {
     assert_ok(&train(&whole, LONGER, &[]));
 
     let out = scratch.path("stopped");
-    let mut child = command(&out, LONGER, &[])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(300);
-    loop {
-        let validated = std::fs::read_dir(&out)
-            .ok()
-            .and_then(|mut d| d.next())
-            .and_then(|e| read_parquet::<CurveRow>(&e.ok()?.path().join("curves.parquet")).ok())
-            .is_some_and(|rows| rows.len() >= 2);
-        if validated {
-            break;
-        }
-        assert!(Instant::now() < deadline, "no second validation in 300 s");
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "ended before the signal"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
+    let child = spawn_until_validations(command(&out, LONGER, &[]), Stdio::piped(), &out, 2);
     // Mid-way between validations.
     std::thread::sleep(Duration::from_millis(150));
     let pid = libc::pid_t::try_from(child.id()).unwrap();
@@ -218,7 +177,7 @@ fn sigterm_mid_run_checkpoints_and_the_restart_equals_an_uninterrupted_run() {
         "{}",
         stderr(&resumed)
     );
-    assert_same_files(&run_dir(&whole), &dir);
+    assert_same_files(&run_dir(&whole), &dir, REPRODUCIBLE);
     assert_eq!(curve_values(&run_dir(&whole)), curve_values(&dir));
 }
 
@@ -241,9 +200,7 @@ fn a_final_status_without_metrics_is_evaluated_again() {
 
 #[test]
 fn a_vanished_checkpoint_is_reported_before_training_again() {
-    let scratch = Scratch::new("reliability", "vanished");
-    let out = scratch.path("runs");
-    let dir = unfinished_tiny_run(&out);
+    let (_scratch, out, dir) = unfinished_tiny_run("vanished");
     std::fs::remove_file(dir.join("checkpoint.safetensors")).unwrap();
     let output = train(&out, TINY, &[]);
     assert_ok(&output);

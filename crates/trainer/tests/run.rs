@@ -4,13 +4,16 @@
 //! written.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Output, Stdio};
+use std::time::Duration;
 
 use analysis::{read_parquet, CurveRow};
 
 mod common;
-use common::{configs, run_dir, trainer, TINY, TRAINER};
+use common::{
+    assert_no_leftovers, assert_same_files, configs, curve_values, run_dir,
+    spawn_until_validations, tiny_train, trainer, trainer_command, RESULTS, TINY,
+};
 
 /// A finished tiny `bilateral` run under `out` at `seed`, and its directory.
 fn tiny_run(out: &Path, seed: &str) -> PathBuf {
@@ -25,17 +28,6 @@ fn scratch(name: &str) -> PathBuf {
 
 fn curve(dir: &Path) -> Vec<CurveRow> {
     read_parquet::<CurveRow>(&dir.join("curves.parquet")).unwrap()
-}
-
-/// Curves without the wall clock (the one column that may differ between identical runs).
-fn curve_values(dir: &Path) -> Vec<CurveRow> {
-    curve(dir)
-        .into_iter()
-        .map(|r| CurveRow {
-            wall_seconds: 0.0,
-            ..r
-        })
-        .collect()
 }
 
 fn bytes(path: &Path) -> Vec<u8> {
@@ -79,30 +71,12 @@ fn smoke_learns_and_a_killed_run_resumes_bit_for_bit() {
 
     // Killed after its second validation (mid-chunk of updates), then restarted.
     let killed = scratch("killed");
-    let mut child = Command::new(TRAINER)
-        .args(["--config", smoke, "--out", killed.to_str().unwrap()])
-        .env("RAYON_NUM_THREADS", "1")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(300);
-    loop {
-        let validations = std::fs::read_dir(&killed)
-            .ok()
-            .and_then(|mut d| d.next())
-            .and_then(|e| read_parquet::<CurveRow>(&e.ok()?.path().join("curves.parquet")).ok())
-            .map_or(0, |rows| rows.len());
-        if validations >= 2 {
-            break;
-        }
-        assert!(Instant::now() < deadline, "no second validation in 300 s");
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "finished before it could be killed"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
+    let mut child = spawn_until_validations(
+        trainer_command(&["--config", smoke, "--out", killed.to_str().unwrap()]),
+        Stdio::null(),
+        &killed,
+        2,
+    );
     std::thread::sleep(Duration::from_millis(700));
     child.kill().unwrap();
     child.wait().unwrap();
@@ -118,23 +92,9 @@ fn smoke_learns_and_a_killed_run_resumes_bit_for_bit() {
         String::from_utf8_lossy(&out.stderr)
     );
 
-    for file in [
-        "metrics.parquet",
-        "best.safetensors",
-        "trajectories.parquet",
-    ] {
-        assert!(
-            bytes(&whole_dir.join(file)) == bytes(&killed_dir.join(file)),
-            "{file} differs between the uninterrupted and the resumed run"
-        );
-    }
+    assert_same_files(&whole_dir, &killed_dir, RESULTS);
     assert_eq!(curve_values(&whole_dir), curve_values(&killed_dir));
-    let leftovers: Vec<_> = std::fs::read_dir(&killed_dir)
-        .unwrap()
-        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| n.ends_with(".tmp") || n == "lock")
-        .collect();
-    assert!(leftovers.is_empty(), "{leftovers:?}");
+    assert_no_leftovers(&killed_dir);
 
     // A finished run is skipped.
     let out = trainer(&["--config", smoke, "--out", whole.to_str().unwrap()]);
@@ -151,7 +111,7 @@ fn same_seed_same_files_other_seed_other_numbers() {
     let (da, db, dc) = (tiny_run(&a, "3"), tiny_run(&b, "3"), tiny_run(&c, "4"));
     assert_eq!(da.file_name(), db.file_name());
     assert_ne!(da.file_name(), dc.file_name());
-    assert!(bytes(&da.join("metrics.parquet")) == bytes(&db.join("metrics.parquet")));
+    assert_same_files(&da, &db, &["metrics.parquet"]);
     assert_eq!(curve_values(&da), curve_values(&db));
     let metrics = |d: &Path| {
         read_parquet::<analysis::MetricsRow>(&d.join("metrics.parquet"))
@@ -179,17 +139,7 @@ fn a_changed_config_in_the_same_run_dir_is_refused() {
     let mut text = std::fs::read_to_string(dir.join("config.toml")).unwrap();
     text = text.replace("patience = 10", "patience = 11");
     std::fs::write(dir.join("config.toml"), text).unwrap();
-    let config = configs().join("bilateral.toml");
-    let mut args = vec![
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--seed",
-        "0",
-    ];
-    args.extend_from_slice(TINY);
-    let output = trainer(&args);
+    let output = tiny_train("bilateral.toml", "0", &out, &[]);
     assert!(!output.status.success());
     let stderr = String::from_utf8_lossy(&output.stderr);
     assert!(
@@ -326,16 +276,7 @@ fn extend_from_a_shorter_run_equals_training_with_the_higher_cap() {
     let (e, w) = (run_dir(&extended), run_dir(&whole));
     assert_eq!(e.file_name(), w.file_name());
     assert_ne!(e.file_name(), short_dir.file_name());
-    for file in [
-        "metrics.parquet",
-        "best.safetensors",
-        "trajectories.parquet",
-    ] {
-        assert!(
-            bytes(&e.join(file)) == bytes(&w.join(file)),
-            "{file} differs"
-        );
-    }
+    assert_same_files(&e, &w, RESULTS);
     assert_eq!(curve_values(&e), curve_values(&w));
     assert_eq!(curve(&e).last().unwrap().update, 8);
     let marker = std::fs::read_to_string(e.join("extended_from")).unwrap();

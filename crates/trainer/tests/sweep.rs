@@ -26,7 +26,7 @@ use analysis::{read_parquet, CurveRow, MetricsRow};
 use experiment::{RunPaths, RunStatus};
 
 mod common;
-use common::{Scratch, TRAINER};
+use common::{trainer_command, Scratch};
 
 /// Updates per run in the interrupt test's sweep (`max_updates`). A tiny run trains ~200 updates
 /// a second on an idle core, and a worker notices its parent's death up to a second late, so the
@@ -45,12 +45,6 @@ const ORPHAN_TIMEOUT: Duration = Duration::from_secs(10);
 
 fn workspace_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
-
-fn trainer(args: &[&str]) -> Command {
-    let mut command = Command::new(TRAINER);
-    command.args(args).env("RAYON_NUM_THREADS", "1");
-    command
 }
 
 fn run_to_end(mut command: Command) -> Output {
@@ -101,7 +95,7 @@ fn parse_list(stdout: &str) -> Vec<ListLine> {
 }
 
 fn list(sweep: &Path) -> (Vec<ListLine>, String) {
-    let output = run_to_end(trainer(&[
+    let output = run_to_end(trainer_command(&[
         "sweep",
         "--config",
         sweep.to_str().unwrap(),
@@ -211,6 +205,16 @@ fn write_tiny_sweep(path: &Path, max_updates: u32, validate_every: u32, ks: &str
     std::fs::write(path, text).unwrap();
 }
 
+/// A scratch folder for `case` holding `tiny.toml`, a sweep of 8 runs (4 variants × k = 0, 0.1) of
+/// 2 updates, validated every update, and the sweep's `--list` lines.
+fn eight_tiny_runs(case: &str) -> (Scratch, PathBuf, Vec<ListLine>) {
+    let scratch = Scratch::new("sweep-test", case);
+    let sweep = scratch.path("tiny.toml");
+    write_tiny_sweep(&sweep, 2, 1, "[0.0, 0.1]");
+    let (lines, _) = list(&sweep);
+    (scratch, sweep, lines)
+}
+
 fn subdirectories(dir: &Path) -> Vec<String> {
     let mut names: Vec<String> = std::fs::read_dir(dir)
         .map(|entries| {
@@ -227,10 +231,7 @@ fn subdirectories(dir: &Path) -> Vec<String> {
 
 #[test]
 fn index_runs_the_run_of_the_same_list_line() {
-    let scratch = Scratch::new("sweep-test", "index");
-    let sweep = scratch.path("tiny.toml");
-    write_tiny_sweep(&sweep, 2, 1, "[0.0, 0.1]");
-    let (lines, _) = list(&sweep);
+    let (scratch, sweep, lines) = eight_tiny_runs("index");
     assert_eq!(lines.len(), 8, "4 variants × 2 noise levels");
     // Variants outermost, the grid innermost: line 3 is the bilateral model at k = 0.1, line 6 the
     // channel model with δ = 5 at k = 0.
@@ -253,15 +254,7 @@ fn index_runs_the_run_of_the_same_list_line() {
             .join("checkpoint.safetensors.4194304999.tmp");
         std::fs::create_dir_all(stale.parent().unwrap()).unwrap();
         std::fs::write(&stale, b"torn").unwrap();
-        let output = run_to_end(trainer(&[
-            "sweep",
-            "--config",
-            sweep.to_str().unwrap(),
-            "--index",
-            &n.to_string(),
-            "--out",
-            out.to_str().unwrap(),
-        ]));
+        let output = sweep_mode(&sweep, &["--index", &n.to_string()], &out);
         assert!(output.status.success(), "{}", text(&output.stderr));
         let stderr = text(&output.stderr);
         assert!(
@@ -294,15 +287,7 @@ fn index_runs_the_run_of_the_same_list_line() {
     assert_eq!(subdirectories(&out), want);
 
     // Past the end: refused, naming the sweep's size, and nothing is created.
-    let output = run_to_end(trainer(&[
-        "sweep",
-        "--config",
-        sweep.to_str().unwrap(),
-        "--index",
-        "8",
-        "--out",
-        out.to_str().unwrap(),
-    ]));
+    let output = sweep_mode(&sweep, &["--index", "8"], &out);
     // A usage error (exit code 2), not "corrupt saved state".
     assert_eq!(output.status.code(), Some(2), "{}", text(&output.stderr));
     let stderr = text(&output.stderr);
@@ -319,7 +304,7 @@ fn sweep_mode(sweep: &Path, mode: &[&str], out: &Path) -> Output {
     let mut args = vec!["sweep", "--config", sweep.to_str().unwrap()];
     args.extend_from_slice(mode);
     args.extend_from_slice(&["--out", out.to_str().unwrap()]);
-    run_to_end(trainer(&args))
+    run_to_end(trainer_command(&args))
 }
 
 /// `sweep --status` over `out`: the state column of each run line, by index.
@@ -352,10 +337,7 @@ fn snapshot(dir: &Path) -> BTreeMap<PathBuf, Vec<u8>> {
 
 #[test]
 fn status_reports_what_a_start_would_do_and_writes_nothing() {
-    let scratch = Scratch::new("sweep-test", "status");
-    let sweep = scratch.path("tiny.toml");
-    write_tiny_sweep(&sweep, 2, 1, "[0.0, 0.1]");
-    let (lines, _) = list(&sweep);
+    let (scratch, sweep, lines) = eight_tiny_runs("status");
     let out = scratch.path("runs");
     let (states, summary) = status_of(&sweep, &out);
     assert_eq!(states, vec!["not started"; 8]);
@@ -402,7 +384,7 @@ fn wait_bounded(child: &mut Child, what: &str) -> ExitStatus {
 }
 
 fn spawn_sweep(sweep: &Path, out: &Path, log: &Path) -> Child {
-    trainer(&[
+    trainer_command(&[
         "sweep",
         "--config",
         sweep.to_str().unwrap(),
@@ -664,15 +646,7 @@ fn interrupted_local_sweep_completes_every_run_exactly_once() {
     // 6. The interrupted runs' results equal those of the same runs trained in one go.
     let reference = scratch.path("reference");
     for &(i, _) in &interrupted {
-        let output = run_to_end(trainer(&[
-            "sweep",
-            "--config",
-            sweep.to_str().unwrap(),
-            "--index",
-            &i.to_string(),
-            "--out",
-            reference.to_str().unwrap(),
-        ]));
+        let output = sweep_mode(&sweep, &["--index", &i.to_string()], &reference);
         assert!(output.status.success(), "{}", text(&output.stderr));
         let one_go = RunPaths::new(&reference, &lines[i].run_id);
         assert_eq!(
