@@ -28,8 +28,7 @@ use anyhow::Result;
 use candle_core::{DType, Device};
 use clap::Parser;
 use closed_loop::LoopSettings;
-use common::{bench_config, median, peak_rss_mib};
-use controllers::ModelSpec;
+use common::{median, print_peak_rss, BenchArgs};
 use controllers::{build, Controller, SENSORY_INPUTS};
 use experiment::{evaluation_generators, generator, RngStream, RunConfig};
 use plant::params::REACH_RADIUS_M;
@@ -39,22 +38,11 @@ use plant::Task;
 #[derive(Parser, Debug)]
 #[command(about = "Evaluation throughput in trials per second (issue 7).")]
 struct Args {
-    /// `monolithic`, `bilateral` or `bilateral_cc`.
-    #[arg(long, default_value = "bilateral_cc",
-        value_parser = clap::builder::PossibleValuesParser::new(ModelSpec::NAMES.iter().copied()))]
-    model: String,
-    /// Channel delay δ in steps (bilateral_cc only; ignored for the other models).
-    #[arg(long, default_value_t = experiment::DEFAULT_DELAY_STEPS)]
-    delay: usize,
+    #[command(flatten)]
+    common: BenchArgs,
     /// Timed repeats of each measurement.
     #[arg(long, default_value_t = 3)]
     repeats: usize,
-    /// CPU threads for tensor ops.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
-    threads: u16,
-    /// Appended by `cargo bench`; ignored.
-    #[arg(long, hide = true)]
-    bench: bool,
 }
 
 /// Trials per second of one closed-loop evaluation rollout of the 256-trial reach set.
@@ -104,10 +92,9 @@ fn whole_evaluation(
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
-    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
+    args.common.set_threads();
     anyhow::ensure!(args.repeats > 0, "--repeats must be at least 1");
-    let config = bench_config(&args.model, args.delay, None, "the rollout bench")?;
+    let config = args.common.config(None, "the rollout bench")?;
     let mut init_rng = generator(config.seed, RngStream::Init);
     let controller = build(
         config.model,
@@ -137,18 +124,10 @@ fn main() -> Result<()> {
         );
         eval_rates.push(rate);
     }
-    match peak_rss_mib() {
-        Some(mib) => println!("peak_rss_mib={mib:.1}"),
-        None => println!("peak_rss_mib=unavailable"),
-    }
-    let delay = config
-        .model
-        .delay_steps()
-        .map_or_else(|| "none".to_string(), |d| d.to_string());
+    print_peak_rss();
     println!(
-        "model={} delay={delay} threads={} trials_per_s={:.0} eval_trials_per_s={:.0}",
-        config.model.name(),
-        args.threads,
+        "{} trials_per_s={:.0} eval_trials_per_s={:.0}",
+        args.common.summary(&config),
         median(&loop_rates),
         median(&eval_rates)
     );

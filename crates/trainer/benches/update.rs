@@ -29,20 +29,14 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use candle_core::{DType, Device};
 use clap::Parser;
-use common::{bench_config, median, peak_rss_mib, thread_cpu_ns};
-use controllers::ModelSpec;
+use common::{median, print_peak_rss, thread_cpu_ns, BenchArgs};
 use trainer::Trainer;
 
 #[derive(Parser, Debug)]
 #[command(about = "Time full-size training updates (issue 7).")]
 struct Args {
-    /// `monolithic`, `bilateral` or `bilateral_cc`.
-    #[arg(long, default_value = "bilateral_cc",
-        value_parser = clap::builder::PossibleValuesParser::new(ModelSpec::NAMES.iter().copied()))]
-    model: String,
-    /// Channel delay δ in steps (bilateral_cc only; ignored for the other models).
-    #[arg(long, default_value_t = experiment::DEFAULT_DELAY_STEPS)]
-    delay: usize,
+    #[command(flatten)]
+    common: BenchArgs,
     /// Trials per task batch (the protocol's 128 by default; other values for scaling studies).
     #[arg(long)]
     batch: Option<usize>,
@@ -52,19 +46,12 @@ struct Args {
     /// Untimed updates before the timed ones.
     #[arg(long, default_value_t = 2)]
     warmup: usize,
-    /// CPU threads for tensor ops.
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
-    threads: u16,
-    /// Appended by `cargo bench`; ignored.
-    #[arg(long, hide = true)]
-    bench: bool,
 }
 
 fn main() -> Result<()> {
     let args = Args::parse();
-    // Before any tensor op: candle reads this for its matmul parallelism, rayon for its pool.
-    std::env::set_var("RAYON_NUM_THREADS", args.threads.to_string());
-    let config = bench_config(&args.model, args.delay, args.batch, "the update bench")?;
+    args.common.set_threads();
+    let config = args.common.config(args.batch, "the update bench")?;
     // Steps per task batch, as the anchors print them (both tasks have 100).
     let steps = if config.reach_steps == config.hold_steps {
         config.reach_steps.to_string()
@@ -85,7 +72,7 @@ fn main() -> Result<()> {
         config.truncate,
         config.loss_normalization,
         config.hold_force_sampling,
-        args.threads
+        args.common.threads
     );
     for i in 0..args.warmup {
         let start = Instant::now();
@@ -124,18 +111,10 @@ fn main() -> Result<()> {
     if cpu.len() == wall.len() {
         println!("main thread on-CPU median {:.1} ms", median(&cpu));
     }
-    match peak_rss_mib() {
-        Some(mib) => println!("peak_rss_mib={mib:.1}"),
-        None => println!("peak_rss_mib=unavailable"),
-    }
-    let delay = config
-        .model
-        .delay_steps()
-        .map_or_else(|| "none".to_string(), |d| d.to_string());
+    print_peak_rss();
     println!(
-        "model={} delay={delay} threads={} batch={} steps={steps} ms_per_update={:.1}",
-        config.model.name(),
-        args.threads,
+        "{} batch={} steps={steps} ms_per_update={:.1}",
+        args.common.summary(&config),
         config.batch_size,
         median(&wall)
     );

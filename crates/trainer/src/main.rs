@@ -48,9 +48,6 @@ struct RunArgs {
     /// The run's TOML config (default: the embedded smoke config).
     #[arg(long, value_name = "FILE")]
     config: Option<PathBuf>,
-    /// Directory holding the run directories.
-    #[arg(long, value_name = "DIR", default_value = "results/runs")]
-    out: PathBuf,
     /// Override the config's seed.
     #[arg(long)]
     seed: Option<u64>,
@@ -60,16 +57,10 @@ struct RunArgs {
     /// Validate and print the resolved config and the parameter count; write nothing.
     #[arg(long)]
     dry_run: bool,
-    /// Start the run over even if it exists (finished or not).
-    #[arg(long)]
-    force: bool,
-    /// A directory of run directories holding this run trained with a lower max_updates: a new
-    /// run continues from there (the same results as training it from the start).
-    #[arg(long, value_name = "DIR")]
-    extend_from: Option<PathBuf>,
-    /// CPU threads for tensor ops (results are bit-identical for a given count).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
-    threads: u16,
+    #[command(flatten)]
+    start: StartArgs,
+    #[command(flatten)]
+    threads: Threads,
 }
 
 #[derive(Subcommand, Debug)]
@@ -93,9 +84,8 @@ struct ChannelArgs {
     /// The output directory.
     #[arg(long, value_name = "DIR")]
     out: PathBuf,
-    /// CPU threads for tensor ops (results are bit-identical for a given count).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
-    threads: u16,
+    #[command(flatten)]
+    threads: Threads,
 }
 
 #[derive(Args, Debug)]
@@ -106,9 +96,8 @@ struct EvaluateArgs {
     /// Extra evaluation draws 1..=E to evaluate (1..=64); draw 0 is the run's own metrics.parquet.
     #[arg(long, value_name = "E")]
     draws: u32,
-    /// CPU threads for tensor ops (results are bit-identical for a given count).
-    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
-    threads: u16,
+    #[command(flatten)]
+    threads: Threads,
 }
 
 #[derive(Args, Debug)]
@@ -134,25 +123,53 @@ struct SweepArgs {
     /// Run the runs whose index is I modulo N, one after another in this process.
     #[arg(long, value_name = "I/N")]
     shard: Option<Shard>,
+    #[command(flatten)]
+    start: StartArgs,
+    #[command(flatten)]
+    threads: Threads,
+}
+
+/// Where runs are written and how an existing one is started (training and sweeps).
+#[derive(Args, Debug)]
+struct StartArgs {
     /// Directory holding the run directories.
     #[arg(long, value_name = "DIR", default_value = "results/runs")]
     out: PathBuf,
-    /// Start runs over even if they exist.
+    /// Start runs over even if they exist (finished or not).
     #[arg(long)]
     force: bool,
     /// A directory of run directories holding these runs trained with a lower max_updates: new
     /// runs continue from there (the same results as training them from the start).
     #[arg(long, value_name = "DIR")]
     extend_from: Option<PathBuf>,
-    /// CPU threads per run.
+}
+
+impl StartArgs {
+    /// The options of starting runs, reporting progress as `progress`.
+    fn options(&self, progress: ProgressMode) -> RunOptions {
+        RunOptions {
+            out: self.out.clone(),
+            force: self.force,
+            progress,
+            extend_from: self.extend_from.clone(),
+        }
+    }
+}
+
+/// `--threads T`, the tensor thread count of every command.
+#[derive(Args, Debug)]
+struct Threads {
+    /// CPU threads for tensor ops, per run (results are bit-identical for a given count).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..))]
     threads: u16,
 }
 
-/// Sets the tensor thread count before candle's thread pool starts.
-fn set_threads(threads: u16) {
-    // SAFETY: called first thing in `main`, before any other thread exists.
-    unsafe { std::env::set_var("RAYON_NUM_THREADS", threads.to_string()) };
+impl Threads {
+    /// Sets the tensor thread count before candle's thread pool starts.
+    fn set(&self) {
+        // SAFETY: called first thing in `main`, before any other thread exists.
+        unsafe { std::env::set_var("RAYON_NUM_THREADS", self.threads.to_string()) };
+    }
 }
 
 fn resolve_config(args: &RunArgs) -> Result<RunConfig> {
@@ -186,13 +203,8 @@ fn main_run(args: RunArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
-    let options = RunOptions {
-        out: args.out.clone(),
-        force: args.force,
-        progress: ProgressMode::Auto,
-        extend_from: args.extend_from.clone(),
-    };
-    let dir = args.out.join(config.run_id());
+    let options = args.start.options(ProgressMode::Auto);
+    let dir = args.start.out.join(config.run_id());
     match run(&config, &options)? {
         RunOutcome::AlreadyFinished(status) => {
             eprintln!(
@@ -221,7 +233,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     if args.status {
         let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
         for r in &runs {
-            let state = sweep::run_state(&args.out, r);
+            let state = sweep::run_state(&args.start.out, r);
             println!("{}", sweep::status_line(r, &state));
             let kind = match &state {
                 sweep::RunState::Finished(_) => "finished".to_string(),
@@ -233,18 +245,13 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         eprintln!(
             "{} under {}: {} runs: {}",
             args.config.display(),
-            args.out.display(),
+            args.start.out.display(),
             runs.len(),
             summary.join(", ")
         );
         return Ok(ExitCode::SUCCESS);
     }
-    let options = RunOptions {
-        out: args.out.clone(),
-        force: args.force,
-        progress: ProgressMode::Lines,
-        extend_from: args.extend_from.clone(),
-    };
+    let options = args.start.options(ProgressMode::Lines);
     if let Some(index) = args.index {
         sweep::exit_with_parent();
         let chosen = sweep::run_at(&spec, index)?;
@@ -277,7 +284,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     };
     let summary = sweep::run_local(&args.config, &spec, &options, jobs.into())
         .with_context(|| format!("sweep {}", args.config.display()))?;
-    let counts = sweep::status_counts(&args.out, &runs);
+    let counts = sweep::status_counts(&args.start.out, &runs);
     let described: Vec<String> = counts
         .iter()
         .filter(|(_, n)| *n > 0)
@@ -371,12 +378,12 @@ fn main_channel(args: ChannelArgs) -> Result<ExitCode> {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let threads = match &cli.command {
-        Some(Command::Sweep(args)) => args.threads,
-        Some(Command::Evaluate(args)) => args.threads,
-        Some(Command::Channel(args)) => args.threads,
-        None => cli.run.threads,
+        Some(Command::Sweep(args)) => &args.threads,
+        Some(Command::Evaluate(args)) => &args.threads,
+        Some(Command::Channel(args)) => &args.threads,
+        None => &cli.run.threads,
     };
-    set_threads(threads);
+    threads.set();
     if let Err(e) = preemption::install() {
         eprintln!("error: cannot install the SIGTERM and SIGUSR1 handlers: {e}");
         return ExitCode::FAILURE;
