@@ -219,26 +219,9 @@ mod tests {
             energy_lambda: 0.1,
             rest_hand_weight: 1.0,
         };
-        let hold = task_loss(
-            LossKind::Hold,
-            weights,
-            &active,
-            &zero,
-            &rest,
-            &zero,
-            &commands,
-        )
-        .unwrap();
-        let reach = task_loss(
-            LossKind::Reach,
-            weights,
-            &active,
-            &zero,
-            &rest,
-            &zero,
-            &commands,
-        )
-        .unwrap();
+        let loss =
+            |kind| task_loss(kind, weights, &active, &zero, &rest, &zero, &commands).unwrap();
+        let (hold, reach) = (loss(LossKind::Hold), loss(LossKind::Reach));
         let variance = 1e-6 * 8.25;
         let positional: f64 = (0..10)
             .map(|t| ((0.001 * t as f64).powi(2) + 1e-12).sqrt() + 1e-6)

@@ -199,40 +199,29 @@ pub fn run_sequentially(runs: &[SweepRun], options: &RunOptions) -> SequentialSu
             summary.interrupted = true;
             break;
         }
+        // Every line names the run.
+        let say = |what: std::fmt::Arguments| {
+            eprintln!("run {} {}: {what}", sweep_run.index, sweep_run.run_id)
+        };
         match run(&sweep_run.config, options) {
-            Ok(RunOutcome::AlreadyFinished(status)) => {
-                eprintln!(
-                    "run {} {}: already {status}",
-                    sweep_run.index, sweep_run.run_id
-                )
-            }
-            Ok(RunOutcome::Finished(status)) => {
-                eprintln!("run {} {}: {status}", sweep_run.index, sweep_run.run_id)
-            }
+            Ok(RunOutcome::AlreadyFinished(status)) => say(format_args!("already {status}")),
+            Ok(RunOutcome::Finished(status)) => say(format_args!("{status}")),
             Ok(RunOutcome::Interrupted { signal, update }) => {
-                eprintln!(
-                    "run {} {}: stopped by {signal} at update {update} (checkpointed)",
-                    sweep_run.index, sweep_run.run_id
-                );
+                say(format_args!(
+                    "stopped by {signal} at update {update} (checkpointed)"
+                ));
                 summary.interrupted = true;
                 break;
             }
             Err(e) if e.is_busy() => {
-                eprintln!(
-                    "run {} {}: busy, left to that process: {}",
-                    sweep_run.index,
-                    sweep_run.run_id,
+                say(format_args!(
+                    "busy, left to that process: {}",
                     experiment::error_chain(&e)
-                );
+                ));
                 summary.busy.push(sweep_run.index);
             }
             Err(e) => {
-                eprintln!(
-                    "run {} {}: FAILED: {}",
-                    sweep_run.index,
-                    sweep_run.run_id,
-                    experiment::error_chain(&e)
-                );
+                say(format_args!("FAILED: {}", experiment::error_chain(&e)));
                 summary.failed.push(sweep_run.index);
             }
         }

@@ -357,22 +357,20 @@ impl Trainer {
     pub fn validate(&mut self, wall_seconds: f64) -> Result<Validation, TrainError> {
         let sets = ValidationSet::build(&self.config, &self.device, self.dtype)?;
         let settings = self.config.validation_loop();
-        let mut reach_rng = generator(self.config.seed, RngStream::ValidationReach);
-        let reach = closed_loop::run_with_plant_path(
-            self.controller.as_ref(),
+        let rollout = |trials: &TrialBatch, mut rng: ChaCha8Rng| {
+            closed_loop::run_with_plant_path(
+                self.controller.as_ref(),
+                trials,
+                &settings,
+                &mut rng,
+                self.implementation,
+            )
+        };
+        let reach = rollout(
             &sets.reach,
-            &settings,
-            &mut reach_rng,
-            self.implementation,
+            generator(self.config.seed, RngStream::ValidationReach),
         )?;
-        let mut hold_rng = sets.hold_rng.clone();
-        let hold = closed_loop::run_with_plant_path(
-            self.controller.as_ref(),
-            &sets.hold,
-            &settings,
-            &mut hold_rng,
-            self.implementation,
-        )?;
+        let hold = rollout(&sets.hold, sets.hold_rng.clone())?;
         let reach_loss = self.task_loss(LossKind::Reach, &sets.reach, &reach)?;
         let hold_loss = self.task_loss(LossKind::Hold, &sets.hold, &hold)?;
         let val_reach_loss = scalar(&reach_loss.total)?;
