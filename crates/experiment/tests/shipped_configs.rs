@@ -42,45 +42,24 @@ fn model_configs_are_the_single_run_defaults() {
 
 #[test]
 fn paper_sweep_is_960_distinct_runs() {
-    let spec = SweepSpec::load(&configs_dir().join("sweeps/paper.toml")).unwrap();
-    let runs = spec.runs().unwrap();
+    let runs = sweep_runs("paper");
     assert_eq!(runs.len(), 960);
     let ids: BTreeSet<&str> = runs.iter().map(|r| r.run_id.as_str()).collect();
     assert_eq!(ids.len(), 960);
-    let per_variant: BTreeSet<(String, Option<usize>)> = runs
-        .iter()
-        .map(|r| {
-            (
-                r.config.model.name().to_string(),
-                r.config.model.delay_steps(),
-            )
-        })
-        .collect();
-    assert_eq!(per_variant.len(), 6);
+    assert_eq!(variants(&runs).len(), 6);
     assert!(runs.iter().all(|r| r.config.max_updates == 5000));
 }
 
 #[test]
 fn smoke_sweep_expands() {
-    let spec = SweepSpec::load(&configs_dir().join("sweeps/smoke.toml")).unwrap();
-    assert_eq!(spec.runs().unwrap().len(), 8);
+    assert_eq!(sweep_runs("smoke").len(), 8);
 }
 
 #[test]
 fn reduced_sweep_is_96_runs_of_six_variants() {
-    let spec = SweepSpec::load(&configs_dir().join("sweeps/reduced.toml")).unwrap();
-    let runs = spec.runs().unwrap();
+    let runs = sweep_runs("reduced");
     assert_eq!(runs.len(), 96);
-    let variants: BTreeSet<(String, Option<usize>)> = runs
-        .iter()
-        .map(|r| {
-            (
-                r.config.model.name().to_string(),
-                r.config.model.delay_steps(),
-            )
-        })
-        .collect();
-    assert_eq!(variants.len(), 6);
+    assert_eq!(variants(&runs).len(), 6);
     assert!(runs.iter().all(|r| r.config.batch_size == 128));
 }
 
@@ -155,4 +134,16 @@ fn sweep_runs(name: &str) -> Vec<experiment::SweepRun> {
         .unwrap()
         .runs()
         .unwrap()
+}
+
+/// The distinct model variants (name and channel delay) among `runs`.
+fn variants(runs: &[experiment::SweepRun]) -> BTreeSet<(String, Option<usize>)> {
+    runs.iter()
+        .map(|r| {
+            (
+                r.config.model.name().to_string(),
+                r.config.model.delay_steps(),
+            )
+        })
+        .collect()
 }

@@ -61,10 +61,15 @@ impl fmt::Display for Range {
 }
 
 const fn int(min: i64, max: i64) -> Range {
+    multiple(min, max, 1)
+}
+
+/// The multiples of `of` in `min..=max`.
+const fn multiple(min: i64, max: i64, of: i64) -> Range {
     Range::Int {
         min,
         max,
-        multiple_of: 1,
+        multiple_of: of,
     }
 }
 
@@ -93,24 +98,13 @@ const KEYS: &[(&str, Range)] = &[
     ("energy_lambda", float(0.0, 100.0)),
     ("noise_k", float(0.0, 5.0)),
     ("seed", int(0, i64::MAX)),
-    (
-        "batch_size",
-        Range::Int {
-            min: 2,
-            max: 65_536,
-            multiple_of: 2,
-        },
-    ),
+    ("batch_size", multiple(2, 65_536, 2)),
     ("reach_steps", int(1, 10_000)),
     ("hold_steps", int(1, 10_000)),
     (
         // The validation set is built like §5's evaluation: 8 targets × 2 sides × repetitions.
         "validation_trials",
-        Range::Int {
-            min: 16,
-            max: 65_536,
-            multiple_of: 16,
-        },
+        multiple(16, 65_536, 16),
     ),
     ("max_updates", int(0, 10_000_000)),
     ("validate_every", int(1, 10_000_000)),
@@ -138,6 +132,15 @@ fn range_of(key: &str) -> Option<Range> {
     KEYS.iter().find(|(name, _)| *name == key).map(|(_, r)| *r)
 }
 
+/// [`ConfigError::WrongType`]: `key` holds `value` where `expected` was expected.
+fn wrong_type(key: &str, expected: &'static str, value: &Value) -> ConfigError {
+    ConfigError::WrongType {
+        key: key.to_string(),
+        expected,
+        found: type_name(value),
+    }
+}
+
 fn type_name(value: &Value) -> String {
     match value {
         Value::String(s) => format!("the string {s:?}"),
@@ -161,30 +164,35 @@ fn out_of_range(key: &str, value: impl fmt::Display, range: Range) -> ConfigErro
 /// Checks `value` against the range of `key` and returns it as a checked integer.
 pub(super) fn get_int(key: &str, value: &Value) -> Result<i64, ConfigError> {
     let Value::Integer(i) = *value else {
-        return Err(ConfigError::WrongType {
-            key: key.to_string(),
-            expected: "an integer",
-            found: type_name(value),
-        });
+        return Err(wrong_type(key, "an integer", value));
     };
     check_int(key, i)
 }
 
+/// `value` if the range of `key` `admits` it, else [`ConfigError::OutOfRange`] naming the range.
+fn check_in<T: fmt::Display + Copy>(
+    key: &str,
+    value: T,
+    admits: impl FnOnce(Range) -> bool,
+) -> Result<T, ConfigError> {
+    let range = range_of(key).expect("key listed in KEYS");
+    if admits(range) {
+        Ok(value)
+    } else {
+        Err(out_of_range(key, value, range))
+    }
+}
+
 /// Checks the integer `i` against the range of `key`.
 pub(super) fn check_int(key: &str, i: i64) -> Result<i64, ConfigError> {
-    let range = range_of(key).expect("integer key listed in KEYS");
-    let Range::Int {
-        min,
-        max,
-        multiple_of,
-    } = range
-    else {
-        unreachable!("{key} is not an integer key")
-    };
-    if i < min || i > max || i % multiple_of != 0 {
-        return Err(out_of_range(key, i, range));
-    }
-    Ok(i)
+    check_in(key, i, |range| match range {
+        Range::Int {
+            min,
+            max,
+            multiple_of,
+        } => min <= i && i <= max && i % multiple_of == 0,
+        _ => unreachable!("{key} is not an integer key"),
+    })
 }
 
 /// Checks an unsigned value (a `usize` or `u64` field) against the range of `key`.
@@ -208,33 +216,24 @@ pub(super) fn get_float(key: &str, value: &Value) -> Result<f64, ConfigError> {
     let x = match *value {
         Value::Float(x) => x,
         Value::Integer(i) => i as f64,
-        _ => {
-            return Err(ConfigError::WrongType {
-                key: key.to_string(),
-                expected: "a number",
-                found: type_name(value),
-            })
-        }
+        _ => return Err(wrong_type(key, "a number", value)),
     };
     check_float(key, x)
 }
 
 /// Checks the number `x` against the range of `key`.
 pub(super) fn check_float(key: &str, x: f64) -> Result<f64, ConfigError> {
-    let range = range_of(key).expect("float key listed in KEYS");
-    let Range::Float {
-        min,
-        max,
-        min_exclusive,
-    } = range
-    else {
-        unreachable!("{key} is not a float key")
-    };
-    let below = if min_exclusive { x <= min } else { x < min };
-    if !x.is_finite() || below || x > max {
-        return Err(out_of_range(key, x, range));
-    }
-    Ok(x)
+    check_in(key, x, |range| match range {
+        Range::Float {
+            min,
+            max,
+            min_exclusive,
+        } => {
+            let above_min = if min_exclusive { x > min } else { x >= min };
+            x.is_finite() && above_min && x <= max
+        }
+        _ => unreachable!("{key} is not a float key"),
+    })
 }
 
 pub(super) fn get_choice<T: FromStr<Err = ConfigError>>(
@@ -243,11 +242,7 @@ pub(super) fn get_choice<T: FromStr<Err = ConfigError>>(
 ) -> Result<T, ConfigError> {
     match value {
         Value::String(s) => s.parse(),
-        other => Err(ConfigError::WrongType {
-            key: key.to_string(),
-            expected: "a string",
-            found: type_name(other),
-        }),
+        other => Err(wrong_type(key, "a string", other)),
     }
 }
 
@@ -264,10 +259,6 @@ pub(super) fn get_name<'a>(
             value: format!("{s:?}"),
             allowed: quoted_list(names),
         }),
-        other => Err(ConfigError::WrongType {
-            key: key.to_string(),
-            expected: "a string",
-            found: type_name(other),
-        }),
+        other => Err(wrong_type(key, "a string", other)),
     }
 }
