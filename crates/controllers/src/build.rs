@@ -26,23 +26,6 @@ pub fn build(
     device: &Device,
     dtype: DType,
 ) -> Result<Box<dyn Controller>> {
-    build_with(spec, inputs, rng, device, dtype, Implementation::Fused)
-}
-
-/// As [`build`], running the given implementation: [`Implementation::Fused`] (what [`build`] returns)
-/// or [`Implementation::Reference`] (the composed ops the fused kernels are tested against). The same
-/// seed gives the same parameters either way.
-///
-/// # Errors
-/// As [`build`].
-pub fn build_with(
-    spec: ModelSpec,
-    inputs: usize,
-    rng: &mut ChaCha8Rng,
-    device: &Device,
-    dtype: DType,
-    kernels: Implementation,
-) -> Result<Box<dyn Controller>> {
     build_with_channel_width(
         spec,
         DEFAULT_CHANNEL_WIDTH,
@@ -50,12 +33,15 @@ pub fn build_with(
         rng,
         device,
         dtype,
-        kernels,
+        Implementation::Fused,
     )
 }
 
-/// As [`build_with`], with the channel's messages `channel_width` values wide (config key
-/// `channel_width`, default [`DEFAULT_CHANNEL_WIDTH`]; ignored by the models without the channel).
+/// As [`build`], with the channel's messages `channel_width` values wide (config key
+/// `channel_width`, default [`DEFAULT_CHANNEL_WIDTH`]; ignored by the models without the channel),
+/// running the given implementation: [`Implementation::Fused`] (what [`build`] returns) or
+/// [`Implementation::Reference`] (the composed ops the fused kernels are tested against). The same
+/// seed gives the same parameters either way.
 ///
 /// # Errors
 /// As [`build`]; [`crate::Error::OutOfRange`] for a zero width on `bilateral_cc`.

@@ -51,7 +51,7 @@ mod test_support;
 pub use crate::fused::deferred::backward;
 pub use ::fused::Implementation;
 pub use bilateral::Bilateral;
-pub use build::{build, build_with, build_with_channel_width};
+pub use build::{build, build_with_channel_width};
 pub use channel::{Channel, DelayLine, Messages};
 pub use controller::{Controller, StepOutput, TappedStepOutput, Taps};
 pub use error::{Error, Result};

@@ -478,28 +478,22 @@ fn wrong_states_and_inputs_are_typed_errors() {
     let cc5 = model(CC5, 1, DType::F32);
     let cc0 = model(CC0, 1, DType::F32);
     let x = &inputs(2, 1, 3, DType::F32)[0];
-    let err = cc5
-        .step(x, &mono.zero_state(3).unwrap(), Lesion::None)
-        .unwrap_err();
-    assert!(matches!(err, Error::StateMismatch { .. }), "{err}");
-    let err = cc0
-        .step(x, &cc5.zero_state(3).unwrap(), Lesion::None)
-        .unwrap_err();
-    assert!(matches!(err, Error::StateMismatch { .. }), "{err}");
-    let err = mono
-        .step(x, &cc5.zero_state(3).unwrap(), Lesion::None)
-        .unwrap_err();
-    assert!(matches!(err, Error::StateMismatch { .. }), "{err}");
+    // Another model's (or delay's) state.
+    for (ctrl, other) in [(&cc5, &mono), (&cc0, &cc5), (&mono, &cc5)] {
+        let err = ctrl
+            .step(x, &other.zero_state(3).unwrap(), Lesion::None)
+            .unwrap_err();
+        assert!(matches!(err, Error::StateMismatch { .. }), "{err}");
+    }
+    // A narrow input; a state of another batch.
     let narrow = x.narrow(1, 0, 30).unwrap();
     for ctrl in [&mono, &cc5] {
-        let err = ctrl
-            .step(&narrow, &ctrl.zero_state(3).unwrap(), Lesion::None)
-            .unwrap_err();
-        assert!(matches!(err, Error::Shape { .. }), "{err}");
-        let err = ctrl
-            .step(x, &ctrl.zero_state(4).unwrap(), Lesion::None)
-            .unwrap_err();
-        assert!(matches!(err, Error::Shape { .. }), "{err}");
+        for (input, batch) in [(&narrow, 3), (x, 4)] {
+            let err = ctrl
+                .step(input, &ctrl.zero_state(batch).unwrap(), Lesion::None)
+                .unwrap_err();
+            assert!(matches!(err, Error::Shape { .. }), "{err}");
+        }
     }
     let mut rng = <rand_chacha::ChaCha8Rng as rand::SeedableRng>::seed_from_u64(0);
     let err = controllers::build(CC5, 34, &mut rng, &Device::Cpu, DType::BF16).unwrap_err();
