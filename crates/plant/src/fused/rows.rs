@@ -103,6 +103,20 @@ fn row_in<T: Float>(inputs: StepInputs<'_, T>, io: &RowIo, r: usize) -> RowIn {
     }
 }
 
+/// Row `r`'s place in the command, load and output, and its arm's forward tape
+/// ([`arm_row::forward`]), as the forward and the backward pass both compute them.
+#[inline(always)]
+fn arm_stages<T: Float>(
+    inputs: StepInputs<'_, T>,
+    bounds: &Bounds,
+    r: usize,
+) -> (RowIo, arm_row::Tape) {
+    let io = inputs.layout.row(r, inputs.rows());
+    let x = row_in(inputs, &io, r);
+    let t = arm_row::forward(&x, bounds, T::PRECISION);
+    (io, t)
+}
+
 /// The five muscle blocks of the output, per block index of the fused muscle (`muscle`).
 const MUSCLE_BLOCKS: [usize; muscle::BLOCKS] = {
     let mut b = [0; muscle::BLOCKS];
@@ -149,9 +163,7 @@ fn forward<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
     let mut mi = MuscleInputs::new(n);
     // Stages 1, 2, 4, 5 per row.
     for r in 0..n {
-        let io = inputs.layout.row(r, n);
-        let x = row_in(inputs, &io, r);
-        let t = arm_row::forward(&x, &bounds, T::PRECISION);
+        let (io, t) = arm_stages(inputs, &bounds, r);
         mi.set(n, r, &t);
         let d = arm_row::derived(&t);
         let mut put = |k: usize, values: &[f64; W]| {
@@ -240,10 +252,7 @@ fn backward<T: Float>(
     // below rather than stored: cheaper than moving ~1 kB per row through memory).
     let mut mi = MuscleInputs::new(n);
     for r in 0..n {
-        let io = inputs.layout.row(r, n);
-        let x = row_in(inputs, &io, r);
-        let t = arm_row::forward(&x, &bounds, T::PRECISION);
-        mi.set(n, r, &t);
+        mi.set(n, r, &arm_stages(inputs, &bounds, r).1);
     }
     // The muscle's gradients, per muscle over all rows, LANES rows at a time (in place of its
     // inputs).
