@@ -21,17 +21,14 @@ fn tmp(name: &str) -> PathBuf {
 fn run_rows(model: ModelSpec, seed: u64, status: RunStatus) -> Vec<MetricsRow> {
     let delay = model.delay_steps();
     let id = format!("{}-d{delay:?}-seed{seed}", model.name());
+    let key = RunKey {
+        run_id: id,
+        model,
+        energy_lambda: 1e-3,
+        noise_k: 0.1,
+        seed,
+    };
     let base = MetricsRow {
-        key: RunKey {
-            run_id: id,
-            model,
-            energy_lambda: 1e-3,
-            noise_k: 0.1,
-            seed,
-        },
-        condition: Condition::Id,
-        lesion: Lesion::None,
-        status,
         p_reach_left: Some(0.5),
         p_reach_right: Some(0.5),
         p_hold_left: Some(1.0),
@@ -46,17 +43,9 @@ fn run_rows(model: ModelSpec, seed: u64, status: RunStatus) -> Vec<MetricsRow> {
                 },
         ),
         endpoint_error_m: Some(0.01),
-        trajectory_error_m: None,
-        movement_variance: None,
-        hold_variance_m2: None,
         energy: Some(0.1 * seed as f64),
-        cci: None,
-        e_arm_left: None,
-        e_arm_right: None,
         ci: (model != ModelSpec::Monolithic).then_some(0.01),
-        ddi: None,
-        rest_drift_reach_m: None,
-        rest_drift_hold_m: None,
+        ..MetricsRow::empty(key, Condition::Id, Lesion::None, status)
     };
     let hold4 = MetricsRow {
         condition: Condition::Hold4,

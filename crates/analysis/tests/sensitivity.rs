@@ -29,27 +29,16 @@ fn study() -> PathBuf {
 
 fn id_row(key: &RunKey, status: RunStatus, sr: f64) -> MetricsRow {
     MetricsRow {
-        key: key.clone(),
-        condition: Condition::Id,
-        lesion: Lesion::None,
-        status,
         p_reach_left: Some(sr),
         p_reach_right: Some(sr),
         p_hold_left: Some(1.0),
         p_hold_right: Some(1.0),
         success_rate: Some(sr),
         endpoint_error_m: Some(0.01),
-        trajectory_error_m: None,
-        movement_variance: None,
         hold_variance_m2: Some(1e-5),
         energy: Some(1.0 + sr),
         cci: Some(0.4 - sr / 10.0),
-        e_arm_left: None,
-        e_arm_right: None,
-        ci: None,
-        ddi: None,
-        rest_drift_reach_m: None,
-        rest_drift_hold_m: None,
+        ..MetricsRow::empty(key.clone(), Condition::Id, Lesion::None, status)
     }
 }
 

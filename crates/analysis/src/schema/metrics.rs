@@ -37,6 +37,23 @@ macro_rules! metrics_row {
         pub(crate) const METRICS_COLUMNS: &[&str] = &[$(stringify!($field)),*];
 
         impl MetricsRow {
+            /// The row of `key` at (`condition`, `lesion`) with `status` and every metric null;
+            /// set the known ones with `MetricsRow { success_rate: Some(0.5), ..MetricsRow::empty(…) }`.
+            pub fn empty(
+                key: RunKey,
+                condition: Condition,
+                lesion: Lesion,
+                status: RunStatus,
+            ) -> Self {
+                MetricsRow {
+                    key,
+                    condition,
+                    lesion,
+                    status,
+                    $( $field: None, )*
+                }
+            }
+
             /// The rows of a batch holding the run key, `condition`, `lesion`, `status` and the
             /// metric columns (other columns are ignored).
             pub(crate) fn from_columns(c: &Columns<'_>) -> Result<Vec<Self>, SchemaError> {

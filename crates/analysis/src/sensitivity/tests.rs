@@ -21,29 +21,7 @@ use crate::schema::{
 
 /// A row of `key` at (condition, lesion) with every metric null.
 fn blank(key: &RunKey, condition: Condition, lesion: Lesion) -> MetricsRow {
-    MetricsRow {
-        key: key.clone(),
-        condition,
-        lesion,
-        status: RunStatus::Done,
-        p_reach_left: None,
-        p_reach_right: None,
-        p_hold_left: None,
-        p_hold_right: None,
-        success_rate: None,
-        endpoint_error_m: None,
-        trajectory_error_m: None,
-        movement_variance: None,
-        hold_variance_m2: None,
-        energy: None,
-        cci: None,
-        e_arm_left: None,
-        e_arm_right: None,
-        ci: None,
-        ddi: None,
-        rest_drift_reach_m: None,
-        rest_drift_hold_m: None,
-    }
+    MetricsRow::empty(key.clone(), condition, lesion, RunStatus::Done)
 }
 
 fn config(model: ModelSpec, k: f64, seed: u64) -> RunConfig {

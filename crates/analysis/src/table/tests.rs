@@ -58,33 +58,23 @@ fn headline(model: ModelSpec, i: usize) -> MetricsRow {
         _ => None,
     };
     MetricsRow {
-        key: RunKey {
-            run_id: format!("{}-d{:?}-s{i}", model.name(), model.delay_steps()),
-            model,
-            energy_lambda,
-            noise_k,
-            seed,
-        },
-        condition: Condition::Id,
-        lesion: Lesion::None,
-        status: RunStatus::EarlyStopped,
-        p_reach_left: None,
-        p_reach_right: None,
-        p_hold_left: None,
-        p_hold_right: None,
         success_rate: Some(sr),
         endpoint_error_m: Some(ep),
         trajectory_error_m: Some(0.005),
-        movement_variance: None,
-        hold_variance_m2: None,
-        energy: None,
-        cci: None,
-        e_arm_left: None,
-        e_arm_right: None,
         ci,
         ddi: bilateral.then_some(0.1),
-        rest_drift_reach_m: None,
-        rest_drift_hold_m: None,
+        ..MetricsRow::empty(
+            RunKey {
+                run_id: format!("{}-d{:?}-s{i}", model.name(), model.delay_steps()),
+                model,
+                energy_lambda,
+                noise_k,
+                seed,
+            },
+            Condition::Id,
+            Lesion::None,
+            RunStatus::EarlyStopped,
+        )
     }
 }
 
