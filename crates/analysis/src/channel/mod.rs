@@ -245,8 +245,8 @@ pub fn analyse_channel(
                 direction: direction.to_string(),
                 quantity: quantity.to_string(),
                 dims: *dims as u32,
-                train_samples: score.train_samples as u64,
-                test_samples: score.test_samples as u64,
+                train_samples: score.train_samples,
+                test_samples: score.test_samples,
                 r2: score.r2,
                 parameters_verified: run.parameters_verified,
             });

@@ -23,6 +23,7 @@ use super::column::ColumnList;
 use super::io::ParquetTable;
 use super::metrics::MetricsRow;
 use super::read::Columns;
+use super::row::parquet_row;
 use super::run_key::RunKey;
 use crate::error::SchemaError;
 
@@ -124,65 +125,25 @@ impl ParquetTable for ChannelRow {
     }
 }
 
-/// One row of `channel_probe.parquet` (see the module docs).
-#[derive(Debug, Clone, PartialEq)]
-pub struct ProbeRow {
-    /// The run's identity columns.
-    pub key: RunKey,
-    /// `to_left` (regressed on c_L, what the left hemisphere reads) or `to_right`.
-    pub direction: String,
-    /// The quantity regressed (see docs/channel.md).
-    pub quantity: String,
-    /// Its dimensions.
-    pub dims: u32,
-    /// Samples (trial × step) the ridge was fitted on.
-    pub train_samples: u64,
-    /// Held-out samples R² is computed on.
-    pub test_samples: u64,
-    /// Held-out R², variance-weighted over the dimensions; null when the held-out variance is 0.
-    pub r2: Option<f64>,
-    /// Whether `best.safetensors` matched its checksum.
-    pub parameters_verified: bool,
-}
-
-impl ParquetTable for ProbeRow {
-    const FILE_NAME: &'static str = "channel_probe.parquet";
-
-    fn columns() -> ColumnList<Self> {
-        ColumnList::<Self>::new()
-            .run_key(|r: &Self| &r.key)
-            .text("direction", |r| r.direction.as_str())
-            .text("quantity", |r| r.quantity.as_str())
-            .column("dims", |r| i64::from(r.dims))
-            .column("train_samples", |r| r.train_samples as i64)
-            .column("test_samples", |r| r.test_samples as i64)
-            .column("r2", |r| r.r2)
-            .column("parameters_verified", |r| r.parameters_verified)
-    }
-
-    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns::new(batch, path);
-        let keys = c.run_keys()?;
-        let direction = c.str("direction")?;
-        let quantity = c.str("quantity")?;
-        let dims = c.i64("dims")?;
-        let train = c.i64("train_samples")?;
-        let test = c.i64("test_samples")?;
-        let r2 = c.opt_f64("r2")?;
-        let verified = c.bool("parameters_verified")?;
-        Ok(keys
-            .into_iter()
-            .enumerate()
-            .map(|(i, key)| ProbeRow {
-                key,
-                direction: direction[i].to_string(),
-                quantity: quantity[i].to_string(),
-                dims: dims[i] as u32,
-                train_samples: train[i] as u64,
-                test_samples: test[i] as u64,
-                r2: r2[i],
-                parameters_verified: verified[i],
-            })
-            .collect())
+parquet_row! {
+    /// One row of `channel_probe.parquet` (see the module docs).
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct ProbeRow in "channel_probe.parquet" {
+        /// The run's identity columns.
+        key: RunKey,
+        /// `to_left` (regressed on c_L, what the left hemisphere reads) or `to_right`.
+        direction: String,
+        /// The quantity regressed (see docs/channel.md).
+        quantity: String,
+        /// Its dimensions.
+        dims: u32,
+        /// Samples (trial × step) the ridge was fitted on.
+        train_samples: usize,
+        /// Held-out samples R² is computed on.
+        test_samples: usize,
+        /// Held-out R², variance-weighted over the dimensions; null when the held-out variance is 0.
+        r2: Option<f64>,
+        /// Whether `best.safetensors` matched its checksum.
+        parameters_verified: bool,
     }
 }

@@ -10,6 +10,10 @@
 //! only on the rows (no timestamps; `created_by` is the fixed `parquet-rs version 60.2.0`), so two
 //! writes of the same rows give identical files. Strings are UTF-8, integers Int64 (seed UInt64),
 //! reals Float64; a nullable column holds null where a value is undefined, never NaN.
+//!
+//! A file's row type is declared once by [`parquet_row!`] (module `row`): its fields, in file
+//! order, give its columns and its reading; `column.rs` holds [`ColumnList`], the list the schema
+//! and the batches are made from.
 
 mod assembly;
 mod channel;
@@ -20,6 +24,7 @@ mod evaluation_draws;
 mod io;
 mod metrics;
 mod read;
+mod row;
 mod run_key;
 mod trajectories;
 
@@ -39,5 +44,6 @@ pub use io::{find_files, read_parquet, write_parquet, ParquetTable};
 pub use metrics::MetricsRow;
 pub(crate) use metrics::METRICS_COLUMNS;
 pub(crate) use read::Columns;
+pub(crate) use row::{parquet_row, stored_as_group, StoredField};
 pub use run_key::RunKey;
 pub use trajectories::{Hand, TrajectoryRow};

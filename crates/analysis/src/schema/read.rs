@@ -34,7 +34,13 @@ impl<'a> Columns<'a> {
             })
     }
 
-    fn bad(&self, column: &'static str, row: usize, detail: impl Into<String>) -> SchemaError {
+    /// The error for a bad value in `column` at `row`.
+    pub(crate) fn bad(
+        &self,
+        column: &'static str,
+        row: usize,
+        detail: impl Into<String>,
+    ) -> SchemaError {
         SchemaError::BadValue {
             path: self.path.to_path_buf(),
             column,
@@ -87,6 +93,29 @@ impl<'a> Columns<'a> {
         self.required(name, v)
     }
 
+    /// Optional string values of column `name` (a nullable Utf8 column).
+    pub fn opt_str(&self, name: &'static str) -> Result<Vec<Option<&'a str>>, SchemaError> {
+        Ok(self.column::<StringArray>(name)?.iter().collect())
+    }
+
+    /// Optional string values of column `name` parsed by `parse` (null stays `None`).
+    pub fn opt_parsed<T>(
+        &self,
+        name: &'static str,
+        parse: impl Fn(&str) -> Option<T>,
+    ) -> Result<Vec<Option<T>>, SchemaError> {
+        self.opt_str(name)?
+            .into_iter()
+            .enumerate()
+            .map(|(row, s)| {
+                s.map(|s| {
+                    parse(s).ok_or_else(|| self.bad(name, row, format!("unknown value {s:?}")))
+                })
+                .transpose()
+            })
+            .collect()
+    }
+
     /// Required string values of column `name` parsed by `parse`.
     pub fn parsed<T>(
         &self,
@@ -121,6 +150,17 @@ impl<'a> Columns<'a> {
             .collect()
     }
 
+    /// Required non-negative integer values (Int64 column) as `usize`.
+    pub fn usize(&self, name: &'static str) -> Result<Vec<usize>, SchemaError> {
+        self.i64(name)?
+            .into_iter()
+            .enumerate()
+            .map(|(row, v)| {
+                usize::try_from(v).map_err(|_| self.bad(name, row, format!("{v} out of range")))
+            })
+            .collect()
+    }
+
     fn required<T>(&self, name: &'static str, v: Vec<Option<T>>) -> Result<Vec<T>, SchemaError> {
         v.into_iter()
             .enumerate()
@@ -128,41 +168,60 @@ impl<'a> Columns<'a> {
             .collect()
     }
 
-    /// The six identity columns as [`RunKey`]s.
-    pub fn run_keys(&self) -> Result<Vec<RunKey>, SchemaError> {
-        let run_id = self.str("run_id")?;
-        let model = self.parsed("model", |s| {
+    /// The models of the columns `model` (nullable) and `delay_steps` (null unless
+    /// `bilateral_cc`); `None` where `model` is null, which needs a null `delay_steps` too.
+    pub fn opt_models(&self) -> Result<Vec<Option<ModelSpec>>, SchemaError> {
+        let model = self.opt_parsed("model", |s| {
             ModelSpec::NAMES.iter().copied().find(|&name| name == s)
         })?;
         let delay = self.opt_i64("delay_steps")?;
-        let lambda = self.f64("energy_lambda")?;
-        let k = self.f64("noise_k")?;
-        let seed = self.u64("seed")?;
-        (0..self.batch.num_rows())
-            .map(|i| {
-                let delay_steps = delay[i]
+        model
+            .into_iter()
+            .zip(delay)
+            .enumerate()
+            .map(|(i, (name, delay))| {
+                let delay_steps = delay
                     .map(|d| {
                         usize::try_from(d)
                             .map_err(|_| self.bad("delay_steps", i, format!("{d} out of range")))
                     })
                     .transpose()?;
-                let spec = ModelSpec::named(model[i], delay_steps.unwrap_or(0))
-                    .expect("a listed model name");
-                if spec.delay_steps() != delay_steps {
+                let spec = name.map(|name| {
+                    ModelSpec::named(name, delay_steps.unwrap_or(0)).expect("a listed model name")
+                });
+                if spec.and_then(|m| m.delay_steps()) != delay_steps {
                     return Err(self.bad(
                         "delay_steps",
                         i,
                         format!("{delay_steps:?} (set for bilateral_cc only)"),
                     ));
                 }
-                Ok(RunKey {
-                    run_id: run_id[i].to_string(),
-                    model: spec,
-                    energy_lambda: lambda[i],
-                    noise_k: k[i],
-                    seed: seed[i],
-                })
+                Ok(spec)
             })
             .collect()
+    }
+
+    /// The models of the required column `model` and of `delay_steps` ([`Columns::opt_models`]).
+    pub fn models(&self) -> Result<Vec<ModelSpec>, SchemaError> {
+        let models = self.opt_models()?;
+        self.required("model", models)
+    }
+
+    /// The six identity columns as [`RunKey`]s.
+    pub fn run_keys(&self) -> Result<Vec<RunKey>, SchemaError> {
+        let run_id = self.str("run_id")?;
+        let model = self.models()?;
+        let lambda = self.f64("energy_lambda")?;
+        let k = self.f64("noise_k")?;
+        let seed = self.u64("seed")?;
+        Ok((0..self.batch.num_rows())
+            .map(|i| RunKey {
+                run_id: run_id[i].to_string(),
+                model: model[i],
+                energy_lambda: lambda[i],
+                noise_k: k[i],
+                seed: seed[i],
+            })
+            .collect())
     }
 }

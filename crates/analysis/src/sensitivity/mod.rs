@@ -38,29 +38,19 @@ pub use noise::NoiseRow;
 use controllers::ModelSpec;
 
 use crate::schema::MetricsRow;
-use crate::table::{ColumnKind, MetricSpec};
-
-macro_rules! metric {
-    ($name:ident, $higher:expr) => {
-        MetricSpec {
-            name: stringify!($name),
-            get: |r| r.$name,
-            higher_is_better: $higher,
-        }
-    };
-}
+use crate::table::{metric_spec, ColumnKind, MetricSpec};
 
 /// The `metrics.parquet` columns compared, in report order (then [`UPDATES_TRAINED`]).
 pub(crate) const SENSITIVITY_METRICS: [MetricSpec; 9] = [
-    metric!(success_rate, true),
-    metric!(p_reach_left, true),
-    metric!(p_reach_right, true),
-    metric!(p_hold_left, true),
-    metric!(p_hold_right, true),
-    metric!(endpoint_error_m, false),
-    metric!(hold_variance_m2, false),
-    metric!(energy, false),
-    metric!(cci, false),
+    metric_spec!(success_rate, true),
+    metric_spec!(p_reach_left, true),
+    metric_spec!(p_reach_right, true),
+    metric_spec!(p_hold_left, true),
+    metric_spec!(p_hold_right, true),
+    metric_spec!(endpoint_error_m, false),
+    metric_spec!(hold_variance_m2, false),
+    metric_spec!(energy, false),
+    metric_spec!(cci, false),
 ];
 
 /// The name of the one compared quantity that is not a metrics column: the `update` of the run's

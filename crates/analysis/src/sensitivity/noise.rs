@@ -20,13 +20,12 @@ use std::sync::Arc;
 use arrow_array::{Array, ArrayRef, Float64Array, RecordBatch};
 use controllers::{Lesion, ModelSpec};
 
-use super::alternatives::{arrow_err, bad};
 use super::error::SensitivityError;
 use super::{variant_label, variant_order, SENSITIVITY_METRICS};
 use crate::error::SchemaError;
 use crate::schema::{
-    lesion_index, ColumnList, Columns, Condition, EvaluationDrawRow, MetricsRow, ParquetTable,
-    RunKey, METRICS_COLUMNS,
+    lesion_index, parquet_row, Condition, EvaluationDrawRow, MetricsRow, ParquetTable, RunKey,
+    METRICS_COLUMNS,
 };
 use crate::statistic::{mean, sample_sd};
 
@@ -177,6 +176,10 @@ pub fn collect_draws(
     })
 }
 
+fn arrow_err(op: &'static str) -> impl FnOnce(arrow_schema::ArrowError) -> SchemaError {
+    move |source| SchemaError::Arrow { table: op, source }
+}
+
 /// Each run's rows with every metric column the mean over its 1 + E draws (over the draws where
 /// the value is defined; null where it is in none), everything else as in `metrics.parquet`; runs
 /// in run-id order, each run's rows in its `metrics.parquet` order.
@@ -223,29 +226,35 @@ pub fn draw_means(runs: &[RunDraws]) -> Result<Vec<MetricsRow>, SensitivityError
     Ok(out)
 }
 
-/// One row of `sensitivity_noise.parquet`: one metric of one model variant.
-#[derive(Debug, Clone, PartialEq)]
-pub struct NoiseRow {
-    /// A `metrics.parquet` column of [`SENSITIVITY_METRICS`].
-    pub metric: String,
-    /// The variant's label.
-    pub variant: String,
-    /// Its model and δ.
-    pub model: ModelSpec,
-    /// 1 + E: the draws per run.
-    pub draws: u32,
-    /// Runs of the variant with extra draws.
-    pub n_runs: usize,
-    /// Runs of the variant with metrics but without extra draws (left out).
-    pub runs_without_draws: usize,
-    /// Runs whose extra draws evaluated parameters without a verified checksum.
-    pub runs_unverified: usize,
-    /// Mean over the runs of each run's sample SD across its 1 + E draws; `None` without runs.
-    pub within_run_sd: Option<f64>,
-    /// (λ, k) cells of the variant with at least two seeds.
-    pub n_cells: usize,
-    /// Mean over those cells of the sample SD across seeds of the draw-0 value.
-    pub between_seed_sd: Option<f64>,
+parquet_row! {
+    /// One row of `sensitivity_noise.parquet`: one metric of one model variant; its last column
+    /// `within_to_between` is [`NoiseRow::within_to_between`].
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct NoiseRow in "sensitivity_noise.parquet" {
+        /// A `metrics.parquet` column of [`SENSITIVITY_METRICS`].
+        metric: String,
+        /// The variant's label.
+        variant: String,
+        /// Its model and δ.
+        model: ModelSpec,
+        /// 1 + E: the draws per run.
+        draws: u32,
+        /// Runs of the variant with extra draws.
+        n_runs: usize,
+        /// Runs of the variant with metrics but without extra draws (left out).
+        runs_without_draws: usize,
+        /// Runs whose extra draws evaluated parameters without a verified checksum.
+        runs_unverified: usize,
+        /// Mean over the runs of each run's sample SD across its 1 + E draws; `None` without runs.
+        within_run_sd: Option<f64>,
+        /// (λ, k) cells of the variant with at least two seeds.
+        n_cells: usize,
+        /// Mean over those cells of the sample SD across seeds of the draw-0 value.
+        between_seed_sd: Option<f64>,
+    }
+    derived {
+        within_to_between = |r: &NoiseRow| r.within_to_between(),
+    }
 }
 
 /// The noise table: per metric of [`SENSITIVITY_METRICS`] (in order) and variant (in
@@ -295,77 +304,6 @@ pub fn noise_table(draws: &Draws) -> Vec<NoiseRow> {
         }
     }
     out
-}
-
-/// The columns of `sensitivity_noise.parquet`, in order.
-pub const NOISE_COLUMNS: [&str; 12] = [
-    "metric",
-    "variant",
-    "model",
-    "delay_steps",
-    "draws",
-    "n_runs",
-    "runs_without_draws",
-    "runs_unverified",
-    "within_run_sd",
-    "n_cells",
-    "between_seed_sd",
-    "within_to_between",
-];
-
-impl ParquetTable for NoiseRow {
-    const FILE_NAME: &'static str = "sensitivity_noise.parquet";
-
-    fn columns() -> ColumnList<Self> {
-        let finite = |v: Option<f64>| v.filter(|v| v.is_finite());
-        ColumnList::<Self>::new()
-            .text("metric", |r| r.metric.as_str())
-            .text("variant", |r| r.variant.as_str())
-            .text("model", |r| r.model.name())
-            .column("delay_steps", |r| r.model.delay_steps().map(|d| d as i64))
-            .column("draws", |r| i64::from(r.draws))
-            .column("n_runs", |r| r.n_runs as i64)
-            .column("runs_without_draws", |r| r.runs_without_draws as i64)
-            .column("runs_unverified", |r| r.runs_unverified as i64)
-            .column("within_run_sd", move |r| finite(r.within_run_sd))
-            .column("n_cells", |r| r.n_cells as i64)
-            .column("between_seed_sd", move |r| finite(r.between_seed_sd))
-            .column("within_to_between", move |r| finite(r.within_to_between()))
-    }
-
-    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns::new(batch, path);
-        let metric = c.str("metric")?;
-        let variant = c.str("variant")?;
-        let model = c.str("model")?;
-        let delay = c.opt_i64("delay_steps")?;
-        let draws = c.u32("draws")?;
-        let n_runs = c.i64("n_runs")?;
-        let without = c.i64("runs_without_draws")?;
-        let unverified = c.i64("runs_unverified")?;
-        let within = c.opt_f64("within_run_sd")?;
-        let n_cells = c.i64("n_cells")?;
-        let between = c.opt_f64("between_seed_sd")?;
-        (0..batch.num_rows())
-            .map(|i| {
-                let d = delay[i].map(|d| d.max(0) as usize).unwrap_or(0);
-                Ok(NoiseRow {
-                    metric: metric[i].to_string(),
-                    variant: variant[i].to_string(),
-                    model: ModelSpec::named(model[i], d).ok_or_else(|| {
-                        bad(path, "model", i, format!("unknown model {:?}", model[i]))
-                    })?,
-                    draws: draws[i],
-                    n_runs: n_runs[i].max(0) as usize,
-                    runs_without_draws: without[i].max(0) as usize,
-                    runs_unverified: unverified[i].max(0) as usize,
-                    within_run_sd: within[i],
-                    n_cells: n_cells[i].max(0) as usize,
-                    between_seed_sd: between[i],
-                })
-            })
-            .collect()
-    }
 }
 
 impl NoiseRow {

@@ -13,7 +13,9 @@ use super::noise::NoiseRow;
 use super::study::StudyValues;
 use super::verdicts::VerdictRow;
 use super::{variant_label, variant_order, SENSITIVITY_METRICS};
-use crate::table::{format_number, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL};
+use crate::table::{
+    format_mean_sd, format_number, format_optional, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL,
+};
 
 /// Everything the report is rendered from.
 #[derive(Debug, Clone, Copy)]
@@ -30,18 +32,6 @@ pub struct ReportInputs<'a> {
     pub verdicts: Option<&'a [VerdictRow]>,
 }
 
-fn opt(x: Option<f64>) -> String {
-    x.map_or_else(|| "–".to_string(), format_number)
-}
-
-fn mean_sd(m: Option<f64>, sd: Option<f64>) -> String {
-    match (m, sd) {
-        (Some(m), Some(sd)) => format!("{} ± {}", format_number(m), format_number(sd)),
-        (Some(m), None) => format_number(m),
-        _ => "–".to_string(),
-    }
-}
-
 /// One Markdown table row, `| a | b | … |`.
 fn md_row<S: AsRef<str>>(s: &mut String, cells: &[S]) {
     s.push('|');
@@ -51,6 +41,21 @@ fn md_row<S: AsRef<str>>(s: &mut String, cells: &[S]) {
         s.push_str(" |");
     }
     s.push('\n');
+}
+
+/// A Markdown table: the `header` row, the alignment row `align` (`|:---|---:|…`), then one row
+/// per item of `rows`.
+fn md_table(
+    s: &mut String,
+    header: &[&str],
+    align: &str,
+    rows: impl IntoIterator<Item = Vec<String>>,
+) {
+    md_row(s, header);
+    let _ = writeln!(s, "{align}");
+    for row in rows {
+        md_row(s, &row);
+    }
 }
 
 fn listed(ids: &[String]) -> String {
@@ -242,29 +247,41 @@ fn section_runs(s: &mut String, runs: &[SensitivityRunRow]) {
         return;
     }
     let alternatives: BTreeSet<&Alternative> = runs.iter().map(|r| &r.alternative).collect();
-    let _ = writeln!(
+    md_table(
         s,
-        "| alternative | runs | evaluated | counterpart found | counterpart evaluated | paired | hold_force_sampling (training and evaluation) |"
+        &[
+            "alternative",
+            "runs",
+            "evaluated",
+            "counterpart found",
+            "counterpart evaluated",
+            "paired",
+            "hold_force_sampling (training and evaluation)",
+        ],
+        "|:---|---:|---:|---:|---:|---:|:---|",
+        alternatives.iter().map(|a| {
+            let of: Vec<&SensitivityRunRow> =
+                runs.iter().filter(|r| &r.alternative == *a).collect();
+            let forces: BTreeSet<&str> =
+                of.iter().map(|r| r.hold_force_sampling.as_str()).collect();
+            let count = |keep: fn(&SensitivityRunRow) -> bool| {
+                of.iter().filter(|r| keep(r)).count().to_string()
+            };
+            vec![
+                format!("`{a}`"),
+                of.len().to_string(),
+                count(|r| r.evaluated),
+                count(|r| r.counterpart_found),
+                count(|r| r.counterpart_evaluated),
+                count(SensitivityRunRow::paired),
+                forces
+                    .iter()
+                    .map(|f| format!("`{f}`"))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            ]
+        }),
     );
-    let _ = writeln!(s, "|:---|---:|---:|---:|---:|---:|:---|");
-    for a in &alternatives {
-        let of: Vec<&SensitivityRunRow> = runs.iter().filter(|r| &r.alternative == *a).collect();
-        let forces: BTreeSet<&str> = of.iter().map(|r| r.hold_force_sampling.as_str()).collect();
-        let _ = writeln!(
-            s,
-            "| `{a}` | {} | {} | {} | {} | {} | {} |",
-            of.len(),
-            of.iter().filter(|r| r.evaluated).count(),
-            of.iter().filter(|r| r.counterpart_found).count(),
-            of.iter().filter(|r| r.counterpart_evaluated).count(),
-            of.iter().filter(|r| r.paired()).count(),
-            forces
-                .iter()
-                .map(|f| format!("`{f}`"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        );
-    }
     let paired = runs.iter().filter(|r| r.paired()).count();
     if paired == 0 {
         let _ = writeln!(
@@ -353,38 +370,49 @@ fn section_alternative(
         let _ = writeln!(s, "No pairs yet: no numbers.\n");
         return;
     }
-    let _ = writeln!(
+    md_table(
         s,
-        "| metric | variant | pairs | default | alternative | difference ± sd | p | p adjusted | study |"
-    );
-    let _ = writeln!(s, "|:---|:---|---:|---:|---:|---:|---:|---:|:---|");
-    for r in rows {
-        let star = if r.significant == Some(true) {
-            "\\*"
-        } else {
-            ""
-        };
-        let _ = writeln!(
-            s,
-            "| {} | {} | {} | {} | {} | {}{star} | {} | {} | {} |",
-            r.metric,
-            if r.model.is_none() {
-                format!("**{POOLED}**")
+        &[
+            "metric",
+            "variant",
+            "pairs",
+            "default",
+            "alternative",
+            "difference ± sd",
+            "p",
+            "p adjusted",
+            "study",
+        ],
+        "|:---|:---|---:|---:|---:|---:|---:|---:|:---|",
+        rows.iter().map(|r| {
+            let star = if r.significant == Some(true) {
+                "\\*"
             } else {
-                r.variant.clone()
-            },
-            r.n_pairs,
-            opt(r.mean_default),
-            opt(r.mean_alternative),
-            mean_sd(r.mean_difference, r.sd_difference),
-            opt(r.p_value),
-            r.p_adjusted.map_or_else(
-                || "–".to_string(),
-                |p| format!("{} (×{})", format_number(p), r.comparisons)
-            ),
-            study_cell(study, r)
-        );
-    }
+                ""
+            };
+            vec![
+                r.metric.clone(),
+                if r.model.is_none() {
+                    format!("**{POOLED}**")
+                } else {
+                    r.variant.clone()
+                },
+                r.n_pairs.to_string(),
+                format_optional(r.mean_default),
+                format_optional(r.mean_alternative),
+                format!(
+                    "{}{star}",
+                    format_mean_sd(r.mean_difference, r.sd_difference)
+                ),
+                format_optional(r.p_value),
+                r.p_adjusted.map_or_else(
+                    || "–".to_string(),
+                    |p| format!("{} (×{})", format_number(p), r.comparisons),
+                ),
+                study_cell(study, r),
+            ]
+        }),
+    );
     s.push('\n');
 }
 
@@ -407,13 +435,8 @@ fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
         s,
         "Means over each alternative's pairs (the default column: the same pairs' default runs).\n"
     );
-    let _ = writeln!(
-        s,
-        "| alternative | ordering | under the default | means (default) | under the alternative | means (alternative) |"
-    );
-    let _ = writeln!(s, "|:---|:---|:---|:---|:---|:---|");
-    for a in set {
-        for o in Ordering::ALL {
+    let rows = set.into_iter().flat_map(|a| {
+        Ordering::ALL.into_iter().map(move |o| {
             let of: Vec<&AlternativeRow> = alternatives
                 .iter()
                 .filter(|r| &r.alternative == a && r.metric == o.metric() && r.model.is_some())
@@ -431,22 +454,34 @@ fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
             };
             let text = |m: &BTreeMap<(u8, usize), (ModelSpec, Option<f64>)>| {
                 m.values()
-                    .map(|(model, v)| format!("{} {}", variant_label(*model), opt(*v)))
+                    .map(|(model, v)| format!("{} {}", variant_label(*model), format_optional(*v)))
                     .collect::<Vec<_>>()
                     .join("; ")
             };
             let (d, alt) = (means(|r| r.mean_default), means(|r| r.mean_alternative));
-            let _ = writeln!(
-                s,
-                "| `{a}` | {} | {} | {} | {} | {} |",
-                o.claim(),
-                verdict(o.holds(&d)),
+            vec![
+                format!("`{a}`"),
+                o.claim().to_string(),
+                verdict(o.holds(&d)).to_string(),
                 text(&d),
-                verdict(o.holds(&alt)),
-                text(&alt)
-            );
-        }
-    }
+                verdict(o.holds(&alt)).to_string(),
+                text(&alt),
+            ]
+        })
+    });
+    md_table(
+        s,
+        &[
+            "alternative",
+            "ordering",
+            "under the default",
+            "means (default)",
+            "under the alternative",
+            "means (alternative)",
+        ],
+        "|:---|:---|:---|:---|:---|:---|",
+        rows,
+    );
     s.push('\n');
 }
 
@@ -483,7 +518,7 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
             .collect::<Vec<_>>()
             .join(", ")
     );
-    md_row(
+    md_table(
         s,
         &[
             "metric",
@@ -494,22 +529,19 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
             "between-seed SD",
             "within / between",
         ],
-    );
-    let _ = writeln!(s, "|:---|:---|---:|---:|---:|---:|---:|");
-    for r in noise {
-        md_row(
-            s,
-            &[
+        "|:---|:---|---:|---:|---:|---:|---:|",
+        noise.iter().map(|r| {
+            vec![
                 r.metric.clone(),
                 r.variant.clone(),
                 r.n_runs.to_string(),
-                opt(r.within_run_sd),
+                format_optional(r.within_run_sd),
                 r.n_cells.to_string(),
-                opt(r.between_seed_sd),
-                opt(r.within_to_between()),
-            ],
-        );
-    }
+                format_optional(r.between_seed_sd),
+                format_optional(r.within_to_between()),
+            ]
+        }),
+    );
     let first: Vec<&NoiseRow> = noise
         .iter()
         .filter(|r| r.metric == SENSITIVITY_METRICS[0].name)
@@ -551,7 +583,7 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
         "{} claim(s); the verdict changes for {changed} when each run's metrics are the mean over its 1 + E draws.\n",
         rows.len()
     );
-    md_row(
+    md_table(
         s,
         &[
             "id",
@@ -560,20 +592,17 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
             "mean over 1 + E draws",
             "changed",
         ],
+        "|---:|:---|:---|:---|:---|",
+        rows.iter().map(|r| {
+            vec![
+                r.id.clone(),
+                r.claim.clone(),
+                r.verdict_single_draw.clone(),
+                r.verdict_draw_mean.clone(),
+                if r.changed() { "**yes**" } else { "no" }.to_string(),
+            ]
+        }),
     );
-    let _ = writeln!(s, "|---:|:---|:---|:---|:---|");
-    for r in rows {
-        md_row(
-            s,
-            &[
-                r.id.as_str(),
-                &r.claim,
-                &r.verdict_single_draw,
-                &r.verdict_draw_mean,
-                if r.changed() { "**yes**" } else { "no" },
-            ],
-        );
-    }
     s.push('\n');
 }
 

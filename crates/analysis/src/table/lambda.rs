@@ -11,16 +11,13 @@
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
-use std::path::Path;
 
-use arrow_array::RecordBatch;
-
-use super::paired::{pair_up, wilcoxon_bonferroni};
-use super::render::format_number;
+use super::paired::PairedTest;
+use super::render::{format_mean_sd, format_optional};
 use super::runs::{Cell, MatchedSetting, RunSet};
 use super::spec::{ColumnKind, MetricSpec, SIGNIFICANCE_LEVEL, TABLE_METRICS};
-use crate::error::{SchemaError, TableError};
-use crate::schema::{ColumnList, Columns, Condition, ParquetTable};
+use crate::error::TableError;
+use crate::schema::{parquet_row, Condition};
 use crate::statistic::{mean, sample_sd};
 
 /// The table's file stem.
@@ -64,27 +61,6 @@ impl PartialOrd for NoiseSeed {
     }
 }
 
-/// The paired test of one λ against the reference λ, for one variant and metric.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct LambdaTest {
-    /// (k, seed) with a value at both λ.
-    pub n_paired: usize,
-    /// (k, seed) with a value at only one of the two λ (left out of the test).
-    pub excluded: Vec<NoiseSeed>,
-    /// Mean over the pairs of value(λ) − value(reference λ); `None` without pairs.
-    pub mean_difference: Option<f64>,
-    /// Sample sd (n − 1) of those differences; `None` with fewer than two pairs.
-    pub sd_difference: Option<f64>,
-    /// Wilcoxon statistic min(R+, R−); `None` without pairs.
-    pub statistic: Option<f64>,
-    /// Two-sided p-value; `None` without pairs.
-    pub p_value: Option<f64>,
-    /// min(1, p · comparisons).
-    pub p_adjusted: Option<f64>,
-    /// `p_adjusted < 0.05`.
-    pub significant: bool,
-}
-
 /// One cell: a metric of one variant at one λ.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct LambdaCell {
@@ -101,7 +77,7 @@ pub(crate) struct LambdaCell {
     /// Sample sd over them.
     pub sd: Option<f64>,
     /// The test against the reference λ (`None` for the reference λ itself).
-    pub test: Option<LambdaTest>,
+    pub test: Option<PairedTest<NoiseSeed>>,
 }
 
 /// The finished λ table.
@@ -142,27 +118,6 @@ fn values_at(
             })
         })
         .collect()
-}
-
-/// The test of `values` (at some λ) against `reference` (at the reference λ).
-fn lambda_test(
-    values: &BTreeMap<NoiseSeed, f64>,
-    reference: &BTreeMap<NoiseSeed, f64>,
-    comparisons: usize,
-) -> Result<LambdaTest, TableError> {
-    let (x, y, excluded) = pair_up(values, reference);
-    let differences: Vec<f64> = x.iter().zip(&y).map(|(a, b)| a - b).collect();
-    let test = wilcoxon_bonferroni(&x, &y, comparisons)?;
-    Ok(LambdaTest {
-        n_paired: x.len(),
-        excluded,
-        mean_difference: mean(&differences),
-        sd_difference: sample_sd(&differences),
-        statistic: test.map(|t| t.0),
-        p_value: test.map(|t| t.1),
-        p_adjusted: test.map(|t| t.2),
-        significant: test.is_some_and(|t| t.3),
-    })
 }
 
 /// The exclusion note of one test, or `None` when nothing was left out.
@@ -208,7 +163,7 @@ pub(crate) fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
                 let values = values_at(column, mi, lambda);
                 let v: Vec<f64> = values.values().copied().collect();
                 let test = match (&reference, li) {
-                    (Some(r), li) if li > 0 => Some(lambda_test(&values, r, comparisons)?),
+                    (Some(r), li) if li > 0 => Some(PairedTest::of(&values, r, comparisons)?),
                     _ => None,
                 };
                 let cell = LambdaCell {
@@ -241,18 +196,6 @@ pub(crate) fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
     })
 }
 
-fn opt(x: Option<f64>) -> String {
-    x.map_or_else(|| "–".to_string(), format_number)
-}
-
-fn mean_sd(m: Option<f64>, sd: Option<f64>) -> String {
-    match (m, sd) {
-        (Some(m), Some(sd)) => format!("{} ± {}", format_number(m), format_number(sd)),
-        (Some(m), None) => format_number(m),
-        _ => "–".to_string(),
-    }
-}
-
 impl LambdaTable {
     /// The reference λ (the lowest), if there are runs.
     pub fn reference_lambda(&self) -> Option<f64> {
@@ -280,12 +223,12 @@ impl LambdaTable {
                     t.n_paired.to_string(),
                     format!(
                         "{}{}",
-                        mean_sd(t.mean_difference, t.sd_difference),
+                        format_mean_sd(t.mean_difference, t.sd_difference),
                         if t.significant { "\\*" } else { "" }
                     ),
-                    opt(t.statistic),
-                    opt(t.p_value),
-                    opt(t.p_adjusted),
+                    format_optional(t.statistic),
+                    format_optional(t.p_value),
+                    format_optional(t.p_adjusted),
                 ),
                 None => (
                     "reference".to_string(),
@@ -302,7 +245,7 @@ impl LambdaTable {
                 c.variant,
                 c.energy_lambda,
                 c.n,
-                mean_sd(c.mean, c.sd)
+                format_mean_sd(c.mean, c.sd)
             );
         }
         let _ = writeln!(
@@ -347,109 +290,44 @@ impl LambdaTable {
     }
 }
 
-/// One cell of the λ table as stored in `table_lambda.parquet`. Test columns are null at the
-/// reference λ.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct LambdaCellRow {
-    /// `table_lambda`.
-    pub table: String,
-    /// The metric (`success_rate` or `energy`).
-    pub metric: String,
-    /// The variant's label.
-    pub variant: String,
-    /// This row's λ.
-    pub energy_lambda: f64,
-    /// The reference λ (the lowest of the runs).
-    pub reference_lambda: f64,
-    /// Runs with a value.
-    pub n: i64,
-    /// Mean over them.
-    pub mean: Option<f64>,
-    /// Sample sd over them.
-    pub sd: Option<f64>,
-    /// (k, seed) pairs in the test.
-    pub n_paired: Option<i64>,
-    /// (k, seed) left out of the test (a run at only one of the two λ).
-    pub n_excluded: Option<i64>,
-    /// Mean of value(λ) − value(reference λ) over the pairs, in the metric's unit.
-    pub mean_difference: Option<f64>,
-    /// Sample sd of those differences.
-    pub sd_difference: Option<f64>,
-    /// Wilcoxon statistic min(R+, R−).
-    pub statistic: Option<f64>,
-    /// Two-sided p-value.
-    pub p_value: Option<f64>,
-    /// Bonferroni-adjusted p-value.
-    pub p_adjusted: Option<f64>,
-    /// Adjusted p < 0.05.
-    pub significant: Option<bool>,
-    /// Bonferroni factor.
-    pub comparisons: i64,
-}
-
-impl ParquetTable for LambdaCellRow {
-    const FILE_NAME: &'static str = "table_lambda.parquet";
-
-    fn columns() -> ColumnList<Self> {
-        ColumnList::<Self>::new()
-            .text("table", |r| &r.table)
-            .text("metric", |r| &r.metric)
-            .text("variant", |r| &r.variant)
-            .column("energy_lambda", |r| r.energy_lambda)
-            .column("reference_lambda", |r| r.reference_lambda)
-            .column("n", |r| r.n)
-            .column("mean", |r| r.mean)
-            .column("sd", |r| r.sd)
-            .column("n_paired", |r| r.n_paired)
-            .column("n_excluded", |r| r.n_excluded)
-            .column("mean_difference", |r| r.mean_difference)
-            .column("sd_difference", |r| r.sd_difference)
-            .column("statistic", |r| r.statistic)
-            .column("p_value", |r| r.p_value)
-            .column("p_adjusted", |r| r.p_adjusted)
-            .column("significant", |r| r.significant)
-            .column("comparisons", |r| r.comparisons)
-    }
-
-    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns::new(batch, path);
-        let table = c.str("table")?;
-        let metric = c.str("metric")?;
-        let variant = c.str("variant")?;
-        let energy_lambda = c.f64("energy_lambda")?;
-        let reference_lambda = c.f64("reference_lambda")?;
-        let n = c.i64("n")?;
-        let mean = c.opt_f64("mean")?;
-        let sd = c.opt_f64("sd")?;
-        let n_paired = c.opt_i64("n_paired")?;
-        let n_excluded = c.opt_i64("n_excluded")?;
-        let mean_difference = c.opt_f64("mean_difference")?;
-        let sd_difference = c.opt_f64("sd_difference")?;
-        let statistic = c.opt_f64("statistic")?;
-        let p_value = c.opt_f64("p_value")?;
-        let p_adjusted = c.opt_f64("p_adjusted")?;
-        let significant = c.opt_bool("significant")?;
-        let comparisons = c.i64("comparisons")?;
-        Ok((0..batch.num_rows())
-            .map(|k| LambdaCellRow {
-                table: table[k].to_string(),
-                metric: metric[k].to_string(),
-                variant: variant[k].to_string(),
-                energy_lambda: energy_lambda[k],
-                reference_lambda: reference_lambda[k],
-                n: n[k],
-                mean: mean[k],
-                sd: sd[k],
-                n_paired: n_paired[k],
-                n_excluded: n_excluded[k],
-                mean_difference: mean_difference[k],
-                sd_difference: sd_difference[k],
-                statistic: statistic[k],
-                p_value: p_value[k],
-                p_adjusted: p_adjusted[k],
-                significant: significant[k],
-                comparisons: comparisons[k],
-            })
-            .collect())
+parquet_row! {
+    /// One cell of the λ table as stored in `table_lambda.parquet`. Test columns are null at the
+    /// reference λ.
+    #[derive(Debug, Clone, PartialEq)]
+    pub(crate) struct LambdaCellRow in "table_lambda.parquet" {
+        /// `table_lambda`.
+        table: String,
+        /// The metric (`success_rate` or `energy`).
+        metric: String,
+        /// The variant's label.
+        variant: String,
+        /// This row's λ.
+        energy_lambda: f64,
+        /// The reference λ (the lowest of the runs).
+        reference_lambda: f64,
+        /// Runs with a value.
+        n: i64,
+        /// Mean over them.
+        mean: Option<f64>,
+        /// Sample sd over them.
+        sd: Option<f64>,
+        /// (k, seed) pairs in the test.
+        n_paired: Option<i64>,
+        /// (k, seed) left out of the test (a run at only one of the two λ).
+        n_excluded: Option<i64>,
+        /// Mean of value(λ) − value(reference λ) over the pairs, in the metric's unit.
+        mean_difference: Option<f64>,
+        /// Sample sd of those differences.
+        sd_difference: Option<f64>,
+        /// Wilcoxon statistic min(R+, R−).
+        statistic: Option<f64>,
+        /// Two-sided p-value.
+        p_value: Option<f64>,
+        /// Bonferroni-adjusted p-value.
+        p_adjusted: Option<f64>,
+        /// Adjusted p < 0.05.
+        significant: Option<bool>,
+        /// Bonferroni factor.
+        comparisons: i64,
     }
 }

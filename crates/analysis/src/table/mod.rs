@@ -31,11 +31,12 @@ mod tests;
 pub use lambda::LAMBDA_TABLE_NAME;
 
 pub(crate) use lambda::{table_lambda, LambdaCellRow};
-pub(crate) use render::{format_number, TableCellRow};
+pub use paired::PairedTest;
+pub(crate) use render::{format_mean_sd, format_number, format_optional, TableCellRow};
 pub use runs::MatchedSetting;
 pub(crate) use runs::RunSet;
 pub(crate) use spec::{
-    ColumnKind, MetricSpec, OOD_CONDITIONS, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL,
+    metric_spec, ColumnKind, MetricSpec, OOD_CONDITIONS, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL,
 };
 pub(crate) use study::{table1, table_ci_ddi, table_delta, table_ood};
-pub use study::{CellStats, PairedTest, Table};
+pub use study::{CellStats, Table};

@@ -1,14 +1,10 @@
 //! A [`Table`] as Markdown and as Parquet rows; both depend only on the table (no timestamps).
 
 use std::fmt::Write as _;
-use std::path::Path;
-
-use arrow_array::RecordBatch;
 
 use super::spec::SIGNIFICANCE_LEVEL;
 use super::study::Table;
-use crate::error::SchemaError;
-use crate::schema::{ColumnList, Columns, ParquetTable};
+use crate::schema::parquet_row;
 
 /// Significant digits of the Markdown numbers.
 const DIGITS: usize = 4;
@@ -27,8 +23,18 @@ pub(crate) fn format_number(x: f64) -> String {
     }
 }
 
-fn opt(x: Option<f64>) -> String {
+/// `x` as [`format_number`], `–` for `None`.
+pub(crate) fn format_optional(x: Option<f64>) -> String {
     x.map_or_else(|| "–".to_string(), format_number)
+}
+
+/// `mean ± sd` as [`format_number`]s; the mean alone without an sd, `–` without a mean.
+pub(crate) fn format_mean_sd(mean: Option<f64>, sd: Option<f64>) -> String {
+    match (mean, sd) {
+        (Some(m), Some(sd)) => format!("{} ± {}", format_number(m), format_number(sd)),
+        (Some(m), None) => format_number(m),
+        _ => "–".to_string(),
+    }
 }
 
 impl Table {
@@ -60,11 +66,7 @@ impl Table {
         for (mi, metric) in self.metrics.iter().enumerate() {
             let _ = write!(s, "| {metric} |");
             for cell in &self.cells[mi] {
-                let body = match (cell.mean, cell.sd) {
-                    (Some(m), Some(sd)) => format!("{} ± {}", format_number(m), format_number(sd)),
-                    (Some(m), None) => format_number(m),
-                    _ => "–".to_string(),
-                };
+                let body = format_mean_sd(cell.mean, cell.sd);
                 let body = if cell.best {
                     format!("**{body}**")
                 } else {
@@ -105,9 +107,9 @@ impl Table {
                     cell.n,
                     t.n_paired,
                     t.excluded.len(),
-                    opt(t.statistic),
-                    opt(t.p_value),
-                    opt(t.p_adjusted)
+                    format_optional(t.statistic),
+                    format_optional(t.p_value),
+                    format_optional(t.p_adjusted)
                 );
             }
         }
@@ -144,104 +146,42 @@ impl Table {
     }
 }
 
-/// One cell of a table as stored in `table1.parquet`, `table_delta.parquet`,
-/// `table_ci_ddi.parquet`. Test columns are null for the reference column.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct TableCellRow {
-    /// `table1`, `table_delta` or `table_ci_ddi`.
-    pub table: String,
-    /// The metric (a `metrics.parquet` column).
-    pub metric: String,
-    /// The column label (e.g. `Bi w/ CC, d>0`).
-    pub column: String,
-    /// The reference column's label.
-    pub reference: String,
-    /// Matched settings with a value.
-    pub n: i64,
-    /// Mean over them.
-    pub mean: Option<f64>,
-    /// Sample sd over them.
-    pub sd: Option<f64>,
-    /// Settings in the paired test.
-    pub n_paired: Option<i64>,
-    /// Settings excluded from the paired test (present in only one of the two columns).
-    pub n_excluded: Option<i64>,
-    /// Wilcoxon statistic min(R+, R−).
-    pub statistic: Option<f64>,
-    /// Two-sided p-value.
-    pub p_value: Option<f64>,
-    /// Bonferroni-adjusted p-value.
-    pub p_adjusted: Option<f64>,
-    /// Adjusted p < 0.05.
-    pub significant: Option<bool>,
-    /// Best mean of its row.
-    pub best: bool,
-    /// Bonferroni factor.
-    pub comparisons: i64,
-    /// Partial cells of the column (d>0 settings with fewer than three δ).
-    pub partial_cells: i64,
-}
-
-impl ParquetTable for TableCellRow {
-    const FILE_NAME: &'static str = "table1.parquet";
-
-    fn columns() -> ColumnList<Self> {
-        ColumnList::<Self>::new()
-            .text("table", |r| &r.table)
-            .text("metric", |r| &r.metric)
-            .text("column", |r| &r.column)
-            .text("reference", |r| &r.reference)
-            .column("n", |r| r.n)
-            .column("mean", |r| r.mean)
-            .column("sd", |r| r.sd)
-            .column("n_paired", |r| r.n_paired)
-            .column("n_excluded", |r| r.n_excluded)
-            .column("statistic", |r| r.statistic)
-            .column("p_value", |r| r.p_value)
-            .column("p_adjusted", |r| r.p_adjusted)
-            .column("significant", |r| r.significant)
-            .column("best", |r| r.best)
-            .column("comparisons", |r| r.comparisons)
-            .column("partial_cells", |r| r.partial_cells)
-    }
-
-    fn from_batch(batch: &RecordBatch, path: &Path) -> Result<Vec<Self>, SchemaError> {
-        let c = Columns::new(batch, path);
-        let table = c.str("table")?;
-        let metric = c.str("metric")?;
-        let column = c.str("column")?;
-        let reference = c.str("reference")?;
-        let n = c.i64("n")?;
-        let mean = c.opt_f64("mean")?;
-        let sd = c.opt_f64("sd")?;
-        let n_paired = c.opt_i64("n_paired")?;
-        let n_excluded = c.opt_i64("n_excluded")?;
-        let statistic = c.opt_f64("statistic")?;
-        let p_value = c.opt_f64("p_value")?;
-        let p_adjusted = c.opt_f64("p_adjusted")?;
-        let significant = c.opt_bool("significant")?;
-        let best = c.bool("best")?;
-        let comparisons = c.i64("comparisons")?;
-        let partial_cells = c.i64("partial_cells")?;
-        Ok((0..batch.num_rows())
-            .map(|k| TableCellRow {
-                table: table[k].to_string(),
-                metric: metric[k].to_string(),
-                column: column[k].to_string(),
-                reference: reference[k].to_string(),
-                n: n[k],
-                mean: mean[k],
-                sd: sd[k],
-                n_paired: n_paired[k],
-                n_excluded: n_excluded[k],
-                statistic: statistic[k],
-                p_value: p_value[k],
-                p_adjusted: p_adjusted[k],
-                significant: significant[k],
-                best: best[k],
-                comparisons: comparisons[k],
-                partial_cells: partial_cells[k],
-            })
-            .collect())
+parquet_row! {
+    /// One cell of a table as stored in `table1.parquet`, `table_delta.parquet`,
+    /// `table_ci_ddi.parquet`. Test columns are null for the reference column.
+    #[derive(Debug, Clone, PartialEq)]
+    pub(crate) struct TableCellRow in "table1.parquet" {
+        /// `table1`, `table_delta` or `table_ci_ddi`.
+        table: String,
+        /// The metric (a `metrics.parquet` column).
+        metric: String,
+        /// The column label (e.g. `Bi w/ CC, d>0`).
+        column: String,
+        /// The reference column's label.
+        reference: String,
+        /// Matched settings with a value.
+        n: i64,
+        /// Mean over them.
+        mean: Option<f64>,
+        /// Sample sd over them.
+        sd: Option<f64>,
+        /// Settings in the paired test.
+        n_paired: Option<i64>,
+        /// Settings excluded from the paired test (present in only one of the two columns).
+        n_excluded: Option<i64>,
+        /// Wilcoxon statistic min(R+, R−).
+        statistic: Option<f64>,
+        /// Two-sided p-value.
+        p_value: Option<f64>,
+        /// Bonferroni-adjusted p-value.
+        p_adjusted: Option<f64>,
+        /// Adjusted p < 0.05.
+        significant: Option<bool>,
+        /// Best mean of its row.
+        best: bool,
+        /// Bonferroni factor.
+        comparisons: i64,
+        /// Partial cells of the column (d>0 settings with fewer than three δ).
+        partial_cells: i64,
     }
 }

@@ -30,9 +30,11 @@ impl std::fmt::Debug for MetricSpec {
     }
 }
 
-macro_rules! spec {
+/// The [`MetricSpec`] of the `metrics.parquet` column `$name` ([`MetricsRow`]'s field of that
+/// name); `$higher`: whether the highest mean is the best.
+macro_rules! metric_spec {
     ($name:ident, $higher:expr) => {
-        MetricSpec {
+        $crate::table::MetricSpec {
             name: stringify!($name),
             get: |r| r.$name,
             higher_is_better: $higher,
@@ -40,21 +42,24 @@ macro_rules! spec {
     };
 }
 
+pub(crate) use metric_spec;
+
 /// The metrics of Table 1 and the per-δ table, in row order.
 pub(crate) const TABLE_METRICS: [MetricSpec; 9] = [
-    spec!(success_rate, true),
-    spec!(endpoint_error_m, false),
-    spec!(trajectory_error_m, false),
-    spec!(movement_variance, false),
-    spec!(hold_variance_m2, false),
-    spec!(energy, false),
-    spec!(cci, false),
-    spec!(rest_drift_reach_m, false),
-    spec!(rest_drift_hold_m, false),
+    metric_spec!(success_rate, true),
+    metric_spec!(endpoint_error_m, false),
+    metric_spec!(trajectory_error_m, false),
+    metric_spec!(movement_variance, false),
+    metric_spec!(hold_variance_m2, false),
+    metric_spec!(energy, false),
+    metric_spec!(cci, false),
+    metric_spec!(rest_drift_reach_m, false),
+    metric_spec!(rest_drift_hold_m, false),
 ];
 
 /// The metrics of the CI/DDI table (no best mean is marked: neither sign is better).
-pub(crate) const CI_DDI_METRICS: [MetricSpec; 2] = [spec!(ci, true), spec!(ddi, true)];
+pub(crate) const CI_DDI_METRICS: [MetricSpec; 2] =
+    [metric_spec!(ci, true), metric_spec!(ddi, true)];
 
 /// Which runs a table column holds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -2,7 +2,7 @@
 //! out-of-distribution condition): [`Table`], built from a [`RunSet`] by [`table1`],
 //! [`table_delta`], [`table_ci_ddi`] and [`table_ood`].
 
-use super::paired::{pair_up, wilcoxon_bonferroni};
+use super::paired::PairedTest;
 use super::runs::{Cell, MatchedSetting, RunSet};
 use super::spec::{
     ColumnKind, MetricSpec, ALL_DELAYS, CI_DDI_METRICS, POSITIVE_DELAYS, TABLE_METRICS,
@@ -10,23 +10,6 @@ use super::spec::{
 use crate::error::TableError;
 use crate::schema::Condition;
 use crate::statistic::{mean, sample_sd};
-
-/// The paired test of one column against the table's reference column, for one metric.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PairedTest {
-    /// Matched settings with a value in both columns.
-    pub n_paired: usize,
-    /// Settings with a value in only one of the two columns (excluded from the test).
-    pub excluded: Vec<MatchedSetting>,
-    /// Wilcoxon statistic min(R+, R−); `None` without pairs.
-    pub statistic: Option<f64>,
-    /// Two-sided p-value; `None` without pairs.
-    pub p_value: Option<f64>,
-    /// min(1, p · comparisons).
-    pub p_adjusted: Option<f64>,
-    /// `p_adjusted < 0.05`.
-    pub significant: bool,
-}
 
 /// One cell: a metric's summary in one column.
 #[derive(Debug, Clone, PartialEq)]
@@ -178,7 +161,7 @@ fn build(runs: &RunSet, spec: TableSpec<'_>) -> Result<Table, TableError> {
             let test = if j == reference {
                 None
             } else {
-                Some(paired_test(vals, &values[reference], comparisons)?)
+                Some(PairedTest::of(vals, &values[reference], comparisons)?)
             };
             if let Some(t) = &test {
                 if !t.excluded.is_empty() {
@@ -253,24 +236,6 @@ fn join(v: &[usize]) -> String {
         .map(|d| d.to_string())
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// The paired test of `column` against `reference` over their common settings.
-fn paired_test(
-    column: &std::collections::BTreeMap<MatchedSetting, f64>,
-    reference: &std::collections::BTreeMap<MatchedSetting, f64>,
-    comparisons: usize,
-) -> Result<PairedTest, TableError> {
-    let (x, y, excluded) = pair_up(column, reference);
-    let test = wilcoxon_bonferroni(&x, &y, comparisons)?;
-    Ok(PairedTest {
-        n_paired: x.len(),
-        excluded,
-        statistic: test.map(|t| t.0),
-        p_value: test.map(|t| t.1),
-        p_adjusted: test.map(|t| t.2),
-        significant: test.is_some_and(|t| t.3),
-    })
 }
 
 /// Marks the column(s) with the best mean (all of them on an exact tie).
