@@ -109,15 +109,13 @@ impl RolloutRecord {
                 actual: 0,
             });
         }
-        for (field, len) in lens {
-            if len != trials {
-                return Err(MetricError::Layout {
-                    field,
-                    expected: trials,
-                    actual: len,
-                });
+        check_lengths(lens, trials, |field, expected, actual| {
+            MetricError::Layout {
+                field,
+                expected,
+                actual,
             }
-        }
+        })?;
         let n = expected_steps * trials;
         Ok(Self {
             task,
@@ -220,30 +218,25 @@ impl RolloutRecord {
             lens.push(("taps.left", taps.left.len()));
             lens.push(("taps.right", taps.right.len()));
         }
-        for (field, len) in lens {
-            if len != n {
-                return Err(MetricError::Length {
-                    field,
-                    expected: n,
-                    actual: len,
-                });
-            }
-        }
-        for (field, len) in [
+        check_lengths(lens, n, |field, expected, actual| MetricError::Length {
+            field,
+            expected,
+            actual,
+        })?;
+        let layout = [
             ("left_active", self.layout.left_active.len()),
             ("target_index", self.layout.target_index.len()),
             ("active_start_m", self.layout.active_start_m.len()),
             ("active_target_m", self.layout.active_target_m.len()),
             ("rest_start_m", self.layout.rest_start_m.len()),
-        ] {
-            if len != self.trials {
-                return Err(MetricError::Layout {
-                    field,
-                    expected: self.trials,
-                    actual: len,
-                });
+        ];
+        check_lengths(layout, self.trials, |field, expected, actual| {
+            MetricError::Layout {
+                field,
+                expected,
+                actual,
             }
-        }
+        })?;
         Ok(())
     }
 
@@ -257,6 +250,19 @@ impl RolloutRecord {
     pub fn trial_samples<'a, X>(&self, values: &'a [X], b: usize) -> impl Iterator<Item = &'a X> {
         let trials = self.trials;
         (0..self.steps).map(move |t| &values[t * trials + b])
+    }
+}
+
+/// Checks that every `(field, length)` of `lens` has length `expected`; the first that does not
+/// gives `error(field, expected, length)`.
+fn check_lengths(
+    lens: impl IntoIterator<Item = (&'static str, usize)>,
+    expected: usize,
+    error: fn(&'static str, usize, usize) -> MetricError,
+) -> Result<(), MetricError> {
+    match lens.into_iter().find(|&(_, len)| len != expected) {
+        Some((field, len)) => Err(error(field, expected, len)),
+        None => Ok(()),
     }
 }
 

@@ -111,6 +111,15 @@ fn write_set(sens: &Path, defaults: &Path) {
     }
 }
 
+/// A fresh directory `name` (as [`tmp`]) holding [`write_set`]'s runs: (root, sensitivity runs,
+/// default runs).
+fn written_set(name: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let root = tmp(name);
+    let (sens, defs) = (root.join("sens"), root.join("defaults"));
+    write_set(&sens, &defs);
+    (root, sens, defs)
+}
+
 fn bytes(dir: &Path, names: &[&str]) -> Vec<Vec<u8>> {
     names
         .iter()
@@ -126,9 +135,7 @@ const TABLES: [&str; 3] = [
 
 #[test]
 fn tables_and_report_from_run_directories_are_reproducible() {
-    let root = tmp("tables");
-    let (sens, defs) = (root.join("sens"), root.join("defaults"));
-    write_set(&sens, &defs);
+    let (root, sens, defs) = written_set("tables");
     let out = root.join("out");
     let s = write_sensitivity_tables(&sens, &defs, None, None, &out).unwrap();
     assert_eq!((s.sensitivity_runs, s.default_runs, s.paired), (6, 6, 6));
@@ -196,9 +203,7 @@ fn tables_and_report_from_run_directories_are_reproducible() {
 
 #[test]
 fn a_run_changing_two_choices_is_refused_and_a_default_run_too() {
-    let root = tmp("refuse");
-    let (sens, defs) = (root.join("sens"), root.join("defaults"));
-    write_set(&sens, &defs);
+    let (root, sens, defs) = written_set("refuse");
     let two = RunConfig {
         loss_normalization: LossNormalization::Initial,
         hold_force_sampling: ForceSampling::PerTrial,
@@ -258,9 +263,7 @@ fn with_no_sensitivity_run_the_report_still_renders_and_says_so() {
 
 #[test]
 fn draw_means_equal_the_hand_mean_and_feed_the_tables_and_the_noise_section() {
-    let root = tmp("means");
-    let (sens, defs) = (root.join("sens"), root.join("defaults"));
-    write_set(&sens, &defs);
+    let (root, sens, defs) = written_set("means");
     // Without draws, draw-means refuses.
     assert!(write_draw_means(&defs, &root.join("means")).is_err());
     // Draws 1 and 2 of every default run: SR + 0.03 and SR + 0.06 on every row.

@@ -9,14 +9,26 @@ use controllers::Lesion;
 use super::{CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES, PROBE_QUANTITIES};
 use crate::schema::{ChannelAnalysis, ChannelRow, Condition, ProbeRow};
 use crate::statistic::{mean, sample_sd, wilcoxon_signed_rank};
-use crate::table::format_number;
+use crate::table::{format_mean_sd, format_number};
 
-fn cell(values: &[f64]) -> String {
-    match (mean(values), sample_sd(values)) {
-        (Some(m), Some(s)) => format!("{} ± {}", format_number(m), format_number(s)),
-        (Some(m), None) => format_number(m),
-        _ => "–".to_string(),
+/// A Markdown table's header row, the `lead` labels then `columns`, and its alignment row (every
+/// column right-aligned).
+fn table_head(s: &mut String, lead: &[&str], columns: impl Iterator<Item = String>) {
+    let labels: Vec<String> = lead.iter().map(|l| l.to_string()).chain(columns).collect();
+    s.push('|');
+    for label in &labels {
+        let _ = write!(s, " {label} |");
     }
+    s.push_str("\n|");
+    for _ in &labels {
+        s.push_str("---:|");
+    }
+    s.push('\n');
+}
+
+/// Mean ± sample sd of `values` ([`format_mean_sd`]).
+fn cell(values: &[f64]) -> String {
+    format_mean_sd(mean(values), sample_sd(values))
 }
 
 /// The SR of the (`id`) row of each run for one analysis and setting, by run id.
@@ -198,15 +210,11 @@ pub fn channel_markdown(
         s,
         "Rows: the δ the run was trained at; columns: the δ' its channel's lag is set to (lag max(δ', 1)).\n"
     );
-    let _ = write!(s, "| trained δ |");
-    for d in CHANNEL_EVAL_DELAYS {
-        let _ = write!(s, " δ' = {d} |");
-    }
-    let _ = write!(s, "\n|---:|");
-    for _ in CHANNEL_EVAL_DELAYS {
-        s.push_str("---:|");
-    }
-    s.push('\n');
+    table_head(
+        &mut s,
+        &["trained δ"],
+        CHANNEL_EVAL_DELAYS.iter().map(|d| format!("δ' = {d}")),
+    );
     for (d, ids) in &runs {
         let _ = write!(s, "| {d} |");
         for e in CHANNEL_EVAL_DELAYS {
@@ -223,31 +231,23 @@ pub fn channel_markdown(
         s,
         "Gaussian noise on every message element, std = multiple × that element's RMS over the run's own intact `id` rollouts (steps t ≥ ℓ). Multiple 0 is the intact model.\n"
     );
-    let _ = write!(s, "| trained δ | mean element RMS (c_L, c_R) | 0 |");
-    for m in LINK_NOISE_MULTIPLES {
-        let _ = write!(s, " {m} |");
-    }
-    let _ = write!(s, "\n|---:|---:|---:|");
-    for _ in LINK_NOISE_MULTIPLES {
-        s.push_str("---:|");
-    }
-    s.push('\n');
+    table_head(
+        &mut s,
+        &["trained δ", "mean element RMS (c_L, c_R)", "0"],
+        LINK_NOISE_MULTIPLES.iter().map(|m| m.to_string()),
+    );
     for (d, ids) in &runs {
         let of_delay = |r: &&ChannelRow| {
             r.analysis == ChannelAnalysis::LinkNoise && ids.contains(r.metrics.key.run_id.as_str())
         };
-        let rms_l: Vec<f64> = rows
-            .iter()
-            .filter(of_delay)
-            .filter(|r| r.link_noise_multiple == Some(LINK_NOISE_MULTIPLES[0]))
-            .filter_map(|r| r.link_rms_to_left)
-            .collect();
-        let rms_r: Vec<f64> = rows
-            .iter()
-            .filter(of_delay)
-            .filter(|r| r.link_noise_multiple == Some(LINK_NOISE_MULTIPLES[0]))
-            .filter_map(|r| r.link_rms_to_right)
-            .collect();
+        let rms = |side: fn(&ChannelRow) -> Option<f64>| -> Vec<f64> {
+            rows.iter()
+                .filter(of_delay)
+                .filter(|r| r.link_noise_multiple == Some(LINK_NOISE_MULTIPLES[0]))
+                .filter_map(side)
+                .collect()
+        };
+        let (rms_l, rms_r) = (rms(|r| r.link_rms_to_left), rms(|r| r.link_rms_to_right));
         let base: Vec<f64> = ids
             .iter()
             .filter_map(|id| intact.get(id).copied())

@@ -25,12 +25,12 @@ pub(crate) fn hold_succeeded(rec: &RolloutRecord, b: usize) -> bool {
 /// # Errors
 /// [`MetricError::WrongTask`] unless `rec` is a reach rollout; record shape errors.
 pub fn reach_success_rate_per_side(rec: &RolloutRecord) -> Result<PerSide, MetricError> {
-    expect_task(rec, Task::Reach, "reach_success_rate_per_side")?;
-    let rate = |left| side_mean(rec, left, |b| f64::from(u8::from(reach_succeeded(rec, b))));
-    Ok(PerSide {
-        left: rate(true),
-        right: rate(false),
-    })
+    success_rate_per_side(
+        rec,
+        Task::Reach,
+        "reach_success_rate_per_side",
+        reach_succeeded,
+    )
 }
 
 /// Fraction (0..1) of successful hold trials among the left-active and the right-active trials.
@@ -38,8 +38,24 @@ pub fn reach_success_rate_per_side(rec: &RolloutRecord) -> Result<PerSide, Metri
 /// # Errors
 /// [`MetricError::WrongTask`] unless `rec` is a hold rollout; record shape errors.
 pub fn hold_success_rate_per_side(rec: &RolloutRecord) -> Result<PerSide, MetricError> {
-    expect_task(rec, Task::Hold, "hold_success_rate_per_side")?;
-    let rate = |left| side_mean(rec, left, |b| f64::from(u8::from(hold_succeeded(rec, b))));
+    success_rate_per_side(
+        rec,
+        Task::Hold,
+        "hold_success_rate_per_side",
+        hold_succeeded,
+    )
+}
+
+/// Fraction (0..1) of the left-active and of the right-active trials of a `task` rollout that
+/// `succeeded` (`op` names the caller in a wrong-task error).
+fn success_rate_per_side(
+    rec: &RolloutRecord,
+    task: Task,
+    op: &'static str,
+    succeeded: fn(&RolloutRecord, usize) -> bool,
+) -> Result<PerSide, MetricError> {
+    expect_task(rec, task, op)?;
+    let rate = |left| side_mean(rec, left, |b| f64::from(u8::from(succeeded(rec, b))));
     Ok(PerSide {
         left: rate(true),
         right: rate(false),

@@ -24,71 +24,33 @@ pub(crate) trait ColumnValue: Sized {
     fn array(values: impl Iterator<Item = Self>) -> ArrayRef;
 }
 
-impl ColumnValue for i64 {
-    const DATA_TYPE: DataType = DataType::Int64;
-    const NULLABLE: bool = false;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(Int64Array::from_iter_values(values))
-    }
+/// `ColumnValue` for each `$t`: Arrow type `$data_type`, nullability `$nullable`, and the array
+/// `$array` makes of the `$values` iterator.
+macro_rules! column_value {
+    ($( $(#[$doc:meta])* $t:ty => $data_type:ident, $nullable:literal, |$values:ident| $array:expr; )*) => {$(
+        $(#[$doc])*
+        impl ColumnValue for $t {
+            const DATA_TYPE: DataType = DataType::$data_type;
+            const NULLABLE: bool = $nullable;
+            fn array($values: impl Iterator<Item = Self>) -> ArrayRef {
+                Arc::new($array)
+            }
+        }
+    )*};
 }
 
-impl ColumnValue for Option<i64> {
-    const DATA_TYPE: DataType = DataType::Int64;
-    const NULLABLE: bool = true;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(Int64Array::from_iter(values))
-    }
-}
-
-impl ColumnValue for u64 {
-    const DATA_TYPE: DataType = DataType::UInt64;
-    const NULLABLE: bool = false;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(UInt64Array::from_iter_values(values))
-    }
-}
-
-impl ColumnValue for f64 {
-    const DATA_TYPE: DataType = DataType::Float64;
-    const NULLABLE: bool = false;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(Float64Array::from_iter_values(values))
-    }
-}
-
-/// Null where the value is `None` or not finite: never NaN in a file.
-impl ColumnValue for Option<f64> {
-    const DATA_TYPE: DataType = DataType::Float64;
-    const NULLABLE: bool = true;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(Float64Array::from_iter(
-            values.map(|v| v.filter(|x| x.is_finite())),
-        ))
-    }
-}
-
-impl ColumnValue for Option<String> {
-    const DATA_TYPE: DataType = DataType::Utf8;
-    const NULLABLE: bool = true;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(StringArray::from_iter(values))
-    }
-}
-
-impl ColumnValue for bool {
-    const DATA_TYPE: DataType = DataType::Boolean;
-    const NULLABLE: bool = false;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(BooleanArray::from_iter(values.map(Some)))
-    }
-}
-
-impl ColumnValue for Option<bool> {
-    const DATA_TYPE: DataType = DataType::Boolean;
-    const NULLABLE: bool = true;
-    fn array(values: impl Iterator<Item = Self>) -> ArrayRef {
-        Arc::new(BooleanArray::from_iter(values))
-    }
+column_value! {
+    i64 => Int64, false, |values| Int64Array::from_iter_values(values);
+    Option<i64> => Int64, true, |values| Int64Array::from_iter(values);
+    u64 => UInt64, false, |values| UInt64Array::from_iter_values(values);
+    f64 => Float64, false, |values| Float64Array::from_iter_values(values);
+    /// Null where the value is `None` or not finite: never NaN in a file.
+    Option<f64> => Float64, true, |values| {
+        Float64Array::from_iter(values.map(|v| v.filter(|x| x.is_finite())))
+    };
+    Option<String> => Utf8, true, |values| StringArray::from_iter(values);
+    bool => Boolean, false, |values| BooleanArray::from_iter(values.map(Some));
+    Option<bool> => Boolean, true, |values| BooleanArray::from_iter(values);
 }
 
 /// How a column's array is made from the rows.

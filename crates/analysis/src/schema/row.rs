@@ -37,27 +37,52 @@ pub(crate) trait StoredField: Sized {
     fn read(columns: &Columns<'_>, name: &'static str) -> Result<Vec<Self>, SchemaError>;
 }
 
-/// `StoredField` for the one-column types: each stored as the [`ColumnValue`] of its value (or
-/// of `$write` applied to it) and read back by its [`Columns`] reader `$read`.
-///
-/// [`ColumnValue`]: super::column::ColumnValue
+/// Implements [`StoredField`] for each `$t`: `$append` adds the column(s) of the field `$name`
+/// that `$get` finds in a row to `$list`, and `$read` reads the field `$read_name` back from
+/// `$columns`. A group of columns ignores the name (`_name`).
+macro_rules! stored_field {
+    ($(
+        $(#[$doc:meta])*
+        $t:ty {
+            append($list:ident, $name:ident, $get:ident) => $append:expr,
+            read($columns:ident, $read_name:ident) => $read:expr $(,)?
+        }
+    )*) => {$(
+        $(#[$doc])*
+        impl $crate::schema::StoredField for $t {
+            fn append<R: 'static>(
+                $list: $crate::schema::ColumnList<R>,
+                $name: &'static str,
+                $get: fn(&R) -> &Self,
+            ) -> $crate::schema::ColumnList<R> {
+                $append
+            }
+
+            fn read(
+                $columns: &$crate::schema::Columns<'_>,
+                $read_name: &'static str,
+            ) -> Result<Vec<Self>, $crate::error::SchemaError> {
+                $read
+            }
+        }
+    )*};
+}
+
+pub(crate) use stored_field;
+
+/// [`stored_field!`] for the one-column types: each stored as the
+/// [`ColumnValue`](super::column::ColumnValue) of its value (or of `$write` applied to it) and
+/// read back by its [`Columns`] reader `$read`.
 macro_rules! stored_as_column {
     ($($t:ty => $read:ident $(as $write:expr)?),* $(,)?) => {$(
-        impl StoredField for $t {
-            fn append<R: 'static>(
-                list: ColumnList<R>,
-                name: &'static str,
-                get: fn(&R) -> &Self,
-            ) -> ColumnList<R> {
-                list.column(name, move |r| {
+        stored_field! {
+            $t {
+                append(list, name, get) => list.column(name, move |r| {
                     let value = *get(r);
                     $( let value = ($write)(value); )?
                     value
-                })
-            }
-
-            fn read(columns: &Columns<'_>, name: &'static str) -> Result<Vec<Self>, SchemaError> {
-                columns.$read(name)
+                }),
+                read(columns, name) => columns.$read(name),
             }
         }
     )*};
@@ -77,35 +102,20 @@ stored_as_column! {
     usize => usize as |v: usize| v as i64,
 }
 
-/// `StoredField` for text: the type as a required Utf8 column of its `as_str` and `Option` of it
-/// as a nullable one, read back by `$parse`.
+/// [`stored_field!`] for text: the type as a required Utf8 column of its `as_str` and `Option`
+/// of it as a nullable one, read back by `$parse`.
 macro_rules! stored_as_text {
     ($($t:ty => $parse:expr),* $(,)?) => {$(
-        impl StoredField for $t {
-            fn append<R: 'static>(
-                list: ColumnList<R>,
-                name: &'static str,
-                get: fn(&R) -> &Self,
-            ) -> ColumnList<R> {
-                list.text(name, move |r| get(r).as_str())
+        stored_field! {
+            $t {
+                append(list, name, get) => list.text(name, move |r| get(r).as_str()),
+                read(columns, name) => columns.parsed(name, $parse),
             }
-
-            fn read(columns: &Columns<'_>, name: &'static str) -> Result<Vec<Self>, SchemaError> {
-                columns.parsed(name, $parse)
-            }
-        }
-
-        impl StoredField for Option<$t> {
-            fn append<R: 'static>(
-                list: ColumnList<R>,
-                name: &'static str,
-                get: fn(&R) -> &Self,
-            ) -> ColumnList<R> {
-                list.column(name, move |r| get(r).as_ref().map(|v| v.as_str().to_string()))
-            }
-
-            fn read(columns: &Columns<'_>, name: &'static str) -> Result<Vec<Self>, SchemaError> {
-                columns.opt_parsed(name, $parse)
+            Option<$t> {
+                append(list, name, get) => list.column(name, move |r| {
+                    get(r).as_ref().map(|v| v.as_str().to_string())
+                }),
+                read(columns, name) => columns.opt_parsed(name, $parse),
             }
         }
     )*};
@@ -121,65 +131,33 @@ stored_as_text! {
     ChannelAnalysis => ChannelAnalysis::parse,
 }
 
-/// `StoredField` for a group of columns with names of its own (the field's name is not used):
-/// per type, the columns `$append` adds to `$list` for the value `$get` finds in a row, and how
-/// `$read` reads them back from `$columns`.
-macro_rules! stored_as_group {
-    ($(
-        $(#[$doc:meta])*
-        $t:ty {
-            append($list:ident, $get:ident) => $append:expr,
-            read($columns:ident) => $read:expr $(,)?
-        }
-    )*) => {$(
-        $(#[$doc])*
-        impl $crate::schema::StoredField for $t {
-            fn append<R: 'static>(
-                $list: $crate::schema::ColumnList<R>,
-                _name: &'static str,
-                $get: fn(&R) -> &Self,
-            ) -> $crate::schema::ColumnList<R> {
-                $append
-            }
-
-            fn read(
-                $columns: &$crate::schema::Columns<'_>,
-                _name: &'static str,
-            ) -> Result<Vec<Self>, $crate::error::SchemaError> {
-                $read
-            }
-        }
-    )*};
-}
-
-pub(crate) use stored_as_group;
-
-stored_as_group! {
+// The groups of columns with names of their own.
+stored_field! {
     /// The six identity columns `run_id` … `seed`.
     RunKey {
-        append(list, get) => list.run_key(get),
-        read(columns) => columns.run_keys(),
+        append(list, _name, get) => list.run_key(get),
+        read(columns, _name) => columns.run_keys(),
     }
     /// Every column of `metrics.parquet`.
     MetricsRow {
-        append(list, get) => list.metrics(get),
-        read(columns) => MetricsRow::from_columns(columns),
+        append(list, _name, get) => list.metrics(get),
+        read(columns, _name) => MetricsRow::from_columns(columns),
     }
     /// Columns `model` (Utf8) and `delay_steps` (Int64, null unless `bilateral_cc`).
     ModelSpec {
-        append(list, get) => list
+        append(list, _name, get) => list
             .text("model", move |r| get(r).name())
             .column("delay_steps", move |r| get(r).delay_steps().map(|d| d as i64)),
-        read(columns) => columns.models(),
+        read(columns, _name) => columns.models(),
     }
     /// Columns `model` and `delay_steps` as for [`ModelSpec`], both null for `None`.
     Option<ModelSpec> {
-        append(list, get) => list
+        append(list, _name, get) => list
             .column("model", move |r| get(r).map(|m| m.name().to_string()))
             .column("delay_steps", move |r| {
                 get(r).and_then(|m| m.delay_steps()).map(|d| d as i64)
             }),
-        read(columns) => columns.opt_models(),
+        read(columns, _name) => columns.opt_models(),
     }
 }
 

@@ -17,6 +17,14 @@ fn key(model: ModelSpec) -> RunKey {
     }
 }
 
+/// The run of `key(model)` with `status`.
+fn run_info(model: ModelSpec, status: RunStatus) -> RunInfo {
+    RunInfo {
+        key: key(model),
+        status,
+    }
+}
+
 fn metrics_row(i: usize) -> MetricsRow {
     MetricsRow {
         key: RunKey {
@@ -353,10 +361,10 @@ fn required_rollout_counts() {
 
 #[test]
 fn rows_take_reach_and_hold_columns_from_the_rollouts_section5_names() {
-    let run = RunInfo {
-        key: key(ModelSpec::BilateralCc { delay_steps: 10 }),
-        status: RunStatus::Diverged,
-    };
+    let run = run_info(
+        ModelSpec::BilateralCc { delay_steps: 10 },
+        RunStatus::Diverged,
+    );
     let rows = assemble_rows(
         &run,
         &records_for(ModelSpec::BilateralCc { delay_steps: 5 }),
@@ -429,10 +437,7 @@ fn rows_take_reach_and_hold_columns_from_the_rollouts_section5_names() {
 
 #[test]
 fn monolithic_rows_have_no_lesions_ci_or_ddi() {
-    let run = RunInfo {
-        key: key(ModelSpec::Monolithic),
-        status: RunStatus::Done,
-    };
+    let run = run_info(ModelSpec::Monolithic, RunStatus::Done);
     let rows = assemble_rows(&run, &records_for(ModelSpec::Monolithic), 0.1).unwrap();
     let ids: Vec<(&str, &str)> = rows
         .iter()
@@ -456,10 +461,7 @@ fn monolithic_rows_have_no_lesions_ci_or_ddi() {
 
 #[test]
 fn assembly_rejects_incomplete_or_extra_sets() {
-    let run = RunInfo {
-        key: key(ModelSpec::Bilateral),
-        status: RunStatus::Done,
-    };
+    let run = run_info(ModelSpec::Bilateral, RunStatus::Done);
     let mut set = records_for(ModelSpec::Bilateral);
     set.remove(Condition::Hold2, Lesion::Right, Task::Hold);
     assert_eq!(
@@ -498,10 +500,7 @@ fn assembly_rejects_incomplete_or_extra_sets() {
 
 #[test]
 fn non_finite_metrics_become_null() {
-    let run = RunInfo {
-        key: key(ModelSpec::Monolithic),
-        status: RunStatus::Diverged,
-    };
+    let run = run_info(ModelSpec::Monolithic, RunStatus::Diverged);
     let mut set = records_for(ModelSpec::Monolithic);
     let mut r = record(Task::Reach, 1.0, false);
     r.active_position_m[2] = [f64::NAN, f64::NAN];

@@ -19,7 +19,7 @@ use super::choice::{counterpart_config, identify, Alternative, Choice};
 use super::error::SensitivityError;
 use super::run_dir::RunDir;
 use super::{variant_label, variant_order, SENSITIVITY_METRICS, UPDATES_TRAINED};
-use crate::schema::{parquet_row, stored_as_group};
+use crate::schema::{parquet_row, stored_field};
 use crate::statistic::mean;
 use crate::table::PairedTest;
 
@@ -278,13 +278,13 @@ pub fn alternatives_table(
 
 // ---- Parquet --------------------------------------------------------------------------------
 
-stored_as_group! {
+stored_field! {
     /// Columns `choice` (its key) and `value`.
     Alternative {
-        append(list, get) => list
+        append(list, _name, get) => list
             .text("choice", move |r| get(r).choice.key())
             .text("value", move |r| get(r).value.as_str()),
-        read(columns) => {
+        read(columns, _name) => {
             let choice = columns.parsed("choice", Choice::from_key)?;
             let value = columns.str("value")?;
             Ok(choice

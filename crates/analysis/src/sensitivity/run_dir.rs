@@ -9,7 +9,9 @@ use controllers::Lesion;
 use experiment::{RunConfig, RunPaths, RunStatus};
 
 use super::error::SensitivityError;
-use crate::schema::{find_files, read_parquet, Condition, CurveRow, MetricsRow, ParquetTable};
+use crate::schema::{
+    find_files, read_parquet, Condition, CurveRow, MetricsRow, ParquetTable, RunKey,
+};
 
 /// One run directory.
 #[derive(Debug, Clone, PartialEq)]
@@ -51,34 +53,16 @@ impl RunDir {
             dir: dir.to_path_buf(),
             detail,
         };
-        let id_row = if paths.metrics().is_file() {
-            let rows: Vec<MetricsRow> = read_parquet(&paths.metrics())?;
-            same_run(
-                dir,
-                &run_id,
-                rows.iter().map(|r| &r.key.run_id),
-                "metrics.parquet",
-            )?;
-            let row = rows
-                .into_iter()
-                .find(|r| r.condition == Condition::Id && r.lesion == Lesion::None)
-                .ok_or_else(|| bad("metrics.parquet has no (id, none) row".to_string()))?;
-            Some(row)
-        } else {
-            None
+        let id_row = match run_rows::<MetricsRow>(dir, &run_id, |r| &r.key)? {
+            Some(rows) => Some(
+                rows.into_iter()
+                    .find(|r| r.condition == Condition::Id && r.lesion == Lesion::None)
+                    .ok_or_else(|| bad("metrics.parquet has no (id, none) row".to_string()))?,
+            ),
+            None => None,
         };
-        let updates_trained = if paths.curves().is_file() {
-            let curves: Vec<CurveRow> = read_parquet(&paths.curves())?;
-            same_run(
-                dir,
-                &run_id,
-                curves.iter().map(|r| &r.key.run_id),
-                "curves.parquet",
-            )?;
-            curves.iter().map(|r| r.update).max()
-        } else {
-            None
-        };
+        let updates_trained = run_rows::<CurveRow>(dir, &run_id, |r| &r.key)?
+            .and_then(|curves| curves.iter().map(|r| r.update).max());
         Ok(Self {
             dir: dir.to_path_buf(),
             config,
@@ -90,19 +74,27 @@ impl RunDir {
     }
 }
 
-/// Checks that every row of a run's `file` is of `run_id`, the run its config resolves to.
-fn same_run<'a>(
+/// The rows of the run's file `T::FILE_NAME` in `dir` (`None` without that file), checked to be
+/// all of `run_id`, the run its config resolves to (`key` finds a row's run key).
+fn run_rows<T: ParquetTable>(
     dir: &Path,
     run_id: &str,
-    mut ids: impl Iterator<Item = &'a String>,
-    file: &str,
-) -> Result<(), SensitivityError> {
-    match ids.find(|id| *id != run_id) {
+    key: fn(&T) -> &RunKey,
+) -> Result<Option<Vec<T>>, SensitivityError> {
+    let path = dir.join(T::FILE_NAME);
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let rows: Vec<T> = read_parquet(&path)?;
+    match rows.iter().map(|r| &key(r).run_id).find(|id| *id != run_id) {
         Some(other) => Err(SensitivityError::RunDir {
             dir: dir.to_path_buf(),
-            detail: format!("{file} holds run {other} but config.toml resolves to {run_id}"),
+            detail: format!(
+                "{} holds run {other} but config.toml resolves to {run_id}",
+                T::FILE_NAME
+            ),
         }),
-        None => Ok(()),
+        None => Ok(Some(rows)),
     }
 }
 

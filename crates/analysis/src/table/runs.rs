@@ -162,9 +162,14 @@ impl RunSet {
     }
 
     fn with_status(&self, status: RunStatus) -> Vec<&str> {
+        self.ids_where(|r| r.status == status)
+    }
+
+    /// The ids of the runs `keep` accepts, sorted.
+    fn ids_where(&self, keep: impl Fn(&RunEntry) -> bool) -> Vec<&str> {
         self.runs
             .values()
-            .filter(|r| r.status == status)
+            .filter(|r| keep(r))
             .map(|r| r.key.run_id.as_str())
             .collect()
     }
@@ -232,12 +237,7 @@ impl RunSet {
         if !running.is_empty() {
             notes.push(listed("runs still running (used as found)", &running));
         }
-        let no_headline: Vec<&str> = self
-            .runs
-            .values()
-            .filter(|r| r.intact(Condition::Id).is_none())
-            .map(|r| r.key.run_id.as_str())
-            .collect();
+        let no_headline = self.ids_where(|r| r.intact(Condition::Id).is_none());
         if !no_headline.is_empty() {
             notes.push(listed(
                 "runs without an (id, none) row (in no table)",
@@ -245,12 +245,7 @@ impl RunSet {
             ));
         }
         if condition != Condition::Id {
-            let absent: Vec<&str> = self
-                .runs
-                .values()
-                .filter(|r| r.intact(condition).is_none())
-                .map(|r| r.key.run_id.as_str())
-                .collect();
+            let absent = self.ids_where(|r| r.intact(condition).is_none());
             if !absent.is_empty() {
                 notes.push(listed(
                     &format!(
@@ -261,15 +256,10 @@ impl RunSet {
                 ));
             }
         }
-        let odd: Vec<&str> = self
-            .runs
-            .values()
-            .filter(|r| {
-                matches!(r.key.model, ModelSpec::BilateralCc { delay_steps }
-                    if !ALL_DELAYS.contains(&delay_steps))
-            })
-            .map(|r| r.key.run_id.as_str())
-            .collect();
+        let odd = self.ids_where(|r| {
+            matches!(r.key.model, ModelSpec::BilateralCc { delay_steps }
+                if !ALL_DELAYS.contains(&delay_steps))
+        });
         if !odd.is_empty() {
             notes.push(listed(
                 "bilateral_cc runs with δ outside {0, 5, 10, 20} (in no table)",

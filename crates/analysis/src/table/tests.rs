@@ -87,6 +87,12 @@ const COLUMNS: [ModelSpec; 6] = [
     ModelSpec::Monolithic,
 ];
 
+/// The run set of [`synthetic`]'s rows, with its expected run ids.
+fn synthetic_runs() -> RunSet {
+    let (rows, expected) = synthetic();
+    RunSet::from_rows(rows, Some(&expected)).unwrap()
+}
+
 /// All runs, minus δ = 10 at setting 3 (a partial d>0 cell) and Monolithic at setting 7 (excluded
 /// from its tests); Bi w/o CC at setting 0 diverged; one lesioned row per run that the tables
 /// must ignore. Returns the rows and every run id the "sweep" expects (plus one never run).
@@ -146,8 +152,7 @@ fn markdown_stars(md: &str, columns: &[String], metric: &str) -> Vec<String> {
 
 #[test]
 fn table1_asterisks_exactly_where_constructed() {
-    let (rows, expected) = synthetic();
-    let runs = RunSet::from_rows(rows, Some(&expected)).unwrap();
+    let runs = synthetic_runs();
     let t = table1(&runs).unwrap();
     assert_eq!(
         t.columns,
@@ -275,8 +280,7 @@ fn table1_asterisks_exactly_where_constructed() {
 
 #[test]
 fn per_delta_and_ci_ddi_tables() {
-    let (rows, expected) = synthetic();
-    let runs = RunSet::from_rows(rows, Some(&expected)).unwrap();
+    let runs = synthetic_runs();
     let t = table_delta(&runs).unwrap();
     assert_eq!(
         t.columns,
