@@ -55,7 +55,7 @@ pub use channel::{
 };
 // Statistics and tables.
 pub use statistic::{wilcoxon_signed_rank, Wilcoxon, WilcoxonMethod};
-pub use table::{CellStats, MatchedSetting, PairedTest, Table, LAMBDA_TABLE_NAME};
+pub use table::{CellStats, MatchedSetting, PairedTest, Table, TestColumns, LAMBDA_TABLE_NAME};
 // The binary's commands.
 pub use commands::{load_metrics, merge, sweep_run_ids, write_tables, MergeReport};
 // Errors, one per layer.

@@ -163,12 +163,12 @@ fn tables_and_report_from_run_directories_are_reproducible() {
         .find(|r| r.variant == "pooled" && r.metric == "success_rate")
         .unwrap();
     assert_eq!(pooled_sr.n_pairs, 6);
-    assert!((pooled_sr.mean_difference.unwrap() - 0.1).abs() < 1e-12);
+    assert!((pooled_sr.test.mean_difference.unwrap() - 0.1).abs() < 1e-12);
     let pooled_up = table
         .iter()
         .find(|r| r.variant == "pooled" && r.metric == "updates_trained")
         .unwrap();
-    assert_eq!(pooled_up.mean_difference, Some(1950.0));
+    assert_eq!(pooled_up.test.mean_difference, Some(1950.0));
 
     // The report, through the binary, twice: identical bytes.
     let exe = env!("CARGO_BIN_EXE_analysis");

@@ -44,6 +44,6 @@ pub use io::{find_files, read_parquet, write_parquet, ParquetTable};
 pub use metrics::MetricsRow;
 pub(crate) use metrics::METRICS_COLUMNS;
 pub(crate) use read::Columns;
-pub(crate) use row::{parquet_row, stored_field, StoredField};
+pub(crate) use row::{parquet_row, stored_field, stored_struct, StoredField};
 pub use run_key::RunKey;
 pub use trajectories::{Hand, TrajectoryRow};

@@ -1,7 +1,8 @@
 //! A row type declared once: [`parquet_row!`] declares the struct of one Parquet file's rows and
 //! derives its [`super::ParquetTable`] (columns, file name, reading) from the fields, each field
 //! written and read by its type's [`StoredField`] impl. A table states only its fields, in file
-//! order, and the columns computed from a row (`derived`, written and not read back).
+//! order, and the columns computed from a row (`derived`, written and not read back). A group of
+//! columns that several rows share is a struct of its own, declared by [`stored_struct!`].
 
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
@@ -26,7 +27,7 @@ pub(crate) trait StoredField: Sized {
     fn append<R: 'static>(
         list: ColumnList<R>,
         name: &'static str,
-        get: fn(&R) -> &Self,
+        get: impl for<'a> Fn(&'a R) -> &'a Self + Copy + 'static,
     ) -> ColumnList<R>;
 
     /// The field's values, one per row of the batch.
@@ -53,7 +54,7 @@ macro_rules! stored_field {
             fn append<R: 'static>(
                 $list: $crate::schema::ColumnList<R>,
                 $name: &'static str,
-                $get: fn(&R) -> &Self,
+                $get: impl for<'a> Fn(&'a R) -> &'a Self + Copy + 'static,
             ) -> $crate::schema::ColumnList<R> {
                 $append
             }
@@ -161,10 +162,63 @@ stored_field! {
     }
 }
 
-/// Declares a row struct (every field `pub`, in file order) and its
-/// [`ParquetTable`](super::ParquetTable): the file name after `in`, one column (or group) per
-/// field by [`StoredField`], then the `derived` columns, each computed from the row by its
-/// closure (written, not read back).
+/// Declares a struct whose fields (every one `pub`) are stored one after the other, each under its
+/// own name by its type's [`StoredField`], and implements [`StoredField`] for the struct: a group
+/// of columns named by its fields (the name of a field of the struct's type is not used).
+macro_rules! stored_struct {
+    (
+        $(#[$meta:meta])*
+        $vis:vis struct $name:ident {
+            $( $(#[$field_meta:meta])* $field:ident: $ty:ty ),+ $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        $vis struct $name {
+            $( $(#[$field_meta])* pub $field: $ty, )+
+        }
+
+        impl $crate::schema::StoredField for $name {
+            fn append<R: 'static>(
+                list: $crate::schema::ColumnList<R>,
+                _name: &'static str,
+                get: impl for<'a> Fn(&'a R) -> &'a Self + Copy + 'static,
+            ) -> $crate::schema::ColumnList<R> {
+                $(
+                    let list = <$ty as $crate::schema::StoredField>::append(
+                        list,
+                        stringify!($field),
+                        move |r| &get(r).$field,
+                    );
+                )+
+                list
+            }
+
+            fn read(
+                columns: &$crate::schema::Columns<'_>,
+                _name: &'static str,
+            ) -> Result<Vec<Self>, $crate::error::SchemaError> {
+                $(
+                    let mut $field = <$ty as $crate::schema::StoredField>::read(
+                        columns,
+                        stringify!($field),
+                    )?
+                    .into_iter();
+                )+
+                Ok((0..columns.batch.num_rows())
+                    .map(|_| Self {
+                        $( $field: $field.next().expect("one value per row"), )+
+                    })
+                    .collect())
+            }
+        }
+    };
+}
+
+pub(crate) use stored_struct;
+
+/// Declares a row struct as [`stored_struct!`] and its [`ParquetTable`](super::ParquetTable): the
+/// file name after `in`, the fields' columns in order, then the `derived` columns, each computed
+/// from the row by its closure (written, not read back).
 ///
 /// ```ignore
 /// parquet_row! {
@@ -182,28 +236,23 @@ stored_field! {
 macro_rules! parquet_row {
     (
         $(#[$meta:meta])*
-        $vis:vis struct $name:ident in $file:literal {
-            $( $(#[$field_meta:meta])* $field:ident: $ty:ty ),+ $(,)?
-        }
+        $vis:vis struct $name:ident in $file:literal { $($fields:tt)+ }
         $( derived { $( $column:ident = $get:expr ),+ $(,)? } )?
     ) => {
-        $(#[$meta])*
-        $vis struct $name {
-            $( $(#[$field_meta])* pub $field: $ty, )+
+        $crate::schema::stored_struct! {
+            $(#[$meta])*
+            $vis struct $name { $($fields)+ }
         }
 
         impl $crate::schema::ParquetTable for $name {
             const FILE_NAME: &'static str = $file;
 
             fn columns() -> $crate::schema::ColumnList<Self> {
-                let list = $crate::schema::ColumnList::<Self>::new();
-                $(
-                    let list = <$ty as $crate::schema::StoredField>::append(
-                        list,
-                        stringify!($field),
-                        |r: &Self| &r.$field,
-                    );
-                )+
+                let list = <Self as $crate::schema::StoredField>::append(
+                    $crate::schema::ColumnList::<Self>::new(),
+                    $file,
+                    |r: &Self| r,
+                );
                 $($( let list = list.column(stringify!($column), $get); )+)?
                 list
             }
@@ -212,19 +261,10 @@ macro_rules! parquet_row {
                 batch: &::arrow_array::RecordBatch,
                 path: &::std::path::Path,
             ) -> Result<Vec<Self>, $crate::error::SchemaError> {
-                let columns = $crate::schema::Columns::new(batch, path);
-                $(
-                    let mut $field = <$ty as $crate::schema::StoredField>::read(
-                        &columns,
-                        stringify!($field),
-                    )?
-                    .into_iter();
-                )+
-                Ok((0..batch.num_rows())
-                    .map(|_| Self {
-                        $( $field: $field.next().expect("one value per row"), )+
-                    })
-                    .collect())
+                <Self as $crate::schema::StoredField>::read(
+                    &$crate::schema::Columns::new(batch, path),
+                    $file,
+                )
             }
         }
     };

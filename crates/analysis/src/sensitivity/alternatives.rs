@@ -21,7 +21,7 @@ use super::run_dir::RunDir;
 use super::{variant_label, variant_order, SENSITIVITY_METRICS, UPDATES_TRAINED};
 use crate::schema::{parquet_row, stored_field};
 use crate::statistic::mean;
-use crate::table::PairedTest;
+use crate::table::{PairedTest, TestColumns};
 
 /// The `variant` of a pooled row of [`AlternativeRow`].
 pub const POOLED: &str = "pooled";
@@ -150,18 +150,9 @@ parquet_row! {
         mean_default: Option<f64>,
         /// Mean over the pairs of the alternative run's value.
         mean_alternative: Option<f64>,
-        /// Mean over the pairs of alternative − default, in the metric's unit.
-        mean_difference: Option<f64>,
-        /// Sample sd (n − 1) of those differences.
-        sd_difference: Option<f64>,
-        /// Wilcoxon statistic min(R+, R−); `None` without pairs.
-        statistic: Option<f64>,
-        /// Two-sided p-value; `None` without pairs.
-        p_value: Option<f64>,
-        /// min(1, p · comparisons).
-        p_adjusted: Option<f64>,
-        /// `p_adjusted` < 0.05.
-        significant: Option<bool>,
+        /// Alternative − default over the pairs, in the metric's unit, and the Wilcoxon test;
+        /// null without pairs.
+        test: TestColumns,
         /// Bonferroni factor of this row's test.
         comparisons: usize,
     }
@@ -189,12 +180,7 @@ fn summarise(
         n_pairs: test.n_paired,
         mean_default: mean(&y),
         mean_alternative: mean(&x),
-        mean_difference: test.mean_difference,
-        sd_difference: test.sd_difference,
-        statistic: test.statistic,
-        p_value: test.p_value,
-        p_adjusted: test.p_adjusted,
-        significant: test.p_adjusted.map(|_| test.significant),
+        test: TestColumns::of(Some(&test).filter(|t| t.n_paired > 0)),
         comparisons,
     })
 }

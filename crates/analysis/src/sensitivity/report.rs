@@ -385,7 +385,7 @@ fn section_alternative(
         ],
         "|:---|:---|---:|---:|---:|---:|---:|---:|:---|",
         rows.iter().map(|r| {
-            let star = if r.significant == Some(true) {
+            let star = if r.test.significant == Some(true) {
                 "\\*"
             } else {
                 ""
@@ -402,10 +402,10 @@ fn section_alternative(
                 format_optional(r.mean_alternative),
                 format!(
                     "{}{star}",
-                    format_mean_sd(r.mean_difference, r.sd_difference)
+                    format_mean_sd(r.test.mean_difference, r.test.sd_difference)
                 ),
-                format_optional(r.p_value),
-                r.p_adjusted.map_or_else(
+                format_optional(r.test.p_value),
+                r.test.p_adjusted.map_or_else(
                     || "–".to_string(),
                     |p| format!("{} (×{})", format_number(p), r.comparisons),
                 ),

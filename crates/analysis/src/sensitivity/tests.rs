@@ -222,38 +222,38 @@ fn paired_differences_and_the_wilcoxon_test_match_hand_and_scipy_values() {
 
     let sr = find(&table, POOLED, "success_rate");
     assert_eq!(sr.n_pairs, 12);
-    assert_eq!(sr.p_value, Some(SCIPY_P), "SciPy's exact p for n = 12");
-    assert_eq!(sr.statistic, Some(38.0));
+    assert_eq!(sr.test.p_value, Some(SCIPY_P), "SciPy's exact p for n = 12");
+    assert_eq!(sr.test.statistic, Some(38.0));
     assert_eq!(sr.comparisons, 1, "one alternative: pooled Bonferroni ×1");
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let d: Vec<f64> = SCIPY_X.iter().zip(SCIPY_Y).map(|(x, y)| x - y).collect();
-    assert!((sr.mean_difference.unwrap() - mean(&d)).abs() < 1e-15);
+    assert!((sr.test.mean_difference.unwrap() - mean(&d)).abs() < 1e-15);
     assert!((sr.mean_default.unwrap() - mean(&SCIPY_Y)).abs() < 1e-15);
     assert!((sr.mean_alternative.unwrap() - mean(&SCIPY_X)).abs() < 1e-15);
 
     // CCI: every difference positive, |d| distinct: exact p = 2 / 2^12; mean d = 13/2 · 0.001.
     let cci = find(&table, POOLED, "cci");
-    assert_eq!(cci.p_value, Some(2.0 / 4096.0));
-    assert!((cci.mean_difference.unwrap() - 0.0065).abs() < 1e-12);
-    assert_eq!(cci.significant, Some(true));
+    assert_eq!(cci.test.p_value, Some(2.0 / 4096.0));
+    assert!((cci.test.mean_difference.unwrap() - 0.0065).abs() < 1e-12);
+    assert_eq!(cci.test.significant, Some(true));
 
     // Per variant (4 pairs, Bonferroni × 1 alternative × 3 variants): Monolithic is pairs 0..4.
     let mono = find(&table, "Monolithic", "cci");
     assert_eq!(mono.n_pairs, 4);
-    assert_eq!(mono.p_value, Some(0.125));
+    assert_eq!(mono.test.p_value, Some(0.125));
     assert_eq!(mono.comparisons, 3);
-    assert_eq!(mono.p_adjusted, Some(0.375));
-    assert_eq!(mono.significant, Some(false));
-    assert!((mono.mean_difference.unwrap() - 0.0025).abs() < 1e-12);
+    assert_eq!(mono.test.p_adjusted, Some(0.375));
+    assert_eq!(mono.test.significant, Some(false));
+    assert!((mono.test.mean_difference.unwrap() - 0.0025).abs() < 1e-12);
 
     // Updates trained: 5000 − (4000 + 100 i), mean over i = 0..11 of 1000 − 100 i = 450.
     let up = find(&table, POOLED, UPDATES_TRAINED);
-    assert_eq!(up.mean_difference, Some(450.0));
+    assert_eq!(up.test.mean_difference, Some(450.0));
     assert_eq!(up.mean_alternative, Some(5000.0));
 
     // A metric null in every run has no pairs and no test.
     let e = find(&table, POOLED, "energy");
-    assert_eq!((e.n_pairs, e.p_value, e.mean_default), (0, None, None));
+    assert_eq!((e.n_pairs, e.test.p_value, e.mean_default), (0, None, None));
 }
 
 #[test]

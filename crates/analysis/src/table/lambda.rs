@@ -12,7 +12,7 @@
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
-use super::paired::PairedTest;
+use super::paired::{PairedTest, TestColumns};
 use super::render::{format_mean_sd, format_optional};
 use super::runs::{Cell, MatchedSetting, RunSet};
 use super::spec::{ColumnKind, MetricSpec, SIGNIFICANCE_LEVEL, TABLE_METRICS};
@@ -277,12 +277,7 @@ impl LambdaTable {
                     sd: c.sd,
                     n_paired: t.map(|t| t.n_paired as i64),
                     n_excluded: t.map(|t| t.excluded.len() as i64),
-                    mean_difference: t.and_then(|t| t.mean_difference),
-                    sd_difference: t.and_then(|t| t.sd_difference),
-                    statistic: t.and_then(|t| t.statistic),
-                    p_value: t.and_then(|t| t.p_value),
-                    p_adjusted: t.and_then(|t| t.p_adjusted),
-                    significant: t.map(|t| t.significant),
+                    test: TestColumns::of(t),
                     comparisons: self.comparisons as i64,
                 }
             })
@@ -315,18 +310,9 @@ parquet_row! {
         n_paired: Option<i64>,
         /// (k, seed) left out of the test (a run at only one of the two λ).
         n_excluded: Option<i64>,
-        /// Mean of value(λ) − value(reference λ) over the pairs, in the metric's unit.
-        mean_difference: Option<f64>,
-        /// Sample sd of those differences.
-        sd_difference: Option<f64>,
-        /// Wilcoxon statistic min(R+, R−).
-        statistic: Option<f64>,
-        /// Two-sided p-value.
-        p_value: Option<f64>,
-        /// Bonferroni-adjusted p-value.
-        p_adjusted: Option<f64>,
-        /// Adjusted p < 0.05.
-        significant: Option<bool>,
+        /// The test against the reference λ: value(λ) − value(reference λ) over the pairs, in the
+        /// metric's unit, and the Wilcoxon test with its Bonferroni-adjusted p.
+        test: TestColumns,
         /// Bonferroni factor.
         comparisons: i64,
     }

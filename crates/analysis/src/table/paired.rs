@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use super::runs::MatchedSetting;
 use super::spec::SIGNIFICANCE_LEVEL;
 use crate::error::TableError;
+use crate::schema::stored_struct;
 use crate::statistic::{bonferroni, mean, sample_sd, wilcoxon_signed_rank};
 
 /// The paired test of one column against its reference, for one metric, over the keys `K` both
@@ -69,6 +70,40 @@ impl<K> PairedTest<K> {
             p_adjusted: test.map(|t| t.2),
             significant: test.is_some_and(|t| t.3),
         })
+    }
+}
+
+stored_struct! {
+    /// A [`PairedTest`] as a table file stores it: the differences and the test's result, each
+    /// null where there is no test (columns `mean_difference` … `significant`).
+    #[derive(Debug, Clone, Copy, PartialEq)]
+    pub struct TestColumns {
+        /// Mean over the pairs of column − reference, in the metric's unit.
+        mean_difference: Option<f64>,
+        /// Sample sd (n − 1) of those differences.
+        sd_difference: Option<f64>,
+        /// Wilcoxon statistic min(R+, R−).
+        statistic: Option<f64>,
+        /// Two-sided p-value.
+        p_value: Option<f64>,
+        /// min(1, p · comparisons).
+        p_adjusted: Option<f64>,
+        /// `p_adjusted <` [`SIGNIFICANCE_LEVEL`].
+        significant: Option<bool>,
+    }
+}
+
+impl TestColumns {
+    /// The columns of `test`; all null for `None`.
+    pub(crate) fn of<K>(test: Option<&PairedTest<K>>) -> Self {
+        Self {
+            mean_difference: test.and_then(|t| t.mean_difference),
+            sd_difference: test.and_then(|t| t.sd_difference),
+            statistic: test.and_then(|t| t.statistic),
+            p_value: test.and_then(|t| t.p_value),
+            p_adjusted: test.and_then(|t| t.p_adjusted),
+            significant: test.map(|t| t.significant),
+        }
     }
 }
 
