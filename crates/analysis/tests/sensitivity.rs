@@ -29,27 +29,16 @@ fn study() -> PathBuf {
 
 fn id_row(key: &RunKey, status: RunStatus, sr: f64) -> MetricsRow {
     MetricsRow {
-        key: key.clone(),
-        condition: Condition::Id,
-        lesion: Lesion::None,
-        status,
         p_reach_left: Some(sr),
         p_reach_right: Some(sr),
         p_hold_left: Some(1.0),
         p_hold_right: Some(1.0),
         success_rate: Some(sr),
         endpoint_error_m: Some(0.01),
-        trajectory_error_m: None,
-        movement_variance: None,
         hold_variance_m2: Some(1e-5),
         energy: Some(1.0 + sr),
         cci: Some(0.4 - sr / 10.0),
-        e_arm_left: None,
-        e_arm_right: None,
-        ci: None,
-        ddi: None,
-        rest_drift_reach_m: None,
-        rest_drift_hold_m: None,
+        ..MetricsRow::empty(key.clone(), Condition::Id, Lesion::None, status)
     }
 }
 
@@ -122,6 +111,15 @@ fn write_set(sens: &Path, defaults: &Path) {
     }
 }
 
+/// A fresh directory `name` (as [`tmp`]) holding [`write_set`]'s runs: (root, sensitivity runs,
+/// default runs).
+fn written_set(name: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let root = tmp(name);
+    let (sens, defs) = (root.join("sens"), root.join("defaults"));
+    write_set(&sens, &defs);
+    (root, sens, defs)
+}
+
 fn bytes(dir: &Path, names: &[&str]) -> Vec<Vec<u8>> {
     names
         .iter()
@@ -137,9 +135,7 @@ const TABLES: [&str; 3] = [
 
 #[test]
 fn tables_and_report_from_run_directories_are_reproducible() {
-    let root = tmp("tables");
-    let (sens, defs) = (root.join("sens"), root.join("defaults"));
-    write_set(&sens, &defs);
+    let (root, sens, defs) = written_set("tables");
     let out = root.join("out");
     let s = write_sensitivity_tables(&sens, &defs, None, None, &out).unwrap();
     assert_eq!((s.sensitivity_runs, s.default_runs, s.paired), (6, 6, 6));
@@ -167,12 +163,12 @@ fn tables_and_report_from_run_directories_are_reproducible() {
         .find(|r| r.variant == "pooled" && r.metric == "success_rate")
         .unwrap();
     assert_eq!(pooled_sr.n_pairs, 6);
-    assert!((pooled_sr.mean_difference.unwrap() - 0.1).abs() < 1e-12);
+    assert!((pooled_sr.test.mean_difference.unwrap() - 0.1).abs() < 1e-12);
     let pooled_up = table
         .iter()
         .find(|r| r.variant == "pooled" && r.metric == "updates_trained")
         .unwrap();
-    assert_eq!(pooled_up.mean_difference, Some(1950.0));
+    assert_eq!(pooled_up.test.mean_difference, Some(1950.0));
 
     // The report, through the binary, twice: identical bytes.
     let exe = env!("CARGO_BIN_EXE_analysis");
@@ -207,9 +203,7 @@ fn tables_and_report_from_run_directories_are_reproducible() {
 
 #[test]
 fn a_run_changing_two_choices_is_refused_and_a_default_run_too() {
-    let root = tmp("refuse");
-    let (sens, defs) = (root.join("sens"), root.join("defaults"));
-    write_set(&sens, &defs);
+    let (root, sens, defs) = written_set("refuse");
     let two = RunConfig {
         loss_normalization: LossNormalization::Initial,
         hold_force_sampling: ForceSampling::PerTrial,
@@ -269,9 +263,7 @@ fn with_no_sensitivity_run_the_report_still_renders_and_says_so() {
 
 #[test]
 fn draw_means_equal_the_hand_mean_and_feed_the_tables_and_the_noise_section() {
-    let root = tmp("means");
-    let (sens, defs) = (root.join("sens"), root.join("defaults"));
-    write_set(&sens, &defs);
+    let (root, sens, defs) = written_set("means");
     // Without draws, draw-means refuses.
     assert!(write_draw_means(&defs, &root.join("means")).is_err());
     // Draws 1 and 2 of every default run: SR + 0.03 and SR + 0.06 on every row.

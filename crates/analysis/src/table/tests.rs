@@ -58,33 +58,23 @@ fn headline(model: ModelSpec, i: usize) -> MetricsRow {
         _ => None,
     };
     MetricsRow {
-        key: RunKey {
-            run_id: format!("{}-d{:?}-s{i}", model.name(), model.delay_steps()),
-            model,
-            energy_lambda,
-            noise_k,
-            seed,
-        },
-        condition: Condition::Id,
-        lesion: Lesion::None,
-        status: RunStatus::EarlyStopped,
-        p_reach_left: None,
-        p_reach_right: None,
-        p_hold_left: None,
-        p_hold_right: None,
         success_rate: Some(sr),
         endpoint_error_m: Some(ep),
         trajectory_error_m: Some(0.005),
-        movement_variance: None,
-        hold_variance_m2: None,
-        energy: None,
-        cci: None,
-        e_arm_left: None,
-        e_arm_right: None,
         ci,
         ddi: bilateral.then_some(0.1),
-        rest_drift_reach_m: None,
-        rest_drift_hold_m: None,
+        ..MetricsRow::empty(
+            RunKey {
+                run_id: format!("{}-d{:?}-s{i}", model.name(), model.delay_steps()),
+                model,
+                energy_lambda,
+                noise_k,
+                seed,
+            },
+            Condition::Id,
+            Lesion::None,
+            RunStatus::EarlyStopped,
+        )
     }
 }
 
@@ -96,6 +86,12 @@ const COLUMNS: [ModelSpec; 6] = [
     ModelSpec::Bilateral,
     ModelSpec::Monolithic,
 ];
+
+/// The run set of [`synthetic`]'s rows, with its expected run ids.
+fn synthetic_runs() -> RunSet {
+    let (rows, expected) = synthetic();
+    RunSet::from_rows(rows, Some(&expected)).unwrap()
+}
 
 /// All runs, minus δ = 10 at setting 3 (a partial d>0 cell) and Monolithic at setting 7 (excluded
 /// from its tests); Bi w/o CC at setting 0 diverged; one lesioned row per run that the tables
@@ -156,8 +152,7 @@ fn markdown_stars(md: &str, columns: &[String], metric: &str) -> Vec<String> {
 
 #[test]
 fn table1_asterisks_exactly_where_constructed() {
-    let (rows, expected) = synthetic();
-    let runs = RunSet::from_rows(rows, Some(&expected)).unwrap();
+    let runs = synthetic_runs();
     let t = table1(&runs).unwrap();
     assert_eq!(
         t.columns,
@@ -285,8 +280,7 @@ fn table1_asterisks_exactly_where_constructed() {
 
 #[test]
 fn per_delta_and_ci_ddi_tables() {
-    let (rows, expected) = synthetic();
-    let runs = RunSet::from_rows(rows, Some(&expected)).unwrap();
+    let runs = synthetic_runs();
     let t = table_delta(&runs).unwrap();
     assert_eq!(
         t.columns,
