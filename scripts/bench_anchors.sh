@@ -3,17 +3,17 @@
 # truncated BPTT, clipping, Adam) of ours and of both anchors side by side, on one pinned core, for
 # all three models, and prints the table with the ratios (issue 7, docs/performance.md).
 #
-#   scripts/bench_anchors.sh                      # defaults below
-#   UPDATES=10 WARMUP=2 CORE=0 DELAY=5 MODELS="monolithic bilateral bilateral_cc" scripts/bench_anchors.sh
+#   ANCHORS=DIR PYTHON=VENV/bin/python scripts/bench_anchors.sh
+#   UPDATES=10 WARMUP=2 CORE=0 DELAY=5 MODELS="monolithic bilateral bilateral_cc" ANCHORS=DIR PYTHON=… scripts/bench_anchors.sh
 #
 # The anchors are not part of this repository: they are the two reference implementations the
 # project's performance is measured against (PyTorch + MotorNet, and JAX/XLA), each one training
-# update in a Python script; point ANCHORS at the folder holding torch_reference.py and
-# jax_reference.py (default ../shared/anchors beside the checkout, where the developers have them)
-# and PYTHON at a venv with torch, motornet 0.3.0 and jax. Nothing else in the project needs them.
+# update in a Python script. Both variables are required: ANCHORS, the folder holding
+# torch_reference.py and jax_reference.py, and PYTHON, the interpreter of a venv with torch,
+# motornet 0.3.0 and jax. Nothing else in the project needs them.
 # - ours:  `cargo bench -p trainer --bench update` (built first, then its executable run pinned)
-# - torch: ../shared/anchors/torch_reference.py --threads 1 (PyTorch + MotorNet, eager)
-# - jax:   ../shared/anchors/jax_reference.py with XLA limited to one thread (its compile time is
+# - torch: $ANCHORS/torch_reference.py --threads 1 (PyTorch + MotorNet, eager)
+# - jax:   $ANCHORS/jax_reference.py with XLA limited to one thread (its compile time is
 #          excluded by the script itself)
 # Each runs under `taskset -c $CORE` (ours and torch twice, see `measure`). Reported: each
 # program's own median wall `ms_per_update` (1 + $UPDATES timed updates after $WARMUP warm-up
@@ -29,8 +29,21 @@ WARMUP="${WARMUP:-2}"
 CORE="${CORE:-0}"
 DELAY="${DELAY:-5}"
 MODELS="${MODELS:-monolithic bilateral bilateral_cc}"
-ANCHORS="${ANCHORS:-$here/../shared/anchors}"
-PYTHON="${PYTHON:-/work/venv-anchor/bin/python}"
+ANCHORS="${ANCHORS:-}"
+PYTHON="${PYTHON:-}"
+for script in torch_reference.py jax_reference.py; do
+    if [[ -z "$ANCHORS" || ! -f "$ANCHORS/$script" ]]; then
+        echo "bench_anchors.sh: set ANCHORS to the folder holding torch_reference.py and" \
+            "jax_reference.py (the performance anchors, not part of this repository);" \
+            "${ANCHORS:+$ANCHORS/$script does not exist}" >&2
+        exit 2
+    fi
+done
+if [[ -z "$PYTHON" ]] || ! "$PYTHON" -c "import torch, motornet, jax" 2>/dev/null; then
+    echo "bench_anchors.sh: set PYTHON to a Python with torch, motornet 0.3.0 and jax" \
+        "(${PYTHON:-PYTHON is unset}${PYTHON:+ cannot import them})" >&2
+    exit 2
+fi
 LOG="${LOG:-$(mktemp -d)}"
 mkdir -p "$LOG"
 

@@ -1,5 +1,6 @@
 //! Time of one training update (docs/protocol.md §3) at the protocol's full size, the counterpart
-//! of `../shared/anchors/torch_reference.py` and `jax_reference.py` (issue 7).
+//! of the anchors' `torch_reference.py` and `jax_reference.py` (not in this repository;
+//! `scripts/bench_anchors.sh` runs all three side by side, issue 7).
 //!
 //! ```text
 //! cargo bench -p trainer --bench update -- --model M --delay D --updates N --threads T
