@@ -12,9 +12,6 @@ pub enum RolloutError {
     /// A tensor operation failed.
     #[error(transparent)]
     Candle(#[from] candle_core::Error),
-    /// Trial batches and noise tapes that cannot run as one stacked rollout.
-    #[error("stacked rollout: {0}")]
-    Stack(String),
     /// Link noise that cannot be used.
     #[error("link noise: {0}")]
     Link(String),

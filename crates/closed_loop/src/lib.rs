@@ -12,23 +12,17 @@
 //!   [`Truncation`], [`Gradients`]. `experiment` builds them from a run config, in one place.
 //! - `error.rs`: [`RolloutError`], why a rollout failed.
 //! - `link.rs`: [`LinkNoise`], noise on the channel's messages (the channel analyses).
-//! - `noise.rs`: [`NoiseTape`], a batch's sensory and motor noise drawn ahead, for
-//!   [`run_stacked`] (several batches of one length as one rollout).
-//! - `rollout.rs`: [`run`] (and [`run_on_noisy_link`], [`run_stacked`]) and its record, [`Trajectory`] (with [`Details`] for evaluation) and
+//! - `rollout.rs`: [`run`] (and [`run_on_noisy_link`]) and its record, [`Trajectory`] (with [`Details`] for evaluation) and
 //!   the hands by role, [`Roles`].
 
 mod error;
 mod link;
-mod noise;
 mod rollout;
 mod settings;
 
 pub use error::RolloutError;
 pub use link::LinkNoise;
-pub use noise::NoiseTape;
-pub use rollout::{
-    run, run_on_noisy_link, run_stacked, run_with_plant_path, Details, Roles, Trajectory,
-};
+pub use rollout::{run, run_on_noisy_link, run_with_plant_path, Details, Roles, Trajectory};
 pub use settings::{EvaluationSettings, Gradients, LoopSettings, Truncation, CHUNK_STEPS};
 
 // The two crates this one joins define the widths of their interface independently (neither

@@ -7,13 +7,12 @@
 //! numbers, docs/protocol.md §5).
 
 use candle_core::{Result as CandleResult, Tensor};
-use controllers::{apply_motor_noise, Controller};
+use controllers::{apply_motor_noise, draw_motor_noise, Controller};
 use plant::{Bimanual, Implementation, Sensory, TrialBatch};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::RolloutError;
 use crate::link::LinkNoise;
-use crate::noise::{NoiseTape, StepNoise};
 use crate::settings::{Gradients, LoopSettings, Truncation, CHUNK_STEPS};
 
 /// A rollout's record, stacked over the samples s_1 … s_T. World frame, metres.
@@ -75,12 +74,11 @@ pub fn run_on_noisy_link(
     rng: &mut ChaCha8Rng,
     link: &mut LinkNoise,
 ) -> Result<Trajectory, RolloutError> {
-    let inputs = Inputs::new(&[trials])?;
     rollout(
         controller,
-        &inputs,
+        trials,
         settings,
-        StepNoise::Live(rng),
+        rng,
         Implementation::Fused,
         Some(link),
     )
@@ -99,118 +97,14 @@ pub fn run_with_plant_path(
     rng: &mut ChaCha8Rng,
     plant_path: Implementation,
 ) -> Result<Trajectory, RolloutError> {
-    let inputs = Inputs::new(&[trials])?;
-    rollout(
-        controller,
-        &inputs,
-        settings,
-        StepNoise::Live(rng),
-        plant_path,
-        None,
-    )
-}
-
-/// Runs several trial batches of one length as one batch of all their rows (B₁ + B₂ + …), each
-/// with the noise of its own [`NoiseTape`], and returns one [`Trajectory`] per batch, in order.
-///
-/// Every row of the loop depends on its own trial and noise only, so each batch's trajectory has
-/// the values of [`run_with_plant_path`] on that batch with a generator from which its tape was
-/// drawn; the matrix products just see more rows at once (training runs its reach and hold
-/// batches this way, one graph and one backward per update).
-///
-/// # Errors
-/// As [`run`]; [`RolloutError::Stack`] for no batches, batches of different lengths, or a tape of another batch size or length than its trials.
-pub fn run_stacked(
-    controller: &dyn Controller,
-    batches: &[(&TrialBatch, &NoiseTape)],
-    settings: &LoopSettings,
-    plant_path: Implementation,
-) -> Result<Vec<Trajectory>, RolloutError> {
-    for (i, (trials, tape)) in batches.iter().enumerate() {
-        if (tape.batch(), tape.steps()) != (trials.batch, trials.steps) {
-            return Err(RolloutError::Stack(format!(
-                "batch {i}: its noise tape is for {} trials of {} steps, its trials are {} of {}",
-                tape.batch(),
-                tape.steps(),
-                trials.batch,
-                trials.steps
-            )));
-        }
-    }
-    let trials: Vec<&TrialBatch> = batches.iter().map(|(t, _)| *t).collect();
-    let inputs = Inputs::new(&trials)?;
-    let noise = StepNoise::Taped(batches.iter().map(|(_, tape)| *tape).collect());
-    let whole = rollout(controller, &inputs, settings, noise, plant_path, None)?;
-    let mut offset = 0;
-    let mut out = Vec::with_capacity(trials.len());
-    for t in &trials {
-        out.push(whole.rows(offset, t.batch)?);
-        offset += t.batch;
-    }
-    Ok(out)
-}
-
-/// The trial inputs of one rollout: one batch, or the rows of several of one length stacked.
-struct Inputs<'a> {
-    batches: Vec<&'a TrialBatch>,
-    /// Rows (trials) in all.
-    batch: usize,
-    steps: usize,
-    /// World goals (rows, 2), m.
-    goal_left_m: Tensor,
-    goal_right_m: Tensor,
-    /// (rows, 2).
-    context: Tensor,
-}
-
-impl<'a> Inputs<'a> {
-    fn new(batches: &[&'a TrialBatch]) -> Result<Self, RolloutError> {
-        let first = batches
-            .first()
-            .ok_or_else(|| RolloutError::Stack("no trial batches".to_string()))?;
-        if let Some(other) = batches.iter().find(|b| b.steps != first.steps) {
-            return Err(RolloutError::Stack(format!(
-                "trial batches of {} and {} steps cannot run as one",
-                first.steps, other.steps
-            )));
-        }
-        let cat = |part: fn(&TrialBatch) -> &Tensor| -> Result<Tensor, RolloutError> {
-            Ok(match batches {
-                [one] => part(one).clone(),
-                _ => {
-                    let parts: Vec<&Tensor> = batches.iter().map(|b| part(b)).collect();
-                    Tensor::cat(&parts, 0)?
-                }
-            })
-        };
-        Ok(Self {
-            batches: batches.to_vec(),
-            batch: batches.iter().map(|b| b.batch).sum(),
-            steps: first.steps,
-            goal_left_m: cat(|b| &b.goal_left_m)?,
-            goal_right_m: cat(|b| &b.goal_right_m)?,
-            context: cat(|b| &b.context)?,
-        })
-    }
-
-    /// The world endpoint loads at step `t` (left, right), (rows, 2) each, N.
-    fn load_world_n(&self, t: usize) -> CandleResult<(Tensor, Tensor)> {
-        match self.batches.as_slice() {
-            [one] => Ok(one.load_world_n(t)),
-            many => {
-                let (l, r): (Vec<Tensor>, Vec<Tensor>) =
-                    many.iter().map(|b| b.load_world_n(t)).unzip();
-                Ok((Tensor::cat(&l, 0)?, Tensor::cat(&r, 0)?))
-            }
-        }
-    }
+    rollout(controller, trials, settings, rng, plant_path, None)
 }
 
 fn rollout(
     controller: &dyn Controller,
-    trials: &Inputs,
+    trials: &TrialBatch,
     settings: &LoopSettings,
-    mut noise: StepNoise,
+    rng: &mut ChaCha8Rng,
     plant_path: Implementation,
     mut link: Option<&mut LinkNoise>,
 ) -> Result<Trajectory, RolloutError> {
@@ -240,12 +134,11 @@ fn rollout(
                 }
             }
         }
-        let sensory_noise = noise.sensory(t, batch, &settings.sensory);
-        let x = senses.observe_with_noise(
+        let x = senses.observe(
             &trials.goal_left_m,
             &trials.goal_right_m,
             &trials.context,
-            sensory_noise.as_deref(),
+            rng,
         )?;
         let out = match link.as_deref_mut() {
             None => controller.step(&x, &memory, settings.lesion)?,
@@ -254,9 +147,9 @@ fn rollout(
                 controller.step_on_noisy_link(&x, &memory, settings.lesion, &noise)?
             }
         };
-        let eps = noise.motor(t, batch, &device, dtype)?;
+        let eps = draw_motor_noise(rng, batch, &device, dtype)?;
         let noisy = apply_motor_noise(&out.command, settings.noise_k, &eps)?;
-        let (load_left, load_right) = trials.load_world_n(t)?;
+        let (load_left, load_right) = trials.load_world_n(t);
         state = Bimanual::step(&state, &noisy, &load_left, &load_right)?;
         memory = out.state;
         let mut command = out.command;
@@ -331,41 +224,6 @@ pub struct Roles {
 }
 
 impl Trajectory {
-    /// Trials `offset .. offset + len` of this trajectory, every field narrowed to them (the joint
-    /// angles' left-arm and right-arm rows both).
-    ///
-    /// # Errors
-    /// A range beyond the trajectory's trials.
-    pub fn rows(&self, offset: usize, len: usize) -> CandleResult<Trajectory> {
-        let trials = |t: &Tensor, dim: usize| t.narrow(dim, offset, len);
-        let pair = |(l, r): &(Tensor, Tensor), dim: usize| -> CandleResult<(Tensor, Tensor)> {
-            Ok((trials(l, dim)?, trials(r, dim)?))
-        };
-        let details = match &self.details {
-            None => None,
-            Some(d) => Some(Details {
-                hand_velocities_m_s: pair(&d.hand_velocities_m_s, 1)?,
-                joint_angles_rad: Tensor::cat(
-                    &[
-                        d.joint_angles_rad.narrow(1, offset, len)?,
-                        d.joint_angles_rad.narrow(1, self.batch + offset, len)?,
-                    ],
-                    1,
-                )?,
-                taps: d.taps.as_ref().map(|t| pair(t, 1)).transpose()?,
-                messages: d.messages.as_ref().map(|m| pair(m, 1)).transpose()?,
-            }),
-        };
-        Ok(Trajectory {
-            batch: len,
-            hand_left_m: trials(&self.hand_left_m, 1)?,
-            hand_right_m: trials(&self.hand_right_m, 1)?,
-            commands: trials(&self.commands, 1)?,
-            details,
-            start_m: pair(&self.start_m, 0)?,
-        })
-    }
-
     /// Splits the hands by each trial's active side (`trials.left_active_mask`).
     ///
     /// # Errors

@@ -50,6 +50,6 @@ pub use bimanual::{start_hand_world_m, Bimanual, BimanualState, Side};
 pub use error::{PlantError, Result};
 pub use geometry::Geometry;
 pub use muscle::MuscleState;
-pub use sensory::{draw_sensory_noise, Sensory, SensorySettings};
+pub use sensory::{Sensory, SensorySettings};
 pub use skeleton::JointState;
 pub use task::{ForceSampling, Task, TrialBatch};

@@ -220,8 +220,7 @@ impl Sensory {
     ///
     /// With `noise_std > 0`, B × 28 standard normals are drawn from `rng` (trial-major; per trial
     /// vision_L, vision_R, proprio_L, proprio_R, i.e. columns 4..32 of x), scaled by the std and
-    /// added; with `noise_std == 0` nothing is drawn. The same as [`Sensory::observe_with_noise`]
-    /// with the noise of [`draw_sensory_noise`].
+    /// added; with `noise_std == 0` nothing is drawn.
     ///
     /// # Errors
     /// [`PlantError::Shape`] / [`PlantError::DType`] for bad goals or context, candle errors.
@@ -231,24 +230,6 @@ impl Sensory {
         goal_right_m: &Tensor,
         context: &Tensor,
         rng: &mut ChaCha8Rng,
-    ) -> Result<Tensor> {
-        let noise = draw_sensory_noise(&self.settings, self.batch, rng);
-        self.observe_with_noise(goal_left_m, goal_right_m, context, noise.as_deref())
-    }
-
-    /// As [`Sensory::observe`], with the step's noise drawn beforehand: `noise` holds B × 28
-    /// values already scaled by the std (as [`draw_sensory_noise`] returns them), `None` exactly
-    /// when `noise_std == 0`.
-    ///
-    /// # Errors
-    /// As [`Sensory::observe`]; [`PlantError::Shape`] for noise of another length, or noise given
-    /// (missing) when the settings have none (some).
-    pub fn observe_with_noise(
-        &self,
-        goal_left_m: &Tensor,
-        goal_right_m: &Tensor,
-        context: &Tensor,
-        noise: Option<&[f64]>,
     ) -> Result<Tensor> {
         const OP: &str = "Sensory::observe";
         let b = self.batch;
@@ -260,29 +241,20 @@ impl Sensory {
             checks::shape(OP, name, t, &[b, 2])?;
             checks::dtype(OP, name, t, self.dtype)?;
         }
-        let expected = if self.settings.noise_std > 0.0 {
-            b * NOISY_SIZE
-        } else {
-            0
-        };
-        let given = noise.map_or(0, <[f64]>::len);
-        if given != expected || (noise.is_some() && expected == 0) {
-            return Err(PlantError::Shape {
-                op: OP,
-                input: "noise",
-                expected: vec![expected],
-                got: vec![given],
-            });
-        }
-        let noisy = noise.is_some();
-        let noise = match noise {
-            Some(values) => Some(checks::constant(
-                values,
+        let noisy = self.settings.noise_std > 0.0;
+        let noise = if noisy {
+            let std = self.settings.noise_std;
+            let noise: Vec<f64> = (0..b * NOISY_SIZE)
+                .map(|_| std * rng.sample::<f64, _>(StandardNormal))
+                .collect();
+            Some(checks::constant(
+                &noise,
                 &[b, NOISY_SIZE],
                 goal_left_m.device(),
                 self.dtype,
-            )?),
-            None => None,
+            )?)
+        } else {
+            None
         };
         let x = if self.fused {
             // The constant columns (goals, noise or zeros, context) in one untracked tensor; the
@@ -322,20 +294,4 @@ impl Sensory {
         s.proprio.iter_mut().for_each(|t| *t = t.detach());
         s
     }
-}
-
-/// The sensory noise of one observation of `batch` trials: `batch` × 28 standard normals drawn
-/// from `rng` (trial-major, the columns of [`Sensory::observe`]), each times `noise_std`; `None`,
-/// drawing nothing, when `noise_std == 0`.
-pub fn draw_sensory_noise(
-    settings: &SensorySettings,
-    batch: usize,
-    rng: &mut ChaCha8Rng,
-) -> Option<Vec<f64>> {
-    let std = settings.noise_std;
-    (std > 0.0).then(|| {
-        (0..batch * NOISY_SIZE)
-            .map(|_| std * rng.sample::<f64, _>(StandardNormal))
-            .collect()
-    })
 }

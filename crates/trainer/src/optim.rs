@@ -133,6 +133,20 @@ pub fn parameter_gradients(
         .collect()
 }
 
+/// Adds `more` into `total`, entry by entry (gradient accumulation over task batches).
+///
+/// # Errors
+/// Shape mismatches.
+pub fn accumulate(total: &mut [Option<Tensor>], more: Vec<Option<Tensor>>) -> Result<()> {
+    for (slot, g) in total.iter_mut().zip(more) {
+        *slot = match (slot.take(), g) {
+            (Some(a), Some(b)) => Some((a + b)?),
+            (a, b) => a.or(b),
+        };
+    }
+    Ok(())
+}
+
 /// The global L2 norm of `grads` (missing gradients count as zero), accumulated in f64.
 ///
 /// # Errors
@@ -222,6 +236,9 @@ mod tests {
         let gb = grads[1].as_ref().unwrap().to_vec1::<f32>()?[0] as f64;
         assert!((gb - 4.0 * scale).abs() < 1e-6);
         assert!((global_grad_norm(&grads)? - 5.0 * scale).abs() < 1e-6);
+        let mut total = grads.clone();
+        accumulate(&mut total, grads)?;
+        assert!((global_grad_norm(&total)? - 10.0 * scale).abs() < 1e-5);
         Ok(())
     }
 }

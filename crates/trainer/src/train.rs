@@ -1,8 +1,8 @@
 //! The training loop of docs/protocol.md §3: one update = one reach batch + one hold batch through
-//! the closed loop (run as one stacked rollout of both batches' rows) with 10-step truncated BPTT,
-//! the gradient of the sum of both normalised losses, global-norm clipping, one Adam step;
-//! validation on a fixed set every `validate_every` updates (and at update 0), early stopping,
-//! best parameters kept, non-finite losses or gradients stop the run as `diverged`.
+//! the closed loop with 10-step truncated BPTT, gradients accumulated over both, global-norm
+//! clipping, one Adam step; validation on a fixed set every `validate_every` updates (and at update
+//! 0), early stopping, best parameters kept, non-finite losses or gradients stop the run as
+//! `diverged`.
 
 use std::time::Instant;
 
@@ -10,7 +10,7 @@ use analysis::{
     hold_success_rate_per_side, reach_success_rate_per_side, rollout_record, success_rate,
 };
 use candle_core::{DType, Device, Tensor};
-use closed_loop::{NoiseTape, Trajectory};
+use closed_loop::Trajectory;
 use controllers::{build_with_channel_width, Controller, Implementation, SENSORY_INPUTS};
 use experiment::{generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus};
 use plant::params::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
@@ -22,7 +22,7 @@ use crate::checkpoint::{Checkpoint, CurvePoint, LossScales, Progress};
 use crate::early_stopping::EarlyStopping;
 use crate::error::TrainError;
 use crate::loss::{self, LossKind, LossWeights, TaskLoss};
-use crate::optim::{clip_grad_norm, parameter_gradients, Adam};
+use crate::optim::{accumulate, clip_grad_norm, parameter_gradients, Adam};
 
 /// Decay of the running loss scale under `loss_normalization = "running"`.
 pub const RUNNING_SCALE_DECAY: f64 = 0.9;
@@ -258,40 +258,18 @@ impl Trainer {
         })
     }
 
-    /// One update's two task batches forward with gradients, as one stacked rollout of their
-    /// 2B rows when they have the same length (else one rollout each); returns their losses,
-    /// [reach, hold]. The generator's draws come in the order of two separate rollouts: the reach
-    /// trials, the reach rollout's noise, the hold trials, the hold rollout's noise.
-    fn training_losses(&mut self) -> Result<[TaskLoss; 2], TrainError> {
+    /// One task batch forward with gradients; returns its loss.
+    fn training_batch(&mut self, kind: LossKind) -> Result<TaskLoss, TrainError> {
+        let trials = self.training_trials(kind)?;
         let settings = self.config.training_loop();
-        let mut draw = |kind: LossKind| -> Result<(TrialBatch, NoiseTape), TrainError> {
-            let trials = self.training_trials(kind)?;
-            let tape =
-                NoiseTape::draw(&mut self.rng, trials.batch, trials.steps, &settings.sensory);
-            Ok((trials, tape))
-        };
-        let reach = draw(LossKind::Reach)?;
-        let hold = draw(LossKind::Hold)?;
-        let batches = [(&reach.0, &reach.1), (&hold.0, &hold.1)];
-        let run = |batches: &[(&TrialBatch, &NoiseTape)]| {
-            closed_loop::run_stacked(
-                self.controller.as_ref(),
-                batches,
-                &settings,
-                self.implementation,
-            )
-        };
-        let trajectories = if reach.0.steps == hold.0.steps {
-            run(&batches)?
-        } else {
-            let mut apart = run(&batches[..1])?;
-            apart.extend(run(&batches[1..])?);
-            apart
-        };
-        Ok([
-            self.task_loss(LossKind::Reach, &reach.0, &trajectories[0])?,
-            self.task_loss(LossKind::Hold, &hold.0, &trajectories[1])?,
-        ])
+        let trajectory = closed_loop::run_with_plant_path(
+            self.controller.as_ref(),
+            &trials,
+            &settings,
+            &mut self.rng,
+            self.implementation,
+        )?;
+        self.task_loss(kind, &trials, &trajectory)
     }
 
     /// Sets the loss scales of `loss_normalization = "initial"` from the untrained controller's
@@ -302,8 +280,8 @@ impl Trainer {
         {
             return Ok(());
         }
-        let [reach, hold] = self.training_losses()?;
-        let (reach, hold) = (scalar(&reach.total)?, scalar(&hold.total)?);
+        let reach = scalar(&self.training_batch(LossKind::Reach)?.total.detach())?;
+        let hold = scalar(&self.training_batch(LossKind::Hold)?.total.detach())?;
         self.progress.loss_scales = LossScales {
             reach,
             hold,
@@ -320,23 +298,27 @@ impl Trainer {
     pub fn update(&mut self) -> Result<bool, TrainError> {
         self.initialise_scales()?;
         let params = self.controller.vars();
-        let losses = match self.training_losses() {
-            Ok(l) => l,
-            Err(e) if e.is_non_finite() => return self.diverge(),
-            Err(e) => return Err(e),
-        };
-        let raw = [scalar(&losses[0].total)?, scalar(&losses[1].total)?];
-        if raw.iter().any(|r| !r.is_finite()) {
-            return self.diverge();
+        let mut grads: Vec<Option<Tensor>> = vec![None; params.len()];
+        let mut raw = [0.0f64; 2];
+        for (i, kind) in [LossKind::Reach, LossKind::Hold].into_iter().enumerate() {
+            let task_loss = match self.training_batch(kind) {
+                Ok(l) => l,
+                Err(e) if e.is_non_finite() => return self.diverge(),
+                Err(e) => return Err(e),
+            };
+            raw[i] = scalar(&task_loss.total)?;
+            if !raw[i].is_finite() {
+                return self.diverge();
+            }
+            let scale = match kind {
+                LossKind::Reach => self.progress.loss_scales.reach,
+                LossKind::Hold => self.progress.loss_scales.hold,
+            };
+            // One backward per task batch; only the parameters' gradients are kept, so this
+            // batch's graph and the gradients of its intermediates die here.
+            let store = controllers::backward(&task_loss.total.affine(1.0 / scale, 0.0)?)?;
+            accumulate(&mut grads, parameter_gradients(&params, &store))?;
         }
-        let scales = &self.progress.loss_scales;
-        let objective = (losses[0].total.affine(1.0 / scales.reach, 0.0)?
-            + losses[1].total.affine(1.0 / scales.hold, 0.0)?)?;
-        // One backward over both batches; only the parameters' gradients are kept, so the graph
-        // and the gradients of its intermediates die here.
-        let store = controllers::backward(&objective)?;
-        let mut grads = parameter_gradients(&params, &store);
-        drop(store);
         let norm = clip_grad_norm(&mut grads, self.config.grad_clip_norm)?;
         if !norm.is_finite() {
             return self.diverge();
