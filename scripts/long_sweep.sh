@@ -57,6 +57,7 @@ sweep_dir=${SWEEP_DIR:-/work/sweeps/$name}
 landed=results/$name
 jobs=${JOBS:-2}
 target=${CARGO_TARGET_DIR:-$root/target}
+source "$root/scripts/lib/optimised_build.sh"
 # The sweep's workers (and its parent), by command line.
 sweep_pattern="$sweep_dir/bin/trainer sweep"
 
@@ -124,7 +125,8 @@ seed_from_landed() {
     fi
 }
 
-# build_binaries: SWEEP_DIR/bin/{trainer,analysis} built from the commit in SWEEP_DIR/COMMIT.
+# build_binaries: SWEEP_DIR/bin/{trainer,analysis} built from the commit in SWEEP_DIR/COMMIT, with
+# whole-program optimisation (scripts/lib/optimised_build.sh).
 build_binaries() {
     local commit src
     commit=$(cat "$sweep_dir/COMMIT")
@@ -132,14 +134,14 @@ build_binaries() {
     # commits touch results/ only); otherwise the commit's tree is built on its own.
     if git diff --quiet "$commit" HEAD -- crates Cargo.toml Cargo.lock &&
         [ -z "$(git status --porcelain -- crates Cargo.toml Cargo.lock)" ]; then
-        cargo build --release -p trainer -p analysis
-        cp "$target/release/trainer" "$target/release/analysis" "$sweep_dir/bin/"
+        optimised_build "$target/optimised" -p trainer -p analysis
+        cp "$target/optimised/release/trainer" "$target/optimised/release/analysis" "$sweep_dir/bin/"
     else
         src="$sweep_dir/src-${commit:0:12}"
         rm -rf "$src"
         mkdir -p "$src"
         git archive "$commit" | tar -x -C "$src"
-        (cd "$src" && CARGO_TARGET_DIR="$sweep_dir/target" cargo build --release -p trainer -p analysis)
+        (cd "$src" && optimised_build "$sweep_dir/target" -p trainer -p analysis)
         cp "$sweep_dir/target/release/trainer" "$sweep_dir/target/release/analysis" "$sweep_dir/bin/"
     fi
     echo "$commit" > "$sweep_dir/bin/COMMIT"

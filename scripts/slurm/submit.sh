@@ -44,9 +44,11 @@ fi
 case $cap in '' | *[!0-9]* | 0) echo "submit.sh: MAX_CONCURRENT must be a positive integer, not '$cap'" >&2; exit 2 ;; esac
 command -v sbatch >/dev/null || { echo "submit.sh: sbatch not found (is SLURM installed here?)" >&2; exit 2; }
 
-# 1. Build the release binaries once, here, not per task.
-echo "submit.sh: building the release binaries" >&2
-(cd "$repo" && cargo build --release --quiet -p trainer -p analysis)
+# 1. Build the release binaries once, here, not per task, with whole-program optimisation
+#    (scripts/lib/optimised_build.sh: 3-4 % less time per update, identical results).
+echo "submit.sh: building the release binaries (fat LTO; the first build takes a while)" >&2
+source "$repo/scripts/lib/optimised_build.sh"
+(cd "$repo" && optimised_build "$repo/target/optimised" --quiet -p trainer -p analysis)
 
 # 2. Snapshot them next to the runs, so rebuilding the checkout while the sweep is queued cannot
 #    change the binary under pending or requeued tasks. Copy then rename: a binary still running
@@ -55,7 +57,7 @@ bin="$out/slurm/bin"
 logs="$out/slurm/logs"
 mkdir -p "$bin" "$logs"
 for exe in trainer analysis; do
-    cp "$repo/target/release/$exe" "$bin/.$exe.$$"
+    cp "$repo/target/optimised/release/$exe" "$bin/.$exe.$$"
     mv -f "$bin/.$exe.$$" "$bin/$exe"
 done
 
