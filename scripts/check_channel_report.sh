@@ -1,12 +1,12 @@
 #!/usr/bin/env bash
 # Checks (issue 19) that docs/channel.md is exactly what `analysis channel-report` renders from the
-# committed results/channel_dev/{channel,channel_probe}.parquet (and its NOTE.md), and that the
+# committed results/channel_5000/{channel,channel_probe}.parquet (and its NOTE.md), and that the
 # figures it links exist. Prints one line per check and "check_channel_report: N passed, N failed".
 # Usage: bash scripts/check_channel_report.sh   (builds the analysis binary if needed)
 set -uo pipefail
 cd "$(dirname "$0")/.."
 source scripts/lib/checks.sh
-DIR=results/channel_dev
+DIR=results/channel_5000
 cargo build --release -q -p analysis || exit 1
 TMP="$(mktemp -d)"
 trap 'rm -rf "$TMP"' EXIT
