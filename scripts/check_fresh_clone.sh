@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # The README's test command on a fresh clone (issue 16): `git clone` this checkout's HEAD into an
-# empty temporary directory, with nothing beside it (no ../shared, no results of earlier runs), and
+# empty temporary directory, with nothing beside it (no sibling folders, no results of earlier runs), and
 # run `cargo test --workspace --release` there. CARGO_TARGET_DIR points at this checkout's target
 # directory (or the caller's CARGO_TARGET_DIR), so only the workspace's own crates rebuild.
 # Prints cargo's own test output; exits with its status.
