@@ -1,8 +1,10 @@
 //! The element-wise part of a GRU step (PyTorch `GRUCell` equations) and its hand-written
 //! backward, as loops over rows for the fused step op (`gru.rs`).
 //!
-//! Inputs: the input projection gi = x W_ihᵀ + b_ih (B, 3H), the recurrent projection
-//! gh = h W_hhᵀ + b_hh (B, 3H), both gate-stacked (r, z, n), and h (B, H). Output h' (B, H):
+//! Inputs: the products x W_ihᵀ and h W_hhᵀ (B, 3H) without their biases, the biases b_ih and
+//! b_hh (3H), all gate-stacked (r, z, n), and h (B, H). The forward adds each bias to its product
+//! first, gi = x W_ihᵀ + b_ih and gh = h W_hhᵀ + b_hh (the rounding of a product accumulated onto
+//! its bias row, so the values are those of the composed ops), then, output h' (B, H):
 //!
 //! ```text
 //! r = σ(gi_r + gh_r),  z = σ(gi_z + gh_z),  n = tanh(gi_n + r ⊙ gh_n),  h' = n + z ⊙ (h − n)
@@ -98,16 +100,31 @@ pub(crate) fn exp_f32(x: f32) -> f32 {
 /// Per row, the gate values the backward needs, 4H wide: [r, z, n, gh_n].
 pub(crate) const SAVED_PER_UNIT: usize = 4;
 
+/// The two projections of one step without their biases, x W_ihᵀ and h W_hhᵀ (B, 3H) each: the
+/// scratch the GRU op's products are written into and the forward reads, reused from step to step.
+pub(crate) struct Products<'a, T> {
+    pub(crate) input: &'a [T],
+    pub(crate) recurrent: &'a [T],
+}
+
 /// h' for every row, and the gate values [r, z, n, gh_n] per row for the backward (so it
-/// recomputes no σ or tanh); see the module docs. Loops run over contiguous slices of equal
-/// length so that they vectorise.
+/// recomputes no σ or tanh), from the bias-free `products`, the biases b_ih, b_hh (3H) and h; see
+/// the module docs. Loops run over contiguous slices of equal length so that they vectorise.
 #[inline(always)]
-fn forward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> (Vec<T>, Vec<T>) {
+fn forward<T: GateFloat>(
+    products: Products<'_, T>,
+    [b_ih, b_hh]: [&[T]; 2],
+    h: &[T],
+    hs: usize,
+) -> (Vec<T>, Vec<T>) {
     let mut out = vec![T::ZERO; h.len()];
     let mut saved = vec![T::ZERO; SAVED_PER_UNIT * h.len()];
-    for (((gi, gh), h), (out, saved)) in gi
+    let (bi_rz, bi_n) = b_ih.split_at(2 * hs);
+    let (bh_rz, bh_n) = b_hh.split_at(2 * hs);
+    for (((gi, gh), h), (out, saved)) in products
+        .input
         .chunks_exact(3 * hs)
-        .zip(gh.chunks_exact(3 * hs))
+        .zip(products.recurrent.chunks_exact(3 * hs))
         .zip(h.chunks_exact(hs))
         .zip(
             out.chunks_exact_mut(hs)
@@ -118,17 +135,26 @@ fn forward<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> (Vec<T>, Vec
         let (gh_rz, gh_n) = gh.split_at(2 * hs);
         let (rz, n_ghn) = saved.split_at_mut(2 * hs);
         let (n, saved_gh_n) = n_ghn.split_at_mut(hs);
-        for ((g, &a), &b) in rz.iter_mut().zip(gi_rz).zip(gh_rz) {
-            *g = (a + b).sigmoid();
+        for ((d, &b), &bias) in saved_gh_n.iter_mut().zip(gh_n).zip(bh_n) {
+            *d = b + bias;
+        }
+        for ((((g, &a), &ba), &b), &bb) in rz.iter_mut().zip(gi_rz).zip(bi_rz).zip(gh_rz).zip(bh_rz)
+        {
+            *g = ((a + ba) + (b + bb)).sigmoid();
         }
         let (r, z) = rz.split_at(hs);
-        for (((n, &a), &rj), &b) in n.iter_mut().zip(gi_n).zip(r).zip(gh_n) {
-            *n = (a + rj * b).tanh();
+        for ((((n, &a), &ba), &rj), &b) in n
+            .iter_mut()
+            .zip(gi_n)
+            .zip(bi_n)
+            .zip(r)
+            .zip(saved_gh_n.iter())
+        {
+            *n = ((a + ba) + rj * b).tanh();
         }
         for (((o, &hj), &zj), &nj) in out.iter_mut().zip(h).zip(z).zip(n.iter()) {
             *o = nj + zj * (hj - nj);
         }
-        saved_gh_n.copy_from_slice(gh_n);
     }
     (out, saved)
 }
@@ -186,17 +212,17 @@ fn backward<T: GateFloat>(saved: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 
 /// [`forward`] compiled for AVX2 when the CPU has it (identical results: no FMA contraction,
 /// element-wise IEEE operations do not depend on the vector width).
 pub(crate) fn forward_dispatch<T: GateFloat>(
-    gi: &[T],
-    gh: &[T],
+    products: Products<'_, T>,
+    biases: [&[T]; 2],
     h: &[T],
     hs: usize,
 ) -> (Vec<T>, Vec<T>) {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { forward_avx2(gi, gh, h, hs) };
+        return unsafe { forward_avx2(products, biases, h, hs) };
     }
-    forward(gi, gh, h, hs)
+    forward(products, biases, h, hs)
 }
 
 /// [`backward`] compiled for AVX2 when the CPU has it (identical results).
@@ -216,8 +242,13 @@ pub(crate) fn backward_dispatch<T: GateFloat>(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn forward_avx2<T: GateFloat>(gi: &[T], gh: &[T], h: &[T], hs: usize) -> (Vec<T>, Vec<T>) {
-    forward(gi, gh, h, hs)
+unsafe fn forward_avx2<T: GateFloat>(
+    products: Products<'_, T>,
+    biases: [&[T]; 2],
+    h: &[T],
+    hs: usize,
+) -> (Vec<T>, Vec<T>) {
+    forward(products, biases, h, hs)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -257,8 +288,15 @@ mod tests {
         let h: Vec<f32> = (0..batch * hs).map(|i| val(i, 1.3) / 3.0).collect();
         let g: Vec<f32> = (0..batch * hs).map(|i| val(i, 2.1)).collect();
         let same = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
-        let (out_d, saved_d) = forward_dispatch(&gi, &gh, &h, hs);
-        let (out_p, saved_p) = forward(&gi, &gh, &h, hs);
+        let b_ih: Vec<f32> = (0..3 * hs).map(|i| val(i, 3.1)).collect();
+        let b_hh: Vec<f32> = (0..3 * hs).map(|i| val(i, 4.3)).collect();
+        let products = || Products {
+            input: &gi,
+            recurrent: &gh,
+        };
+        let biases = [b_ih.as_slice(), b_hh.as_slice()];
+        let (out_d, saved_d) = forward_dispatch(products(), biases, &h, hs);
+        let (out_p, saved_p) = forward(products(), biases, &h, hs);
         assert!(same(&out_d, &out_p) && same(&saved_d, &saved_p));
         let a = backward_dispatch(&saved_d, &h, &g, hs);
         let b = backward(&saved_p, &h, &g, hs);

@@ -4,8 +4,9 @@
 //! Shapes: x (B, in), h (B, H), W_ih (3H, in), W_hh (3H, H), b_ih, b_hh (3H) → h' (B, H).
 //!
 //! ```text
-//! forward:   gi = b_ih + x W_ihᵀ,  gh = b_hh + h W_hhᵀ   (gemm accumulating onto the bias rows)
-//!            h' = gates(gi, gh, h)        (`gates.rs`; r, z, n, gh_n kept for the backward)
+//! forward:   gi = x W_ihᵀ + b_ih,  gh = h W_hhᵀ + b_hh   (gemm writes the products into scratch
+//!            h' = gates(gi, gh, h)        reused by every step; `gates.rs` adds the biases and
+//!                                         keeps r, z, n, gh_n for the backward)
 //! backward:  (∂gi, ∂gh, ∂h_direct) = gates'(r, z, n, gh_n, h, g)
 //!            ∂x = ∂gi W_ih,  ∂h = ∂h_direct + ∂gh W_hh   (gemm accumulating onto ∂h_direct)
 //!            ∂W_ih += ∂giᵀ x, ∂b_ih += 1ᵀ ∂gi, ∂W_hh += ∂ghᵀ h, ∂b_hh += 1ᵀ ∂gh   (the tape of
@@ -24,13 +25,14 @@
 //! The composed paths ([`crate::GruCell::step_composed`], [`crate::GruCell::step_reference`])
 //! work with either backward; the tests compare all of them.
 
+use std::cell::RefCell;
 use std::sync::Mutex;
 
 use candle_core::{CpuStorage, DType, Device, Layout, Shape, Tensor, WithDType};
 use fused::op::{self, CpuOp3, Float};
 
 use crate::fused::deferred;
-use crate::fused::gates::{backward_dispatch, forward_dispatch, GateFloat};
+use crate::fused::gates::{backward_dispatch, forward_dispatch, GateFloat, Products};
 use crate::fused::gemm::{gemm_into, Operand};
 
 /// The op's name, in errors.
@@ -82,18 +84,45 @@ fn operand<'a, T: WithDType>(
         .ok_or_else(|| op::error(OP, format!("{what} must be 2-D, got {:?}", layout.dims())))
 }
 
-/// `rows` copies of the contiguous vector `bias` (the destination the projection accumulates
-/// onto).
-fn bias_rows<T: WithDType>(
-    (storage, layout): Input<'_>,
-    rows: usize,
-) -> candle_core::Result<Vec<T>> {
-    let b = op::contiguous::<T>(OP, "a bias", storage, layout)?;
-    let mut out = Vec::with_capacity(rows * b.len());
-    for _ in 0..rows {
-        out.extend_from_slice(b);
+/// The forward's two (B, 3H) product buffers, one pair per thread and dtype, kept from step to
+/// step: gemm overwrites them (nothing is read before it is written), the gate kernel reads them,
+/// and no step allocates, zero-fills or copies bias rows into them.
+pub(crate) trait ProductScratch: Sized + 'static {
+    /// Runs `f` on this thread's pair of buffers of this dtype, each at least `len` long.
+    fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self], &mut [Self]) -> R) -> R;
+}
+
+thread_local! {
+    static SCRATCH_F32: RefCell<(Vec<f32>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+    static SCRATCH_F64: RefCell<(Vec<f64>, Vec<f64>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+}
+
+/// `f` on the first `len` entries of both buffers of `cell`, grown when shorter.
+fn with_pair<T: Copy + Default, R>(
+    cell: &RefCell<(Vec<T>, Vec<T>)>,
+    len: usize,
+    f: impl FnOnce(&mut [T], &mut [T]) -> R,
+) -> R {
+    let mut pair = cell.borrow_mut();
+    let (a, b) = &mut *pair;
+    for buffer in [&mut *a, &mut *b] {
+        if buffer.len() < len {
+            buffer.resize(len, T::default());
+        }
     }
-    Ok(out)
+    f(&mut a[..len], &mut b[..len])
+}
+
+impl ProductScratch for f32 {
+    fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self], &mut [Self]) -> R) -> R {
+        SCRATCH_F32.with(|cell| with_pair(cell, len, f))
+    }
+}
+
+impl ProductScratch for f64 {
+    fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self], &mut [Self]) -> R) -> R {
+        SCRATCH_F64.with(|cell| with_pair(cell, len, f))
+    }
 }
 
 /// `dst` ← g W (`accumulate = false`) or `dst` + g W (`accumulate = true`) as a (B, n) tensor,
@@ -151,7 +180,7 @@ impl GruStep {
     }
 
     /// h' and the saved gate values for dtype `T`.
-    fn typed_forward<T: GateFloat>(
+    fn typed_forward<T: GateFloat + ProductScratch>(
         &self,
         [x, (sh, lh), w_ih]: op::Inputs3<'_>,
         batch: usize,
@@ -162,19 +191,26 @@ impl GruStep {
         let w_ih = operand::<T>(w_ih, "W_ih")?;
         let h = op::contiguous::<T>(OP, "h", sh, lh)?;
         let held = [&self.weight_hh, &self.bias_ih, &self.bias_hh];
-        op::with_cpu(OP, held, |[w_hh, b_ih, b_hh]| {
-            let mut gi = bias_rows::<T>(b_ih, batch)?;
-            gemm_into(&mut gi, width, 1, true, x, w_ih.t());
-            let mut gh = bias_rows::<T>(b_hh, batch)?;
-            gemm_into(
-                &mut gh,
-                width,
-                1,
-                true,
-                Operand::row_major(h, batch, hs),
-                operand::<T>(w_hh, "W_hh")?.t(),
-            );
-            Ok(forward_dispatch(&gi, &gh, h, hs))
+        op::with_cpu(OP, held, |[w_hh, (sb_ih, lb_ih), (sb_hh, lb_hh)]| {
+            let w_hh = operand::<T>(w_hh, "W_hh")?;
+            let b_ih = op::contiguous::<T>(OP, "b_ih", sb_ih, lb_ih)?;
+            let b_hh = op::contiguous::<T>(OP, "b_hh", sb_hh, lb_hh)?;
+            Ok(T::with_scratch(batch * width, |gi, gh| {
+                gemm_into(gi, width, 1, false, x, w_ih.t());
+                gemm_into(
+                    gh,
+                    width,
+                    1,
+                    false,
+                    Operand::row_major(h, batch, hs),
+                    w_hh.t(),
+                );
+                let products = Products {
+                    input: gi,
+                    recurrent: gh,
+                };
+                forward_dispatch(products, [b_ih, b_hh], h, hs)
+            }))
         })
     }
 }
