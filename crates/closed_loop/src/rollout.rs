@@ -160,7 +160,7 @@ fn rollout(
             command = command.detach();
         }
         senses.push(&state)?;
-        hands.push(state.hand_world_m().clone());
+        hands.push(senses.newest_hands_world_m()?);
         commands.push(command);
         if settings.record_details {
             let (l, r) = state.hand_velocities_world_m_s()?;
@@ -175,7 +175,7 @@ fn rollout(
             }
         }
     }
-    // (T, 2B, 2): one stack, then one narrow per hand, instead of two narrows per step.
+    // (T, B, 4): one stack, then one narrow per hand, instead of two narrows per step.
     let hands = Tensor::stack(&hands, 0)?;
     let stack_pairs = |pairs: Vec<(Tensor, Tensor)>| -> CandleResult<(Tensor, Tensor)> {
         let (l, r): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
@@ -201,8 +201,8 @@ fn rollout(
     };
     Ok(Trajectory {
         batch,
-        hand_left_m: hands.narrow(1, 0, batch)?,
-        hand_right_m: hands.narrow(1, batch, batch)?,
+        hand_left_m: hands.narrow(2, 0, 2)?,
+        hand_right_m: hands.narrow(2, 2, 2)?,
         commands: Tensor::stack(&commands, 0)?,
         details,
         start_m,

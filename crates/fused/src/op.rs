@@ -3,7 +3,7 @@
 //! gradient tensors. Every error names the op.
 //!
 //! A three-input op implements [`CpuOp3`] (inputs and gradients as arrays) and runs through
-//! [`apply3`]; the shape of a typical op with this helper (`T` is `f32` or `f64`):
+//! [`apply3`], a one-input op [`CpuOp1`] through [`apply1`]; the shape of a typical op with this helper (`T` is `f32` or `f64`):
 //!
 //! ```text
 //! forward([(s1, l1), (s2, l2), ..]):  match float_dtype(OP, &[s1, s2])? {
@@ -16,7 +16,7 @@
 
 use candle_core::backend::BackendStorage;
 use candle_core::{
-    CpuStorage, CustomOp3, Error, Layout, Result, Shape, Storage, Tensor, WithDType,
+    CpuStorage, CustomOp1, CustomOp3, Error, Layout, Result, Shape, Storage, Tensor, WithDType,
 };
 
 /// An error of op `op`: `"{op}: {message}"`, with a backtrace when `RUST_BACKTRACE` is set.
@@ -181,4 +181,47 @@ pub fn apply3<K: CpuOp3 + 'static>(inputs: [&Tensor; 3], op: K) -> Result<Tensor
     let [a, b, c] = inputs;
     a.contiguous()?
         .apply_op3(&b.contiguous()?, &c.contiguous()?, Op3(op))
+}
+
+/// A CPU custom op of one input; [`Op1`] makes it a candle `CustomOp1`.
+pub trait CpuOp1: Send + Sync {
+    /// The op's name, for candle and in errors.
+    const NAME: &'static str;
+
+    /// The output's storage and shape from the input's storage and layout.
+    ///
+    /// # Errors
+    /// The op's shape and dtype errors.
+    fn forward(&self, input: (&CpuStorage, &Layout)) -> Result<(CpuStorage, Shape)>;
+
+    /// The input's gradient (`None` for none) from the op's `result` and ∂result `grad`.
+    ///
+    /// # Errors
+    /// The op's shape and dtype errors.
+    fn backward(&self, input: &Tensor, result: &Tensor, grad: &Tensor) -> Result<Option<Tensor>>;
+}
+
+/// A [`CpuOp1`] as candle's `CustomOp1`.
+pub struct Op1<K>(pub K);
+
+impl<K: CpuOp1> CustomOp1 for Op1<K> {
+    fn name(&self) -> &'static str {
+        K::NAME
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        self.0.forward((storage, layout))
+    }
+
+    fn bwd(&self, arg: &Tensor, result: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        self.0.backward(arg, result, grad)
+    }
+}
+
+/// `op` of a contiguous copy of `input` (no copy when it is contiguous already).
+///
+/// # Errors
+/// The op's errors; candle's error off the CPU.
+pub fn apply1<K: CpuOp1 + 'static>(input: &Tensor, op: K) -> Result<Tensor> {
+    input.contiguous()?.apply_op1(Op1(op))
 }

@@ -149,6 +149,14 @@ impl ArmState {
             .map(|p| p.hand_world.clone())
     }
 
+    /// The fused step's packed output (14, N, 6) for `layout`, if the state's fields are still
+    /// its views.
+    pub(crate) fn fused_packed(&self, layout: RowLayout) -> Option<&Tensor> {
+        self.current_packed()
+            .filter(|p| p.layout == layout)
+            .map(|p| &p.tensor)
+    }
+
     /// The packed output, unless a field read from it was replaced since.
     fn current_packed(&self) -> Option<&Packed> {
         self.packed.as_ref().filter(|p| {

@@ -16,7 +16,7 @@ use fused::Implementation;
 use crate::arm::{self, ArmConstants, ArmState};
 use crate::checks;
 use crate::error::{PlantError, Result};
-use crate::fused::packed::RowLayout;
+use crate::fused::packed::{self, RowLayout, SensedBlocks, COMPACT_SENSED, PACKED_SENSED};
 use crate::params::{
     JOINTS, MUSCLES, SHOULDER_LEFT_WORLD_M, SHOULDER_RIGHT_WORLD_M, START_POSTURE_RAD,
 };
@@ -146,6 +146,21 @@ impl BimanualState {
         };
         let b = self.batch;
         Ok((v.narrow(0, 0, b)?, v.narrow(0, b, b)?))
+    }
+
+    /// What the sensory sample reads, as one (K, 2B, 6) tensor and the blocks holding the world
+    /// hands, the lengths and the velocities: the fused step's packed output itself when the
+    /// state is its views, else the three fields packed.
+    ///
+    /// # Errors
+    /// Candle errors.
+    pub(crate) fn sensed(&self) -> Result<(Tensor, SensedBlocks)> {
+        if let Some(packed) = self.arms.fused_packed(RowLayout::Bimanual) {
+            return Ok((packed.clone(), PACKED_SENSED));
+        }
+        let m = &self.arms.muscle;
+        let sensed = packed::pack_sensed(&self.hand_world_m, &m.length_m, &m.velocity_m_s)?;
+        Ok((sensed, COMPACT_SENSED))
     }
 
     /// The dtype of the state.

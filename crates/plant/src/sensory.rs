@@ -156,13 +156,8 @@ impl Sensory {
             &[2 * self.batch, 2],
         )?;
         if self.fused {
-            let m = &state.arms.muscle;
-            let sample = fused_sensory::sample(
-                state.hand_world_m(),
-                &m.length_m,
-                &m.velocity_m_s,
-                self.proprio_scale_values,
-            )?;
+            let (sensed, blocks) = state.sensed()?;
+            let sample = fused_sensory::sample(&sensed, blocks, self.proprio_scale_values)?;
             return Ok((sample.clone(), sample));
         }
         let b = self.batch;
@@ -187,6 +182,21 @@ impl Sensory {
         self.proprio.push_back(p);
         self.proprio.pop_front();
         Ok(())
+    }
+
+    /// The world hand positions of the newest state pushed (s_0 after [`Sensory::new`]),
+    /// [hand_L, hand_R] per trial (m), (B, 4): the sample's vision columns, so that the hands a
+    /// loss reads and the hands the controller sees are one graph node.
+    ///
+    /// # Errors
+    /// candle errors.
+    pub fn newest_hands_world_m(&self) -> Result<Tensor> {
+        let back = self.vision.back().expect("the queue holds d + 1 samples");
+        Ok(if self.fused {
+            back.narrow(1, 0, VISION_SIZE)?
+        } else {
+            back.clone()
+        })
     }
 
     /// Delayed vision [vision_L, vision_R] (m, world frame), (B, 4), without noise.

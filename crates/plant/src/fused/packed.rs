@@ -180,6 +180,43 @@ pub(crate) fn views(packed: &Tensor) -> crate::Result<Views> {
     })
 }
 
+/// Which blocks of a (K, N, 6) tensor the sensory sample reads (`fused/sensory.rs`): the world
+/// hand position (columns 0 and 1 of its block), the contractile lengths and velocities.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct SensedBlocks {
+    pub(crate) hand: usize,
+    pub(crate) length: usize,
+    pub(crate) velocity: usize,
+}
+
+/// The sensed blocks of the fused step's packed output (14, N, 6) (world hands in [`HAND`]).
+pub(crate) const PACKED_SENSED: SensedBlocks = SensedBlocks {
+    hand: HAND,
+    length: LENGTH,
+    velocity: VELOCITY,
+};
+
+/// The sensed blocks of [`pack_sensed`]'s (3, N, 6) tensor.
+pub(crate) const COMPACT_SENSED: SensedBlocks = SensedBlocks {
+    hand: 0,
+    length: 1,
+    velocity: 2,
+};
+
+/// The (3, N, 6) tensor of [`COMPACT_SENSED`] from fields not read from a packed output (a reset
+/// state): blocks [x, y, 0, 0, 0, 0] of the world hand position (N, 2), the lengths and the
+/// velocities (N, 6). Differentiable (a concatenation and a stack).
+pub(crate) fn pack_sensed(
+    hand_world_m: &Tensor,
+    length_m: &Tensor,
+    velocity_m_s: &Tensor,
+) -> crate::Result<Tensor> {
+    let n = hand_world_m.dim(0)?;
+    let zeros = Tensor::zeros((n, W - 2), hand_world_m.dtype(), hand_world_m.device())?;
+    let hand = Tensor::cat(&[hand_world_m, &zeros], 1)?;
+    Ok(Tensor::stack(&[&hand, length_m, velocity_m_s], 0)?)
+}
+
 /// The minimal packed state (3, N, 6) of a joint state (N, 2 each), activation and force (N, 6):
 /// blocks [θ1, θ2, ω1, ω2, 0, 0], a, F. Differentiable (a concatenation and a stack).
 pub(crate) fn pack(

@@ -4,8 +4,11 @@
 //! - [`sample`]: one state's sensed values, (B, 28) per trial
 //!   `[hand_L (2), hand_R (2), len_L/l_opt (6), v_L/(v_max l_opt) (6), len_R/l_opt (6),
 //!   v_R/(v_max l_opt) (6)]` from the hand positions (2B, 2) and the muscle lengths and velocities
-//!   (2B, 6), rows [left arm b, right arm b] (world hand positions, m; lengths m, velocities m/s).
-//!   Replaces nine composed ops (narrows, concatenations, a broadcast division) per step.
+//!   (2B, 6), rows [left arm b, right arm b] (world hand positions, m; lengths m, velocities m/s),
+//!   read from three blocks of one (K, 2B, 6) tensor ([`SensedBlocks`]): the fused step's packed
+//!   output itself, so that the backward writes one gradient of the packed state instead of
+//!   three narrowed views each padding theirs to its full size. Replaces nine composed ops
+//!   (narrows, concatenations, a broadcast division) per step.
 //! - [`observe`]: x (B, 34) = `[goal_L, goal_R, vision, proprio, context]` from the vision columns
 //!   of the sample taken `vision_delay` steps ago, the proprioceptive columns of the one taken
 //!   `proprio_delay` steps ago, and a constant (B, 34) holding the goals, the context and the
@@ -16,8 +19,9 @@
 //! and check the gradients against central finite differences.
 
 use candle_core::{CpuStorage, Layout, Shape, Tensor, WithDType};
-use fused::op::{self, CpuOp3, Float, Inputs3};
+use fused::op::{self, CpuOp1, CpuOp3, Float, Inputs3};
 
+use crate::fused::packed::{SensedBlocks, W};
 use crate::params::MUSCLES;
 
 /// Columns of a sample: hands (4), then per arm lengths and velocities (2 · 2 · 6).
@@ -83,16 +87,16 @@ fn input_gradients<K: Kernel3, const N: usize>(
     })
 }
 
-/// The sensed values of one state (module docs): hand (2B, 2), length and velocity (2B, 6) →
-/// (B, 28). `scale` holds l_opt (6) then v_max · l_opt (6), already rounded to the dtype as the
+/// The sensed values of one state (module docs) → (B, 28), from the (K, 2B, 6) tensor `sensed`
+/// whose blocks `blocks` hold the world hand position (columns 0 and 1), the lengths and the
+/// velocities. `scale` holds l_opt (6) then v_max · l_opt (6), already rounded to the dtype as the
 /// reference's constant tensor is.
 pub(crate) fn sample(
-    hand: &Tensor,
-    length: &Tensor,
-    velocity: &Tensor,
+    sensed: &Tensor,
+    blocks: SensedBlocks,
     scale: [f64; 2 * MUSCLES],
 ) -> candle_core::Result<Tensor> {
-    op::apply3([hand, length, velocity], Sample { scale })
+    op::apply1(sensed, Sample { blocks, scale })
 }
 
 /// x (B, 34) from the delayed samples and the constant columns (module docs). `noisy` says
@@ -108,96 +112,146 @@ pub(crate) fn observe(
 }
 
 struct Sample {
+    blocks: SensedBlocks,
     scale: [f64; 2 * MUSCLES],
 }
 
-impl Kernel3 for Sample {
-    /// hand (2B, 2), length and velocity (2B, 6) → the (B, 28) samples.
-    fn forward_values<T: WithDType>(&self, hand: &[T], length: &[T], velocity: &[T]) -> Vec<T> {
-        let batch = hand.len() / 4;
-        let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
-        let (len_scale, vel_scale) = scale.split_at(MUSCLES);
+impl Sample {
+    /// The (2B, 2) hand, (2B, 6) length and velocity slices of a (K, 2B, 6) block tensor.
+    fn fields<'a, T>(&self, sensed: &'a [T], rows: usize) -> [&'a [T]; 3] {
+        let block = |k: usize| &sensed[k * rows * W..(k + 1) * rows * W];
+        [
+            block(self.blocks.hand),
+            block(self.blocks.length),
+            block(self.blocks.velocity),
+        ]
+    }
+
+    /// The scales in dtype `T`: (l_opt, v_max · l_opt), 6 each.
+    fn scales<T: WithDType>(&self) -> ([T; MUSCLES], [T; MUSCLES]) {
+        let s = |i: usize| T::from_f64(self.scale[i]);
+        (
+            std::array::from_fn(s),
+            std::array::from_fn(|i| s(MUSCLES + i)),
+        )
+    }
+
+    /// The (B, 28) samples from the block tensor's values (2B rows).
+    fn forward_values<T: WithDType>(&self, sensed: &[T], rows: usize) -> Vec<T> {
+        let batch = rows / 2;
+        let [hand, length, velocity] = self.fields(sensed, rows);
+        let (len_scale, vel_scale) = self.scales::<T>();
         let mut out = Vec::with_capacity(batch * SAMPLE_COLUMNS);
         for b in 0..batch {
             for arm_row in [b, batch + b] {
-                out.extend_from_slice(&hand[2 * arm_row..2 * arm_row + 2]);
+                out.extend_from_slice(&hand[W * arm_row..W * arm_row + 2]);
             }
             for arm_row in [b, batch + b] {
-                let row = MUSCLES * arm_row..MUSCLES * (arm_row + 1);
+                let row = W * arm_row..W * (arm_row + 1);
                 out.extend(
                     length[row.clone()]
                         .iter()
-                        .zip(len_scale)
+                        .zip(&len_scale)
                         .map(|(&l, &s)| l / s),
                 );
-                out.extend(velocity[row].iter().zip(vel_scale).map(|(&v, &s)| v / s));
+                out.extend(velocity[row].iter().zip(&vel_scale).map(|(&v, &s)| v / s));
             }
         }
         out
     }
 
-    /// (∂hand, ∂length, ∂velocity) from ∂sample (B, 28).
-    fn backward_values<T: WithDType>(&self, grad: &[T]) -> Vec<Vec<T>> {
+    /// ∂sensed (K, 2B, 6) from ∂sample (B, 28): nonzero only in the three blocks read.
+    fn backward_values<T: WithDType>(&self, grad: &[T], blocks_total: usize) -> Vec<T> {
         let batch = grad.len() / SAMPLE_COLUMNS;
-        let scale: Vec<T> = self.scale.iter().map(|&s| T::from_f64(s)).collect();
-        let (len_scale, vel_scale) = scale.split_at(MUSCLES);
-        let mut d_hand = vec![T::zero(); 2 * batch * 2];
-        let mut d_length = vec![T::zero(); 2 * batch * MUSCLES];
-        let mut d_velocity = vec![T::zero(); 2 * batch * MUSCLES];
+        let rows = 2 * batch;
+        let (len_scale, vel_scale) = self.scales::<T>();
+        let mut d = vec![T::zero(); blocks_total * rows * W];
+        let at = |k: usize, row: usize| k * rows * W + row * W;
         for (b, g) in grad.chunks_exact(SAMPLE_COLUMNS).enumerate() {
             for (side, arm_row) in [b, batch + b].into_iter().enumerate() {
-                d_hand[2 * arm_row..2 * arm_row + 2].copy_from_slice(&g[2 * side..2 * side + 2]);
+                let hand = at(self.blocks.hand, arm_row);
+                d[hand..hand + 2].copy_from_slice(&g[2 * side..2 * side + 2]);
                 let base = 4 + side * 2 * MUSCLES;
-                let row = MUSCLES * arm_row..MUSCLES * (arm_row + 1);
-                for ((d, &gv), &s) in d_length[row.clone()]
+                let length = at(self.blocks.length, arm_row);
+                for ((d, &gv), &s) in d[length..length + MUSCLES]
                     .iter_mut()
                     .zip(&g[base..base + MUSCLES])
-                    .zip(len_scale)
+                    .zip(&len_scale)
                 {
                     *d = gv / s;
                 }
-                for ((d, &gv), &s) in d_velocity[row]
+                let velocity = at(self.blocks.velocity, arm_row);
+                for ((d, &gv), &s) in d[velocity..velocity + MUSCLES]
                     .iter_mut()
                     .zip(&g[base + MUSCLES..base + 2 * MUSCLES])
-                    .zip(vel_scale)
+                    .zip(&vel_scale)
                 {
                     *d = gv / s;
                 }
             }
         }
-        vec![d_hand, d_length, d_velocity]
+        d
     }
 }
 
-impl CpuOp3 for Sample {
+impl CpuOp1 for Sample {
     const NAME: &'static str = "sensory-sample";
 
-    fn forward(&self, inputs: Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
+    fn forward(
+        &self,
+        (storage, layout): (&CpuStorage, &Layout),
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
         const OP: &str = Sample::NAME;
-        let [(_, l1), (_, l2), (_, l3)] = inputs;
-        let (rows, two) = l1.shape().dims2()?;
-        if two != 2
-            || rows % 2 != 0
-            || l2.shape().dims2()? != (rows, MUSCLES)
-            || l3.shape().dims2()? != (rows, MUSCLES)
-        {
-            return Err(op::error(
-                OP,
-                format!(
-                    "expected hand (2B, 2), length and velocity (2B, {MUSCLES}); got {:?}, {:?}, {:?}",
-                    l1.dims(),
-                    l2.dims(),
-                    l3.dims()
-                ),
-            ));
-        }
-        let batch = rows / 2;
-        let out = forward3(self, inputs)?;
-        Ok((out, Shape::from((batch, SAMPLE_COLUMNS))))
+        let SensedBlocks {
+            hand,
+            length,
+            velocity,
+        } = self.blocks;
+        let rows = match layout.dims() {
+            &[k, n, w] if w == W && n > 0 && n % 2 == 0 && hand.max(length).max(velocity) < k => n,
+            dims => {
+                return Err(op::error(
+                    OP,
+                    format!(
+                        "expected a (K, 2B, {W}) tensor with K > {} (blocks {:?}), got {dims:?}",
+                        hand.max(length).max(velocity),
+                        self.blocks
+                    ),
+                ))
+            }
+        };
+        let out = match op::float_dtype(OP, &[storage])? {
+            Float::F32 => f32::to_cpu_storage_owned(
+                self.forward_values(op::contiguous::<f32>(OP, "sensed", storage, layout)?, rows),
+            ),
+            Float::F64 => f64::to_cpu_storage_owned(
+                self.forward_values(op::contiguous::<f64>(OP, "sensed", storage, layout)?, rows),
+            ),
+        };
+        Ok((out, Shape::from((rows / 2, SAMPLE_COLUMNS))))
     }
 
-    fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
-        input_gradients(self, grad, inputs)
+    fn backward(
+        &self,
+        input: &Tensor,
+        _res: &Tensor,
+        grad: &Tensor,
+    ) -> candle_core::Result<Option<Tensor>> {
+        const OP: &str = Sample::NAME;
+        let blocks = input.dims()[0];
+        let grad = grad.contiguous()?;
+        op::with_cpu(OP, [&grad], |[(sg, lg)]| {
+            op::if_tracked(input, || match op::float_dtype(OP, &[sg])? {
+                Float::F32 => op::tensor_like(
+                    self.backward_values(op::contiguous::<f32>(OP, "grad", sg, lg)?, blocks),
+                    input,
+                ),
+                Float::F64 => op::tensor_like(
+                    self.backward_values(op::contiguous::<f64>(OP, "grad", sg, lg)?, blocks),
+                    input,
+                ),
+            })
+        })
     }
 }
 
@@ -335,51 +389,70 @@ mod tests {
         }
     }
 
-    /// The sample's layout written out by hand, and its gradients against central differences.
+    /// The sample's layout written out by hand, read from blocks in an arbitrary order of a
+    /// four-block tensor; its gradients against central differences, zero wherever it reads
+    /// nothing (the unused block, the hand block's columns 2..6).
     #[test]
     fn sample_values_and_gradients() {
-        let (hand, length, velocity) = (
-            filled(2 * B, 2, 0.1),
-            filled(2 * B, MUSCLES, 0.7),
-            filled(2 * B, MUSCLES, 1.3),
-        );
-        let out = sample(&hand, &length, &velocity, scale()).unwrap();
-        let (h, l, v, o) = (
-            values(&hand),
-            values(&length),
-            values(&velocity),
-            values(&out),
-        );
+        let blocks = SensedBlocks {
+            hand: 3,
+            length: 0,
+            velocity: 2,
+        };
+        let rows = 2 * B;
+        let sensed = Var::from_vec(
+            (0..4 * rows * W)
+                .map(|i| (i as f64 * 0.731 + 0.1).sin())
+                .collect::<Vec<f64>>(),
+            (4, rows, W),
+            &Device::Cpu,
+        )
+        .unwrap();
+        let out = sample(&sensed, blocks, scale()).unwrap();
+        let (all, o) = (values(&sensed), values(&out));
+        let at = |k: usize, row: usize, col: usize| all[(k * rows + row) * W + col];
         let s = scale();
         for b in 0..B {
             let row = &o[b * SAMPLE_COLUMNS..(b + 1) * SAMPLE_COLUMNS];
-            let mut want = vec![h[2 * b], h[2 * b + 1], h[2 * (B + b)], h[2 * (B + b) + 1]];
+            let mut want = vec![at(3, b, 0), at(3, b, 1), at(3, B + b, 0), at(3, B + b, 1)];
             for arm in [b, B + b] {
-                want.extend((0..MUSCLES).map(|i| l[arm * MUSCLES + i] / s[i]));
-                want.extend((0..MUSCLES).map(|i| v[arm * MUSCLES + i] / s[MUSCLES + i]));
+                want.extend((0..MUSCLES).map(|i| at(0, arm, i) / s[i]));
+                want.extend((0..MUSCLES).map(|i| at(2, arm, i) / s[MUSCLES + i]));
             }
             assert_eq!(row, want.as_slice(), "trial {b}");
         }
         let weights = filled(B, SAMPLE_COLUMNS, 2.9);
-        let loss = || -> f64 {
-            let y = sample(&hand, &length, &velocity, scale()).unwrap();
-            (y.sqr().unwrap() * weights.as_tensor())
+        let loss_of = || {
+            (sample(&sensed, blocks, scale()).unwrap().sqr().unwrap() * weights.as_tensor())
                 .unwrap()
                 .sum_all()
                 .unwrap()
-                .to_scalar::<f64>()
-                .unwrap()
         };
-        let y = sample(&hand, &length, &velocity, scale()).unwrap();
-        let grads = (y.sqr().unwrap() * weights.as_tensor())
-            .unwrap()
-            .sum_all()
-            .unwrap()
-            .backward()
-            .unwrap();
-        for var in [&hand, &length, &velocity] {
-            check_gradient(var, grads.get(var).unwrap(), &loss);
+        let grads = loss_of().backward().unwrap();
+        let grad = grads.get(&sensed).unwrap();
+        let g = values(grad);
+        for row in 0..rows {
+            for col in 0..W {
+                assert_eq!(g[(rows + row) * W + col], 0.0, "unused block");
+                if col >= 2 {
+                    assert_eq!(g[(3 * rows + row) * W + col], 0.0, "hand column {col}");
+                }
+            }
         }
+        check_gradient(&sensed, grad, &|| loss_of().to_scalar::<f64>().unwrap());
+    }
+
+    /// A block index outside the tensor is refused with the op's name.
+    #[test]
+    fn sample_refuses_a_block_outside_the_tensor() {
+        let sensed = Tensor::zeros((3, 2 * B, W), candle_core::DType::F64, &Device::Cpu).unwrap();
+        let blocks = SensedBlocks {
+            hand: 3,
+            length: 0,
+            velocity: 1,
+        };
+        let err = sample(&sensed, blocks, scale()).unwrap_err().to_string();
+        assert!(err.contains("sensory-sample"), "{err}");
     }
 
     /// x = base with the vision columns of one sample and the proprioceptive columns of another
