@@ -101,60 +101,60 @@ pub(crate) fn exp_f32(x: f32) -> f32 {
 pub(crate) const SAVED_PER_UNIT: usize = 4;
 
 /// The two projections of one step without their biases, x W_ihᵀ and h W_hhᵀ (B, 3H) each: the
-/// scratch the GRU op's products are written into and the forward reads, reused from step to step.
+/// scratch the GRU op's products are written into, reused from step to step. The forward adds the
+/// biases into them in place.
 pub(crate) struct Products<'a, T> {
-    pub(crate) input: &'a [T],
-    pub(crate) recurrent: &'a [T],
+    pub(crate) input: &'a mut [T],
+    pub(crate) recurrent: &'a mut [T],
 }
 
 /// h' for every row, and the gate values [r, z, n, gh_n] per row for the backward (so it
-/// recomputes no σ or tanh), from the bias-free `products`, the biases b_ih, b_hh (3H) and h; see
-/// the module docs. Loops run over contiguous slices of equal length so that they vectorise.
+/// recomputes no σ or tanh), from the bias-free `products` (biased in place: gi, gh), the biases
+/// b_ih, b_hh (3H) and h; see the module docs. Loops run over contiguous slices of equal length
+/// so that they vectorise.
+///
+/// The products arrive as two slice arguments (not inside a struct) so that LLVM knows they alias
+/// nothing else and vectorises the gate loops (behind a struct the σ loop ran scalar, 3× slower).
 #[inline(always)]
 fn forward<T: GateFloat>(
-    products: Products<'_, T>,
+    gi_all: &mut [T],
+    gh_all: &mut [T],
     [b_ih, b_hh]: [&[T]; 2],
     h: &[T],
     hs: usize,
 ) -> (Vec<T>, Vec<T>) {
     let mut out = vec![T::ZERO; h.len()];
     let mut saved = vec![T::ZERO; SAVED_PER_UNIT * h.len()];
-    let (bi_rz, bi_n) = b_ih.split_at(2 * hs);
-    let (bh_rz, bh_n) = b_hh.split_at(2 * hs);
-    for (((gi, gh), h), (out, saved)) in products
-        .input
-        .chunks_exact(3 * hs)
-        .zip(products.recurrent.chunks_exact(3 * hs))
+    for (((gi, gh), h), (out, saved)) in gi_all
+        .chunks_exact_mut(3 * hs)
+        .zip(gh_all.chunks_exact_mut(3 * hs))
         .zip(h.chunks_exact(hs))
         .zip(
             out.chunks_exact_mut(hs)
                 .zip(saved.chunks_exact_mut(SAVED_PER_UNIT * hs)),
         )
     {
+        for (g, &b) in gi.iter_mut().zip(b_ih) {
+            *g = *g + b;
+        }
+        for (g, &b) in gh.iter_mut().zip(b_hh) {
+            *g = *g + b;
+        }
         let (gi_rz, gi_n) = gi.split_at(2 * hs);
         let (gh_rz, gh_n) = gh.split_at(2 * hs);
         let (rz, n_ghn) = saved.split_at_mut(2 * hs);
         let (n, saved_gh_n) = n_ghn.split_at_mut(hs);
-        for ((d, &b), &bias) in saved_gh_n.iter_mut().zip(gh_n).zip(bh_n) {
-            *d = b + bias;
-        }
-        for ((((g, &a), &ba), &b), &bb) in rz.iter_mut().zip(gi_rz).zip(bi_rz).zip(gh_rz).zip(bh_rz)
-        {
-            *g = ((a + ba) + (b + bb)).sigmoid();
+        for ((g, &a), &b) in rz.iter_mut().zip(gi_rz).zip(gh_rz) {
+            *g = (a + b).sigmoid();
         }
         let (r, z) = rz.split_at(hs);
-        for ((((n, &a), &ba), &rj), &b) in n
-            .iter_mut()
-            .zip(gi_n)
-            .zip(bi_n)
-            .zip(r)
-            .zip(saved_gh_n.iter())
-        {
-            *n = ((a + ba) + rj * b).tanh();
+        for (((n, &a), &rj), &b) in n.iter_mut().zip(gi_n).zip(r).zip(gh_n) {
+            *n = (a + rj * b).tanh();
         }
         for (((o, &hj), &zj), &nj) in out.iter_mut().zip(h).zip(z).zip(n.iter()) {
             *o = nj + zj * (hj - nj);
         }
+        saved_gh_n.copy_from_slice(gh_n);
     }
     (out, saved)
 }
@@ -220,9 +220,9 @@ pub(crate) fn forward_dispatch<T: GateFloat>(
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { forward_avx2(products, biases, h, hs) };
+        return unsafe { forward_avx2(products.input, products.recurrent, biases, h, hs) };
     }
-    forward(products, biases, h, hs)
+    forward(products.input, products.recurrent, biases, h, hs)
 }
 
 /// [`backward`] compiled for AVX2 when the CPU has it (identical results).
@@ -243,12 +243,13 @@ pub(crate) fn backward_dispatch<T: GateFloat>(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 unsafe fn forward_avx2<T: GateFloat>(
-    products: Products<'_, T>,
+    gi: &mut [T],
+    gh: &mut [T],
     biases: [&[T]; 2],
     h: &[T],
     hs: usize,
 ) -> (Vec<T>, Vec<T>) {
-    forward(products, biases, h, hs)
+    forward(gi, gh, biases, h, hs)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -290,13 +291,12 @@ mod tests {
         let same = |a: &[f32], b: &[f32]| a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits());
         let b_ih: Vec<f32> = (0..3 * hs).map(|i| val(i, 3.1)).collect();
         let b_hh: Vec<f32> = (0..3 * hs).map(|i| val(i, 4.3)).collect();
-        let products = || Products {
-            input: &gi,
-            recurrent: &gh,
-        };
         let biases = [b_ih.as_slice(), b_hh.as_slice()];
-        let (out_d, saved_d) = forward_dispatch(products(), biases, &h, hs);
-        let (out_p, saved_p) = forward(products(), biases, &h, hs);
+        let (mut gi_d, mut gh_d) = (gi.clone(), gh.clone());
+        let (mut gi_p, mut gh_p) = (gi.clone(), gh.clone());
+        let products = |input, recurrent| Products { input, recurrent };
+        let (out_d, saved_d) = forward_dispatch(products(&mut gi_d, &mut gh_d), biases, &h, hs);
+        let (out_p, saved_p) = forward(&mut gi_p, &mut gh_p, biases, &h, hs);
         assert!(same(&out_d, &out_p) && same(&saved_d, &saved_p));
         let a = backward_dispatch(&saved_d, &h, &g, hs);
         let b = backward(&saved_p, &h, &g, hs);
