@@ -109,9 +109,10 @@ pub(crate) struct Products<'a, T> {
 }
 
 /// h' for every row, and the gate values [r, z, n, gh_n] per row for the backward (so it
-/// recomputes no σ or tanh), from the bias-free `products` (biased in place: gi, gh), the biases
-/// b_ih, b_hh (3H) and h; see the module docs. Loops run over contiguous slices of equal length
-/// so that they vectorise.
+/// recomputes no σ or tanh) written into `saved` (B, 4H; every entry overwritten, so any
+/// contents will do), from the bias-free products (biased in place: gi, gh), the biases b_ih,
+/// b_hh (3H) and h; see the module docs. Loops run over contiguous slices of equal length so that
+/// they vectorise.
 ///
 /// The products arrive as two slice arguments (not inside a struct) so that LLVM knows they alias
 /// nothing else and vectorises the gate loops (behind a struct the σ loop ran scalar, 3× slower).
@@ -122,9 +123,10 @@ fn forward<T: GateFloat>(
     [b_ih, b_hh]: [&[T]; 2],
     h: &[T],
     hs: usize,
-) -> (Vec<T>, Vec<T>) {
+    saved: &mut [T],
+) -> Vec<T> {
+    assert_eq!(saved.len(), SAVED_PER_UNIT * h.len(), "saved gate buffer");
     let mut out = vec![T::ZERO; h.len()];
-    let mut saved = vec![T::ZERO; SAVED_PER_UNIT * h.len()];
     for (((gi, gh), h), (out, saved)) in gi_all
         .chunks_exact_mut(3 * hs)
         .zip(gh_all.chunks_exact_mut(3 * hs))
@@ -156,7 +158,7 @@ fn forward<T: GateFloat>(
         }
         saved_gh_n.copy_from_slice(gh_n);
     }
-    (out, saved)
+    out
 }
 
 /// Returns (∂gi, ∂gh, ∂h), row-major (B, 3H), (B, 3H), (B, H), from the forward's saved
@@ -216,13 +218,15 @@ pub(crate) fn forward_dispatch<T: GateFloat>(
     biases: [&[T]; 2],
     h: &[T],
     hs: usize,
-) -> (Vec<T>, Vec<T>) {
+    saved: &mut [T],
+) -> Vec<T> {
+    let Products { input, recurrent } = products;
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { forward_avx2(products.input, products.recurrent, biases, h, hs) };
+        return unsafe { forward_avx2(input, recurrent, biases, h, hs, saved) };
     }
-    forward(products.input, products.recurrent, biases, h, hs)
+    forward(input, recurrent, biases, h, hs, saved)
 }
 
 /// [`backward`] compiled for AVX2 when the CPU has it (identical results).
@@ -248,8 +252,9 @@ unsafe fn forward_avx2<T: GateFloat>(
     biases: [&[T]; 2],
     h: &[T],
     hs: usize,
-) -> (Vec<T>, Vec<T>) {
-    forward(gi, gh, biases, h, hs)
+    saved: &mut [T],
+) -> Vec<T> {
+    forward(gi, gh, biases, h, hs, saved)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -278,7 +283,8 @@ mod tests {
     }
 
     /// The AVX2 build of the kernel (if the CPU has it) gives bit-identical results to the
-    /// portable one.
+    /// portable one, and the forward overwrites every entry of its saved-gate buffer whatever it
+    /// held before (NaN in one, zeros in the other).
     #[test]
     fn dispatched_kernel_is_bit_identical_to_the_portable_one() {
         let hs = 7;
@@ -295,8 +301,10 @@ mod tests {
         let (mut gi_d, mut gh_d) = (gi.clone(), gh.clone());
         let (mut gi_p, mut gh_p) = (gi.clone(), gh.clone());
         let products = |input, recurrent| Products { input, recurrent };
-        let (out_d, saved_d) = forward_dispatch(products(&mut gi_d, &mut gh_d), biases, &h, hs);
-        let (out_p, saved_p) = forward(&mut gi_p, &mut gh_p, biases, &h, hs);
+        let mut saved_d = vec![f32::NAN; SAVED_PER_UNIT * batch * hs];
+        let mut saved_p = vec![0.0; SAVED_PER_UNIT * batch * hs];
+        let out_d = forward_dispatch(products(&mut gi_d, &mut gh_d), biases, &h, hs, &mut saved_d);
+        let out_p = forward(&mut gi_p, &mut gh_p, biases, &h, hs, &mut saved_p);
         assert!(same(&out_d, &out_p) && same(&saved_d, &saved_p));
         let a = backward_dispatch(&saved_d, &h, &g, hs);
         let b = backward(&saved_p, &h, &g, hs);

@@ -32,7 +32,9 @@ use candle_core::{CpuStorage, DType, Device, Layout, Shape, Tensor, WithDType};
 use fused::op::{self, CpuOp3, Float};
 
 use crate::fused::deferred;
-use crate::fused::gates::{backward_dispatch, forward_dispatch, GateFloat, Products};
+use crate::fused::gates::{
+    backward_dispatch, forward_dispatch, GateFloat, Products, SAVED_PER_UNIT,
+};
 use crate::fused::gemm::{gemm_into, Operand};
 
 /// The op's name, in errors.
@@ -84,17 +86,48 @@ fn operand<'a, T: WithDType>(
         .ok_or_else(|| op::error(OP, format!("{what} must be 2-D, got {:?}", layout.dims())))
 }
 
-/// The forward's two (B, 3H) product buffers, one pair per thread and dtype, kept from step to
-/// step: gemm overwrites them (nothing is read before it is written), the gate kernel reads them,
-/// and no step allocates, zero-fills or copies bias rows into them.
-pub(crate) trait ProductScratch: Sized + 'static {
-    /// Runs `f` on this thread's pair of buffers of this dtype, each at least `len` long.
+/// Per thread and dtype, the buffers a step reuses instead of allocating and zero-filling them:
+/// the forward's two (B, 3H) product buffers, kept from step to step (gemm overwrites them,
+/// nothing is read before it is written), and the saved-gate buffers (B, 4H) of dropped steps,
+/// handed to the next forwards (which overwrite every entry).
+pub(crate) trait StepBuffers: Sized + Copy + Default + 'static {
+    /// Runs `f` on this thread's pair of product buffers of this dtype, each `len` long.
     fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self], &mut [Self]) -> R) -> R;
+    /// This thread's pool of saved-gate buffers of this dtype.
+    fn pool() -> &'static std::thread::LocalKey<RefCell<Vec<Vec<Self>>>>;
+
+    /// A buffer of `len` entries from the pool (its old contents; zeros only where it grew), or
+    /// a new one.
+    fn take_saved(len: usize) -> Vec<Self> {
+        let mut buffer = Self::pool()
+            .try_with(|pool| pool.borrow_mut().pop())
+            .ok()
+            .flatten()
+            .unwrap_or_default();
+        buffer.resize(len, Self::default());
+        buffer
+    }
+
+    /// Returns `buffer` to the pool (dropped when the pool is full or the thread is ending).
+    fn give_saved(buffer: Vec<Self>) {
+        let _ = Self::pool().try_with(|pool| {
+            let mut pool = pool.borrow_mut();
+            if pool.len() < MAX_POOLED {
+                pool.push(buffer);
+            }
+        });
+    }
 }
+
+/// At most this many saved-gate buffers wait in a thread's pool (a training update of a
+/// bilateral model holds 400 steps' at once: 2 GRUs × 200 plant steps).
+const MAX_POOLED: usize = 1024;
 
 thread_local! {
     static SCRATCH_F32: RefCell<(Vec<f32>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
     static SCRATCH_F64: RefCell<(Vec<f64>, Vec<f64>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+    static POOL_F32: RefCell<Vec<Vec<f32>>> = const { RefCell::new(Vec::new()) };
+    static POOL_F64: RefCell<Vec<Vec<f64>>> = const { RefCell::new(Vec::new()) };
 }
 
 /// `f` on the first `len` entries of both buffers of `cell`, grown when shorter.
@@ -113,15 +146,21 @@ fn with_pair<T: Copy + Default, R>(
     f(&mut a[..len], &mut b[..len])
 }
 
-impl ProductScratch for f32 {
+impl StepBuffers for f32 {
     fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self], &mut [Self]) -> R) -> R {
         SCRATCH_F32.with(|cell| with_pair(cell, len, f))
     }
+    fn pool() -> &'static std::thread::LocalKey<RefCell<Vec<Vec<Self>>>> {
+        &POOL_F32
+    }
 }
 
-impl ProductScratch for f64 {
+impl StepBuffers for f64 {
     fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [Self], &mut [Self]) -> R) -> R {
         SCRATCH_F64.with(|cell| with_pair(cell, len, f))
+    }
+    fn pool() -> &'static std::thread::LocalKey<RefCell<Vec<Vec<Self>>>> {
+        &POOL_F64
     }
 }
 
@@ -180,7 +219,7 @@ impl GruStep {
     }
 
     /// h' and the saved gate values for dtype `T`.
-    fn typed_forward<T: GateFloat + ProductScratch>(
+    fn typed_forward<T: GateFloat + StepBuffers>(
         &self,
         [x, (sh, lh), w_ih]: op::Inputs3<'_>,
         batch: usize,
@@ -209,9 +248,22 @@ impl GruStep {
                     input: gi,
                     recurrent: gh,
                 };
-                forward_dispatch(products, [b_ih, b_hh], h, hs)
+                let mut saved = T::take_saved(SAVED_PER_UNIT * batch * hs);
+                let out = forward_dispatch(products, [b_ih, b_hh], h, hs, &mut saved);
+                (out, saved)
             }))
         })
+    }
+}
+
+impl Drop for GruStep {
+    /// The saved gates go back to this thread's pool for the next forwards.
+    fn drop(&mut self) {
+        match self.saved.get_mut().ok().and_then(Option::take) {
+            Some(Saved::F32(buffer)) => f32::give_saved(buffer),
+            Some(Saved::F64(buffer)) => f64::give_saved(buffer),
+            None => {}
+        }
     }
 }
 
