@@ -5,13 +5,17 @@
 #
 #   ANCHORS=DIR PYTHON=VENV/bin/python scripts/bench_anchors.sh
 #   UPDATES=10 WARMUP=2 CORE=0 DELAY=5 MODELS="monolithic bilateral bilateral_cc" ANCHORS=DIR PYTHON=… scripts/bench_anchors.sh
+#   BUILD=optimised ANCHORS=DIR PYTHON=… scripts/bench_anchors.sh
 #
 # The anchors are not part of this repository: they are the two reference implementations the
 # project's performance is measured against (PyTorch + MotorNet, and JAX/XLA), each one training
 # update in a Python script. Both variables are required: ANCHORS, the folder holding
 # torch_reference.py and jax_reference.py, and PYTHON, the interpreter of a venv with torch,
 # motornet 0.3.0 and jax. Nothing else in the project needs them.
-# - ours:  `cargo bench -p trainer --bench update` (built first, then its executable run pinned)
+# - ours:  `cargo bench -p trainer --bench update` (built first, then its executable run pinned);
+#          BUILD=optimised builds it as the sweep drivers build the trainer (fat LTO, one codegen
+#          unit, scripts/lib/optimised_build.sh, into target/optimised), BUILD=release (the
+#          default) with the plain profile of `cargo run --release`
 # - torch: $ANCHORS/torch_reference.py --threads 1 (PyTorch + MotorNet, eager)
 # - jax:   $ANCHORS/jax_reference.py with XLA limited to one thread (its compile time is
 #          excluded by the script itself)
@@ -47,7 +51,18 @@ fi
 LOG="${LOG:-$(mktemp -d)}"
 mkdir -p "$LOG"
 
-exe="$(cargo bench -p trainer --bench update --no-run 2>&1 |
+BUILD="${BUILD:-release}"
+source "$here/scripts/lib/optimised_build.sh"
+case "$BUILD" in
+    release) build_bench() { cargo bench "$@"; } ;;
+    optimised) build_bench() { optimised_bench_build "$here/target/optimised" "$@"; } ;;
+    *)
+        echo "bench_anchors.sh: BUILD must be release or optimised, got '$BUILD'" >&2
+        exit 2
+        ;;
+esac
+echo "ours: the $BUILD build"
+exe="$(build_bench -p trainer --bench update --no-run 2>&1 |
     sed -n 's/.*Executable benches\/update.rs (\(.*\))/\1/p' | tail -n 1)"
 if [[ -z "$exe" || ! -x "$exe" ]]; then
     echo "could not build or find the update bench executable" >&2

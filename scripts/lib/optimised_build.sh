@@ -11,3 +11,12 @@ optimised_build() {
     CARGO_TARGET_DIR="$dir" CARGO_PROFILE_RELEASE_LTO=fat CARGO_PROFILE_RELEASE_CODEGEN_UNITS=1 \
         cargo build --release "$@"
 }
+
+# `optimised_bench_build TARGET_DIR CARGO_BENCH_ARGS...`: the same optimisation for a `cargo bench`
+# build (the bench profile inherits release's settings; both are set so that neither wins alone).
+optimised_bench_build() {
+    local dir=$1
+    shift
+    CARGO_TARGET_DIR="$dir" CARGO_PROFILE_RELEASE_LTO=fat CARGO_PROFILE_RELEASE_CODEGEN_UNITS=1 \
+        CARGO_PROFILE_BENCH_LTO=fat CARGO_PROFILE_BENCH_CODEGEN_UNITS=1 cargo bench "$@"
+}
