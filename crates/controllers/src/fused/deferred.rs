@@ -32,7 +32,7 @@ use fused::op::{self, Float};
 use crate::fused::gemm::{gemm_into, Operand};
 
 /// A gradient sum in the dtype of its parameter.
-enum Buffer {
+pub(crate) enum Buffer {
     F32(Vec<f32>),
     F64(Vec<f64>),
 }
@@ -167,7 +167,7 @@ fn accumulate<T: Summed>(
 }
 
 /// The dtypes a [`Buffer`] holds.
-trait Summed: WithDType + std::ops::AddAssign {
+pub(crate) trait Summed: WithDType + std::ops::AddAssign {
     /// The buffer's values when it holds this dtype.
     fn values(buffer: &mut Buffer) -> Option<&mut [Self]>;
 }
@@ -257,14 +257,24 @@ pub(crate) fn record(
     output_grad: &Tensor,
     input: &Tensor,
 ) -> Result<bool> {
+    if !weight.device().is_cpu() {
+        return Ok(false);
+    }
+    with_entry(weight, bias, |entry| add_pair(entry, output_grad, input))
+}
+
+/// `f` on the tape's entry of (`weight`, `bias`), made when the weight is new: `Ok(false)`
+/// without a tape, or for a weight the tape cannot hold.
+fn with_entry(
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    f: impl FnOnce(&mut Entry) -> Result<bool>,
+) -> Result<bool> {
     TAPE.with(|cell| {
         let mut guard = cell.borrow_mut();
         let Some(tape) = guard.as_mut() else {
             return Ok(false);
         };
-        if !weight.device().is_cpu() {
-            return Ok(false);
-        }
         let index = match tape.entries.iter().position(|e| e.matches(weight, bias)) {
             Some(i) => i,
             None => {
@@ -275,7 +285,40 @@ pub(crate) fn record(
                 tape.entries.len() - 1
             }
         };
-        add_pair(&mut tape.entries[index], output_grad, input)
+        f(&mut tape.entries[index])
+    })
+}
+
+/// [`record`] with g given as values, (B, out) row-major (a buffer of the caller's, not a
+/// tensor), and its input x (B, in).
+///
+/// # Errors
+/// None beyond [`record`]'s; `Ok(false)` as there.
+pub(crate) fn record_values<T: Summed>(
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    output_grad: &[T],
+    input: &Tensor,
+) -> Result<bool> {
+    let Ok((out, in_dim)) = weight.dims2() else {
+        return Ok(false);
+    };
+    let Ok((batch, x_cols)) = input.dims2() else {
+        return Ok(false);
+    };
+    if x_cols != in_dim || output_grad.len() != batch * out || !input.device().is_cpu() {
+        return Ok(false);
+    }
+    with_entry(weight, bias, |entry| {
+        op::with_cpu("deferred tape", [input], |[(x, x_layout)]| {
+            let Ok(x) = T::cpu_storage_as_slice(x) else {
+                return Ok(false);
+            };
+            Ok(match Operand::from_layout(x, x_layout) {
+                Some(x) => add_pair_typed(entry, Operand::row_major(output_grad, batch, out), x),
+                None => false,
+            })
+        })
     })
 }
 

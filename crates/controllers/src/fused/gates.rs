@@ -137,10 +137,10 @@ fn forward<T: GateFloat>(
         )
     {
         for (g, &b) in gi.iter_mut().zip(b_ih) {
-            *g = *g + b;
+            *g += b;
         }
         for (g, &b) in gh.iter_mut().zip(b_hh) {
-            *g = *g + b;
+            *g += b;
         }
         let (gi_rz, gi_n) = gi.split_at(2 * hs);
         let (gh_rz, gh_n) = gh.split_at(2 * hs);
@@ -161,12 +161,21 @@ fn forward<T: GateFloat>(
     out
 }
 
-/// Returns (∂gi, ∂gh, ∂h), row-major (B, 3H), (B, 3H), (B, H), from the forward's saved
-/// [r, z, n, gh_n] rows, h and g = ∂L/∂h'.
+/// Returns ∂h (B, H) and writes ∂gi and ∂gh (B, 3H each, row-major; every entry overwritten, so
+/// any contents will do) from the forward's saved [r, z, n, gh_n] rows, h and g = ∂L/∂h'.
 #[inline(always)]
-fn backward<T: GateFloat>(saved: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 3] {
-    let mut dgi = vec![T::ZERO; 3 * h.len()];
-    let mut dgh = vec![T::ZERO; 3 * h.len()];
+fn backward<T: GateFloat>(
+    saved: &[T],
+    h: &[T],
+    g: &[T],
+    hs: usize,
+    dgi: &mut [T],
+    dgh: &mut [T],
+) -> Vec<T> {
+    assert!(
+        dgi.len() == 3 * h.len() && dgh.len() == 3 * h.len(),
+        "gate gradient buffers"
+    );
     let mut dh = vec![T::ZERO; h.len()];
     let rows = saved
         .chunks_exact(SAVED_PER_UNIT * hs)
@@ -208,7 +217,7 @@ fn backward<T: GateFloat>(saved: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 
         dgh_r.copy_from_slice(dgi_r);
         dgh_z.copy_from_slice(dgi_z);
     }
-    [dgi, dgh, dh]
+    dh
 }
 
 /// [`forward`] compiled for AVX2 when the CPU has it (identical results: no FMA contraction,
@@ -235,13 +244,15 @@ pub(crate) fn backward_dispatch<T: GateFloat>(
     h: &[T],
     g: &[T],
     hs: usize,
-) -> [Vec<T>; 3] {
+    dgi: &mut [T],
+    dgh: &mut [T],
+) -> Vec<T> {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { backward_avx2(saved, h, g, hs) };
+        return unsafe { backward_avx2(saved, h, g, hs, dgi, dgh) };
     }
-    backward(saved, h, g, hs)
+    backward(saved, h, g, hs, dgi, dgh)
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -259,8 +270,15 @@ unsafe fn forward_avx2<T: GateFloat>(
 
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-unsafe fn backward_avx2<T: GateFloat>(saved: &[T], h: &[T], g: &[T], hs: usize) -> [Vec<T>; 3] {
-    backward(saved, h, g, hs)
+unsafe fn backward_avx2<T: GateFloat>(
+    saved: &[T],
+    h: &[T],
+    g: &[T],
+    hs: usize,
+    dgi: &mut [T],
+    dgh: &mut [T],
+) -> Vec<T> {
+    backward(saved, h, g, hs, dgi, dgh)
 }
 
 #[cfg(test)]
@@ -306,10 +324,13 @@ mod tests {
         let out_d = forward_dispatch(products(&mut gi_d, &mut gh_d), biases, &h, hs, &mut saved_d);
         let out_p = forward(&mut gi_p, &mut gh_p, biases, &h, hs, &mut saved_p);
         assert!(same(&out_d, &out_p) && same(&saved_d, &saved_p));
-        let a = backward_dispatch(&saved_d, &h, &g, hs);
-        let b = backward(&saved_p, &h, &g, hs);
-        for (x, y) in a.iter().zip(&b) {
-            assert!(same(x, y));
-        }
+        let (mut dgi_d, mut dgh_d) = (
+            vec![f32::NAN; 3 * batch * hs],
+            vec![f32::NAN; 3 * batch * hs],
+        );
+        let (mut dgi_p, mut dgh_p) = (vec![0.0; 3 * batch * hs], vec![0.0; 3 * batch * hs]);
+        let dh_d = backward_dispatch(&saved_d, &h, &g, hs, &mut dgi_d, &mut dgh_d);
+        let dh_p = backward(&saved_p, &h, &g, hs, &mut dgi_p, &mut dgh_p);
+        assert!(same(&dh_d, &dh_p) && same(&dgi_d, &dgi_p) && same(&dgh_d, &dgh_p));
     }
 }

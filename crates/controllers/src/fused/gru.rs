@@ -31,7 +31,7 @@ use std::sync::Mutex;
 use candle_core::{CpuStorage, DType, Device, Layout, Shape, Tensor, WithDType};
 use fused::op::{self, CpuOp3, Float};
 
-use crate::fused::deferred;
+use crate::fused::deferred::{self, Summed};
 use crate::fused::gates::{
     backward_dispatch, forward_dispatch, GateFloat, Products, SAVED_PER_UNIT,
 };
@@ -293,7 +293,7 @@ impl CpuOp3 for GruStep {
         let Some(saved) = saved.as_ref() else {
             return Err(op::error(OP, "backward before forward"));
         };
-        let (dx, dh, dgi, dgh) = match (saved, x.dtype()) {
+        let (dx, dh, recorded) = match (saved, x.dtype()) {
             (Saved::F32(saved), DType::F32) => {
                 self.typed_backward::<f32>(saved, x, h, w_ih, grad)?
             }
@@ -307,8 +307,6 @@ impl CpuOp3 for GruStep {
                 ))
             }
         };
-        let recorded = deferred::record(w_ih, Some(&self.bias_ih), &dgi, x)?
-            && deferred::record(&self.weight_hh, Some(&self.bias_hh), &dgh, h)?;
         if !recorded {
             return Err(op::error(
                 OP,
@@ -320,11 +318,15 @@ impl CpuOp3 for GruStep {
     }
 }
 
-/// (∂x, ∂h, ∂gi, ∂gh) as tensors; ∂x and ∂h only for tracked inputs.
-type StepGradients = (Option<Tensor>, Option<Tensor>, Tensor, Tensor);
+/// (∂x, ∂h) as tensors, only for tracked inputs, and whether the tape took both projections'
+/// weight gradients.
+type StepGradients = (Option<Tensor>, Option<Tensor>, bool);
 
 impl GruStep {
-    fn typed_backward<T: GateFloat>(
+    /// The backward in dtype `T`: ∂gi and ∂gh go into the thread's scratch pair (the forward's
+    /// product buffers, free again by now), through the weights into ∂x and ∂h, and onto the tape
+    /// (which accumulates ∂W and ∂b from them at once), so they are never tensors.
+    fn typed_backward<T: GateFloat + StepBuffers + Summed>(
         &self,
         saved: &[T],
         x: &Tensor,
@@ -337,20 +339,21 @@ impl GruStep {
         let dev = x.device();
         let h = h.contiguous()?;
         let grad = grad.contiguous()?;
-        let [dgi, dgh, dh] = op::with_cpu(OP, [&h, &grad], |[(sh, lh), (sg, lg)]| {
-            let h_values = op::contiguous::<T>(OP, "h", sh, lh)?;
-            let g_values = op::contiguous::<T>(OP, "the gradient", sg, lg)?;
-            Ok(backward_dispatch(saved, h_values, g_values, hs))
-        })?;
-        let width = 3 * hs;
-        let dx = op::if_tracked(x, || {
-            through_weight(vec![T::ZERO; batch * input], false, &dgi, w_ih, "W_ih", dev)
-        })?;
-        let dh = op::if_tracked(&h, || {
-            through_weight(dh, true, &dgh, &self.weight_hh, "W_hh", dev)
-        })?;
-        let dgi = Tensor::from_vec(dgi, (batch, width), dev)?;
-        let dgh = Tensor::from_vec(dgh, (batch, width), dev)?;
-        Ok((dx, dh, dgi, dgh))
+        T::with_scratch(batch * 3 * hs, |dgi, dgh| {
+            let dh = op::with_cpu(OP, [&h, &grad], |[(sh, lh), (sg, lg)]| {
+                let h_values = op::contiguous::<T>(OP, "h", sh, lh)?;
+                let g_values = op::contiguous::<T>(OP, "the gradient", sg, lg)?;
+                Ok(backward_dispatch(saved, h_values, g_values, hs, dgi, dgh))
+            })?;
+            let dx = op::if_tracked(x, || {
+                through_weight(vec![T::ZERO; batch * input], false, dgi, w_ih, "W_ih", dev)
+            })?;
+            let dh = op::if_tracked(&h, || {
+                through_weight(dh, true, dgh, &self.weight_hh, "W_hh", dev)
+            })?;
+            let recorded = deferred::record_values(w_ih, Some(&self.bias_ih), dgi, x)?
+                && deferred::record_values(&self.weight_hh, Some(&self.bias_hh), dgh, &h)?;
+            Ok((dx, dh, recorded))
+        })
     }
 }
