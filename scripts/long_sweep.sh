@@ -218,7 +218,13 @@ collect_into() {
     "$target/release/analysis" table "$out"
     "$target/release/trainer" sweep --config "$config" --list > "$out/runs.tsv" 2> /dev/null
     [ "$out" = "$root/$landed" ] || cp "$landed/trained_by.tsv" "$out/trained_by.tsv"
-    local python=${PYTHON:-$root/.venv-figures/bin/python}
+    local python=${PYTHON:-}
+    if [ -z "$python" ]; then
+        # A fresh clone has no figures venv yet: make it, as the checks do.
+        source "$root/scripts/lib/figures_venv.sh"
+        ensure_figures_venv "$name"
+        python=$VENV/bin/python
+    fi
     "$python" scripts/trim_trajectories.py --results "$out"
     "$python" scripts/figures.py --results "$out"
     # The converged sweep's report also sets each run beside its 2000-update counterpart.
