@@ -118,6 +118,16 @@ def header(inputs: Inputs, study: Study, out: Path, figures_arg: Path | None) ->
         "```",
         "",
     ]
+    sensitivity = study.path.parent / "sensitivity.md"
+    if sensitivity.exists():
+        link = rel(sensitivity, out.parent)
+        lines += [
+            (
+                "How far these verdicts depend on the evaluation's single draw and on the choices the "
+                f"study left open: [`sensitivity.md`]({link})."
+            ),
+            "",
+        ]
     return "\n".join(lines)
 
 
