@@ -6,6 +6,7 @@
 //! not depend on each other, so both live in this crate below both.
 
 pub mod op;
+pub mod simd;
 
 /// Which implementation of the arithmetic runs. Both compute the same function (the tests assert
 /// values and gradients agree); [`Implementation::Fused`] is the default and the one training and

@@ -220,8 +220,7 @@ fn backward<T: GateFloat>(
     dh
 }
 
-/// [`forward`] compiled for AVX-512F, else AVX2, when the CPU has it (identical results: no FMA
-/// contraction, element-wise IEEE operations do not depend on the vector width).
+/// [`forward`] of the two products, compiled as [`simd_forward`] is.
 pub(crate) fn forward_dispatch<T: GateFloat>(
     products: Products<'_, T>,
     biases: [&[T]; 2],
@@ -230,92 +229,35 @@ pub(crate) fn forward_dispatch<T: GateFloat>(
     saved: &mut [T],
 ) -> Vec<T> {
     let Products { input, recurrent } = products;
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU supports AVX-512F, checked just above.
-        return unsafe { forward_avx512(input, recurrent, biases, h, hs, saved) };
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { forward_avx2(input, recurrent, biases, h, hs, saved) };
-    }
-    forward(input, recurrent, biases, h, hs, saved)
+    simd_forward(input, recurrent, biases, h, hs, saved)
 }
 
-/// [`backward`] compiled for AVX-512F or AVX2 when the CPU has it (identical results).
-pub(crate) fn backward_dispatch<T: GateFloat>(
-    saved: &[T],
-    h: &[T],
-    g: &[T],
-    hs: usize,
-    dgi: &mut [T],
-    dgh: &mut [T],
-) -> Vec<T> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        // SAFETY: the CPU supports AVX-512F, checked just above.
-        return unsafe { backward_avx512(saved, h, g, hs, dgi, dgh) };
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: the CPU supports AVX2, checked just above.
-        return unsafe { backward_avx2(saved, h, g, hs, dgi, dgh) };
-    }
-    backward(saved, h, g, hs, dgi, dgh)
-}
+fused::simd_dispatch!(
+    /// [`forward`], compiled for the widest of AVX-512F and AVX2 (+ FMA) the CPU has (identical
+    /// results: no FMA contraction, element-wise IEEE operations do not depend on the vector
+    /// width). The products stay two slice arguments: inside a struct LLVM could no longer prove
+    /// them disjoint from the outputs and ran the σ/tanh loops scalar.
+    fn simd_forward<T: GateFloat>(
+        gi: &mut [T],
+        gh: &mut [T],
+        biases: [&[T]; 2],
+        h: &[T],
+        hs: usize,
+        saved: &mut [T],
+    ) -> Vec<T> => forward
+);
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn forward_avx2<T: GateFloat>(
-    gi: &mut [T],
-    gh: &mut [T],
-    biases: [&[T]; 2],
-    h: &[T],
-    hs: usize,
-    saved: &mut [T],
-) -> Vec<T> {
-    forward(gi, gh, biases, h, hs, saved)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-unsafe fn backward_avx2<T: GateFloat>(
-    saved: &[T],
-    h: &[T],
-    g: &[T],
-    hs: usize,
-    dgi: &mut [T],
-    dgh: &mut [T],
-) -> Vec<T> {
-    backward(saved, h, g, hs, dgi, dgh)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn forward_avx512<T: GateFloat>(
-    gi: &mut [T],
-    gh: &mut [T],
-    biases: [&[T]; 2],
-    h: &[T],
-    hs: usize,
-    saved: &mut [T],
-) -> Vec<T> {
-    forward(gi, gh, biases, h, hs, saved)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn backward_avx512<T: GateFloat>(
-    saved: &[T],
-    h: &[T],
-    g: &[T],
-    hs: usize,
-    dgi: &mut [T],
-    dgh: &mut [T],
-) -> Vec<T> {
-    backward(saved, h, g, hs, dgi, dgh)
-}
+fused::simd_dispatch!(
+    /// [`backward`], compiled as [`simd_forward`] is.
+    pub(crate) fn backward_dispatch<T: GateFloat>(
+        saved: &[T],
+        h: &[T],
+        g: &[T],
+        hs: usize,
+        dgi: &mut [T],
+        dgh: &mut [T],
+    ) -> Vec<T> => backward
+);
 
 #[cfg(test)]
 mod tests {

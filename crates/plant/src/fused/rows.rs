@@ -341,78 +341,21 @@ fn backward<T: Float>(
     (g_state, g_command, g_load)
 }
 
-/// [`forward`], compiled for AVX-512F + FMA, else AVX2 + FMA, when the CPU has them (same
-/// arithmetic: no contraction into fused multiply-adds, so the results are bit-identical to the
-/// baseline build).
-pub(crate) fn forward_dispatch<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("fma")
-    {
-        // SAFETY: the target features were detected at run time.
-        return unsafe { forward_avx512(inputs) };
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: the target features were detected at run time.
-        return unsafe { forward_avx2(inputs) };
-    }
-    forward(inputs)
-}
+fused::simd_dispatch!(
+    /// [`forward`], compiled for the widest of AVX-512F and AVX2 (+ FMA) the CPU has (the same
+    /// arithmetic, no contraction into fused multiply-adds: bit-identical to the baseline build).
+    pub(crate) fn forward_dispatch<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> => forward
+);
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn forward_avx2<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
-    forward(inputs)
-}
-
-/// [`backward`], compiled for AVX-512F or AVX2 (+ FMA) when the CPU has them (as [`forward_dispatch`]).
-pub(crate) fn backward_dispatch<T: Float>(
-    inputs: StepInputs<'_, T>,
-    res: &[T],
-    grad: &[T],
-    want: [bool; 3],
-) -> Grads<T> {
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("fma")
-    {
-        // SAFETY: the target features were detected at run time.
-        return unsafe { backward_avx512(inputs, res, grad, want) };
-    }
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma") {
-        // SAFETY: the target features were detected at run time.
-        return unsafe { backward_avx2(inputs, res, grad, want) };
-    }
-    backward(inputs, res, grad, want)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-unsafe fn backward_avx2<T: Float>(
-    inputs: StepInputs<'_, T>,
-    res: &[T],
-    grad: &[T],
-    want: [bool; 3],
-) -> Grads<T> {
-    backward(inputs, res, grad, want)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn forward_avx512<T: Float>(inputs: StepInputs<'_, T>) -> Vec<T> {
-    forward(inputs)
-}
-
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f,fma")]
-unsafe fn backward_avx512<T: Float>(
-    inputs: StepInputs<'_, T>,
-    res: &[T],
-    grad: &[T],
-    want: [bool; 3],
-) -> Grads<T> {
-    backward(inputs, res, grad, want)
-}
+fused::simd_dispatch!(
+    /// [`backward`], compiled as [`forward_dispatch`] is.
+    pub(crate) fn backward_dispatch<T: Float>(
+        inputs: StepInputs<'_, T>,
+        res: &[T],
+        grad: &[T],
+        want: [bool; 3],
+    ) -> Grads<T> => backward
+);
 
 #[cfg(test)]
 mod tests {
