@@ -210,11 +210,12 @@ impl Bilateral {
             ),
             Some(channel) => {
                 let (to_left, to_right) = channel.messages(k, left, right, lesion, noise)?;
-                let x_left = Tensor::cat(&[x, &to_left], 1)?;
-                let x_right = Tensor::cat(&[x, &to_right], 1)?;
+                // Each hemisphere reads [x; c], given to the GRU as its two parts.
                 (
-                    self.gru_left.step_with(k, &x_left, left.newest())?,
-                    self.gru_right.step_with(k, &x_right, right.newest())?,
+                    self.gru_left
+                        .step_split_with(k, x, &to_left, left.newest())?,
+                    self.gru_right
+                        .step_split_with(k, x, &to_right, right.newest())?,
                     Some(Messages { to_left, to_right }),
                 )
             }

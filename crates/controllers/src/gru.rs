@@ -33,7 +33,7 @@ use rand_chacha::ChaCha8Rng;
 use fused::Implementation;
 
 use crate::error::{Error, Result};
-use crate::fused::gru::GruStep;
+use crate::fused::gru::{GruStep, Wiring};
 use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
 use crate::parameters::Parameters;
 
@@ -194,12 +194,85 @@ impl GruCell {
         self.check(x, h)?;
         let h = h.contiguous()?;
         let op = GruStep::new(
+            Wiring::Whole,
             self.weight_hh.as_tensor(),
             self.bias_ih.as_tensor(),
             self.bias_hh.as_tensor(),
             self.hidden_size,
         );
         Ok(x.apply_op3(&h, self.weight_ih.as_tensor(), fused::op::Op3(op))?)
+    }
+
+    /// One step whose input arrives in two parts, x (B, in_x) and c (B, in − in_x), with the
+    /// chosen implementation: the same as [`GruCell::step_with`] of [x; c]. The fused one takes
+    /// the parts as they are ([`GruCell::step_split`]); the reference concatenates them.
+    ///
+    /// # Errors
+    /// As the chosen step.
+    pub fn step_split_with(
+        &self,
+        kernels: Implementation,
+        x: &Tensor,
+        c: &Tensor,
+        h: &Tensor,
+    ) -> Result<Tensor> {
+        match kernels {
+            Implementation::Fused => self.step_split(x, c, h),
+            Implementation::Reference => self.step_reference(&Tensor::cat(&[x, c], 1)?, h),
+        }
+    }
+
+    /// [`GruCell::step`] of the input [x; c] (B, in) given as its parts x (B, in_x) and
+    /// c (B, in − in_x), without forming the concatenation: one fused op reads both parts and
+    /// returns both their gradients. Values and gradients equal those of `step` of the
+    /// concatenation. When neither part nor h is tracked (constants only), it is that step, so
+    /// that the op, whose W_ih is then held rather than a graph input, is never left out of the
+    /// graph while its weights need gradients.
+    ///
+    /// # Errors
+    /// [`Error::Shape`] for mismatched inputs; candle errors.
+    pub fn step_split(&self, x: &Tensor, c: &Tensor, h: &Tensor) -> Result<Tensor> {
+        let (batch, in_x) = match x.dims() {
+            &[b, w] => (b, w),
+            other => {
+                return Err(Error::Shape {
+                    op: "GruCell::step_split input x",
+                    expected: "(batch, in_x)".into(),
+                    got: other.to_vec(),
+                })
+            }
+        };
+        let in_c = self.input_size.saturating_sub(in_x);
+        if in_x > self.input_size || c.dims() != [batch, in_c] {
+            return Err(Error::Shape {
+                op: "GruCell::step_split input c",
+                expected: format!("({batch}, {} − {in_x})", self.input_size),
+                got: c.dims().to_vec(),
+            });
+        }
+        let tracked = x.track_op() || c.track_op() || h.track_op();
+        if !x.device().is_cpu() || !tracked {
+            return self.step(&Tensor::cat(&[x, c], 1)?, h);
+        }
+        let h = h.contiguous()?;
+        check_2d("GruCell::step hidden h", &h, self.hidden_size)?;
+        if h.dims()[0] != batch {
+            return Err(Error::Shape {
+                op: "GruCell::step hidden h",
+                expected: format!("({batch}, {})", self.hidden_size),
+                got: h.dims().to_vec(),
+            });
+        }
+        let op = GruStep::new(
+            Wiring::Split {
+                weight_ih: self.weight_ih.as_tensor().clone(),
+            },
+            self.weight_hh.as_tensor(),
+            self.bias_ih.as_tensor(),
+            self.bias_hh.as_tensor(),
+            self.hidden_size,
+        );
+        Ok(x.apply_op3(c, &h, fused::op::Op3(op))?)
     }
 
     /// One step with the gate arithmetic as composed candle ops: x (B, in), h (B, H) → h'
@@ -501,6 +574,130 @@ mod tests {
             });
             set(base);
         }
+    }
+
+    /// Loss = Σ w ⊙ h₂ after two steps of the input [x; c] (the second from x read through a
+    /// transposed, strided layout), given as its parts (`split`) or concatenated.
+    fn two_step_split_loss(
+        cell: &GruCell,
+        split: bool,
+        x: &Tensor,
+        c: &Tensor,
+        h0: &Tensor,
+        w: &Tensor,
+    ) -> Tensor {
+        let f = |x: &Tensor, c: &Tensor, h: &Tensor| {
+            if split {
+                cell.step_split(x, c, h).unwrap()
+            } else {
+                cell.step(&Tensor::cat(&[x, c], 1).unwrap(), h).unwrap()
+            }
+        };
+        let h1 = f(x, c, h0);
+        let x2 = x.t().unwrap().contiguous().unwrap().t().unwrap();
+        assert!(!x2.is_contiguous());
+        let h2 = f(
+            &x2.affine(-0.5, 0.1).unwrap(),
+            &c.affine(0.7, -0.2).unwrap(),
+            &h1,
+        );
+        (h2 * w).unwrap().sum_all().unwrap()
+    }
+
+    fn exactly_equal(a: &Tensor, b: &Tensor) -> bool {
+        let flat = |t: &Tensor| {
+            t.to_dtype(DType::F64)
+                .unwrap()
+                .flatten_all()
+                .unwrap()
+                .to_vec1::<f64>()
+                .unwrap()
+        };
+        flat(a) == flat(b)
+    }
+
+    /// The split step gives the values and gradients (x, c, h₀ and every parameter) of the step
+    /// of the concatenation, bit for bit, in f64 and f32.
+    #[test]
+    fn split_step_equals_the_step_of_the_concatenation() {
+        for dtype in [DType::F64, DType::F32] {
+            let mut rng = ChaCha8Rng::seed_from_u64(45);
+            let cast = |t: Tensor| t.to_dtype(dtype).unwrap();
+            let mut params = Parameters::new();
+            let cell =
+                GruCell::init(&mut params, "gru", 7, 4, &mut rng, &Device::Cpu, dtype).unwrap();
+            for bias in ["gru.bias_ih", "gru.bias_hh"] {
+                params
+                    .set(bias, &cast(random_tensor(&mut rng, &[12])))
+                    .unwrap();
+            }
+            let x = Var::from_tensor(&cast(random_tensor(&mut rng, &[3, 5]))).unwrap();
+            let c = Var::from_tensor(&cast(random_tensor(&mut rng, &[3, 2]))).unwrap();
+            let h0 = Var::from_tensor(&cast(random_tensor(&mut rng, &[3, 4]))).unwrap();
+            let w = cast(random_tensor(&mut rng, &[3, 4]));
+            let split = two_step_split_loss(&cell, true, &x, &c, &h0, &w);
+            let whole = two_step_split_loss(&cell, false, &x, &c, &h0, &w);
+            assert!(exactly_equal(&split, &whole), "{dtype:?} loss");
+            let (gs, gw) = (
+                crate::backward(&split).unwrap(),
+                crate::backward(&whole).unwrap(),
+            );
+            let inputs = [("x", &x), ("c", &c), ("h0", &h0)];
+            let named = params.iter().chain(inputs);
+            for (name, v) in named {
+                let (a, b) = (gs.get(v).unwrap(), gw.get(v).unwrap());
+                assert!(exactly_equal(a, b), "{dtype:?} gradient of {name}");
+            }
+        }
+    }
+
+    /// With constant parts and state the split step is still in the graph: W_ih and the biases
+    /// get their gradients (as from the step of the concatenation).
+    #[test]
+    fn split_step_of_constants_keeps_its_weight_gradients() {
+        let mut rng = ChaCha8Rng::seed_from_u64(46);
+        let (cell, params) = random_cell(&mut rng, 6, 3);
+        let x = random_tensor(&mut rng, &[2, 4]);
+        let c = random_tensor(&mut rng, &[2, 2]);
+        let h0 = random_tensor(&mut rng, &[2, 3]);
+        let loss = |split: bool| {
+            let h = if split {
+                cell.step_split(&x, &c, &h0).unwrap()
+            } else {
+                cell.step(&Tensor::cat(&[&x, &c], 1).unwrap(), &h0).unwrap()
+            };
+            (h.sqr().unwrap()).sum_all().unwrap()
+        };
+        let (gs, gw) = (
+            crate::backward(&loss(true)).unwrap(),
+            crate::backward(&loss(false)).unwrap(),
+        );
+        for (name, v) in params.iter() {
+            let got = gs
+                .get(v)
+                .unwrap_or_else(|| panic!("no gradient for {name}"));
+            assert!(exactly_equal(got, gw.get(v).unwrap()), "{name}");
+        }
+    }
+
+    #[test]
+    fn split_step_rejects_mismatched_parts() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let (cell, _) = random_cell(&mut rng, 5, 2);
+        let zeros = |r: usize, c: usize| Tensor::zeros((r, c), DType::F64, &Device::Cpu).unwrap();
+        let h = zeros(4, 2);
+        for (x, c, h) in [
+            (zeros(4, 3), zeros(4, 3), &h),           // parts 3 + 3 ≠ 5
+            (zeros(4, 6), zeros(4, 0), &h),           // x wider than the input
+            (zeros(4, 3), zeros(3, 2), &h),           // c of another batch
+            (zeros(4, 3), zeros(4, 2), &zeros(3, 2)), // h of another batch
+        ] {
+            let x = Var::from_tensor(&x).unwrap();
+            let got = cell.step_split(&x, &c, h);
+            assert!(matches!(got, Err(Error::Shape { .. })), "{got:?}");
+        }
+        let x = Var::from_tensor(&zeros(4, 3)).unwrap();
+        assert!(cell.step_split(&x, &zeros(4, 2), &h).is_ok());
     }
 
     #[test]

@@ -300,25 +300,44 @@ pub(crate) fn record_values<T: Summed>(
     output_grad: &[T],
     input: &Tensor,
 ) -> Result<bool> {
+    if !input.device().is_cpu() {
+        return Ok(false);
+    }
+    op::with_cpu("deferred tape", [input], |[(x, x_layout)]| {
+        let Ok(x) = T::cpu_storage_as_slice(x) else {
+            return Ok(false);
+        };
+        match Operand::from_layout(x, x_layout) {
+            Some(x) => record_operand(weight, bias, output_grad, x),
+            None => Ok(false),
+        }
+    })
+}
+
+/// [`record_values`] with the input x (B, in) given as an operand over values (a buffer of the
+/// caller's, such as a split GRU step's packed input).
+///
+/// # Errors
+/// None beyond [`record`]'s; `Ok(false)` as there.
+pub(crate) fn record_operand<T: Summed>(
+    weight: &Tensor,
+    bias: Option<&Tensor>,
+    output_grad: &[T],
+    input: Operand<'_, T>,
+) -> Result<bool> {
     let Ok((out, in_dim)) = weight.dims2() else {
         return Ok(false);
     };
-    let Ok((batch, x_cols)) = input.dims2() else {
-        return Ok(false);
-    };
-    if x_cols != in_dim || output_grad.len() != batch * out || !input.device().is_cpu() {
+    let batch = input.rows;
+    if input.cols != in_dim || output_grad.len() != batch * out {
         return Ok(false);
     }
     with_entry(weight, bias, |entry| {
-        op::with_cpu("deferred tape", [input], |[(x, x_layout)]| {
-            let Ok(x) = T::cpu_storage_as_slice(x) else {
-                return Ok(false);
-            };
-            Ok(match Operand::from_layout(x, x_layout) {
-                Some(x) => add_pair_typed(entry, Operand::row_major(output_grad, batch, out), x),
-                None => false,
-            })
-        })
+        Ok(add_pair_typed(
+            entry,
+            Operand::row_major(output_grad, batch, out),
+            input,
+        ))
     })
 }
 

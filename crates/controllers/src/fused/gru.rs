@@ -19,7 +19,14 @@
 //! they are buffers of the op.
 //!
 //! The op's graph inputs are x, h and W_ih (candle ops take at most three); W_hh and the biases
-//! are held by the op. Their gradients, and W_ih's, therefore exist only through the tape:
+//! are held by the op ([`Wiring::Whole`]). An input that arrives in two parts, [x; c] (the
+//! channel model's observation and message), is taken as they are instead ([`Wiring::Split`]:
+//! graph inputs x, c and h, W_ih held too): the op packs them into one (B, in) buffer, kept for
+//! the backward, and returns ∂x and ∂c through W_ih's two column blocks, so no concatenation
+//! node, its copy or its gradient's narrow-and-add exists. W_ih is a graph input of the whole
+//! wiring so that the step is in the graph even when x and h are constants (a first step from a
+//! zero state); [`crate::GruCell::step_split`] uses the split one only when an input is tracked.
+//! Their gradients, and W_ih's, therefore exist only through the tape:
 //! differentiate a model that uses this op with [`crate::backward`]. A plain `Tensor::backward`
 //! fails in this op's backward with an error that says so (never a silently missing gradient).
 //! The composed paths ([`crate::GruCell::step_composed`], [`crate::GruCell::step_reference`])
@@ -43,14 +50,25 @@ const OP: &str = "gru-step";
 /// A storage and its layout.
 type Input<'a> = (&'a CpuStorage, &'a Layout);
 
-/// The gate values [r, z, n, gh_n] (B, 4H) of one forward, kept for the backward.
+/// The gate values [r, z, n, gh_n] (B, 4H) of one forward, kept for the backward, followed by
+/// the packed input [x; c] (B, in) of a [`Wiring::Split`] step (nothing for a whole one).
 enum Saved {
     F32(Vec<f32>),
     F64(Vec<f64>),
 }
 
-/// The fused step: graph inputs (x, h, W_ih), with W_hh, b_ih, b_hh held.
+/// Which tensors are the op's three graph inputs.
+pub(crate) enum Wiring {
+    /// (x, h, W_ih): the input x (B, in) as one tensor.
+    Whole,
+    /// (x, c, h) with W_ih (3H, in_x + in_c) held: the input [x; c] as its two parts x (B, in_x)
+    /// and c (B, in_c).
+    Split { weight_ih: Tensor },
+}
+
+/// The fused step: graph inputs as its [`Wiring`], with W_hh, b_ih, b_hh held.
 pub(crate) struct GruStep {
+    wiring: Wiring,
     weight_hh: Tensor,
     bias_ih: Tensor,
     bias_hh: Tensor,
@@ -60,12 +78,14 @@ pub(crate) struct GruStep {
 
 impl GruStep {
     pub(crate) fn new(
+        wiring: Wiring,
         weight_hh: &Tensor,
         bias_ih: &Tensor,
         bias_hh: &Tensor,
         hidden: usize,
     ) -> Self {
         Self {
+            wiring,
             weight_hh: weight_hh.clone(),
             bias_ih: bias_ih.clone(),
             bias_hh: bias_hh.clone(),
@@ -165,52 +185,93 @@ impl StepBuffers for f64 {
 }
 
 /// `dst` ← g W (`accumulate = false`) or `dst` + g W (`accumulate = true`) as a (B, n) tensor,
-/// for the gradient g (B, 3H) of a projection with weight W (3H, n) (`what` names it).
+/// for the gradient g (B, 3H) of a projection with weight W (3H, ·) read at its `n` columns from
+/// `first` on (all of them for a whole input, one part's block for a split one; `what` names it).
 fn through_weight<T: WithDType>(
     mut dst: Vec<T>,
     accumulate: bool,
     g: &[T],
-    weight: &Tensor,
+    (weight, first, n): (&Tensor, usize, usize),
     what: &str,
     device: &Device,
 ) -> candle_core::Result<Tensor> {
-    let (width, n) = weight.dims2()?;
+    let width = weight.dims2()?.0;
     let batch = g.len() / width;
     op::with_cpu(OP, [weight], |[w]| {
+        let w = operand::<T>(w, what)?;
+        let block = Operand {
+            offset: w.offset + first * w.col_stride,
+            cols: n,
+            ..w
+        };
         gemm_into(
             &mut dst,
             n,
             1,
             accumulate,
             Operand::row_major(g, batch, width),
-            operand::<T>(w, what)?,
+            block,
         );
         Ok(())
     })?;
     Tensor::from_vec(dst, (batch, n), device)
 }
 
+/// Writes the parts' rows side by side into `packed` (B, Σ cols) row-major.
+fn pack<T: Copy>(packed: &mut [T], parts: [Operand<'_, T>; 2]) {
+    let width: usize = parts.iter().map(|p| p.cols).sum();
+    for (b, row) in packed.chunks_exact_mut(width).enumerate() {
+        let mut start = 0;
+        for p in &parts {
+            let first = p.offset + b * p.row_stride;
+            let dst = &mut row[start..start + p.cols];
+            if p.col_stride == 1 {
+                dst.copy_from_slice(&p.data[first..first + p.cols]);
+            } else {
+                for (j, v) in dst.iter_mut().enumerate() {
+                    *v = p.data[first + j * p.col_stride];
+                }
+            }
+            start += p.cols;
+        }
+    }
+}
+
 impl GruStep {
-    fn check(&self, lx: &Layout, lh: &Layout, lw: &Layout) -> candle_core::Result<(usize, usize)> {
+    /// The batch size and the input's width `in` after checking every shape.
+    fn check(&self, layouts: [&Layout; 3]) -> candle_core::Result<(usize, usize)> {
         let hs = self.hidden;
-        let (batch, input) = lx.shape().dims2()?;
-        let ok = lh.shape().dims2()? == (batch, hs)
-            && lw.shape().dims2()? == (3 * hs, input)
+        let (parts, lh, w_ih): (&[&Layout], _, _) = match &self.wiring {
+            Wiring::Whole => (&layouts[..1], layouts[1], layouts[2].dims().to_vec()),
+            Wiring::Split { weight_ih } => (&layouts[..2], layouts[2], weight_ih.dims().to_vec()),
+        };
+        let mut widths = Vec::with_capacity(parts.len());
+        let mut rows = Vec::with_capacity(parts.len());
+        for part in parts {
+            let (b, w) = part.shape().dims2()?;
+            rows.push(b);
+            widths.push(w);
+        }
+        let batch = rows[0];
+        let input: usize = widths.iter().sum();
+        let ok = rows.iter().all(|&b| b == batch)
+            && lh.shape().dims2()? == (batch, hs)
+            && w_ih == [3 * hs, input]
             && self.weight_hh.dims() == [3 * hs, hs]
             && self.bias_ih.dims() == [3 * hs]
             && self.bias_hh.dims() == [3 * hs];
         if !ok {
+            let parts: Vec<_> = parts.iter().map(|l| l.dims().to_vec()).collect();
             return Err(op::error(
                 OP,
                 format!(
-                    "expected x (B, in), h (B, {hs}), W_ih ({}, in), W_hh ({}, {hs}), biases ({}); \
-                     got x {:?}, h {:?}, W_ih {:?}, W_hh {:?}",
+                    "expected input parts (B, ·) together (B, in), h (B, {hs}), W_ih ({}, in), \
+                     W_hh ({}, {hs}), biases ({}); got parts {parts:?}, h {:?}, W_ih {w_ih:?}, \
+                     W_hh {:?}",
                     3 * hs,
                     3 * hs,
                     3 * hs,
-                    lx.dims(),
                     lh.dims(),
-                    lw.dims(),
                     self.weight_hh.dims()
                 ),
             ));
@@ -218,17 +279,50 @@ impl GruStep {
         Ok((batch, input))
     }
 
-    /// h' and the saved gate values for dtype `T`.
+    /// h' and the saved values (gates, then the packed input of a split step) for dtype `T`.
     fn typed_forward<T: GateFloat + StepBuffers>(
         &self,
-        [x, (sh, lh), w_ih]: op::Inputs3<'_>,
+        inputs: op::Inputs3<'_>,
         batch: usize,
+        input: usize,
     ) -> candle_core::Result<(Vec<T>, Vec<T>)> {
+        let gates = SAVED_PER_UNIT * batch * self.hidden;
+        match &self.wiring {
+            Wiring::Whole => {
+                let [x, (sh, lh), w_ih] = inputs;
+                let h = op::contiguous::<T>(OP, "h", sh, lh)?;
+                let mut saved = T::take_saved(gates);
+                let x = operand::<T>(x, "x")?;
+                let w_ih = operand::<T>(w_ih, "W_ih")?;
+                let out = self.project(x, w_ih, h, &mut saved)?;
+                Ok((out, saved))
+            }
+            Wiring::Split { weight_ih } => {
+                let [x, c, (sh, lh)] = inputs;
+                let h = op::contiguous::<T>(OP, "h", sh, lh)?;
+                let mut saved = T::take_saved(gates + batch * input);
+                let (gate_values, packed) = saved.split_at_mut(gates);
+                pack(packed, [operand::<T>(x, "x")?, operand::<T>(c, "c")?]);
+                let x = Operand::row_major(&*packed, batch, input);
+                let out = op::with_cpu(OP, [weight_ih], |[w_ih]| {
+                    self.project(x, operand::<T>(w_ih, "W_ih")?, h, gate_values)
+                })?;
+                Ok((out, saved))
+            }
+        }
+    }
+
+    /// h' from the input x (B, in) and W_ih, writing the gate values into `gates` (B, 4H).
+    fn project<T: GateFloat + StepBuffers>(
+        &self,
+        x: Operand<'_, T>,
+        w_ih: Operand<'_, T>,
+        h: &[T],
+        gates: &mut [T],
+    ) -> candle_core::Result<Vec<T>> {
         let hs = self.hidden;
         let width = 3 * hs;
-        let x = operand::<T>(x, "x")?;
-        let w_ih = operand::<T>(w_ih, "W_ih")?;
-        let h = op::contiguous::<T>(OP, "h", sh, lh)?;
+        let batch = x.rows;
         let held = [&self.weight_hh, &self.bias_ih, &self.bias_hh];
         op::with_cpu(OP, held, |[w_hh, (sb_ih, lb_ih), (sb_hh, lb_hh)]| {
             let w_hh = operand::<T>(w_hh, "W_hh")?;
@@ -248,9 +342,7 @@ impl GruStep {
                     input: gi,
                     recurrent: gh,
                 };
-                let mut saved = T::take_saved(SAVED_PER_UNIT * batch * hs);
-                let out = forward_dispatch(products, [b_ih, b_hh], h, hs, &mut saved);
-                (out, saved)
+                forward_dispatch(products, [b_ih, b_hh], h, hs, gates)
             }))
         })
     }
@@ -271,15 +363,15 @@ impl CpuOp3 for GruStep {
     const NAME: &'static str = OP;
 
     fn forward(&self, inputs: op::Inputs3<'_>) -> candle_core::Result<(CpuStorage, Shape)> {
-        let [(sx, lx), (sh, lh), (sw, lw)] = inputs;
-        let (batch, _) = self.check(lx, lh, lw)?;
-        let (saved, out) = match op::float_dtype(OP, &[sx, sh, sw])? {
+        let [(s1, l1), (s2, l2), (s3, l3)] = inputs;
+        let (batch, input) = self.check([l1, l2, l3])?;
+        let (saved, out) = match op::float_dtype(OP, &[s1, s2, s3])? {
             Float::F32 => {
-                let (out, saved) = self.typed_forward::<f32>(inputs, batch)?;
+                let (out, saved) = self.typed_forward::<f32>(inputs, batch, input)?;
                 (Saved::F32(saved), CpuStorage::F32(out))
             }
             Float::F64 => {
-                let (out, saved) = self.typed_forward::<f64>(inputs, batch)?;
+                let (out, saved) = self.typed_forward::<f64>(inputs, batch, input)?;
                 (Saved::F64(saved), CpuStorage::F64(out))
             }
         };
@@ -288,18 +380,13 @@ impl CpuOp3 for GruStep {
     }
 
     fn backward(&self, inputs: [&Tensor; 3], _res: &Tensor, grad: &Tensor) -> op::Gradients3 {
-        let [x, h, w_ih] = inputs;
         let saved = self.saved.lock().map_err(|_| op::error(OP, "poisoned"))?;
         let Some(saved) = saved.as_ref() else {
             return Err(op::error(OP, "backward before forward"));
         };
-        let (dx, dh, recorded) = match (saved, x.dtype()) {
-            (Saved::F32(saved), DType::F32) => {
-                self.typed_backward::<f32>(saved, x, h, w_ih, grad)?
-            }
-            (Saved::F64(saved), DType::F64) => {
-                self.typed_backward::<f64>(saved, x, h, w_ih, grad)?
-            }
+        let (gradients, recorded) = match (saved, inputs[0].dtype()) {
+            (Saved::F32(saved), DType::F32) => self.typed_backward::<f32>(saved, inputs, grad)?,
+            (Saved::F64(saved), DType::F64) => self.typed_backward::<f64>(saved, inputs, grad)?,
             (_, dtype) => {
                 return Err(op::error(
                     OP,
@@ -314,46 +401,71 @@ impl CpuOp3 for GruStep {
                  differentiate with controllers::backward(&loss) instead of loss.backward()",
             ));
         }
-        Ok([dx, dh, None])
+        Ok(gradients)
     }
 }
 
-/// (∂x, ∂h) as tensors, only for tracked inputs, and whether the tape took both projections'
-/// weight gradients.
-type StepGradients = (Option<Tensor>, Option<Tensor>, bool);
+/// The graph inputs' gradients in input order (only for tracked inputs; none for W_ih), and
+/// whether the tape took both projections' weight gradients.
+type StepGradients = ([Option<Tensor>; 3], bool);
 
 impl GruStep {
     /// The backward in dtype `T`: ∂gi and ∂gh go into the thread's scratch pair (the forward's
-    /// product buffers, free again by now), through the weights into ∂x and ∂h, and onto the tape
-    /// (which accumulates ∂W and ∂b from them at once), so they are never tensors.
+    /// product buffers, free again by now), through the weights into the inputs' gradients, and
+    /// onto the tape (which accumulates ∂W and ∂b from them at once), so they are never tensors.
     fn typed_backward<T: GateFloat + StepBuffers + Summed>(
         &self,
         saved: &[T],
-        x: &Tensor,
-        h: &Tensor,
-        w_ih: &Tensor,
+        inputs: [&Tensor; 3],
         grad: &Tensor,
     ) -> candle_core::Result<StepGradients> {
         let hs = self.hidden;
-        let (batch, input) = x.dims2()?;
-        let dev = x.device();
+        let h = match self.wiring {
+            Wiring::Whole => inputs[1],
+            Wiring::Split { .. } => inputs[2],
+        };
+        let batch = h.dims2()?.0;
+        let dev = h.device();
+        let (gates, packed) = saved.split_at(SAVED_PER_UNIT * batch * hs);
         let h = h.contiguous()?;
         let grad = grad.contiguous()?;
         T::with_scratch(batch * 3 * hs, |dgi, dgh| {
             let dh = op::with_cpu(OP, [&h, &grad], |[(sh, lh), (sg, lg)]| {
                 let h_values = op::contiguous::<T>(OP, "h", sh, lh)?;
                 let g_values = op::contiguous::<T>(OP, "the gradient", sg, lg)?;
-                Ok(backward_dispatch(saved, h_values, g_values, hs, dgi, dgh))
-            })?;
-            let dx = op::if_tracked(x, || {
-                through_weight(vec![T::ZERO; batch * input], false, dgi, w_ih, "W_ih", dev)
+                Ok(backward_dispatch(gates, h_values, g_values, hs, dgi, dgh))
             })?;
             let dh = op::if_tracked(&h, || {
-                through_weight(dh, true, dgh, &self.weight_hh, "W_hh", dev)
+                through_weight(dh, true, dgh, (&self.weight_hh, 0, hs), "W_hh", dev)
             })?;
-            let recorded = deferred::record_values(w_ih, Some(&self.bias_ih), dgi, x)?
-                && deferred::record_values(&self.weight_hh, Some(&self.bias_hh), dgh, &h)?;
-            Ok((dx, dh, recorded))
+            let through_input = |x: &Tensor, w_ih: &Tensor, first: usize| {
+                op::if_tracked(x, || {
+                    let n = x.dims2()?.1;
+                    let zeros = vec![T::ZERO; batch * n];
+                    through_weight(zeros, false, dgi, (w_ih, first, n), "W_ih", dev)
+                })
+            };
+            let (gradients, input_recorded) = match &self.wiring {
+                Wiring::Whole => {
+                    let [x, _, w_ih] = inputs;
+                    let dx = through_input(x, w_ih, 0)?;
+                    let recorded = deferred::record_values(w_ih, Some(&self.bias_ih), dgi, x)?;
+                    ([dx, dh, None], recorded)
+                }
+                Wiring::Split { weight_ih } => {
+                    let [x, c, _] = inputs;
+                    let in_x = x.dims2()?.1;
+                    let dx = through_input(x, weight_ih, 0)?;
+                    let dc = through_input(c, weight_ih, in_x)?;
+                    let packed = Operand::row_major(packed, batch, packed.len() / batch);
+                    let recorded =
+                        deferred::record_operand(weight_ih, Some(&self.bias_ih), dgi, packed)?;
+                    ([dx, dc, dh], recorded)
+                }
+            };
+            let recurrent_recorded =
+                deferred::record_values(&self.weight_hh, Some(&self.bias_hh), dgh, &h)?;
+            Ok((gradients, input_recorded && recurrent_recorded))
         })
     }
 }
