@@ -16,7 +16,9 @@
 //!   backward (`fused/gru.rs`, gate kernel in `fused/gates.rs`). Its weight gradients are
 //!   accumulated by [`crate::backward`], which models using it must be differentiated with (a
 //!   plain `Tensor::backward` fails with an error saying so). On a non-CPU device it falls back
-//!   to the composed path.
+//!   to the composed path. [`GruCell::step_split`] is the same op for an input that arrives in
+//!   two parts ([x; c], the channel model's observation and message), read without
+//!   concatenating them.
 //! - [`GruCell::step_composed`]: the same two gate-stacked matmuls as composed candle ops
 //!   (transposed weights, each bias added as a (B, 1)·(1, 3H) outer product with a ones column,
 //!   whose backward is a matmul instead of candle's slow broadcast sum), the gate arithmetic as
