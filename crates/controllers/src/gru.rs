@@ -607,15 +607,7 @@ mod tests {
     }
 
     fn exactly_equal(a: &Tensor, b: &Tensor) -> bool {
-        let flat = |t: &Tensor| {
-            t.to_dtype(DType::F64)
-                .unwrap()
-                .flatten_all()
-                .unwrap()
-                .to_vec1::<f64>()
-                .unwrap()
-        };
-        flat(a) == flat(b)
+        values(a) == values(b)
     }
 
     /// The split step gives the values and gradients (x, c, h₀ and every parameter) of the step
