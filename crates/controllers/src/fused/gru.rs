@@ -454,10 +454,10 @@ impl GruStep {
                 }
                 Wiring::Split { weight_ih } => {
                     let [x, c, _] = inputs;
-                    let in_x = x.dims2()?.1;
+                    let (in_x, in_c) = (x.dims2()?.1, c.dims2()?.1);
                     let dx = through_input(x, weight_ih, 0)?;
                     let dc = through_input(c, weight_ih, in_x)?;
-                    let packed = Operand::row_major(packed, batch, packed.len() / batch);
+                    let packed = Operand::row_major(packed, batch, in_x + in_c);
                     let recorded =
                         deferred::record_operand(weight_ih, Some(&self.bias_ih), dgi, packed)?;
                     ([dx, dc, dh], recorded)
