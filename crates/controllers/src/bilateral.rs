@@ -15,6 +15,7 @@ use crate::controller::{Controller, StepOutput, Taps};
 use crate::error::check_dtype;
 use crate::error::{Error, Result};
 use crate::gru::{check_2d, GruCell};
+use crate::init::Init;
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
@@ -45,15 +46,18 @@ pub struct Bilateral {
 }
 
 impl Bilateral {
-    /// Builds and initialises the model; `delay_steps` = `Some(δ)` adds the channel with lag
-    /// max(δ, 1) and messages as wide as the hidden state ([`DEFAULT_CHANNEL_WIDTH`]). Draw order:
-    /// gru_left W_ih, W_hh; gru_right W_ih, W_hh; readout_left; readout_right; W_{R→L}; W_{L→R}.
+    /// Builds the model with the parameters `init` draws; `delay_steps` = `Some(δ)` adds the
+    /// channel with lag max(δ, 1) and messages as wide as the hidden state
+    /// ([`DEFAULT_CHANNEL_WIDTH`]). Draw order: gru_left's tensors, gru_right's; readout_left;
+    /// readout_right; the readout bias; W_{R→L}; W_{L→R} (see [`Init`]: MotorNet's draws the GRU
+    /// weights but not its biases, nor the readout bias).
     ///
     /// # Errors
     /// [`Error::UnsupportedDType`], [`Error::OutOfRange`] for `inputs == 0`, candle errors.
     pub fn new(
         delay_steps: Option<usize>,
         inputs: usize,
+        init: Init,
         rng: &mut ChaCha8Rng,
         device: &Device,
         dtype: DType,
@@ -62,6 +66,7 @@ impl Bilateral {
             delay_steps,
             DEFAULT_CHANNEL_WIDTH,
             inputs,
+            init,
             rng,
             device,
             dtype,
@@ -78,6 +83,7 @@ impl Bilateral {
         delay_steps: Option<usize>,
         channel_width: usize,
         inputs: usize,
+        init: Init,
         rng: &mut ChaCha8Rng,
         device: &Device,
         dtype: DType,
@@ -102,19 +108,25 @@ impl Bilateral {
             inputs
         };
         let mut params = Parameters::new();
-        let gru_left = GruCell::init(&mut params, "gru_left", gru_input, h, rng, device, dtype)?;
-        let gru_right = GruCell::init(&mut params, "gru_right", gru_input, h, rng, device, dtype)?;
-        let readout_left =
-            ReadoutWeight::init(&mut params, "readout_left.weight", h, rng, device, dtype)?;
-        let readout_right =
-            ReadoutWeight::init(&mut params, "readout_right.weight", h, rng, device, dtype)?;
-        let bias = ReadoutBias::init(&mut params, device, dtype)?;
+        let mut gru = |name: &str, rng: &mut ChaCha8Rng| {
+            GruCell::init(&mut params, name, gru_input, h, init, rng, device, dtype)
+        };
+        let gru_left = gru("gru_left", rng)?;
+        let gru_right = gru("gru_right", rng)?;
+        let mut readout = |name: &str, rng: &mut ChaCha8Rng| {
+            ReadoutWeight::init(&mut params, name, h, init, rng, device, dtype)
+        };
+        let readout_left = readout("readout_left.weight", rng)?;
+        let readout_right = readout("readout_right.weight", rng)?;
+        // The shared bias reads both hemispheres' 2H hidden units.
+        let bias = ReadoutBias::init(&mut params, 2 * h, init, rng, device, dtype)?;
         let channel = match delay_steps {
             Some(d) => Some(Channel::init(
                 &mut params,
                 h,
                 channel_width,
                 d,
+                init,
                 rng,
                 device,
                 dtype,

@@ -13,7 +13,7 @@ use candle_core::{DType, Device, Tensor, Var};
 use rand_chacha::ChaCha8Rng;
 
 use crate::error::{Error, Result};
-use crate::init::{tensor_from_f64, xavier_uniform};
+use crate::init::{tensor_from_f64, Init};
 use crate::lesion::Lesion;
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
@@ -144,19 +144,22 @@ pub struct Channel {
 }
 
 impl Channel {
-    /// Registers both maps in `params` (W_{R→L} then W_{L→R}, each (`width`, `hidden`)
-    /// Xavier-uniform, drawn row-major). `delay_steps` is δ; the lag is ℓ = max(δ, 1).
+    /// Registers both maps in `params` (W_{R→L} then W_{L→R}, each (`width`, `hidden`), `init`'s
+    /// `Linear` weight with fan_in = `hidden`, drawn row-major). `delay_steps` is δ; the lag is
+    /// ℓ = max(δ, 1).
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn init(
         params: &mut Parameters,
         hidden: usize,
         width: usize,
         delay_steps: usize,
+        init: Init,
         rng: &mut ChaCha8Rng,
         device: &Device,
         dtype: DType,
     ) -> Result<Self> {
         let mut map = |name: &str, rng: &mut ChaCha8Rng| -> Result<Var> {
-            let w = xavier_uniform(width, hidden, rng)?;
+            let w = init.linear_weight(width, hidden, rng)?;
             params.push(name, tensor_from_f64(w, &[width, hidden], device, dtype)?)
         };
         let right_to_left = map("channel_right_to_left.weight", rng)?;

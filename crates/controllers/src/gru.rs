@@ -36,7 +36,7 @@ use fused::Implementation;
 
 use crate::error::{Error, Result};
 use crate::fused::gru::{GruStep, Wiring};
-use crate::init::{orthogonal, tensor_from_f64, xavier_uniform};
+use crate::init::{tensor_from_f64, Init};
 use crate::parameters::Parameters;
 
 /// tanh(x) = 2σ(2x) − 1, same shape as `x`.
@@ -81,24 +81,26 @@ pub struct GruCell {
 
 impl GruCell {
     /// Creates the cell's four parameters in `params` (in the order `weight_ih`, `weight_hh`,
-    /// `bias_ih`, `bias_hh`) with MotorNet's GRU-policy init: W_ih Xavier-uniform on the stacked
-    /// (3H, in) tensor, W_hh orthogonal on the stacked (3H, H) tensor (so W_hhᵀ W_hh = I_H),
-    /// biases zero. Draws W_ih then W_hh from `rng`, row-major.
+    /// `bias_ih`, `bias_hh`), drawn from `rng` in that order by `init` ([`Init::gru`]): under
+    /// MotorNet's GRU policy W_ih Xavier-uniform on the stacked (3H, in) tensor, W_hh orthogonal
+    /// on the stacked (3H, H) tensor (so W_hhᵀ W_hh = I_H), biases zero (drawing nothing); under
+    /// PyTorch's defaults all four U(−1/√H, 1/√H).
     ///
     /// # Errors
     /// [`Error::OutOfRange`] for a zero size; candle errors.
+    #[allow(clippy::too_many_arguments)]
     pub(crate) fn init(
         params: &mut Parameters,
         prefix: &str,
         input_size: usize,
         hidden_size: usize,
+        init: Init,
         rng: &mut ChaCha8Rng,
         device: &Device,
         dtype: DType,
     ) -> Result<Self> {
         let g = 3 * hidden_size;
-        let w_ih = xavier_uniform(g, input_size, rng)?;
-        let w_hh = orthogonal(g, hidden_size, rng)?;
+        let [w_ih, w_hh, b_ih, b_hh] = init.gru(input_size, hidden_size, rng)?;
         let weight_ih = params.push(
             &format!("{prefix}.weight_ih"),
             tensor_from_f64(w_ih, &[g, input_size], device, dtype)?,
@@ -109,11 +111,11 @@ impl GruCell {
         )?;
         let bias_ih = params.push(
             &format!("{prefix}.bias_ih"),
-            Tensor::zeros(g, dtype, device)?,
+            tensor_from_f64(b_ih, &[g], device, dtype)?,
         )?;
         let bias_hh = params.push(
             &format!("{prefix}.bias_hh"),
-            Tensor::zeros(g, dtype, device)?,
+            tensor_from_f64(b_hh, &[g], device, dtype)?,
         )?;
         Ok(Self {
             weight_ih,
@@ -323,6 +325,7 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
 
+    use crate::init::xavier_uniform;
     use crate::test_support::{assert_central_differences, values};
 
     fn sig(v: f64) -> f64 {
@@ -339,7 +342,17 @@ mod tests {
     ) -> GruCell {
         let mut params = Parameters::new();
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let cell = GruCell::init(&mut params, "gru", 2, 3, &mut rng, &Device::Cpu, dtype).unwrap();
+        let cell = GruCell::init(
+            &mut params,
+            "gru",
+            2,
+            3,
+            Init::MotorNet,
+            &mut rng,
+            &Device::Cpu,
+            dtype,
+        )
+        .unwrap();
         let t = |v: &[f64], s: &[usize]| Tensor::from_vec(v.to_vec(), s, &Device::Cpu).unwrap();
         params.set("gru.weight_ih", &t(w_ih, &[9, 2])).unwrap();
         params.set("gru.weight_hh", &t(w_hh, &[9, 3])).unwrap();
@@ -423,6 +436,7 @@ mod tests {
             "gru",
             input,
             hidden,
+            Init::MotorNet,
             rng,
             &Device::Cpu,
             DType::F64,
@@ -517,8 +531,17 @@ mod tests {
     fn fused_path_agrees_in_f32() {
         let mut rng = ChaCha8Rng::seed_from_u64(43);
         let mut params = Parameters::new();
-        let cell =
-            GruCell::init(&mut params, "gru", 6, 5, &mut rng, &Device::Cpu, DType::F32).unwrap();
+        let cell = GruCell::init(
+            &mut params,
+            "gru",
+            6,
+            5,
+            Init::MotorNet,
+            &mut rng,
+            &Device::Cpu,
+            DType::F32,
+        )
+        .unwrap();
         let f32t = |t: Tensor| t.to_dtype(DType::F32).unwrap();
         params
             .set("gru.bias_hh", &random_tensor(&mut rng, &[15]))
@@ -618,8 +641,17 @@ mod tests {
             let mut rng = ChaCha8Rng::seed_from_u64(45);
             let cast = |t: Tensor| t.to_dtype(dtype).unwrap();
             let mut params = Parameters::new();
-            let cell =
-                GruCell::init(&mut params, "gru", 7, 4, &mut rng, &Device::Cpu, dtype).unwrap();
+            let cell = GruCell::init(
+                &mut params,
+                "gru",
+                7,
+                4,
+                Init::MotorNet,
+                &mut rng,
+                &Device::Cpu,
+                dtype,
+            )
+            .unwrap();
             for bias in ["gru.bias_ih", "gru.bias_hh"] {
                 params
                     .set(bias, &cast(random_tensor(&mut rng, &[12])))

@@ -1,9 +1,10 @@
-//! Seeded initialisers (docs/protocol.md §2 "Init", MotorNet's GRU policy), drawn on the CPU in f64
-//! from a caller-owned [`ChaCha8Rng`] and only then turned into tensors of the model's dtype.
+//! Seeded initialisers (docs/protocol.md §2 "Init"), drawn on the CPU in f64 from a caller-owned
+//! [`ChaCha8Rng`] and only then turned into tensors of the model's dtype, and the two schemes a
+//! model can start from ([`Init`], config key `init`).
 //!
 //! Draw order (part of the reproducibility contract): every initialiser consumes the generator
-//! for one `(rows, cols)` matrix in row-major order, and the models call them in the documented
-//! parameter order of [`crate::Parameters`]. Zero and constant initialisers draw nothing.
+//! for one `(rows, cols)` matrix (or vector) in row-major order, and the models call them in the
+//! documented parameter order of [`crate::Parameters`]. Zero and constant initialisers draw nothing.
 
 use candle_core::{DType, Device, Tensor};
 use nalgebra::DMatrix;
@@ -11,6 +12,138 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal, Uniform};
 
 use crate::error::{Error, Result};
+use crate::spec::OUTPUT_BIAS_INIT;
+
+/// Where every parameter starts (config key `init`; docs/protocol.md §2, a choice the study left
+/// open: it says only that it trained with PyTorch).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum Init {
+    /// MotorNet's GRU policy: GRU input weights Xavier-uniform and recurrent weights orthogonal on
+    /// the stacked (3H, ·) tensors, GRU biases 0, readout and channel weights Xavier-uniform,
+    /// readout bias −5 (σ(−5) ≈ 0.007: a nearly silent start). The default.
+    #[default]
+    MotorNet,
+    /// PyTorch's own defaults for the modules the study would use: every `GRUCell` tensor
+    /// U(−1/√H, 1/√H); every `Linear` weight (readouts, channel maps) U(−1/√fan_in, 1/√fan_in),
+    /// fan_in its input width (H of the hidden state it reads); the shared readout bias
+    /// U(−1/√128, 1/√128), as the bias of one `Linear(128, 12)` over all 128 hidden units the
+    /// readout reads ([h_L; h_R] for the bilateral models). Commands start near σ(0) = 0.5.
+    PyTorch,
+}
+
+impl Init {
+    /// The config spelling of every scheme, in order.
+    pub const NAMES: &'static [&'static str] = &["motornet", "pytorch"];
+
+    /// The config spelling: `"motornet"` or `"pytorch"`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Init::MotorNet => "motornet",
+            Init::PyTorch => "pytorch",
+        }
+    }
+
+    /// The scheme spelled `name`, `None` for an unknown name.
+    pub fn named(name: &str) -> Option<Self> {
+        match name {
+            "motornet" => Some(Init::MotorNet),
+            "pytorch" => Some(Init::PyTorch),
+            _ => None,
+        }
+    }
+
+    /// A GRU cell's four tensors in PyTorch's order (W_ih (3H, in), W_hh (3H, H), b_ih (3H),
+    /// b_hh (3H)), row-major, drawn in that order. MotorNet draws the two weights only (its biases
+    /// are zero).
+    pub(crate) fn gru(
+        self,
+        input_size: usize,
+        hidden_size: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<[Vec<f64>; 4]> {
+        let g = 3 * hidden_size;
+        Ok(match self {
+            Init::MotorNet => [
+                xavier_uniform(g, input_size, rng)?,
+                orthogonal(g, hidden_size, rng)?,
+                vec![0.0; g],
+                vec![0.0; g],
+            ],
+            Init::PyTorch => {
+                let a = pytorch_bound(hidden_size);
+                [
+                    symmetric_uniform("GRUCell weight_ih", g, input_size, a, rng)?,
+                    symmetric_uniform("GRUCell weight_hh", g, hidden_size, a, rng)?,
+                    symmetric_uniform("GRUCell bias_ih", g, 1, a, rng)?,
+                    symmetric_uniform("GRUCell bias_hh", g, 1, a, rng)?,
+                ]
+            }
+        })
+    }
+
+    /// A bias-free `Linear` weight (`rows`, `cols`) = (out, in), row-major: Xavier-uniform
+    /// (MotorNet) or U(−1/√in, 1/√in) (PyTorch).
+    pub(crate) fn linear_weight(
+        self,
+        rows: usize,
+        cols: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<f64>> {
+        match self {
+            Init::MotorNet => xavier_uniform(rows, cols, rng),
+            Init::PyTorch => {
+                symmetric_uniform("Linear weight", rows, cols, pytorch_bound(cols), rng)
+            }
+        }
+    }
+
+    /// The shared readout bias (`len`) of a readout reading `fan_in` hidden units: the constant
+    /// [`OUTPUT_BIAS_INIT`] (MotorNet, draws nothing) or U(−1/√fan_in, 1/√fan_in) (PyTorch).
+    pub(crate) fn readout_bias(
+        self,
+        len: usize,
+        fan_in: usize,
+        rng: &mut ChaCha8Rng,
+    ) -> Result<Vec<f64>> {
+        match self {
+            Init::MotorNet => Ok(vec![OUTPUT_BIAS_INIT; len]),
+            Init::PyTorch => symmetric_uniform("Linear bias", len, 1, pytorch_bound(fan_in), rng),
+        }
+    }
+}
+
+impl std::fmt::Display for Init {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// PyTorch's default bound 1/√fan_in (`GRUCell`: fan_in = H; `Linear`: its input width; the
+/// `kaiming_uniform_(a = √5)` of a `Linear` weight reduces to the same bound).
+pub fn pytorch_bound(fan_in: usize) -> f64 {
+    1.0 / (fan_in as f64).sqrt()
+}
+
+/// U(−a, a) values for a `(rows, cols)` matrix, row-major.
+///
+/// # Errors
+/// [`Error::OutOfRange`] for an empty shape or a bound that is not positive and finite.
+pub fn symmetric_uniform(
+    op: &'static str,
+    rows: usize,
+    cols: usize,
+    a: f64,
+    rng: &mut ChaCha8Rng,
+) -> Result<Vec<f64>> {
+    check_shape(op, rows, cols)?;
+    let dist = Uniform::new(-a, a).map_err(|_| Error::OutOfRange {
+        op,
+        name: "bound",
+        value: a,
+        range: "(0, inf)",
+    })?;
+    Ok((0..rows * cols).map(|_| dist.sample(rng)).collect())
+}
 
 /// Xavier/Glorot-uniform bound a = gain · √(6 / (fan_in + fan_out)) with gain 1, for a
 /// `(rows, cols)` = (fan_out, fan_in) weight, as PyTorch's `xavier_uniform_`.
@@ -23,15 +156,7 @@ pub fn xavier_bound(rows: usize, cols: usize) -> f64 {
 /// # Errors
 /// [`Error::OutOfRange`] for an empty shape.
 pub fn xavier_uniform(rows: usize, cols: usize, rng: &mut ChaCha8Rng) -> Result<Vec<f64>> {
-    check_shape("xavier_uniform", rows, cols)?;
-    let a = xavier_bound(rows, cols);
-    let dist = Uniform::new(-a, a).map_err(|_| Error::OutOfRange {
-        op: "xavier_uniform",
-        name: "bound",
-        value: a,
-        range: "(0, inf)",
-    })?;
-    Ok((0..rows * cols).map(|_| dist.sample(rng)).collect())
+    symmetric_uniform("xavier_uniform", rows, cols, xavier_bound(rows, cols), rng)
 }
 
 /// Orthogonal values for a `(rows, cols)` matrix, row-major, as PyTorch's `orthogonal_` (gain 1):

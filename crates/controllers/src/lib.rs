@@ -2,8 +2,9 @@
 //! with and without a delayed learned communication channel, behind one [`Controller`] trait.
 //!
 //! - [`build`] makes any of them from a [`ModelSpec`], initialised from a seeded
-//!   [`rand_chacha::ChaCha8Rng`] (Xavier-uniform input and readout weights, orthogonal stacked
-//!   recurrent weights, zero GRU biases, output bias −5).
+//!   [`rand_chacha::ChaCha8Rng`] under one of two schemes ([`Init`]): MotorNet's GRU policy
+//!   (Xavier-uniform input and readout weights, orthogonal stacked recurrent weights, zero GRU
+//!   biases, output bias −5; the default) or PyTorch's module defaults (U(−1/√fan_in, 1/√fan_in)).
 //! - [`Controller::step`] maps the sensory input x (B, 34) and a [`RecurrentState`] to the
 //!   command u (B, 12) ∈ (0, 1)^12, ordered [left arm's 6 muscles, right arm's 6 muscles], the
 //!   next state and, for bilateral models, the contribution taps v_L, v_R.
@@ -51,11 +52,12 @@ mod test_support;
 pub use crate::fused::deferred::backward;
 pub use ::fused::Implementation;
 pub use bilateral::Bilateral;
-pub use build::{build, build_with_channel_width};
+pub use build::{build, build_with, BuildOptions};
 pub use channel::{Channel, DelayLine, Messages};
 pub use controller::{Controller, StepOutput, TappedStepOutput, Taps};
 pub use error::{Error, Result};
 pub use gru::GruCell;
+pub use init::Init;
 pub use lesion::{Lesion, UnknownLesion};
 pub use monolithic::Monolithic;
 pub use noise::{

@@ -9,6 +9,7 @@ use crate::controller::{Controller, StepOutput};
 use crate::error::check_dtype;
 use crate::error::{Error, Result};
 use crate::gru::GruCell;
+use crate::init::Init;
 use crate::lesion::Lesion;
 use crate::parameters::Parameters;
 use crate::readout::{ReadoutBias, ReadoutWeight};
@@ -31,11 +32,18 @@ pub struct Monolithic {
 }
 
 impl Monolithic {
-    /// Builds and initialises the model (draw order: W_ih, W_hh, readout weight).
+    /// Builds the model with the parameters `init` draws (order: the GRU's tensors, the readout
+    /// weight, the readout bias; see [`Init`]).
     ///
     /// # Errors
     /// [`Error::UnsupportedDType`], [`Error::OutOfRange`] for `inputs == 0`, candle errors.
-    pub fn new(inputs: usize, rng: &mut ChaCha8Rng, device: &Device, dtype: DType) -> Result<Self> {
+    pub fn new(
+        inputs: usize,
+        init: Init,
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+        dtype: DType,
+    ) -> Result<Self> {
         check_dtype("Monolithic::new", dtype)?;
         let mut params = Parameters::new();
         let gru = GruCell::init(
@@ -43,6 +51,7 @@ impl Monolithic {
             "gru",
             inputs,
             MONOLITHIC_HIDDEN,
+            init,
             rng,
             device,
             dtype,
@@ -51,11 +60,12 @@ impl Monolithic {
             &mut params,
             "readout.weight",
             MONOLITHIC_HIDDEN,
+            init,
             rng,
             device,
             dtype,
         )?;
-        let bias = ReadoutBias::init(&mut params, device, dtype)?;
+        let bias = ReadoutBias::init(&mut params, MONOLITHIC_HIDDEN, init, rng, device, dtype)?;
         Ok(Self {
             gru,
             readout,

@@ -9,10 +9,10 @@ use rand_chacha::ChaCha8Rng;
 use crate::error::Result;
 use crate::fused::pointwise::sigmoid_bias;
 use crate::gru::{bias_rows, ones_column};
-use crate::init::{tensor_from_f64, xavier_uniform};
+use crate::init::{tensor_from_f64, Init};
 use crate::linear::{linear, linear_reference};
 use crate::parameters::Parameters;
-use crate::spec::{COMMANDS, OUTPUT_BIAS_INIT};
+use crate::spec::COMMANDS;
 use fused::Implementation;
 
 /// One bias-free readout matrix W (12, H): the contribution v = W h of one hidden state.
@@ -22,16 +22,18 @@ pub struct ReadoutWeight {
 }
 
 impl ReadoutWeight {
-    /// Registers `name` (12, `hidden`) in `params`, Xavier-uniform (draws 12·H values row-major).
+    /// Registers `name` (12, `hidden`) in `params` as `init`'s `Linear` weight
+    /// ([`Init::linear_weight`]: draws 12·H values row-major).
     pub(crate) fn init(
         params: &mut Parameters,
         name: &str,
         hidden: usize,
+        init: Init,
         rng: &mut ChaCha8Rng,
         device: &Device,
         dtype: DType,
     ) -> Result<Self> {
-        let w = xavier_uniform(COMMANDS, hidden, rng)?;
+        let w = init.linear_weight(COMMANDS, hidden, rng)?;
         let weight = params.push(
             name,
             tensor_from_f64(w, &[COMMANDS, hidden], device, dtype)?,
@@ -53,18 +55,29 @@ impl ReadoutWeight {
     }
 }
 
-/// The shared readout bias b (12), initialised to [`OUTPUT_BIAS_INIT`] = −5.
+/// The shared readout bias b (12): [`crate::OUTPUT_BIAS_INIT`] = −5 at MotorNet's init,
+/// U(−1/√fan_in, 1/√fan_in) at PyTorch's.
 #[derive(Debug, Clone)]
 pub struct ReadoutBias {
     bias: Var,
 }
 
 impl ReadoutBias {
-    /// Registers `readout.bias` (12) in `params`; draws nothing.
-    pub(crate) fn init(params: &mut Parameters, device: &Device, dtype: DType) -> Result<Self> {
+    /// Registers `readout.bias` (12) in `params` for a readout that reads `fan_in` hidden units in
+    /// all (128 in every model), drawn by `init` ([`Init::readout_bias`]; MotorNet's draws
+    /// nothing).
+    pub(crate) fn init(
+        params: &mut Parameters,
+        fan_in: usize,
+        init: Init,
+        rng: &mut ChaCha8Rng,
+        device: &Device,
+        dtype: DType,
+    ) -> Result<Self> {
+        let b = init.readout_bias(COMMANDS, fan_in, rng)?;
         let bias = params.push(
             "readout.bias",
-            Tensor::full(OUTPUT_BIAS_INIT, COMMANDS, device)?.to_dtype(dtype)?,
+            tensor_from_f64(b, &[COMMANDS], device, dtype)?,
         )?;
         Ok(Self { bias })
     }

@@ -22,7 +22,8 @@ use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::{AdamW, Optimizer, ParamsAdamW};
 use common::*;
 use controllers::{
-    Bilateral, Controller, Implementation, Lesion, ModelSpec, Monolithic, COMMANDS, SENSORY_INPUTS,
+    Bilateral, Controller, Implementation, Init, Lesion, ModelSpec, Monolithic, COMMANDS,
+    SENSORY_INPUTS,
 };
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -48,19 +49,26 @@ fn model_with(
     let dev = &Device::Cpu;
     match spec {
         ModelSpec::Monolithic => Box::new(
-            Monolithic::new(SENSORY_INPUTS, &mut rng, dev, dtype)
+            Monolithic::new(SENSORY_INPUTS, Init::MotorNet, &mut rng, dev, dtype)
                 .unwrap()
                 .with_implementation(kernels),
         ),
         ModelSpec::Bilateral => Box::new(
-            Bilateral::new(None, SENSORY_INPUTS, &mut rng, dev, dtype)
+            Bilateral::new(None, SENSORY_INPUTS, Init::MotorNet, &mut rng, dev, dtype)
                 .unwrap()
                 .with_implementation(kernels),
         ),
         ModelSpec::BilateralCc { delay_steps } => Box::new(
-            Bilateral::new(Some(delay_steps), SENSORY_INPUTS, &mut rng, dev, dtype)
-                .unwrap()
-                .with_implementation(kernels),
+            Bilateral::new(
+                Some(delay_steps),
+                SENSORY_INPUTS,
+                Init::MotorNet,
+                &mut rng,
+                dev,
+                dtype,
+            )
+            .unwrap()
+            .with_implementation(kernels),
         ),
     }
 }
@@ -71,7 +79,7 @@ fn twins(spec: ModelSpec, dtype: DType) -> (Box<dyn Controller>, Box<dyn Control
     let dev = &Device::Cpu;
     let (fused, reference): (Box<dyn Controller>, Box<dyn Controller>) = match spec {
         ModelSpec::Monolithic => {
-            let m = Monolithic::new(SENSORY_INPUTS, &mut rng, dev, dtype).unwrap();
+            let m = Monolithic::new(SENSORY_INPUTS, Init::MotorNet, &mut rng, dev, dtype).unwrap();
             (
                 Box::new(m.clone()),
                 Box::new(m.with_implementation(Implementation::Reference)),
@@ -82,7 +90,8 @@ fn twins(spec: ModelSpec, dtype: DType) -> (Box<dyn Controller>, Box<dyn Control
                 ModelSpec::BilateralCc { delay_steps } => delay_steps,
                 _ => unreachable!(),
             });
-            let m = Bilateral::new(delay, SENSORY_INPUTS, &mut rng, dev, dtype).unwrap();
+            let m = Bilateral::new(delay, SENSORY_INPUTS, Init::MotorNet, &mut rng, dev, dtype)
+                .unwrap();
             (
                 Box::new(m.clone()),
                 Box::new(m.with_implementation(Implementation::Reference)),

@@ -1,8 +1,9 @@
 //! Run ids: a readable name derived from the resolved config, plus a hash of all of it.
 //!
-//! `bilateral_cc-d5-lam0.001-k0.1-seed0-3f2a9c01b7de` — model, delay (channel models only), λ, k and
-//! seed for humans, then 48 bits of the FNV-1a hash of [`RunConfig::to_toml_string`], so two configs
-//! that differ in any key (batch size, truncation, …) never share a directory.
+//! `bilateral_cc-d5-lam0.001-k0.1-seed0-3f2a9c01b7de` — model, delay (channel models only), the
+//! channel width and init when not the default (`-w16`, `-init_pytorch`), λ, k and seed for
+//! humans, then 48 bits of the FNV-1a hash of [`RunConfig::to_toml_string`], so two configs that
+//! differ in any key (batch size, truncation, …) never share a directory.
 
 use crate::config::RunConfig;
 
@@ -29,9 +30,13 @@ impl RunConfig {
             .non_default_channel_width()
             .map(|w| format!("-w{w}"))
             .unwrap_or_default();
+        let init = self
+            .non_default_init()
+            .map(|i| format!("-init_{i}"))
+            .unwrap_or_default();
         let hash = fnv1a_64(self.to_toml_string().as_bytes()) >> 16;
         format!(
-            "{}{delay}{width}-lam{}-k{}-seed{}-{hash:012x}",
+            "{}{delay}{width}{init}-lam{}-k{}-seed{}-{hash:012x}",
             self.model.name(),
             self.energy_lambda,
             self.noise_k,

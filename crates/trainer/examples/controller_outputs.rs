@@ -14,7 +14,7 @@
 use std::path::PathBuf;
 
 use candle_core::{DType, Device, Tensor};
-use controllers::{build_with_channel_width, Implementation, Lesion, SENSORY_INPUTS};
+use controllers::{build_with, Implementation, Lesion, SENSORY_INPUTS};
 use experiment::{RunConfig, RunPaths};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -51,14 +51,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let device = Device::Cpu;
     // The initial values are overwritten by the load; any seed will do.
     let mut rng = ChaCha8Rng::seed_from_u64(0);
-    let controller = build_with_channel_width(
+    let controller = build_with(
         config.model,
-        config.channel_width,
+        config.build_options(Implementation::Fused),
         SENSORY_INPUTS,
         &mut rng,
         &device,
         DType::F32,
-        Implementation::Fused,
     )?;
     let best = paths.best();
     controller.load_safetensors(&best)?;

@@ -10,9 +10,7 @@
 use std::path::{Path, PathBuf};
 
 use candle_core::{DType, Device};
-use controllers::{
-    build_with_channel_width, Controller, Implementation, ModelSpec, SENSORY_INPUTS,
-};
+use controllers::{build_with, Controller, Implementation, ModelSpec, SENSORY_INPUTS};
 use experiment::{RunConfig, RunPaths, RunStatus};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -87,14 +85,13 @@ impl FinishedRun {
     pub fn controller_as(&self, model: ModelSpec) -> Result<Box<dyn Controller>, TrainError> {
         // The initial values are overwritten by the load; any seed will do.
         let mut rng = ChaCha8Rng::seed_from_u64(0);
-        let controller = build_with_channel_width(
+        let controller = build_with(
             model,
-            self.config.channel_width,
+            self.config.build_options(Implementation::Fused),
             SENSORY_INPUTS,
             &mut rng,
             &Device::Cpu,
             DType::F32,
-            Implementation::Fused,
         )?;
         let best = self.paths.best();
         let tensors = if self.verified {

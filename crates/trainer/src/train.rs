@@ -11,7 +11,7 @@ use analysis::{
 };
 use candle_core::{DType, Device, Tensor};
 use closed_loop::Trajectory;
-use controllers::{build_with_channel_width, Controller, Implementation, SENSORY_INPUTS};
+use controllers::{build_with, Controller, Implementation, SENSORY_INPUTS};
 use experiment::{generator, LossNormalization, RngState, RngStream, RunConfig, RunStatus};
 use plant::params::{HOLD_FORCE_STD_N, REACH_RADIUS_M};
 use plant::Task;
@@ -72,14 +72,13 @@ impl Trainer {
         implementation: Implementation,
     ) -> Result<Self, TrainError> {
         let mut init_rng = generator(config.seed, RngStream::Init);
-        let controller = build_with_channel_width(
+        let controller = build_with(
             config.model,
-            config.channel_width,
+            config.build_options(implementation),
             SENSORY_INPUTS,
             &mut init_rng,
             device,
             dtype,
-            implementation,
         )?;
         let adam = Adam::new(controller.vars())?;
         let best = controller.parameters().snapshot()?;

@@ -277,13 +277,15 @@ pub fn rollout(
 /// A bilateral w/ CC model at δ = 5 with `channel_width` W, drawn from seed `seed` (f32, fused).
 pub fn cc5_of_width(channel_width: usize, seed: u64) -> controllers::Result<Box<dyn Controller>> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    controllers::build_with_channel_width(
+    controllers::build_with(
         ModelSpec::BilateralCc { delay_steps: 5 },
-        channel_width,
+        controllers::BuildOptions {
+            channel_width,
+            ..Default::default()
+        },
         SENSORY_INPUTS,
         &mut rng,
         &Device::Cpu,
         DType::F32,
-        controllers::Implementation::Fused,
     )
 }

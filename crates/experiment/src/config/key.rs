@@ -6,7 +6,7 @@ use std::str::FromStr;
 
 use toml::Value;
 
-use controllers::ModelSpec;
+use controllers::{Init, ModelSpec};
 use plant::ForceSampling;
 
 use closed_loop::Truncation;
@@ -95,6 +95,7 @@ const KEYS: &[(&str, Range)] = &[
     ("delay_steps", int(0, 200)),
     // A bottleneck: at most the hemisphere's hidden size (the study's width, the default).
     ("channel_width", int(1, 64)),
+    ("init", Range::Choice(Init::NAMES)),
     ("energy_lambda", float(0.0, 100.0)),
     ("noise_k", float(0.0, 5.0)),
     ("seed", int(0, i64::MAX)),

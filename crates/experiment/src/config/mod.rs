@@ -25,7 +25,7 @@ pub use key::key_names;
 pub use table::{apply_override, load_table, parse_table};
 
 use closed_loop::Truncation;
-use controllers::{ModelSpec, DEFAULT_CHANNEL_WIDTH};
+use controllers::{BuildOptions, Implementation, Init, ModelSpec, DEFAULT_CHANNEL_WIDTH};
 use plant::ForceSampling;
 
 use key::{check_float, check_unsigned, get_choice, get_float, get_int, get_name, get_usize};
@@ -48,6 +48,11 @@ pub struct RunConfig {
     /// width other than the default appears in the run id (`-wW`) and the resolved config; the
     /// default is written nowhere, so runs from before the key keep their ids.
     pub channel_width: usize,
+    /// Where every parameter starts (`init`): `"motornet"` (MotorNet's GRU policy, readout bias
+    /// −5; the default) or `"pytorch"` (PyTorch's module defaults, commands near 0.5 at the
+    /// start); see [`Init`]. Like `channel_width`, the resolved config and the run id name it only
+    /// when it is not the default, so runs from before the key keep their ids.
+    pub init: Init,
     /// Weight λ of the energy term (`energy_lambda`, dimensionless).
     pub energy_lambda: f64,
     /// Gain k of the signal-dependent motor noise (`noise_k`, dimensionless).
@@ -96,6 +101,7 @@ impl Default for RunConfig {
                 delay_steps: DEFAULT_DELAY_STEPS,
             },
             channel_width: DEFAULT_CHANNEL_WIDTH,
+            init: Init::MotorNet,
             energy_lambda: 1e-3,
             noise_k: 0.1,
             seed: 0,
@@ -141,6 +147,9 @@ impl RunConfig {
                 "model" => {}
                 "delay_steps" => delay_steps = Some(get_usize(key, value)?),
                 "channel_width" => channel_width = Some(get_usize(key, value)?),
+                "init" => {
+                    config.init = Init::named(get_name(key, value, Init::NAMES)?).expect("listed")
+                }
                 "energy_lambda" => config.energy_lambda = get_float(key, value)?,
                 "noise_k" => config.noise_k = get_float(key, value)?,
                 "seed" => config.seed = get_int(key, value)? as u64,
@@ -259,9 +268,24 @@ impl RunConfig {
             .then_some(self.channel_width)
     }
 
+    /// How the run's controller is built: its channel width and init, running `kernels`.
+    pub fn build_options(&self, kernels: Implementation) -> BuildOptions {
+        BuildOptions {
+            channel_width: self.channel_width,
+            init: self.init,
+            kernels,
+        }
+    }
+
+    /// The init when it is not the default (MotorNet's), the only case in which the resolved
+    /// config and the run id name it.
+    pub fn non_default_init(&self) -> Option<Init> {
+        (self.init != Init::default()).then_some(self.init)
+    }
+
     /// The resolved config as TOML: every key, in canonical order, `model` first on its own
     /// unindented line; `delay_steps` only for `bilateral_cc`, `channel_width` only for
-    /// `bilateral_cc` at a width other than 64. The text is stable across versions
+    /// `bilateral_cc` at a width other than 64, `init` only when it is not `"motornet"`. The text is stable across versions
     /// of the `toml` crate (written here, not by a serializer), because run ids hash it.
     pub fn to_toml_string(&self) -> String {
         let mut out = String::new();
@@ -270,6 +294,7 @@ impl RunConfig {
                 "model" => Some(quote(self.model.name())),
                 "delay_steps" => self.model.delay_steps().map(|d| d.to_string()),
                 "channel_width" => self.non_default_channel_width().map(|w| w.to_string()),
+                "init" => self.non_default_init().map(|i| quote(i.name())),
                 "energy_lambda" => Some(number(self.energy_lambda)),
                 "noise_k" => Some(number(self.noise_k)),
                 "seed" => Some(self.seed.to_string()),

@@ -236,3 +236,50 @@ fn channel_width_is_a_checked_key_that_the_default_leaves_out_of_the_run_id() {
         .to_string()
         .contains("channel_width"));
 }
+
+/// `init`: `"motornet"` by default and then written nowhere (every earlier run keeps its id);
+/// `"pytorch"` is in the resolved config, the readable run id and the hash, for every model; any
+/// other name is refused with the allowed ones.
+#[test]
+fn init_is_a_checked_choice_that_the_default_leaves_out_of_the_run_id() {
+    for model in ["monolithic", "bilateral", "bilateral_cc"] {
+        let default = parse(&format!("model = \"{model}\"")).unwrap();
+        assert_eq!(default.init, Init::MotorNet);
+        let explicit = parse(&format!("model = \"{model}\"\ninit = \"motornet\"")).unwrap();
+        assert_eq!(explicit, default);
+        assert_eq!(explicit.run_id(), default.run_id());
+        assert!(!default.to_toml_string().contains("init"));
+        let pytorch = parse(&format!("model = \"{model}\"\ninit = \"pytorch\"")).unwrap();
+        assert_eq!(pytorch.init, Init::PyTorch);
+        let text = pytorch.to_toml_string();
+        assert!(text.contains("\ninit = \"pytorch\"\n"), "{text}");
+        assert_eq!(parse(&text).unwrap(), pytorch);
+        assert!(
+            pytorch.run_id().contains("-init_pytorch-lam0.001-"),
+            "{}",
+            pytorch.run_id()
+        );
+        assert_ne!(pytorch.run_id(), default.run_id());
+        assert_eq!(
+            pytorch.build_options(Implementation::Fused).init,
+            Init::PyTorch
+        );
+    }
+    assert_eq!(
+        parse("model = \"bilateral_cc\"").unwrap().run_id(),
+        "bilateral_cc-d5-lam0.001-k0.1-seed0-fa575030e074"
+    );
+    for (text, needle) in [
+        (
+            "model = \"monolithic\"\ninit = \"torch\"",
+            "\"motornet\", \"pytorch\"",
+        ),
+        ("model = \"monolithic\"\ninit = 1", "a string"),
+    ] {
+        let err = parse(text).unwrap_err().to_string();
+        assert!(
+            err.contains("init") && err.contains(needle),
+            "{text}: {err}"
+        );
+    }
+}
