@@ -186,8 +186,13 @@ pub enum TableError {
         run_id: String,
         column: &'static str,
     },
-    /// Two runs fall in the same cell (same column, setting and δ).
-    #[error("column {column}, {setting}: two runs in one cell ({first}, {second})")]
+    /// Two runs fall in the same cell (same column, setting and δ): they differ only in keys the
+    /// table does not tell apart (a smoke run beside a full run, two update caps).
+    #[error(
+        "column {column}, {setting}: two runs in one cell ({first}, {second}); a table takes one \
+         run per (model, δ, λ, k, seed): keep such runs in separate folders (trainer --out DIR) \
+         and merge or table each folder on its own"
+    )]
     DuplicateCell {
         column: String,
         setting: String,

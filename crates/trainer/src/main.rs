@@ -7,7 +7,8 @@
 //!         [--extend-from DIR]
 //! trainer evaluate RUNS_DIR --draws E [--threads T]
 //! ```
-//! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in).
+//! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in) into
+//! `results/smoke/`; every other run and sweep goes to `results/runs/` unless `--out` says otherwise.
 //!
 //! Exit codes (README, "Exit codes"): 0 finished, 1 an error, 2 a usage error, 3 a sweep worker
 //! whose parent is gone, 4 the run is busy in another process, 5 stopped by SIGTERM or SIGUSR1
@@ -28,6 +29,12 @@ use trainer::TrainError;
 /// The embedded default config, run when `--config` is not given.
 const EMBEDDED_CONFIG: &str = include_str!("../../../configs/smoke.toml");
 const EMBEDDED_ORIGIN: &str = "the embedded default config (configs/smoke.toml)";
+/// Where run directories go without `--out`.
+const DEFAULT_OUT: &str = "results/runs";
+/// Where the embedded default's run goes without `--out`: a folder of its own, because its table
+/// cell (bilateral_cc, δ = 5, λ = 1e-3, k = 0.1, seed 0) is that of `configs/bilateral_cc.toml`,
+/// and `analysis table` refuses two runs in one cell.
+const EMBEDDED_OUT: &str = "results/smoke";
 
 #[derive(Parser, Debug)]
 #[command(
@@ -132,9 +139,10 @@ struct SweepArgs {
 /// Where runs are written and how an existing one is started (training and sweeps).
 #[derive(Args, Debug)]
 struct StartArgs {
-    /// Directory holding the run directories.
-    #[arg(long, value_name = "DIR", default_value = "results/runs")]
-    out: PathBuf,
+    /// Directory holding the run directories [default: results/runs; the embedded default config's
+    /// run: results/smoke].
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
     /// Start runs over even if they exist (finished or not).
     #[arg(long)]
     force: bool,
@@ -145,10 +153,15 @@ struct StartArgs {
 }
 
 impl StartArgs {
+    /// The directory holding the run directories: `--out`, else [`DEFAULT_OUT`].
+    fn out(&self) -> PathBuf {
+        self.out.clone().unwrap_or_else(|| DEFAULT_OUT.into())
+    }
+
     /// The options of starting runs, reporting progress as `progress`.
     fn options(&self, progress: ProgressMode) -> RunOptions {
         RunOptions {
-            out: self.out.clone(),
+            out: self.out(),
             force: self.force,
             progress,
             extend_from: self.extend_from.clone(),
@@ -189,8 +202,11 @@ fn resolve_config(args: &RunArgs) -> Result<RunConfig> {
     Ok(RunConfig::from_table(&table, &origin)?)
 }
 
-fn main_run(args: RunArgs) -> Result<ExitCode> {
+fn main_run(mut args: RunArgs) -> Result<ExitCode> {
     let config = resolve_config(&args)?;
+    if args.config.is_none() && args.start.out.is_none() {
+        args.start.out = Some(EMBEDDED_OUT.into());
+    }
     if args.dry_run {
         print!("{}", config.to_toml_string());
         println!("run_id = \"{}\"", config.run_id());
@@ -204,7 +220,7 @@ fn main_run(args: RunArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let options = args.start.options(ProgressMode::Auto);
-    let dir = args.start.out.join(config.run_id());
+    let dir = args.start.out().join(config.run_id());
     match run(&config, &options)? {
         RunOutcome::AlreadyFinished(status) => {
             eprintln!(
@@ -233,7 +249,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     if args.status {
         let mut counts: std::collections::BTreeMap<String, usize> = Default::default();
         for r in &runs {
-            let state = sweep::run_state(&args.start.out, r);
+            let state = sweep::run_state(&args.start.out(), r);
             println!("{}", sweep::status_line(r, &state));
             let kind = match &state {
                 sweep::RunState::Finished(_) => "finished".to_string(),
@@ -245,7 +261,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         eprintln!(
             "{} under {}: {} runs: {}",
             args.config.display(),
-            args.start.out.display(),
+            args.start.out().display(),
             runs.len(),
             summary.join(", ")
         );
@@ -284,7 +300,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     };
     let summary = sweep::run_local(&args.config, &spec, &options, jobs.into())
         .with_context(|| format!("sweep {}", args.config.display()))?;
-    let counts = sweep::status_counts(&args.start.out, &runs);
+    let counts = sweep::status_counts(&args.start.out(), &runs);
     let described: Vec<String> = counts
         .iter()
         .filter(|(_, n)| *n > 0)
