@@ -16,7 +16,7 @@
 # SIGUSR1 to this script (--signal below), which passes it on to the trainer; at preemption,
 # `scancel` or `scontrol requeue` SLURM sends SIGTERM to every process of the job (and this script
 # passes it on too). Either way the trainer finishes the update it is in, writes a checkpoint,
-# releases the run's lock and exits with code 5 (README, "Exit codes"); after SIGUSR1 this script
+# releases the run's lock and exits with code 5 (docs/running.md, "Exit codes"); after SIGUSR1 this script
 # then requeues its own task, so a run longer than one allocation still completes, and the next
 # start resumes at that update with the results of an uninterrupted run. SLURM's KillWait (default
 # 30 s) must exceed the time of one update plus one validation.
@@ -63,7 +63,7 @@ task="${SLURM_ARRAY_JOB_ID:-?}_${index}"
 
 echo "$(date -Is) task $task (job ${SLURM_JOB_ID:-?}, restart ${SLURM_RESTART_COUNT:-0}) on $(hostname): run $index of $config -> $out"
 
-# The trainer's exit code when a stop signal made it checkpoint and stop (README, "Exit codes").
+# The trainer's exit code when a stop signal made it checkpoint and stop (docs/running.md, "Exit codes").
 interrupted=5
 pid=
 time_limit=0

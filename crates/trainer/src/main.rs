@@ -10,7 +10,7 @@
 //! With no arguments it trains the embedded default (`configs/smoke.toml`, compiled in) into
 //! `results/smoke/`; every other run and sweep goes to `results/runs/` unless `--out` says otherwise.
 //!
-//! Exit codes (README, "Exit codes"): 0 finished, 1 an error, 2 a usage error, 3 a sweep worker
+//! Exit codes (docs/running.md, "Exit codes"): 0 finished, 1 an error, 2 a usage error, 3 a sweep worker
 //! whose parent is gone, 4 the run is busy in another process, 5 stopped by SIGTERM or SIGUSR1
 //! after writing a checkpoint.
 

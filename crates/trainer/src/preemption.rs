@@ -10,7 +10,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{Arc, OnceLock};
 
 /// The exit code of a process stopped by [`SIGNALS`] after writing its checkpoint (documented in
-/// the README's "Exit codes").
+/// docs/running.md, "Exit codes").
 pub const EXIT_INTERRUPTED: u8 = 5;
 
 /// The signals that ask a run to stop: SIGTERM and SIGUSR1.

@@ -18,7 +18,7 @@ use crate::preemption::{self, EXIT_INTERRUPTED};
 use crate::run::{run, RunOptions, RunOutcome};
 
 /// The exit code of `trainer` and `trainer sweep --index` when the run is busy: another live
-/// process holds its lock, and nothing was done (README, "Exit codes").
+/// process holds its lock, and nothing was done (docs/running.md, "Exit codes").
 pub const EXIT_BUSY: u8 = 4;
 
 /// Environment variable through which a sweep parent tells its workers its pid: a worker whose

@@ -19,7 +19,7 @@ use common::{run_dir, TINY, TRAINER};
 const PROCESSES: usize = 16;
 /// Rounds of simultaneous starts.
 const ROUNDS: usize = 20;
-/// The exit code of a trainer whose run is busy in another process (README, "Exit codes").
+/// The exit code of a trainer whose run is busy in another process (docs/running.md, "Exit codes").
 const EXIT_BUSY: i32 = 4;
 /// How long one round may take before it is declared hung.
 const ROUND_TIMEOUT: Duration = Duration::from_secs(300);
