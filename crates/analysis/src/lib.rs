@@ -20,6 +20,9 @@
 //! - `commands`: the binary's `table` and `merge` commands.
 //! - `error`: one error enum per layer.
 //!
+//! Public module [`regime`]: the energy regime of each initialisation and the open-loop bound of
+//! the plant (`docs/regime.md`).
+//!
 //! One public module, [`sensitivity`]: protocol sensitivity (issue 15), each alternative run
 //! against its default-protocol counterpart, the evaluation-noise table, draw means and
 //! `docs/sensitivity.md` (its commands, rows and errors are its own).
@@ -30,6 +33,7 @@ mod error;
 mod evaluate;
 mod metric;
 mod record;
+pub mod regime;
 mod schema;
 pub mod sensitivity;
 mod statistic;
@@ -83,5 +87,6 @@ pub fn parquet_schemas() -> Vec<(&'static str, arrow_schema::SchemaRef)> {
         of::<sensitivity::SensitivityRunRow>(),
         of::<sensitivity::AlternativeRow>(),
         of::<sensitivity::NoiseRow>(),
+        of::<regime::OpenLoopRow>(),
     ]
 }

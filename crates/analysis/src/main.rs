@@ -15,6 +15,8 @@
 //!                                            # DIR/metrics.parquet: each run's mean over 1 + E draws
 //! analysis sensitivity-report DIR [--out FILE] [--verdicts TSV] [--study FILE]
 //!                                            # docs/sensitivity.md from DIR's three tables
+//! analysis open-loop --out DIR               # DIR/open_loop.parquet: constant zero-torque
+//!                                            # posture commands held open-loop, per energy and k
 //! ```
 //! Exit codes: 0 success, 1 an error (its message and each cause once, on stderr), 2 usage.
 
@@ -120,6 +122,13 @@ enum Command {
         study: PathBuf,
     },
     // ---- end protocol sensitivity ----
+    /// Write DIR/open_loop.parquet: constant zero-torque posture commands at each energy of the
+    /// open-loop table, held through the evaluation's hold sets under motor noise (no controller).
+    OpenLoop {
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 fn expected(sweep: Option<&Path>) -> anyhow::Result<Option<Vec<String>>> {
@@ -142,6 +151,13 @@ fn main() -> ExitCode {
 
 fn run(command: Command) -> anyhow::Result<()> {
     match command {
+        Command::OpenLoop { out } => {
+            let rows = analysis::regime::open_loop_table()?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let path = out.join(analysis::regime::OpenLoopRow::FILE_NAME);
+            analysis::write_parquet(&path, &rows)?;
+            println!("{} rows -> {}", rows.len(), path.display());
+        }
         Command::Table { dir, sweep } => {
             let expected = expected(sweep.as_deref())?;
             let (files, rows) = load_metrics(&dir)?;
