@@ -4,7 +4,7 @@
 #      stopped call resumes): DIR/channel.parquet, DIR/channel_probe.parquet;
 #   2. scripts/channel_figures.py DIR: DIR/figures/channel_{cut,delay,noise,probe}.png;
 #   3. `analysis channel-report DIR --out docs/channel.md --note DIR/NOTE.md --figures ...`.
-# scripts/check_channel_report.sh checks that step 3 reproduces the committed docs/channel.md.
+# `cargo test -p analysis --test pages` checks that step 3 reproduces the committed docs/channel.md.
 # Usage: scripts/channel_report.sh RUNS_DIR DIR   (e.g. results/channel_dev/trained results/channel_dev)
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -9,7 +9,7 @@
 //! Modules (private; what other crates use is re-exported below):
 //! - `evaluate`: the evaluation rollouts of a run, as records and trajectory rows.
 //! - `channel`: the channel analyses of a run with the channel (lesions, delay, link noise, probe)
-//!   and their Markdown report.
+//!   and the numbers of their page.
 //! - `record`: the plain-data record of one evaluation rollout.
 //! - `metric`: one function per metric of §5.
 //! - `schema`: the Parquet files ([`ParquetTable`], one row type per file, each listing its
@@ -17,12 +17,15 @@
 //! - `statistic`: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
 //! - `table`: Table 1, the per-δ, CI/DDI, out-of-distribution and λ tables, as Markdown and
 //!   Parquet.
+//! - `text`: the one number format and the one Markdown table.
+//! - `report`: the generated pages (docs/channel.md, docs/sensitivity.md) and the one reader of
+//!   the study's numbers.
 //! - `commands`: the binary's `table` and `merge` commands.
 //! - `error`: one error enum per layer.
 //!
 //! One public module, [`sensitivity`]: protocol sensitivity (issue 15), each alternative run
-//! against its default-protocol counterpart, the evaluation-noise table, draw means and
-//! `docs/sensitivity.md` (its commands, rows and errors are its own).
+//! against its default-protocol counterpart, the evaluation-noise table and draw means (its
+//! commands, rows and errors are its own).
 
 mod channel;
 mod commands;
@@ -30,10 +33,12 @@ mod error;
 mod evaluate;
 mod metric;
 mod record;
+mod report;
 mod schema;
 pub mod sensitivity;
 mod statistic;
 mod table;
+mod text;
 
 // A run's evaluation and the record of one rollout.
 pub use evaluate::{evaluate_run, rollout_record, Evaluation, HOLD_TRIALS, REACH_REPETITIONS};
@@ -48,10 +53,14 @@ pub use schema::{
     EvaluationRecords, Hand, MetricsRow, ParquetTable, ProbeRow, RunInfo, RunKey, TrajectoryRow,
 };
 // The channel analyses.
-pub use channel::report::channel_markdown;
 pub use channel::{
     analyse_channel, ChannelResults, ChannelRun, CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES,
     PROBE_QUANTITIES,
+};
+// The generated pages.
+pub use report::{
+    channel_markdown, render_sensitivity, sensitivity_markdown, Design, MeanSd, ReportError,
+    ReportInputs, Study,
 };
 // Statistics and tables.
 pub use statistic::{wilcoxon_signed_rank, Wilcoxon, WilcoxonMethod};

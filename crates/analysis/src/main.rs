@@ -301,7 +301,7 @@ fn run_sensitivity(command: Command) -> anyhow::Result<()> {
             verdicts,
             study,
         } => {
-            let text = sc::render_report(&dir, &study, verdicts.as_deref())?;
+            let text = analysis::render_sensitivity(&dir, &study, verdicts.as_deref())?;
             let out = out.unwrap_or_else(|| dir.join("sensitivity.md"));
             experiment::atomic_write(&out, text.as_bytes())
                 .with_context(|| format!("writing {}", out.display()))?;

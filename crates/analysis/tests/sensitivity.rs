@@ -6,7 +6,8 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use analysis::sensitivity::command::{render_report, write_draw_means, write_sensitivity_tables};
+use analysis::render_sensitivity;
+use analysis::sensitivity::command::{write_draw_means, write_sensitivity_tables};
 use analysis::{load_metrics, write_tables};
 use analysis::{
     read_parquet, write_parquet, Condition, CurveRow, EvaluationDrawRow, MetricsRow, ParquetTable,
@@ -197,7 +198,7 @@ fn tables_and_report_from_run_directories_are_reproducible() {
         .contains("| `patience = 101` | SR: every bilateral variant above Monolithic | holds |"));
     assert!(text.contains("Not given: the verdict comparison"));
     // The library renders the same text.
-    assert_eq!(render_report(&out, &study(), None).unwrap(), text);
+    assert_eq!(render_sensitivity(&out, &study(), None).unwrap(), text);
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -243,17 +244,17 @@ fn with_no_sensitivity_run_the_report_still_renders_and_says_so() {
     let s = write_sensitivity_tables(&root.join("absent"), &defs, Some(&defs), Some(&sweep), &out)
         .unwrap();
     assert_eq!((s.sensitivity_runs, s.runs, s.paired), (0, 36, 0));
-    let text = render_report(&out, &study(), None).unwrap();
+    let text = render_sensitivity(&out, &study(), None).unwrap();
     assert!(text.contains("No sensitivity run is paired yet"), "{text}");
     assert!(text.contains(
         "Sensitivity runs without metrics (expected by the sweep or not yet evaluated), 36"
     ));
     assert!(text.contains("No pairs yet: no numbers."));
     assert!(text.contains("No run has extra evaluation draws yet (6 run(s) with metrics only)"));
-    assert_eq!(render_report(&out, &study(), None).unwrap(), text);
+    assert_eq!(render_sensitivity(&out, &study(), None).unwrap(), text);
     // Without the sweep: nothing found or expected.
     write_sensitivity_tables(&root.join("absent"), &defs, None, None, &out).unwrap();
-    let text = render_report(&out, &study(), None).unwrap();
+    let text = render_sensitivity(&out, &study(), None).unwrap();
     assert!(
         text.contains("No sensitivity run was found or expected"),
         "{text}"
@@ -324,7 +325,7 @@ fn draw_means_equal_the_hand_mean_and_feed_the_tables_and_the_noise_section() {
         "id\tclaim\tverdict_single_draw\tverdict_draw_mean\n1\tModular > monolithic\treproduced\tinconclusive\n",
     )
     .unwrap();
-    let text = render_report(&out, &study(), Some(&tsv)).unwrap();
+    let text = render_sensitivity(&out, &study(), Some(&tsv)).unwrap();
     assert!(text.contains("6 run(s) with 3 draws each"), "{text}");
     assert!(text.contains("the verdict changes for 1 when"), "{text}");
     assert!(text.contains("| 1 | Modular > monolithic | reproduced | inconclusive | **yes** |"));

@@ -13,10 +13,11 @@
 //! - **Probe**: ridge regressions on the messages each hemisphere reads ([`probe`], [`PROBE_QUANTITIES`]).
 //!
 //! - `probe.rs`: the ridge probe and its held-out R².
-//! - `report.rs`: the Markdown report from the Parquet rows.
+//! - `summary.rs`: the numbers docs/channel.md shows, from the Parquet rows (rendered by
+//!   `crate::report`).
 
 mod probe;
-pub(crate) mod report;
+pub(crate) mod summary;
 
 use candle_core::{DType, Tensor};
 use closed_loop::{EvaluationSettings, LinkNoise, Trajectory};

@@ -8,10 +8,7 @@ use super::alternatives::{
 };
 use super::error::SensitivityError;
 use super::noise::{collect_draws, draw_means, noise_table, Draws, NoiseRow};
-use super::report::{sensitivity_markdown, ReportInputs};
 use super::run_dir::read_run_dirs;
-use super::study::StudyValues;
-use super::verdicts::parse_verdicts;
 use crate::schema::{
     find_files, read_parquet, write_parquet, EvaluationDrawRow, MetricsRow, ParquetTable,
 };
@@ -200,36 +197,4 @@ pub fn write_draw_means(input: &Path, out: &Path) -> Result<DrawMeansSummary, Se
         draws: e + 1,
         path,
     })
-}
-
-/// The report's text from `dir`'s three tables, the study file and the verdict TSV (if given).
-///
-/// # Errors
-/// Read errors; a malformed study file or TSV.
-pub fn render_report(
-    dir: &Path,
-    study: &Path,
-    verdicts: Option<&Path>,
-) -> Result<String, SensitivityError> {
-    let runs: Vec<SensitivityRunRow> = read_parquet(&dir.join(SensitivityRunRow::FILE_NAME))?;
-    let alternatives: Vec<AlternativeRow> = read_parquet(&dir.join(AlternativeRow::FILE_NAME))?;
-    let noise: Vec<NoiseRow> = read_parquet(&dir.join(NoiseRow::FILE_NAME))?;
-    let study = StudyValues::load(study)?;
-    let verdicts = verdicts
-        .map(|p| {
-            let text = std::fs::read_to_string(p).map_err(|source| SensitivityError::Io {
-                op: "read",
-                path: p.to_path_buf(),
-                source,
-            })?;
-            parse_verdicts(&text, p)
-        })
-        .transpose()?;
-    Ok(sensitivity_markdown(&ReportInputs {
-        runs: &runs,
-        alternatives: &alternatives,
-        noise: &noise,
-        study: &study,
-        verdicts: verdicts.as_deref(),
-    }))
 }

@@ -11,20 +11,17 @@
 //!   test (`sensitivity_runs.parquet`, `sensitivity_alternatives.parquet`).
 //! - [`noise`]: the within-run SD across evaluation draws beside the between-seed SD
 //!   (`sensitivity_noise.parquet`), and each run's metrics as its mean over 1 + E draws.
-//! - [`study`]: the study's values the report sets beside ours (`docs/study_numbers.toml`).
 //! - [`verdicts`]: the optional verdict-comparison TSV.
-//! - [`report`]: `docs/sensitivity.md` from those files only.
-//! - [`command`]: the library side of `analysis sensitivity`, `draw-means` and
-//!   `sensitivity-report`.
+//! - [`command`]: the library side of `analysis sensitivity` and `draw-means`.
+//!
+//! The page, docs/sensitivity.md, is rendered by the report layer (`crate::report`).
 
 pub mod alternatives;
 pub mod choice;
 pub mod command;
 pub mod error;
 pub mod noise;
-pub mod report;
 pub mod run_dir;
-pub mod study;
 pub mod verdicts;
 
 #[cfg(test)]

@@ -10,14 +10,19 @@ use plant::ForceSampling;
 use super::alternatives::{alternatives_table, sensitivity_runs, AlternativeRow, POOLED};
 use super::choice::{counterpart_config, identify, Alternative, Choice};
 use super::noise::{collect_draws, draw_means, noise_table};
-use super::report::{sensitivity_markdown, ReportInputs};
 use super::run_dir::RunDir;
-use super::study::StudyValues;
 use super::verdicts::parse_verdicts;
 use super::{SensitivityError, UPDATES_TRAINED};
+use crate::report::{sensitivity_markdown, ReportInputs, Study};
 use crate::schema::{
     read_parquet, write_parquet, Condition, EvaluationDrawRow, MetricsRow, RunKey,
 };
+
+/// The committed study numbers.
+fn study_numbers() -> Study {
+    Study::load(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/study_numbers.toml"))
+        .unwrap()
+}
 
 /// A row of `key` at (condition, lesion) with every metric null.
 fn blank(key: &RunKey, condition: Condition, lesion: Lesion) -> MetricsRow {
@@ -265,7 +270,7 @@ fn the_orderings_are_judged_on_the_paired_means() {
         runs: &runs,
         alternatives: &table,
         noise: &[],
-        study: &StudyValues::default(),
+        study: &study_numbers(),
         verdicts: None,
     });
     // SR means (SciPy y, default): Monolithic pairs 0..4, Bi w/o CC 4..8, d=5 8..12.
@@ -433,14 +438,14 @@ fn the_verdict_tsv_is_parsed_sorted_and_checked() {
 #[test]
 fn the_study_file_gives_the_values_beside_ours() {
     let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/study_numbers.toml");
-    let study = StudyValues::load(&path).unwrap();
+    let study = Study::load(&path).unwrap();
     let (column, (m, _)) = study
         .success_rate_for(ModelSpec::BilateralCc { delay_steps: 5 })
         .unwrap();
     assert_eq!(column, "Bi w/ CC, d>0");
     assert!((m - 0.8881).abs() < 1e-12);
     assert!(study.success_rate_for(ModelSpec::Monolithic).is_some());
-    assert_eq!(study.energy_range, Some((1.09, 1.77)));
+    assert_eq!(study.energy_range(), (1.09, 1.77));
 }
 
 #[test]

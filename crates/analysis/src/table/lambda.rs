@@ -13,12 +13,13 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use super::paired::{PairedTest, TestColumns};
-use super::render::{format_mean_sd, format_optional};
 use super::runs::{Cell, MatchedSetting, RunSet};
 use super::spec::{ColumnKind, MetricSpec, SIGNIFICANCE_LEVEL, TABLE_METRICS};
 use crate::error::TableError;
 use crate::schema::{parquet_row, Condition};
 use crate::statistic::{mean, sample_sd};
+use crate::text::number::{mean_sd, number, optional};
+use crate::text::MdTable;
 
 /// The table's file stem.
 pub const LAMBDA_TABLE_NAME: &str = "table_lambda";
@@ -182,7 +183,7 @@ pub(crate) fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
     }
     let reference = lambdas
         .first()
-        .map_or_else(|| "–".to_string(), |l| l.to_string());
+        .map_or_else(|| "–".to_string(), |&l| number(l));
     Ok(LambdaTable {
         name: LAMBDA_TABLE_NAME,
         title: format!(
@@ -211,24 +212,32 @@ impl LambdaTable {
         for note in &self.notes {
             let _ = writeln!(s, "- {note}");
         }
-        let _ = writeln!(
-            s,
-            "\n| metric | variant | λ | n | mean ± sd | pairs | mean difference ± sd | statistic | p | p ×{} |\n\
-             |:---|:---|---:|---:|---:|---:|---:|---:|---:|---:|",
-            self.comparisons
-        );
+        let padj = format!("p ×{}", self.comparisons);
+        let mut table = MdTable::new(&[
+            "metric",
+            "variant",
+            "λ",
+            "n",
+            "mean ± sd",
+            "pairs",
+            "mean difference ± sd",
+            "statistic",
+            "p",
+            padj.as_str(),
+        ])
+        .align("llrrrrrrrr");
         for c in &self.cells {
             let (pairs, diff, stat, p, padj) = match &c.test {
                 Some(t) => (
                     t.n_paired.to_string(),
                     format!(
                         "{}{}",
-                        format_mean_sd(t.mean_difference, t.sd_difference),
+                        mean_sd(t.mean_difference, t.sd_difference),
                         if t.significant { "\\*" } else { "" }
                     ),
-                    format_optional(t.statistic),
-                    format_optional(t.p_value),
-                    format_optional(t.p_adjusted),
+                    optional(t.statistic),
+                    optional(t.p_value),
+                    optional(t.p_adjusted),
                 ),
                 None => (
                     "reference".to_string(),
@@ -238,16 +247,21 @@ impl LambdaTable {
                     String::new(),
                 ),
             };
-            let _ = writeln!(
-                s,
-                "| {} | {} | {} | {} | {} | {pairs} | {diff} | {stat} | {p} | {padj} |",
-                c.metric,
-                c.variant,
-                c.energy_lambda,
-                c.n,
-                format_mean_sd(c.mean, c.sd)
-            );
+            table.row([
+                c.metric.to_string(),
+                c.variant.clone(),
+                number(c.energy_lambda),
+                c.n.to_string(),
+                mean_sd(c.mean, c.sd),
+                pairs,
+                diff,
+                stat,
+                p,
+                padj,
+            ]);
         }
+        s.push('\n');
+        s.push_str(&table.render());
         let _ = writeln!(
             s,
             "\nMean ± sample sd (n − 1) over the runs of a variant at one λ. Mean difference: \

@@ -32,7 +32,7 @@ pub use lambda::LAMBDA_TABLE_NAME;
 
 pub(crate) use lambda::{table_lambda, LambdaCellRow};
 pub use paired::{PairedTest, TestColumns};
-pub(crate) use render::{format_mean_sd, format_number, format_optional, TableCellRow};
+pub(crate) use render::TableCellRow;
 pub use runs::MatchedSetting;
 pub(crate) use runs::RunSet;
 pub(crate) use spec::{

@@ -5,37 +5,8 @@ use std::fmt::Write as _;
 use super::spec::SIGNIFICANCE_LEVEL;
 use super::study::Table;
 use crate::schema::parquet_row;
-
-/// Significant digits of the Markdown numbers.
-const DIGITS: usize = 4;
-
-/// `x` with [`DIGITS`] significant digits: fixed for 1e−3 ≤ |x| < 1e4, else scientific.
-pub(crate) fn format_number(x: f64) -> String {
-    if x == 0.0 {
-        return "0".to_string();
-    }
-    let a = x.abs();
-    if (1e-3..1e4).contains(&a) {
-        let decimals = (DIGITS as i32 - 1 - a.log10().floor() as i32).max(0) as usize;
-        format!("{x:.decimals$}")
-    } else {
-        format!("{x:.prec$e}", prec = DIGITS - 1)
-    }
-}
-
-/// `x` as [`format_number`], `–` for `None`.
-pub(crate) fn format_optional(x: Option<f64>) -> String {
-    x.map_or_else(|| "–".to_string(), format_number)
-}
-
-/// `mean ± sd` as [`format_number`]s; the mean alone without an sd, `–` without a mean.
-pub(crate) fn format_mean_sd(mean: Option<f64>, sd: Option<f64>) -> String {
-    match (mean, sd) {
-        (Some(m), Some(sd)) => format!("{} ± {}", format_number(m), format_number(sd)),
-        (Some(m), None) => format_number(m),
-        _ => "–".to_string(),
-    }
-}
+use crate::text::number::{mean_sd, optional};
+use crate::text::MdTable;
 
 impl Table {
     /// The Markdown text: title, header notes, the table (mean ± sd, `\*` where significant,
@@ -54,19 +25,13 @@ impl Table {
             );
         }
         s.push('\n');
-        let _ = write!(s, "| metric |");
-        for label in &self.columns {
-            let _ = write!(s, " {label} |");
-        }
-        let _ = write!(s, "\n|:---|");
-        for _ in &self.columns {
-            s.push_str("---:|");
-        }
-        s.push('\n');
+        let header: Vec<&str> = std::iter::once("metric")
+            .chain(self.columns.iter().map(String::as_str))
+            .collect();
+        let mut table = MdTable::new(&header);
         for (mi, metric) in self.metrics.iter().enumerate() {
-            let _ = write!(s, "| {metric} |");
-            for cell in &self.cells[mi] {
-                let body = format_mean_sd(cell.mean, cell.sd);
+            let cells = self.cells[mi].iter().map(|cell| {
+                let body = mean_sd(cell.mean, cell.sd);
                 let body = if cell.best {
                     format!("**{body}**")
                 } else {
@@ -77,10 +42,11 @@ impl Table {
                 } else {
                     ""
                 };
-                let _ = write!(s, " {body}{star} |");
-            }
-            s.push('\n');
+                format!("{body}{star}")
+            });
+            table.row(std::iter::once(metric.to_string()).chain(cells));
         }
+        s.push_str(&table.render());
         let reference = &self.columns[self.reference];
         let _ = write!(
             s,
@@ -92,27 +58,34 @@ impl Table {
             s.push_str(" **Bold**: best mean (highest success_rate, lowest otherwise).");
         }
         s.push_str(" Mean ± sample sd (n − 1) over matched settings (λ, k, seed).\n\n");
-        let _ = writeln!(
-            s,
-            "| metric | column | n | n paired | excluded | statistic | p | p ×{} |\n|:---|:---|---:|---:|---:|---:|---:|---:|",
-            self.comparisons
-        );
+        let padj = format!("p ×{}", self.comparisons);
+        let mut tests = MdTable::new(&[
+            "metric",
+            "column",
+            "n",
+            "n paired",
+            "excluded",
+            "statistic",
+            "p",
+            padj.as_str(),
+        ])
+        .align("llrrrrrr");
         for (mi, metric) in self.metrics.iter().enumerate() {
             for (j, cell) in self.cells[mi].iter().enumerate() {
                 let Some(t) = &cell.test else { continue };
-                let _ = writeln!(
-                    s,
-                    "| {metric} | {} | {} | {} | {} | {} | {} | {} |",
-                    self.columns[j],
-                    cell.n,
-                    t.n_paired,
-                    t.excluded.len(),
-                    format_optional(t.statistic),
-                    format_optional(t.p_value),
-                    format_optional(t.p_adjusted)
-                );
+                tests.row([
+                    metric.to_string(),
+                    self.columns[j].clone(),
+                    cell.n.to_string(),
+                    t.n_paired.to_string(),
+                    t.excluded.len().to_string(),
+                    optional(t.statistic),
+                    optional(t.p_value),
+                    optional(t.p_adjusted),
+                ]);
             }
         }
+        s.push_str(&tests.render());
         s
     }
 

@@ -1,7 +1,7 @@
 //! Tables on a synthetic set of runs whose columns differ by construction.
 
 use super::lambda::LambdaCellRow;
-use super::render::{format_number, TableCellRow};
+use super::render::TableCellRow;
 use super::spec::*;
 use super::study::*;
 use super::*;
@@ -212,7 +212,10 @@ fn table1_asterisks_exactly_where_constructed() {
         ep.iter().map(|c| c.best).collect::<Vec<_>>(),
         [false, false, false, true]
     );
-    assert!(md.contains(&format!("**{} ± ", format_number(sr[2].mean.unwrap()))));
+    assert!(md.contains(&format!(
+        "**{} ± ",
+        crate::text::number::number(sr[2].mean.unwrap())
+    )));
 
     // Header: runs, diverged, missing, partial cell, exclusion.
     // 6 columns × 20 settings − 2 removed = 118; bilateral_cc 4·20 − 1 = 79; monolithic 20 − 1 = 19.
@@ -352,16 +355,6 @@ fn duplicates_are_errors() {
         table1(&runs),
         Err(crate::error::TableError::DuplicateCell { .. })
     ));
-}
-
-#[test]
-fn number_format() {
-    assert_eq!(format_number(0.888_12), "0.8881");
-    assert_eq!(format_number(12.5), "12.50");
-    assert_eq!(format_number(1234.56), "1235");
-    assert_eq!(format_number(2.5e-5), "2.500e-5");
-    assert_eq!(format_number(-0.0123456), "-0.01235");
-    assert_eq!(format_number(0.0), "0");
 }
 
 /// A (`condition`, `none`) row of run (model, δ) at (λ, k, seed) with only SR and energy set.

@@ -1,52 +1,18 @@
-//! The channel analyses' Markdown report (docs/channel.md), from `channel.parquet` and
-//! `channel_probe.parquet` rows only: the same rows always give the same bytes.
+//! docs/channel.md: does the trained controller use its channel? Rendered from the
+//! [`ChannelSummary`] of `channel.parquet` and `channel_probe.parquet`; the same rows always give
+//! the same bytes.
 
-use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
 
-use controllers::Lesion;
+use crate::channel::summary::{channel_summary, ChannelSummary, Spread};
+use crate::channel::{CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES};
+use crate::schema::{ChannelRow, ProbeRow};
+use crate::text::number::{mean_sd, optional};
+use crate::text::MdTable;
 
-use super::{CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES, PROBE_QUANTITIES};
-use crate::schema::{ChannelAnalysis, ChannelRow, Condition, ProbeRow};
-use crate::statistic::{mean, sample_sd, wilcoxon_signed_rank};
-use crate::table::{format_mean_sd, format_number};
-
-/// A Markdown table's header row, the `lead` labels then `columns`, and its alignment row (every
-/// column right-aligned).
-fn table_head(s: &mut String, lead: &[&str], columns: impl Iterator<Item = String>) {
-    let labels: Vec<String> = lead.iter().map(|l| l.to_string()).chain(columns).collect();
-    s.push('|');
-    for label in &labels {
-        let _ = write!(s, " {label} |");
-    }
-    s.push_str("\n|");
-    for _ in &labels {
-        s.push_str("---:|");
-    }
-    s.push('\n');
-}
-
-/// Mean ± sample sd of `values` ([`format_mean_sd`]).
-fn cell(values: &[f64]) -> String {
-    format_mean_sd(mean(values), sample_sd(values))
-}
-
-/// The SR of the (`id`) row of each run for one analysis and setting, by run id.
-fn sr_by_run<'a>(
-    rows: &'a [ChannelRow],
-    analysis: ChannelAnalysis,
-    setting: &str,
-) -> BTreeMap<&'a str, f64> {
-    rows.iter()
-        .filter(|r| {
-            r.analysis == analysis && r.setting == setting && r.metrics.condition == Condition::Id
-        })
-        .filter_map(|r| {
-            r.metrics
-                .success_rate
-                .map(|sr| (r.metrics.key.run_id.as_str(), sr))
-        })
-        .collect()
+/// Mean ± sample sd.
+fn cell(s: &Spread) -> String {
+    mean_sd(s.mean, s.sd)
 }
 
 /// What the analyses do, in words (the report's second section).
@@ -117,6 +83,15 @@ pub fn channel_markdown(
     note: Option<&str>,
     figures: Option<&str>,
 ) -> String {
+    render(&channel_summary(rows, probes), note, figures)
+}
+
+/// The page from its summary.
+pub(crate) fn render(
+    summary: &ChannelSummary,
+    note: Option<&str>,
+    figures: Option<&str>,
+) -> String {
     let mut s = String::new();
     let _ = writeln!(s, "# Does the trained controller use its channel?\n");
     let _ = writeln!(
@@ -129,23 +104,13 @@ pub fn channel_markdown(
     s.push_str(METHODS);
     s.push('\n');
     let _ = writeln!(s, "## The runs\n");
-    // Runs by trained δ.
-    let mut runs: BTreeMap<usize, BTreeSet<&str>> = BTreeMap::new();
-    let mut unverified = BTreeSet::new();
-    for r in rows {
-        let d = r.metrics.key.model.delay_steps().unwrap_or(0);
-        runs.entry(d)
-            .or_default()
-            .insert(r.metrics.key.run_id.as_str());
-        if !r.parameters_verified {
-            unverified.insert(r.metrics.key.run_id.as_str());
-        }
-    }
-    let total: usize = runs.values().map(BTreeSet::len).sum();
+    let total = summary.total();
     let _ = writeln!(
         s,
         "- {total} bilateral w/ CC run(s): {}.",
-        runs.iter()
+        summary
+            .runs
+            .iter()
             .map(|(d, ids)| format!("δ = {d}: {}", ids.len()))
             .collect::<Vec<_>>()
             .join(", ")
@@ -153,121 +118,90 @@ pub fn channel_markdown(
     let _ = writeln!(
         s,
         "- Parameters verified against their checksum: {} of {total} (the others' `best.safetensors` predate checksums).",
-        total - unverified.len()
+        total - summary.unverified
     );
     let _ = writeln!(
         s,
         "- Every number is the `id` condition's success rate SR (docs/protocol.md §5) unless said otherwise; cells are mean ± sample SD over runs."
     );
     let _ = writeln!(s, "- Runs:");
-    for ids in runs.values() {
+    for ids in summary.runs.values() {
         for id in ids {
             let _ = writeln!(s, "  - `{id}`");
         }
     }
 
-    // 1. Channel cut vs intact.
     let _ = writeln!(s, "\n## SR with the channel cut, per trained δ\n");
     let _ = writeln!(
         s,
         "Paired over runs (same run intact and cut, the same evaluation draws); Wilcoxon signed-rank test of cut − intact, two-sided.\n"
     );
-    let _ = writeln!(
-        s,
-        "| δ | lesion | runs | SR intact | SR lesioned | mean difference | p |"
-    );
-    let _ = writeln!(s, "|---:|:---|---:|---:|---:|---:|---:|");
-    let intact = sr_by_run(rows, ChannelAnalysis::Lesion, Lesion::None.as_str());
-    for (d, ids) in &runs {
-        for lesion in Lesion::CHANNEL {
-            let cut = sr_by_run(rows, ChannelAnalysis::Lesion, lesion.as_str());
-            let (mut x, mut y) = (Vec::new(), Vec::new());
-            for id in ids {
-                if let (Some(a), Some(b)) = (intact.get(id), cut.get(id)) {
-                    x.push(*b);
-                    y.push(*a);
-                }
-            }
-            let diffs: Vec<f64> = x.iter().zip(&y).map(|(a, b)| a - b).collect();
-            let p = wilcoxon_signed_rank(&x, &y)
-                .ok()
-                .filter(|_| !x.is_empty())
-                .map_or_else(|| "–".to_string(), |w| format_number(w.p_value));
-            let _ = writeln!(
-                s,
-                "| {d} | `{lesion}` | {} | {} | {} | {} | {p} |",
-                x.len(),
-                cell(&y),
-                cell(&x),
-                cell(&diffs)
-            );
-        }
-    }
+    let lesions = MdTable::new(&[
+        "δ",
+        "lesion",
+        "runs",
+        "SR intact",
+        "SR lesioned",
+        "mean difference",
+        "p",
+    ])
+    .align("rlrrrrr")
+    .rows(summary.lesions.iter().map(|c| {
+        [
+            c.delay.to_string(),
+            format!("`{}`", c.lesion),
+            c.pairs.to_string(),
+            cell(&c.intact),
+            cell(&c.lesioned),
+            cell(&c.difference),
+            optional(c.p_value),
+        ]
+    }));
+    s.push_str(&lesions.render());
 
-    // 2. Delay mismatch.
     let _ = writeln!(s, "\n## SR with the channel's delay changed at inference\n");
     let _ = writeln!(
         s,
         "Rows: the δ the run was trained at; columns: the δ' its channel's lag is set to (lag max(δ', 1)).\n"
     );
-    table_head(
-        &mut s,
-        &["trained δ"],
-        CHANNEL_EVAL_DELAYS.iter().map(|d| format!("δ' = {d}")),
-    );
-    for (d, ids) in &runs {
-        let _ = write!(s, "| {d} |");
-        for e in CHANNEL_EVAL_DELAYS {
-            let by = sr_by_run(rows, ChannelAnalysis::Delay, &e.to_string());
-            let v: Vec<f64> = ids.iter().filter_map(|id| by.get(id).copied()).collect();
-            let _ = write!(s, " {} |", cell(&v));
-        }
-        s.push('\n');
-    }
+    let header: Vec<String> = std::iter::once("trained δ".to_string())
+        .chain(CHANNEL_EVAL_DELAYS.iter().map(|d| format!("δ' = {d}")))
+        .collect();
+    let delays =
+        MdTable::new(&header)
+            .align(&"r".repeat(header.len()))
+            .rows(summary.delays.iter().map(|(d, cells)| {
+                std::iter::once(d.to_string())
+                    .chain(cells.iter().map(cell))
+                    .collect::<Vec<_>>()
+            }));
+    s.push_str(&delays.render());
 
-    // 3. Link noise.
     let _ = writeln!(s, "\n## SR with noise on the link\n");
     let _ = writeln!(
         s,
         "Gaussian noise on every message element, std = multiple × that element's RMS over the run's own intact `id` rollouts (steps t ≥ ℓ). Multiple 0 is the intact model.\n"
     );
-    table_head(
-        &mut s,
-        &["trained δ", "mean element RMS (c_L, c_R)", "0"],
-        LINK_NOISE_MULTIPLES.iter().map(|m| m.to_string()),
-    );
-    for (d, ids) in &runs {
-        let of_delay = |r: &&ChannelRow| {
-            r.analysis == ChannelAnalysis::LinkNoise && ids.contains(r.metrics.key.run_id.as_str())
-        };
-        let rms = |side: fn(&ChannelRow) -> Option<f64>| -> Vec<f64> {
-            rows.iter()
-                .filter(of_delay)
-                .filter(|r| r.link_noise_multiple == Some(LINK_NOISE_MULTIPLES[0]))
-                .filter_map(side)
-                .collect()
-        };
-        let (rms_l, rms_r) = (rms(|r| r.link_rms_to_left), rms(|r| r.link_rms_to_right));
-        let base: Vec<f64> = ids
-            .iter()
-            .filter_map(|id| intact.get(id).copied())
-            .collect();
-        let _ = write!(
-            s,
-            "| {d} | {}, {} | {} |",
-            cell(&rms_l),
-            cell(&rms_r),
-            cell(&base)
-        );
-        for m in LINK_NOISE_MULTIPLES {
-            let by = sr_by_run(rows, ChannelAnalysis::LinkNoise, &format!("{m}"));
-            let v: Vec<f64> = ids.iter().filter_map(|id| by.get(id).copied()).collect();
-            let _ = write!(s, " {} |", cell(&v));
-        }
-        s.push('\n');
-    }
+    let header: Vec<String> = ["trained δ", "mean element RMS (c_L, c_R)", "0"]
+        .iter()
+        .map(|h| h.to_string())
+        .chain(LINK_NOISE_MULTIPLES.iter().map(|m| m.to_string()))
+        .collect();
+    let noise =
+        MdTable::new(&header)
+            .align(&"r".repeat(header.len()))
+            .rows(summary.link_noise.iter().map(|c| {
+                [
+                    c.delay.to_string(),
+                    format!("{}, {}", cell(&c.rms_to_left), cell(&c.rms_to_right)),
+                    cell(&c.intact),
+                ]
+                .into_iter()
+                .chain(c.noisy.iter().map(cell))
+                .collect::<Vec<_>>()
+            }));
+    s.push_str(&noise.render());
 
-    // 4. Probe.
     let _ = writeln!(
         s,
         "\n## What crosses the channel: held-out R² of a linear probe\n"
@@ -276,29 +210,17 @@ pub fn channel_markdown(
         s,
         "Ridge regression of each quantity on the W message values (64 by default) one hemisphere reads at step t (t ≥ ℓ), intact `id` rollouts; a quarter of the trials held out (docs/channel.md says exactly what is regressed on what). `to_left`: the messages c_L the left hemisphere reads (sent by the right), `to_right`: c_R.\n"
     );
-    let _ = writeln!(s, "| trained δ | quantity | to_left | to_right |");
-    let _ = writeln!(s, "|---:|:---|---:|---:|");
-    for (d, ids) in &runs {
-        for (quantity, _) in PROBE_QUANTITIES {
-            let r2 = |direction: &str| -> Vec<f64> {
-                probes
-                    .iter()
-                    .filter(|p| {
-                        p.quantity == quantity
-                            && p.direction == direction
-                            && ids.contains(p.key.run_id.as_str())
-                    })
-                    .filter_map(|p| p.r2)
-                    .collect()
-            };
-            let _ = writeln!(
-                s,
-                "| {d} | `{quantity}` | {} | {} |",
-                cell(&r2("to_left")),
-                cell(&r2("to_right"))
-            );
-        }
-    }
+    let probes = MdTable::new(&["trained δ", "quantity", "to_left", "to_right"])
+        .align("rlrr")
+        .rows(summary.probes.iter().map(|c| {
+            [
+                c.delay.to_string(),
+                format!("`{}`", c.quantity),
+                cell(&c.to_left),
+                cell(&c.to_right),
+            ]
+        }));
+    s.push_str(&probes.render());
     if let Some(dir) = figures {
         let _ = writeln!(s, "\n## Figures\n");
         for (stem, caption) in FIGURES {

@@ -4,18 +4,21 @@
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::fmt::Write as _;
+use std::path::Path;
 
 use controllers::ModelSpec;
 
-use super::alternatives::{AlternativeRow, SensitivityRunRow, POOLED};
-use super::choice::Alternative;
-use super::noise::NoiseRow;
-use super::study::StudyValues;
-use super::verdicts::VerdictRow;
-use super::{variant_label, variant_order, SENSITIVITY_METRICS};
-use crate::table::{
-    format_mean_sd, format_number, format_optional, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL,
-};
+use super::error::ReportError;
+use super::study::Study;
+use crate::schema::{read_parquet, ParquetTable};
+use crate::sensitivity::alternatives::{AlternativeRow, SensitivityRunRow, POOLED};
+use crate::sensitivity::choice::Alternative;
+use crate::sensitivity::noise::NoiseRow;
+use crate::sensitivity::verdicts::{parse_verdicts, VerdictRow};
+use crate::sensitivity::{variant_label, variant_order, SENSITIVITY_METRICS};
+use crate::table::{POSITIVE_DELAYS, SIGNIFICANCE_LEVEL};
+use crate::text::number::{mean_sd, number, optional};
+use crate::text::MdTable;
 
 /// Everything the report is rendered from.
 #[derive(Debug, Clone, Copy)]
@@ -27,23 +30,12 @@ pub struct ReportInputs<'a> {
     /// `sensitivity_noise.parquet`.
     pub noise: &'a [NoiseRow],
     /// The study's values.
-    pub study: &'a StudyValues,
+    pub study: &'a Study,
     /// The verdict comparison, if given.
     pub verdicts: Option<&'a [VerdictRow]>,
 }
 
-/// One Markdown table row, `| a | b | … |`.
-fn md_row<S: AsRef<str>>(s: &mut String, cells: &[S]) {
-    s.push('|');
-    for c in cells {
-        s.push(' ');
-        s.push_str(c.as_ref());
-        s.push_str(" |");
-    }
-    s.push('\n');
-}
-
-/// A Markdown table: the `header` row, the alignment row `align` (`|:---|---:|…`), then one row
+/// A Markdown table: the `header` row, the alignment letters `align` (`l`/`r`), then one row
 /// per item of `rows`.
 fn md_table(
     s: &mut String,
@@ -51,11 +43,7 @@ fn md_table(
     align: &str,
     rows: impl IntoIterator<Item = Vec<String>>,
 ) {
-    md_row(s, header);
-    let _ = writeln!(s, "{align}");
-    for row in rows {
-        md_row(s, &row);
-    }
+    s.push_str(&MdTable::new(header).align(align).rows(rows).render());
 }
 
 fn listed(ids: &[String]) -> String {
@@ -157,25 +145,19 @@ fn rows_of<'a>(rows: &'a [AlternativeRow], alternative: &Alternative) -> Vec<&'a
     v
 }
 
-fn study_cell(study: &StudyValues, row: &AlternativeRow) -> String {
+fn study_cell(study: &Study, row: &AlternativeRow) -> String {
     let Some(model) = row.model else {
         return "–".to_string();
     };
     match row.metric.as_str() {
         "success_rate" => study.success_rate_for(model).map_or_else(
             || "–".to_string(),
-            |(column, (m, s))| format!("{} ± {} ({column})", format_number(m), format_number(s)),
+            |(column, (m, s))| format!("{} ± {} ({column})", number(m), number(s)),
         ),
-        "energy" => study.energy_range.map_or_else(
-            || "–".to_string(),
-            |(lo, hi)| {
-                format!(
-                    "{}–{} (Table 1 range)",
-                    format_number(lo),
-                    format_number(hi)
-                )
-            },
-        ),
+        "energy" => {
+            let (lo, hi) = study.energy_range();
+            format!("{}–{} (Table 1 range)", number(lo), number(hi))
+        }
         _ => "–".to_string(),
     }
 }
@@ -214,7 +196,7 @@ fn methods(s: &mut String, inputs: &ReportInputs<'_>) {
         match max_variant_pairs {
             Some(n) if n > 0 && n <= 16 => format!(
                 " With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {}, so a per-variant test cannot be significant after correction; those rows are descriptive.",
-                format_number(2.0 / 2f64.powi(n as i32))
+                number(2.0 / 2f64.powi(n as i32))
             ),
             _ => String::new(),
         }
@@ -258,7 +240,7 @@ fn section_runs(s: &mut String, runs: &[SensitivityRunRow]) {
             "paired",
             "hold_force_sampling (training and evaluation)",
         ],
-        "|:---|---:|---:|---:|---:|---:|:---|",
+        "lrrrrrl",
         alternatives.iter().map(|a| {
             let of: Vec<&SensitivityRunRow> =
                 runs.iter().filter(|r| &r.alternative == *a).collect();
@@ -357,7 +339,7 @@ fn section_alternative(
     s: &mut String,
     alternative: &Alternative,
     rows: &[&AlternativeRow],
-    study: &StudyValues,
+    study: &Study,
 ) {
     let _ = writeln!(s, "## `{alternative}` against the default\n");
     let _ = writeln!(
@@ -383,7 +365,7 @@ fn section_alternative(
             "p adjusted",
             "study",
         ],
-        "|:---|:---|---:|---:|---:|---:|---:|---:|:---|",
+        "llrrrrrrl",
         rows.iter().map(|r| {
             let star = if r.test.significant == Some(true) {
                 "\\*"
@@ -398,16 +380,16 @@ fn section_alternative(
                     r.variant.clone()
                 },
                 r.n_pairs.to_string(),
-                format_optional(r.mean_default),
-                format_optional(r.mean_alternative),
+                optional(r.mean_default),
+                optional(r.mean_alternative),
                 format!(
                     "{}{star}",
-                    format_mean_sd(r.test.mean_difference, r.test.sd_difference)
+                    mean_sd(r.test.mean_difference, r.test.sd_difference)
                 ),
-                format_optional(r.test.p_value),
+                optional(r.test.p_value),
                 r.test.p_adjusted.map_or_else(
                     || "–".to_string(),
-                    |p| format!("{} (×{})", format_number(p), r.comparisons),
+                    |p| format!("{} (×{})", number(p), r.comparisons),
                 ),
                 study_cell(study, r),
             ]
@@ -454,7 +436,7 @@ fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
             };
             let text = |m: &BTreeMap<(u8, usize), (ModelSpec, Option<f64>)>| {
                 m.values()
-                    .map(|(model, v)| format!("{} {}", variant_label(*model), format_optional(*v)))
+                    .map(|(model, v)| format!("{} {}", variant_label(*model), optional(*v)))
                     .collect::<Vec<_>>()
                     .join("; ")
             };
@@ -479,7 +461,7 @@ fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
             "under the alternative",
             "means (alternative)",
         ],
-        "|:---|:---|:---|:---|:---|:---|",
+        "llllll",
         rows,
     );
     s.push('\n');
@@ -529,16 +511,16 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
             "between-seed SD",
             "within / between",
         ],
-        "|:---|:---|---:|---:|---:|---:|---:|",
+        "llrrrrr",
         noise.iter().map(|r| {
             vec![
                 r.metric.clone(),
                 r.variant.clone(),
                 r.n_runs.to_string(),
-                format_optional(r.within_run_sd),
+                optional(r.within_run_sd),
                 r.n_cells.to_string(),
-                format_optional(r.between_seed_sd),
-                format_optional(r.within_to_between()),
+                optional(r.between_seed_sd),
+                optional(r.within_to_between()),
             ]
         }),
     );
@@ -592,7 +574,7 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
             "mean over 1 + E draws",
             "changed",
         ],
-        "|---:|:---|:---|:---|:---|",
+        "rllll",
         rows.iter().map(|r| {
             vec![
                 r.id.clone(),
@@ -631,4 +613,39 @@ pub fn sensitivity_markdown(inputs: &ReportInputs<'_>) -> String {
     s.truncate(s.trim_end().len());
     s.push('\n');
     s
+}
+
+/// The page's text from `dir`'s three tables, the study file and the verdict TSV (if given).
+///
+/// # Errors
+/// Read errors; a malformed study file or TSV.
+pub fn render_sensitivity(
+    dir: &Path,
+    study: &Path,
+    verdicts: Option<&Path>,
+) -> Result<String, ReportError> {
+    let runs: Vec<SensitivityRunRow> = read_parquet(&dir.join(SensitivityRunRow::FILE_NAME))?;
+    let alternatives: Vec<AlternativeRow> = read_parquet(&dir.join(AlternativeRow::FILE_NAME))?;
+    let noise: Vec<NoiseRow> = read_parquet(&dir.join(NoiseRow::FILE_NAME))?;
+    let study = Study::load(study)?;
+    let verdicts = verdicts
+        .map(|p| {
+            let text = std::fs::read_to_string(p).map_err(|source| ReportError::Io {
+                op: "read",
+                path: p.to_path_buf(),
+                source,
+            })?;
+            parse_verdicts(&text, p).map_err(|e| ReportError::Input {
+                path: p.to_path_buf(),
+                detail: e.to_string(),
+            })
+        })
+        .transpose()?;
+    Ok(sensitivity_markdown(&ReportInputs {
+        runs: &runs,
+        alternatives: &alternatives,
+        noise: &noise,
+        study: &study,
+        verdicts: verdicts.as_deref(),
+    }))
 }
