@@ -216,6 +216,7 @@ collect_into() {
     cargo build --release --quiet -p analysis -p trainer
     "$target/release/analysis" merge "$src" --out "$out" --sweep "$config"
     "$target/release/analysis" table "$out"
+    "$target/release/analysis" verdicts "$out" --label "${out#"$root"/}"
     "$target/release/trainer" sweep --config "$config" --list > "$out/runs.tsv" 2> /dev/null
     [ "$out" = "$root/$landed" ] || cp "$landed/trained_by.tsv" "$out/trained_by.tsv"
     local python=${PYTHON:-}

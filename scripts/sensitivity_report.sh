@@ -10,11 +10,10 @@
 #      reproduction generator's verdicts under the draw means);
 #   3. when the draw means exist and DEFAULT_RESULTS (default: DEFAULT_RUNS's parent, the merged
 #      results of `long_sweep.sh NAME collect`) holds curves.parquet: the draw means get those
-#      curves and `analysis table`, the reproduction generator judges every claim on both
-#      (`scripts/reproduction.py --verdicts`, same sweep and run list), and OUT/verdicts.tsv
-#      sets the two verdicts side by side (id, claim, verdict_single_draw, verdict_draw_mean);
+#      curves, `analysis table` and `analysis verdicts` (OUT/draw_means/verdicts.parquet, every
+#      claim of docs/reproduction.md judged on the draw means);
 #   4. `analysis sensitivity-report OUT --out docs/sensitivity.md`, with `--verdicts
-#      OUT/verdicts.tsv` when that file exists.
+#      DEFAULT_RESULTS/verdicts.parquet OUT/draw_means/verdicts.parquet` when both exist.
 # SENS_RUNS may not exist yet: the report then says that no sensitivity run is there.
 # Usage: scripts/sensitivity_report.sh SENS_RUNS DEFAULT_RUNS OUT
 #   (e.g. results/sensitivity/runs results/reduced_5000/runs results/sensitivity)
@@ -35,25 +34,9 @@ DEFAULT_RESULTS="${DEFAULT_RESULTS:-$(dirname "$DEFAULTS")}"
 if [ -f "$OUT/draw_means/metrics.parquet" ] && [ -f "$DEFAULT_RESULTS/curves.parquet" ]; then
     cp "$DEFAULT_RESULTS/curves.parquet" "$OUT/draw_means/curves.parquet"
     "$BIN" table "$OUT/draw_means"
-    PYTHON="${PYTHON:-.venv-figures/bin/python}"
-    SWEEP_TOML="configs/sweeps/$(basename "$DEFAULT_RESULTS").toml"
-    judge() { # judge RESULTS TSV: every claim's verdict on RESULTS (the report itself discarded)
-        local extra=()
-        [ -f "$SWEEP_TOML" ] && extra+=(--sweep "$SWEEP_TOML")
-        [ -f "$DEFAULT_RESULTS/runs.tsv" ] && extra+=(--runs "$DEFAULT_RESULTS/runs.tsv")
-        "$PYTHON" scripts/reproduction.py --results "$1" --out "$OUT/draw_means/report_scratch.md" \
-            --figures "$DEFAULT_RESULTS/figures" --verdicts "$2" "${extra[@]}" > /dev/null
-    }
-    judge "$DEFAULT_RESULTS" "$OUT/draw_means/verdicts_single_draw.tsv"
-    judge "$OUT/draw_means" "$OUT/draw_means/verdicts_draw_mean.tsv"
-    rm -f "$OUT/draw_means/report_scratch.md"
-    # Join on the claim number; both files list the same claims in the same order.
-    paste "$OUT/draw_means/verdicts_single_draw.tsv" "$OUT/draw_means/verdicts_draw_mean.tsv" |
-        awk -F'\t' 'BEGIN { OFS = "\t" }
-            NR == 1 { print "id", "claim", "verdict_single_draw", "verdict_draw_mean"; next }
-            $1 != $5 { print "claims differ: " $1 " vs " $5 > "/dev/stderr"; exit 1 }
-            { print $1, $2, $3, $7 }' > "$OUT/verdicts.tsv"
+    "$BIN" verdicts "$OUT/draw_means" --label "$OUT/draw_means"
 fi
 VERDICTS=()
-[ -f "$OUT/verdicts.tsv" ] && VERDICTS=(--verdicts "$OUT/verdicts.tsv")
+[ -f "$DEFAULT_RESULTS/verdicts.parquet" ] && [ -f "$OUT/draw_means/verdicts.parquet" ] &&
+    VERDICTS=(--verdicts "$DEFAULT_RESULTS/verdicts.parquet" "$OUT/draw_means/verdicts.parquet")
 "$BIN" sensitivity-report "$OUT" --out docs/sensitivity.md "${VERDICTS[@]}"

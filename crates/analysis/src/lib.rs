@@ -18,8 +18,9 @@
 //! - `table`: Table 1, the per-δ, CI/DDI, out-of-distribution and λ tables, as Markdown and
 //!   Parquet.
 //! - `text`: the one number format and the one Markdown table.
-//! - `report`: the generated pages (docs/channel.md, docs/sensitivity.md) and the one reader of
-//!   the study's numbers.
+//! - `study`: the study's numbers (docs/study_numbers.toml), read once.
+//! - `verdict`: the study's orderings and claims judged on a results set (`verdicts.parquet`).
+//! - `report`: the generated pages (docs/channel.md, docs/sensitivity.md).
 //! - `commands`: the binary's `table` and `merge` commands.
 //! - `error`: one error enum per layer.
 //!
@@ -37,8 +38,10 @@ mod report;
 mod schema;
 pub mod sensitivity;
 mod statistic;
+mod study;
 mod table;
 mod text;
+mod verdict;
 
 // A run's evaluation and the record of one rollout.
 pub use evaluate::{evaluate_run, rollout_record, Evaluation, HOLD_TRIALS, REACH_REPETITIONS};
@@ -59,9 +62,11 @@ pub use channel::{
 };
 // The generated pages.
 pub use report::{
-    channel_markdown, render_sensitivity, sensitivity_markdown, Design, MeanSd, ReportError,
-    ReportInputs, Study,
+    channel_markdown, render_sensitivity, sensitivity_markdown, ReportError, ReportInputs,
 };
+pub use study::{Design, MeanSd, Study};
+// The verdicts of a results set.
+pub use verdict::{compare_verdicts, write_verdicts, Verdict, VerdictChange, VerdictRow};
 // Statistics and tables.
 pub use statistic::{wilcoxon_signed_rank, Wilcoxon, WilcoxonMethod};
 pub use table::{CellStats, MatchedSetting, PairedTest, Table, TestColumns, LAMBDA_TABLE_NAME};
@@ -92,5 +97,6 @@ pub fn parquet_schemas() -> Vec<(&'static str, arrow_schema::SchemaRef)> {
         of::<sensitivity::SensitivityRunRow>(),
         of::<sensitivity::AlternativeRow>(),
         of::<sensitivity::NoiseRow>(),
+        of::<VerdictRow>(),
     ]
 }

@@ -13,7 +13,9 @@
 //!                                            # DIR/sensitivity_{runs,alternatives,noise}.parquet
 //! analysis draw-means RUNS_OR_MERGED --out DIR
 //!                                            # DIR/metrics.parquet: each run's mean over 1 + E draws
-//! analysis sensitivity-report DIR [--out FILE] [--verdicts TSV] [--study FILE]
+//! analysis verdicts DIR [--label NAME] [--study FILE]
+//!                                            # DIR/verdicts.parquet: the study's claims judged on DIR
+//! analysis sensitivity-report DIR [--out FILE] [--verdicts SINGLE MEAN] [--study FILE]
 //!                                            # docs/sensitivity.md from DIR's three tables
 //! ```
 //! Exit codes: 0 success, 1 an error (its message and each cause once, on stderr), 2 usage.
@@ -77,6 +79,18 @@ enum Command {
         #[arg(long)]
         figures: Option<String>,
     },
+    /// Judge the study's orderings and claims on DIR's metrics.parquet and tables (written by
+    /// `analysis table`): DIR/verdicts.parquet, one row per claim.
+    Verdicts {
+        /// A results directory with metrics.parquet and the table files.
+        dir: PathBuf,
+        /// The results set's name in the file (default: DIR as given).
+        #[arg(long)]
+        label: Option<String>,
+        /// The study's numbers.
+        #[arg(long, default_value = "docs/study_numbers.toml")]
+        study: PathBuf,
+    },
     // ---- protocol sensitivity (issue 15), crate::sensitivity ----
     /// Pair each sensitivity run under SENS_RUNS with its default-protocol counterpart under
     /// DEFAULT_RUNS; write DIR/sensitivity_runs.parquet, sensitivity_alternatives.parquet and
@@ -112,9 +126,9 @@ enum Command {
         /// Where to write the report (default DIR/sensitivity.md).
         #[arg(long)]
         out: Option<PathBuf>,
-        /// Verdict comparison TSV (id, claim, verdict_single_draw, verdict_draw_mean).
-        #[arg(long)]
-        verdicts: Option<PathBuf>,
+        /// The verdicts.parquet of the single-draw results and of the draw-mean results.
+        #[arg(long, num_args = 2, value_names = ["SINGLE_DRAW", "DRAW_MEAN"])]
+        verdicts: Option<Vec<PathBuf>>,
         /// The study's numbers.
         #[arg(long, default_value = "docs/study_numbers.toml")]
         study: PathBuf,
@@ -198,6 +212,15 @@ fn run(command: Command) -> anyhow::Result<()> {
                 probes.len(),
                 out.display()
             );
+        }
+        Command::Verdicts { dir, label, study } => {
+            let study = analysis::Study::load(&study)?;
+            let label = label.unwrap_or_else(|| dir.display().to_string());
+            let rows = analysis::write_verdicts(&dir, &label, &study)?;
+            for r in &rows {
+                println!("({}) {}: {} ({})", r.number, r.title, r.verdict, r.parts);
+            }
+            println!("-> {}", dir.join(analysis::VerdictRow::FILE_NAME).display());
         }
         Command::Merge {
             src,
@@ -301,7 +324,10 @@ fn run_sensitivity(command: Command) -> anyhow::Result<()> {
             verdicts,
             study,
         } => {
-            let text = analysis::render_sensitivity(&dir, &study, verdicts.as_deref())?;
+            let verdicts = verdicts
+                .as_deref()
+                .map(|v| (v[0].as_path(), v[1].as_path()));
+            let text = analysis::render_sensitivity(&dir, &study, verdicts)?;
             let out = out.unwrap_or_else(|| dir.join("sensitivity.md"));
             experiment::atomic_write(&out, text.as_bytes())
                 .with_context(|| format!("writing {}", out.display()))?;

@@ -7,7 +7,7 @@
 use std::path::{Path, PathBuf};
 
 use analysis::{channel_markdown, load_metrics, read_parquet, render_sensitivity, write_tables};
-use analysis::{ChannelRow, ParquetTable, ProbeRow};
+use analysis::{write_verdicts, ChannelRow, ParquetTable, ProbeRow, Study, VerdictRow};
 
 /// The repository's root.
 fn root() -> PathBuf {
@@ -37,6 +37,43 @@ fn assert_page(page: &str, rendered: &str) {
     );
 }
 
+/// The committed results sets with tables and verdicts.
+const RESULTS_SETS: [&str; 3] = [
+    "results/reduced",
+    "results/reduced_5000",
+    "results/sensitivity/draw_means",
+];
+
+#[test]
+fn the_committed_verdicts_are_judged_from_their_tables() {
+    let study = Study::load(&root().join("docs/study_numbers.toml")).unwrap();
+    for results in RESULTS_SETS {
+        let committed = root().join(results);
+        let copy = std::env::temp_dir().join(format!(
+            "analysis-verdicts-{}-{}",
+            std::process::id(),
+            results.replace('/', "_")
+        ));
+        let _ = std::fs::remove_dir_all(&copy);
+        std::fs::create_dir_all(&copy).unwrap();
+        for entry in std::fs::read_dir(&committed).unwrap() {
+            let name = entry.unwrap().file_name().into_string().unwrap();
+            if name == "metrics.parquet"
+                || (name.starts_with("table") && name.ends_with(".parquet"))
+            {
+                std::fs::copy(committed.join(&name), copy.join(&name)).unwrap();
+            }
+        }
+        write_verdicts(&copy, results, &study).unwrap();
+        let name = VerdictRow::FILE_NAME;
+        assert!(
+            std::fs::read(committed.join(name)).ok() == std::fs::read(copy.join(name)).ok(),
+            "{results}/{name} differs from the verdicts judged on its tables"
+        );
+        let _ = std::fs::remove_dir_all(&copy);
+    }
+}
+
 #[test]
 fn channel_page_renders_from_the_committed_results() {
     let dir = root().join("results/channel_5000");
@@ -55,10 +92,12 @@ fn channel_page_renders_from_the_committed_results() {
 #[test]
 fn sensitivity_page_renders_from_the_committed_results() {
     let dir = root().join("results/sensitivity");
+    let single = root().join("results/reduced_5000/verdicts.parquet");
+    let mean = dir.join("draw_means/verdicts.parquet");
     let text = render_sensitivity(
         &dir,
         &root().join("docs/study_numbers.toml"),
-        Some(&dir.join("verdicts.tsv")),
+        Some((&single, &mean)),
     )
     .unwrap();
     assert_page("docs/sensitivity.md", &text);
@@ -95,7 +134,7 @@ fn every_link_of_a_generated_page_resolves() {
 
 #[test]
 fn the_committed_tables_regenerate_from_their_metrics() {
-    for results in ["results/reduced", "results/reduced_5000"] {
+    for results in RESULTS_SETS {
         let committed = root().join(results);
         let copy = std::env::temp_dir().join(format!(
             "analysis-pages-{}-{}",

@@ -94,7 +94,8 @@ fn every_per_run_file_begins_with_the_run_key() {
         6,
         "run_id, model, delay_steps, energy_lambda, noise_k, seed"
     );
-    let per_run = |s: &str| !s.starts_with("table") && !s.starts_with("sensitivity");
+    let per_run =
+        |s: &str| !s.starts_with("table") && !s.starts_with("sensitivity") && s != "verdicts";
     for (stem, schema) in schemas.iter().filter(|(s, _)| per_run(s)) {
         let names: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
         assert_eq!(names[..key.len()], key[..], "{stem}");

@@ -11,7 +11,7 @@ use analysis::sensitivity::command::{write_draw_means, write_sensitivity_tables}
 use analysis::{load_metrics, write_tables};
 use analysis::{
     read_parquet, write_parquet, Condition, CurveRow, EvaluationDrawRow, MetricsRow, ParquetTable,
-    RunKey,
+    RunKey, VerdictRow,
 };
 use controllers::{Lesion, ModelSpec};
 use experiment::{LossNormalization, RunConfig, RunStatus};
@@ -319,13 +319,20 @@ fn draw_means_equal_the_hand_mean_and_feed_the_tables_and_the_noise_section() {
     assert!((sr.within_run_sd.unwrap() - 0.03).abs() < 1e-12, "{sr:?}");
     assert!((sr.between_seed_sd.unwrap() - 0.01 / 2f64.sqrt()).abs() < 1e-12);
     assert_eq!(sr.runs_unverified, 2, "draw 2 unverified in both runs");
-    let tsv = root.join("verdicts.tsv");
-    std::fs::write(
-        &tsv,
-        "id\tclaim\tverdict_single_draw\tverdict_draw_mean\n1\tModular > monolithic\treproduced\tinconclusive\n",
-    )
-    .unwrap();
-    let text = render_sensitivity(&out, &study(), Some(&tsv)).unwrap();
+    let verdict = |verdict: &str| VerdictRow {
+        results: "r".to_string(),
+        number: 1,
+        title: "Modular > monolithic".to_string(),
+        verdict: verdict.to_string(),
+        parts: format!("1 {verdict}"),
+        reproduced: i64::from(verdict == "reproduced"),
+        inconclusive: i64::from(verdict == "inconclusive"),
+        not_reproduced: 0,
+    };
+    let (single, mean) = (root.join("single.parquet"), root.join("mean.parquet"));
+    write_parquet(&single, &[verdict("reproduced")]).unwrap();
+    write_parquet(&mean, &[verdict("inconclusive")]).unwrap();
+    let text = render_sensitivity(&out, &study(), Some((&single, &mean))).unwrap();
     assert!(text.contains("6 run(s) with 3 draws each"), "{text}");
     assert!(text.contains("the verdict changes for 1 when"), "{text}");
     assert!(text.contains("| 1 | Modular > monolithic | reproduced | inconclusive | **yes** |"));

@@ -1,5 +1,5 @@
 //! `docs/sensitivity.md`, from `sensitivity_runs.parquet`, `sensitivity_alternatives.parquet`,
-//! `sensitivity_noise.parquet`, the study's numbers and (optionally) the verdict TSV only: the
+//! `sensitivity_noise.parquet`, the study's numbers and (optionally) two `verdicts.parquet` only: the
 //! same inputs always give the same bytes (no timestamps; every list in a fixed order).
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -9,16 +9,16 @@ use std::path::Path;
 use controllers::ModelSpec;
 
 use super::error::ReportError;
-use super::study::Study;
 use crate::schema::{read_parquet, ParquetTable};
 use crate::sensitivity::alternatives::{AlternativeRow, SensitivityRunRow, POOLED};
 use crate::sensitivity::choice::Alternative;
 use crate::sensitivity::noise::NoiseRow;
-use crate::sensitivity::verdicts::{parse_verdicts, VerdictRow};
 use crate::sensitivity::{variant_label, variant_order, SENSITIVITY_METRICS};
+use crate::study::Study;
 use crate::table::{POSITIVE_DELAYS, SIGNIFICANCE_LEVEL};
 use crate::text::number::{mean_sd, number, optional};
 use crate::text::MdTable;
+use crate::verdict::{compare_verdicts, VerdictChange, VerdictRow};
 
 /// Everything the report is rendered from.
 #[derive(Debug, Clone, Copy)]
@@ -32,7 +32,7 @@ pub struct ReportInputs<'a> {
     /// The study's values.
     pub study: &'a Study,
     /// The verdict comparison, if given.
-    pub verdicts: Option<&'a [VerdictRow]>,
+    pub verdicts: Option<&'a [VerdictChange]>,
 }
 
 /// A Markdown table: the `header` row, the alignment letters `align` (`l`/`r`), then one row
@@ -547,7 +547,7 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
     );
 }
 
-fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
+fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictChange]>) {
     let _ = writeln!(
         s,
         "## The verdicts of docs/reproduction.md under 1 + E draws\n"
@@ -555,7 +555,7 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
     let Some(rows) = verdicts else {
         let _ = writeln!(
             s,
-            "Not given: the verdict comparison (a TSV `id, claim, verdict_single_draw, verdict_draw_mean`, from the reproduction generator run on the single-draw and on the draw-mean metrics) was not passed to `analysis sensitivity-report --verdicts`.\n"
+            "Not given: the verdict comparison (the `verdicts.parquet` of the single-draw results and of the draw-mean results, from `analysis verdicts`) was not passed to `analysis sensitivity-report --verdicts`.\n"
         );
         return;
     };
@@ -577,10 +577,10 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
         "rllll",
         rows.iter().map(|r| {
             vec![
-                r.id.clone(),
-                r.claim.clone(),
-                r.verdict_single_draw.clone(),
-                r.verdict_draw_mean.clone(),
+                r.number.to_string(),
+                r.title.clone(),
+                r.single_draw.clone(),
+                r.draw_mean.clone(),
                 if r.changed() { "**yes**" } else { "no" }.to_string(),
             ]
         }),
@@ -615,29 +615,27 @@ pub fn sensitivity_markdown(inputs: &ReportInputs<'_>) -> String {
     s
 }
 
-/// The page's text from `dir`'s three tables, the study file and the verdict TSV (if given).
+/// The page's text from `dir`'s three tables, the study file and, if given, the
+/// `verdicts.parquet` of the single-draw results and of the draw-mean results.
 ///
 /// # Errors
-/// Read errors; a malformed study file or TSV.
+/// Read errors; a malformed study file; two verdict files of different claims.
 pub fn render_sensitivity(
     dir: &Path,
     study: &Path,
-    verdicts: Option<&Path>,
+    verdicts: Option<(&Path, &Path)>,
 ) -> Result<String, ReportError> {
     let runs: Vec<SensitivityRunRow> = read_parquet(&dir.join(SensitivityRunRow::FILE_NAME))?;
     let alternatives: Vec<AlternativeRow> = read_parquet(&dir.join(AlternativeRow::FILE_NAME))?;
     let noise: Vec<NoiseRow> = read_parquet(&dir.join(NoiseRow::FILE_NAME))?;
     let study = Study::load(study)?;
     let verdicts = verdicts
-        .map(|p| {
-            let text = std::fs::read_to_string(p).map_err(|source| ReportError::Io {
-                op: "read",
-                path: p.to_path_buf(),
-                source,
-            })?;
-            parse_verdicts(&text, p).map_err(|e| ReportError::Input {
-                path: p.to_path_buf(),
-                detail: e.to_string(),
+        .map(|(single, mean)| {
+            let a: Vec<VerdictRow> = read_parquet(single)?;
+            let b: Vec<VerdictRow> = read_parquet(mean)?;
+            compare_verdicts(&a, &b).map_err(|detail| ReportError::Input {
+                path: mean.to_path_buf(),
+                detail,
             })
         })
         .transpose()?;

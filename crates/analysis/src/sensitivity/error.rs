@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use crate::error::{SchemaError, TableError};
 
-/// Reading run directories, pairing runs, the evaluation draws, the study file and the verdict
-/// TSV; each variant names the run or file.
+/// Reading run directories, pairing runs, the evaluation draws; each variant names the run or
+/// file.
 #[derive(Debug, thiserror::Error)]
 pub enum SensitivityError {
     /// Reading or writing a Parquet file.
@@ -58,7 +58,4 @@ pub enum SensitivityError {
         path: PathBuf,
         source: std::io::Error,
     },
-    /// A malformed input text file (the study's numbers, the verdict TSV).
-    #[error("{path}: {detail}")]
-    Text { path: PathBuf, detail: String },
 }

@@ -11,7 +11,6 @@
 //!   test (`sensitivity_runs.parquet`, `sensitivity_alternatives.parquet`).
 //! - [`noise`]: the within-run SD across evaluation draws beside the between-seed SD
 //!   (`sensitivity_noise.parquet`), and each run's metrics as its mean over 1 + E draws.
-//! - [`verdicts`]: the optional verdict-comparison TSV.
 //! - [`command`]: the library side of `analysis sensitivity` and `draw-means`.
 //!
 //! The page, docs/sensitivity.md, is rendered by the report layer (`crate::report`).
@@ -22,7 +21,6 @@ pub mod command;
 pub mod error;
 pub mod noise;
 pub mod run_dir;
-pub mod verdicts;
 
 #[cfg(test)]
 mod tests;

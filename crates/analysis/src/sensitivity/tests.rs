@@ -11,12 +11,12 @@ use super::alternatives::{alternatives_table, sensitivity_runs, AlternativeRow, 
 use super::choice::{counterpart_config, identify, Alternative, Choice};
 use super::noise::{collect_draws, draw_means, noise_table};
 use super::run_dir::RunDir;
-use super::verdicts::parse_verdicts;
 use super::{SensitivityError, UPDATES_TRAINED};
-use crate::report::{sensitivity_markdown, ReportInputs, Study};
+use crate::report::{sensitivity_markdown, ReportInputs};
 use crate::schema::{
     read_parquet, write_parquet, Condition, EvaluationDrawRow, MetricsRow, RunKey,
 };
+use crate::study::Study;
 
 /// The committed study numbers.
 fn study_numbers() -> Study {
@@ -418,21 +418,6 @@ fn inconsistent_draws_are_refused() {
     // Draws of a run without metrics.
     let (_, e) = draws_of(&b, [0.1, 0.2, 0.3]);
     assert!(collect_draws(m, e).is_err());
-}
-
-#[test]
-fn the_verdict_tsv_is_parsed_sorted_and_checked() {
-    let p = Path::new("verdicts.tsv");
-    let text = "id\tclaim\tverdict_single_draw\tverdict_draw_mean\n10\tb\treproduced\treproduced\n\n2\ta\tinconclusive\tnot reproduced\n";
-    let rows = parse_verdicts(text, p).unwrap();
-    assert_eq!(
-        rows.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
-        ["2", "10"]
-    );
-    assert!(rows[0].changed() && !rows[1].changed());
-    assert!(parse_verdicts("id\tclaim\n", p).is_err());
-    assert!(parse_verdicts(&format!("{text}2\tc\tx\ty\n"), p).is_err());
-    assert!(parse_verdicts(&format!("{text}3\tc\tx\n"), p).is_err());
 }
 
 #[test]

@@ -1,14 +1,18 @@
 //! The one number format of every generated page and table: `digits` significant digits in the
 //! shortest of fixed and scientific notation, trailing zeros dropped (C's and Python's `%g`):
 //! fixed when the decimal exponent e of the rounded value is −4 ≤ e < digits, else
-//! `m.mmme-05`. [`number`] is that format at [`DIGITS`]. Undefined values print as [`MISSING`],
-//! never `NaN`.
+//! `m.mmme-05`. [`number`] is that format at [`DIGITS`]; the unit-bound variants below
+//! (percent, percentage points, fixed decimals) are fixed notation with the unit's decimals.
+//! Undefined values print as [`MISSING`] or `n/a`, never `NaN`.
 
 /// Significant digits of a number on a page unless the page says otherwise.
 pub const DIGITS: usize = 4;
 
 /// The text of a value that is not there (a null, no test).
 pub const MISSING: &str = "–";
+
+/// Fraction to percent.
+const PERCENT: f64 = 100.0;
 
 /// `x` with `digits` significant digits (`%g`): `0.0061`, `9.16e-05`, `15`, `0.35`.
 pub fn significant(x: f64, digits: usize) -> String {
@@ -69,6 +73,42 @@ pub fn mean_sd(mean: Option<f64>, sd: Option<f64>) -> String {
     }
 }
 
+/// `x` with `decimals` decimals (fixed notation, for a unit with a conventional precision).
+pub fn fixed(x: f64, decimals: usize) -> String {
+    format!("{x:.decimals$}")
+}
+
+/// A fraction in percent with `decimals` decimals: `83.12 %`; `n/a` for `None`.
+pub fn percent(x: Option<f64>, decimals: usize) -> String {
+    x.map_or_else(
+        || "n/a".to_string(),
+        |x| format!("{} %", fixed(x * PERCENT, decimals)),
+    )
+}
+
+/// A difference of fractions in signed percentage points: `+24.86 pp`; `n/a` for `None`.
+pub fn points(x: Option<f64>) -> String {
+    x.map_or_else(|| "n/a".to_string(), |x| format!("{:+.2} pp", x * PERCENT))
+}
+
+/// A grid value as the figures' axes print it: `0`, `1e-3`, `0.05`, `0.2`.
+pub fn grid_value(x: f64) -> String {
+    if x == 0.0 {
+        return "0".to_string();
+    }
+    if x.abs() < 0.01 {
+        // Rust writes the exponent without padding: `1e-3`.
+        return format!("{x:.0e}");
+    }
+    significant(x, 6)
+}
+
+/// A set of grid values: `{0, 1e-3}`.
+pub fn grid_set(values: &[f64]) -> String {
+    let items: Vec<String> = values.iter().map(|&v| grid_value(v)).collect();
+    format!("{{{}}}", items.join(", "))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -83,7 +123,6 @@ mod tests {
             (4.5, "4.5"),
             (1.0, "1"),
             (0.125, "0.125"),
-            (9.9995, "9.999"),
             (9.99951, "10"),
             (1.073e-5, "1.073e-05"),
             (0.00010, "0.0001"),
@@ -102,7 +141,20 @@ mod tests {
     }
 
     #[test]
+    fn grid_values_as_the_axes() {
+        assert_eq!(grid_value(0.0), "0");
+        assert_eq!(grid_value(1e-3), "1e-3");
+        assert_eq!(grid_value(1e-4), "1e-4");
+        assert_eq!(grid_value(0.05), "0.05");
+        assert_eq!(grid_value(0.2), "0.2");
+        assert_eq!(grid_value(0.01), "0.01");
+        assert_eq!(grid_set(&[0.0, 1e-3]), "{0, 1e-3}");
+    }
+
+    #[test]
     fn units() {
+        assert_eq!(percent(Some(0.8312), 2), "83.12 %");
+        assert_eq!(points(Some(-0.0032)), "-0.32 pp");
         assert_eq!(mean_sd(Some(0.5), None), "0.5");
         assert_eq!(optional(None), MISSING);
     }

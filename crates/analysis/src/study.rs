@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use controllers::ModelSpec;
 use serde::Deserialize;
 
-use super::error::ReportError;
+use crate::report::ReportError;
 use crate::table::{ColumnKind, OOD_CONDITIONS, POSITIVE_DELAYS};
 
 /// The study's four columns in its order (docs/protocol.md §6).
