@@ -196,7 +196,7 @@ def keep_rate_on_unit_interval(ax, metric: str) -> None:
         ax.set_ylim(0.0, 1.05)
 
 
-# ---- aggregation (pure functions, checked by hand-computed cases in check_figures.sh) ----------
+# ---- aggregation (pure functions, checked by hand-computed cases in scripts/tests/test_figures.py) ----------
 def column_values(
     metrics: pd.DataFrame,
     column: Column,

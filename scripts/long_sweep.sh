@@ -231,7 +231,7 @@ collect_into() {
     # The converged sweep's report also sets each run beside its 2000-update counterpart.
     local capped=()
     [ "$name" = reduced_5000 ] && capped=(--capped results/reduced)
-    "$python" scripts/reproduction.py --results "$out" --out "$doc" \
+    "$target/release/analysis" reproduction-report "$out" --out "$doc" \
         --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
         --trained-by "$out/trained_by.tsv" "${capped[@]}"
 }

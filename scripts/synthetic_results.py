@@ -24,7 +24,7 @@ The numbers are made up (no training happens) but obey the protocol's structure,
   minimum-jerk profile from the start to the inverse-kinematics solution of each target.
 
 Everything comes from ``numpy.random.default_rng`` seeded with ``--seed``; the same seed gives the
-same tables (checked by ``scripts/check_figures.sh``).
+same tables (checked by ``scripts/tests/test_figures.py``).
 
 ``write_capped_companion`` writes, from such a set, the same runs at a lower update cap (as
 ``results/reduced`` is to ``results/reduced_5000``): run ids hashed with the cap, lower success

@@ -20,7 +20,8 @@
 //! - `text`: the one number format and the one Markdown table.
 //! - `study`: the study's numbers (docs/study_numbers.toml), read once.
 //! - `verdict`: the study's orderings and claims judged on a results set (`verdicts.parquet`).
-//! - `report`: the generated pages (docs/channel.md, docs/sensitivity.md).
+//! - `report`: the generated pages (docs/reproduction.md, docs/sensitivity.md, docs/channel.md)
+//!   and `analysis report`, which regenerates them all.
 //! - `commands`: the binary's `table` and `merge` commands.
 //! - `error`: one error enum per layer.
 //!
@@ -62,7 +63,9 @@ pub use channel::{
 };
 // The generated pages.
 pub use report::{
-    channel_markdown, render_sensitivity, sensitivity_markdown, ReportError, ReportInputs,
+    channel_markdown, render_page, render_reproduction, render_sensitivity, report,
+    sensitivity_markdown, Outcome, Page, ReportError, ReportInputs, Sources, PAGES, STUDY,
+    VERDICT_SETS,
 };
 pub use study::{Design, MeanSd, Study};
 // The verdicts of a results set.

@@ -13,6 +13,12 @@
 //!                                            # DIR/sensitivity_{runs,alternatives,noise}.parquet
 //! analysis draw-means RUNS_OR_MERGED --out DIR
 //!                                            # DIR/metrics.parquet: each run's mean over 1 + E draws
+//! analysis report [--root DIR] [--check]      # every generated page (docs/reproduction.md,
+//!                                            # docs/sensitivity.md, docs/channel.md) and the
+//!                                            # verdicts.parquet beside the committed tables
+//! analysis reproduction-report RESULTS --out FILE [--runs FILE] [--sweep FILE] [--figures DIR]
+//!     [--trained-by FILE] [--capped DIR] [--study FILE]
+//!                                            # the reproduction page of any results directory
 //! analysis verdicts DIR [--label NAME] [--study FILE]
 //!                                            # DIR/verdicts.parquet: the study's claims judged on DIR
 //! analysis sensitivity-report DIR [--out FILE] [--verdicts SINGLE MEAN] [--study FILE]
@@ -78,6 +84,44 @@ enum Command {
         /// The figures' directory relative to the report (adds the figure section).
         #[arg(long)]
         figures: Option<String>,
+    },
+    /// Regenerate every generated page and the committed results' verdicts.parquet from the
+    /// committed Parquet files: docs/reproduction.md, docs/sensitivity.md, docs/channel.md.
+    Report {
+        /// The repository's root.
+        #[arg(long, default_value = ".")]
+        root: PathBuf,
+        /// Write nothing; exit 1 when a file differs from what would be written.
+        #[arg(long)]
+        check: bool,
+    },
+    /// Render the reproduction page (docs/reproduction.md's layout) of any results directory with
+    /// metrics.parquet and the table files; links are relative to FILE.
+    ReproductionReport {
+        /// The results directory.
+        results: PathBuf,
+        /// Where to write the page.
+        #[arg(long)]
+        out: PathBuf,
+        /// The sweep's run list (`trainer sweep --config FILE --list`): runs without results are
+        /// counted as missing.
+        #[arg(long)]
+        runs: Option<PathBuf>,
+        /// The sweep file, for its update cap.
+        #[arg(long)]
+        sweep: Option<PathBuf>,
+        /// The figures' directory (default RESULTS/figures).
+        #[arg(long)]
+        figures: Option<PathBuf>,
+        /// The build ledger (run_id<TAB>commit per line).
+        #[arg(long)]
+        trained_by: Option<PathBuf>,
+        /// The same runs at a lower update cap (section "What the cap changed").
+        #[arg(long)]
+        capped: Option<PathBuf>,
+        /// The study's numbers.
+        #[arg(long, default_value = "docs/study_numbers.toml")]
+        study: PathBuf,
     },
     /// Judge the study's orderings and claims on DIR's metrics.parquet and tables (written by
     /// `analysis table`): DIR/verdicts.parquet, one row per claim.
@@ -212,6 +256,53 @@ fn run(command: Command) -> anyhow::Result<()> {
                 probes.len(),
                 out.display()
             );
+        }
+        Command::Report { root, check } => {
+            let outcomes = analysis::report(&root, check)?;
+            for o in &outcomes {
+                let state = match (o.changed, check) {
+                    (false, _) => "unchanged",
+                    (true, false) => "written",
+                    (true, true) => "differs",
+                };
+                println!("{state}: {}", o.path);
+            }
+            if check && outcomes.iter().any(|o| o.changed) {
+                anyhow::bail!("generated files differ from the committed results; run `cargo run --release -p analysis -- report`");
+            }
+        }
+        Command::ReproductionReport {
+            results,
+            out,
+            runs,
+            sweep,
+            figures,
+            trained_by,
+            capped,
+            study,
+        } => {
+            let cwd = std::env::current_dir().context("the working directory")?;
+            let abs = |p: &Path| cwd.join(p).to_string_lossy().into_owned();
+            let sources = analysis::Sources {
+                figures: figures
+                    .as_deref()
+                    .map_or_else(|| abs(&results.join("figures")), abs),
+                results: abs(&results),
+                runs: runs.as_deref().map(abs),
+                sweep: sweep.as_deref().map(abs),
+                trained_by: trained_by.as_deref().map(abs),
+                capped: capped.as_deref().map(abs),
+                study: abs(&study),
+                page: abs(&out),
+            };
+            let text = analysis::render_reproduction(Path::new("/"), sources)?;
+            if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+                std::fs::create_dir_all(parent)
+                    .with_context(|| format!("creating {}", parent.display()))?;
+            }
+            experiment::atomic_write(&out, text.as_bytes())
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!("-> {}", out.display());
         }
         Command::Verdicts { dir, label, study } => {
             let study = analysis::Study::load(&study)?;

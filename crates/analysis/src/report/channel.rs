@@ -6,7 +6,10 @@ use std::fmt::Write as _;
 
 use crate::channel::summary::{channel_summary, ChannelSummary, Spread};
 use crate::channel::{CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES};
-use crate::schema::{ChannelRow, ProbeRow};
+use std::path::Path;
+
+use super::ReportError;
+use crate::schema::{read_parquet, ChannelRow, ParquetTable, ProbeRow};
 use crate::text::number::{mean_sd, optional};
 use crate::text::MdTable;
 
@@ -86,6 +89,38 @@ pub fn channel_markdown(
     render(&channel_summary(rows, probes), note, figures)
 }
 
+/// The committed channel results, from the root.
+const RESULTS: &str = "results/channel_5000";
+
+/// docs/channel.md from the committed channel results under `root`, with their NOTE.md.
+///
+/// # Errors
+/// The Parquet files or the note cannot be read, or hold no channel row.
+pub(crate) fn render_committed(root: &Path) -> Result<String, ReportError> {
+    let dir = root.join(RESULTS);
+    let rows: Vec<ChannelRow> = read_parquet(&dir.join(ChannelRow::FILE_NAME))?;
+    let probes: Vec<ProbeRow> = read_parquet(&dir.join(ProbeRow::FILE_NAME))?;
+    if rows.is_empty() {
+        return Err(ReportError::Input {
+            path: dir.join(ChannelRow::FILE_NAME),
+            detail: "no channel rows".to_string(),
+        });
+    }
+    let note_path = dir.join("NOTE.md");
+    let note = std::fs::read_to_string(&note_path).map_err(|source| ReportError::Io {
+        op: "read",
+        path: note_path,
+        source,
+    })?;
+    let figures = format!("../{RESULTS}/figures");
+    Ok(channel_markdown(
+        &rows,
+        &probes,
+        Some(&note),
+        Some(&figures),
+    ))
+}
+
 /// The page from its summary.
 pub(crate) fn render(
     summary: &ChannelSummary,
@@ -96,7 +131,7 @@ pub(crate) fn render(
     let _ = writeln!(s, "# Does the trained controller use its channel?\n");
     let _ = writeln!(
         s,
-        "Generated from `channel.parquet` and `channel_probe.parquet` (written by `trainer channel RUNS_DIR --out DIR`; `analysis channel-report DIR` renders this file again from them, byte for byte). An analysis beyond the study (its title's question); the study itself lesions whole hemispheres only.\n"
+        "Generated from `channel.parquet` and `channel_probe.parquet` (written by `trainer channel RUNS_DIR --out DIR`; `analysis report` renders this file again from them, byte for byte). An analysis beyond the study (its title's question); the study itself lesions whole hemispheres only.\n"
     );
     if let Some(note) = note {
         let _ = writeln!(s, "{}\n", note.trim_end());

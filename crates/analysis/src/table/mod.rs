@@ -36,7 +36,8 @@ pub(crate) use render::TableCellRow;
 pub use runs::MatchedSetting;
 pub(crate) use runs::RunSet;
 pub(crate) use spec::{
-    metric_spec, ColumnKind, MetricSpec, OOD_CONDITIONS, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL,
+    metric_spec, ColumnKind, MetricSpec, ALL_DELAYS, OOD_CONDITIONS, POSITIVE_DELAYS,
+    SIGNIFICANCE_LEVEL,
 };
 pub(crate) use study::{table1, table_ci_ddi, table_delta, table_ood};
 pub use study::{CellStats, Table};

@@ -59,6 +59,16 @@ pub fn number(x: f64) -> String {
     significant(x, DIGITS)
 }
 
+/// `x` with `digits` significant digits and its sign always written (`+0.000248`, `-0.32`).
+pub fn signed(x: f64, digits: usize) -> String {
+    let text = significant(x, digits);
+    if text.starts_with('-') {
+        text
+    } else {
+        format!("+{text}")
+    }
+}
+
 /// `x` as [`number`], [`MISSING`] for `None`.
 pub fn optional(x: Option<f64>) -> String {
     x.map_or_else(|| MISSING.to_string(), number)
@@ -155,6 +165,8 @@ mod tests {
     fn units() {
         assert_eq!(percent(Some(0.8312), 2), "83.12 %");
         assert_eq!(points(Some(-0.0032)), "-0.32 pp");
+        assert_eq!(signed(0.000248, 3), "+0.000248");
+        assert_eq!(signed(-0.000287, 3), "-0.000287");
         assert_eq!(mean_sd(Some(0.5), None), "0.5");
         assert_eq!(optional(None), MISSING);
     }

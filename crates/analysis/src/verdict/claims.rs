@@ -4,7 +4,7 @@
 
 use super::by_k::{at_k, by_k, AtK};
 use super::inputs::{direction, higher_is_better, CellTable, ResultsTables};
-use super::{Claim, Part, Verdict};
+use super::{ByKRow, Claim, MonolithicByK, Part, Verdict};
 use crate::schema::Condition;
 use crate::study::{Study, STUDY_COLUMNS};
 use crate::table::ColumnKind;
@@ -274,6 +274,7 @@ fn ordering_success(r: &ResultsTables, study: &Study) -> Claim {
             alpha = num(Some(study.alpha())),
         ),
         parts,
+        detail: None,
     }
 }
 
@@ -376,6 +377,53 @@ fn ordering_fragile(r: &ResultsTables, study: &Study) -> Claim {
             top = grid_value(o.rebound_noise_k),
         ),
         parts,
+        detail: Some(monolithic_by_k(r, study, &mono, &modular)),
+    }
+}
+
+/// Claim 2's table: the monolithic per-k means at id and at the hold conditions, and the modular
+/// columns' SR at id, at every k of the monolithic or a modular column.
+fn monolithic_by_k(
+    r: &ResultsTables,
+    study: &Study,
+    mono: &[AtK],
+    modular: &[(String, Vec<AtK>)],
+) -> MonolithicByK {
+    let o = &study.orderings;
+    let conditions = [
+        &o.rebound_persists_condition,
+        &o.rebound_collapses_condition,
+    ];
+    let holds: Vec<Vec<AtK>> = conditions
+        .iter()
+        .map(|c| by_k(&r.metrics, MONOLITHIC, condition(c)))
+        .collect();
+    let mut ks: Vec<f64> = mono
+        .iter()
+        .chain(modular.iter().flat_map(|(_, rows)| rows))
+        .map(|a| a.noise_k)
+        .collect();
+    ks.sort_by(f64::total_cmp);
+    ks.dedup();
+    let rows = ks
+        .into_iter()
+        .map(|k| {
+            let m = at_k(mono, k);
+            ByKRow {
+                noise_k: k,
+                n: m.map(|m| m.n),
+                success_rate: m.and_then(|m| m.success_rate),
+                p_reach: m.and_then(|m| m.p_reach),
+                p_hold: m.and_then(|m| m.p_hold),
+                conditions: holds.iter().map(|h| sr_at(h, k)).collect(),
+                modular: modular.iter().map(|(_, rows)| sr_at(rows, k)).collect(),
+            }
+        })
+        .collect();
+    MonolithicByK {
+        conditions: conditions.iter().map(|c| c.to_string()).collect(),
+        modular: modular.iter().map(|(l, _)| l.clone()).collect(),
+        rows,
     }
 }
 
@@ -410,6 +458,7 @@ fn ordering_rebound_conditions(r: &ResultsTables, study: &Study) -> Claim {
             grid_set(&study.monolithic_noise.noise_k)
         ),
         parts,
+        detail: None,
     }
 }
 
@@ -432,6 +481,7 @@ fn ordering_cci(r: &ResultsTables, study: &Study) -> Claim {
             alpha = num(Some(study.alpha())),
         ),
         parts,
+        detail: None,
     }
 }
 
@@ -452,6 +502,7 @@ fn ordering_ci_ddi(r: &ResultsTables, study: &Study) -> Claim {
             num(Some(study.alpha()))
         ),
         parts,
+        detail: None,
     }
 }
 
@@ -484,6 +535,7 @@ fn claim_table1_row(r: &ResultsTables, study: &Study, metric: &str) -> Claim {
             alpha = num(Some(study.alpha())),
         ),
         parts: d_positive_best(table, metric, study.alpha()),
+        detail: None,
     }
 }
 
@@ -512,6 +564,7 @@ fn claim_d_positive_beats_d0(r: &ResultsTables, study: &Study) -> Claim {
             m = table.comparisons(),
         ),
         parts,
+        detail: None,
     }
 }
 
@@ -532,6 +585,7 @@ fn claim_ood(r: &ResultsTables, study: &Study, condition: &str) -> Claim {
             alpha = num(Some(study.alpha())),
         ),
         parts: d_positive_best(table, metric, study.alpha()),
+        detail: None,
     }
 }
 
@@ -558,4 +612,42 @@ pub(crate) fn claims(r: &ResultsTables, study: &Study) -> Vec<Claim> {
         c.number = i + 1;
     }
     items
+}
+
+/// [`tested_order`] at the study's significance level 0.05, for the tests.
+#[cfg(test)]
+pub(super) fn tested_for_tests(
+    table: &CellTable,
+    metric: &str,
+    first: ColumnKind,
+    second: ColumnKind,
+    greater: bool,
+) -> Part {
+    tested_order(table, metric, first, second, 0.05, greater)
+}
+
+/// [`rebound_part`], for the tests.
+#[cfg(test)]
+pub(super) fn rebound_for_tests(
+    mono: &[AtK],
+    study: &Study,
+    condition: &str,
+    expect: bool,
+) -> Part {
+    rebound_part(mono, study, condition, expect)
+}
+
+/// The hold-driven part of claim 2 (its last), for the tests.
+#[cfg(test)]
+pub(super) fn fragile_for_tests(r: &ResultsTables, study: &Study) -> Part {
+    ordering_fragile(r, study)
+        .parts
+        .pop()
+        .expect("claim 2 has parts")
+}
+
+/// [`claims`], for the tests.
+#[cfg(test)]
+pub(super) fn claims_for_tests(r: &ResultsTables, study: &Study) -> Vec<Claim> {
+    claims(r, study)
 }

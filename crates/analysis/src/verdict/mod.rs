@@ -27,11 +27,14 @@
 mod by_k;
 mod claims;
 mod inputs;
+#[cfg(test)]
+mod tests;
 
 use std::path::Path;
 
+pub(crate) use by_k::{at_k, belongs, by_k, mean_of};
 pub(crate) use claims::claims;
-pub(crate) use inputs::ResultsTables;
+pub(crate) use inputs::{ResultsTables, TABLE_FILES};
 
 use crate::report::ReportError;
 use crate::schema::{parquet_row, write_parquet};
@@ -92,6 +95,34 @@ pub(crate) struct Claim {
     /// What the parts test, in words.
     pub criterion: String,
     pub parts: Vec<Part>,
+    /// The per-k means a descriptive claim was judged on, when it has them.
+    pub detail: Option<MonolithicByK>,
+}
+
+/// The monolithic column's per-k means at id and at the two hold conditions, beside the modular
+/// columns' SR at id (claim 2's evidence).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct MonolithicByK {
+    /// The hold conditions' names.
+    pub conditions: Vec<String>,
+    /// The modular columns' labels.
+    pub modular: Vec<String>,
+    pub rows: Vec<ByKRow>,
+}
+
+/// One k of [`MonolithicByK`].
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct ByKRow {
+    pub noise_k: f64,
+    /// Monolithic matched settings at this k (none: no monolithic run).
+    pub n: Option<usize>,
+    pub success_rate: Option<f64>,
+    pub p_reach: Option<f64>,
+    pub p_hold: Option<f64>,
+    /// Monolithic SR at each of the conditions.
+    pub conditions: Vec<Option<f64>>,
+    /// Each modular column's SR at id.
+    pub modular: Vec<Option<f64>>,
 }
 
 impl Claim {

@@ -1,30 +1,3 @@
-#!/usr/bin/env bash
-# Check the figures pipeline end to end on a synthetic results set (issue 6, the `.ci/run` proof):
-#   1. create the venv .venv-figures if missing or stale (pip install -r scripts/requirements.txt);
-#   2. generate a seeded synthetic results set (scripts/synthetic_results.py) into a temp dir;
-#   3. run scripts/figures.py on it and check that every file its manifest promises exists and is a
-#      non-empty, valid PNG (signature, and Pillow decodes it) or SVG (parses as XML, root <svg>),
-#      that nothing else was written and that nothing was skipped on the complete set;
-#   4. the same on a degraded set (no trajectories, no monolithic runs, one partial d>0 setting):
-#      no crash, the dependent figures skipped with a note, the rest still promised and written;
-#   5. scripts/trim_trajectories.py on a copy: only the figures' runs remain, their rows unchanged,
-#      the same hand-path picks and start posture, every figure still promised and written;
-#   6. hand-computed cases of the aggregation (the d>0 average, partial flags, cell means, sd),
-#      the generator's schema rules (the Arrow schemas of crates/analysis/schemas.json, field for
-#      field) and determinism, a schema error, and the notebook (valid nbformat 4
-#      JSON without outputs, whose code cells run headless against the synthetic set).
-# Prints one line per check and "N passed, N failed"; exits non-zero if any check failed.
-# Usage: bash scripts/check_figures.sh   (from anywhere; env FIGURES_VENV overrides the venv path)
-set -euo pipefail
-cd "$(dirname "$0")/.."
-
-source scripts/lib/figures_venv.sh
-ensure_figures_venv check_figures
-
-TMP="$(mktemp -d)"
-trap 'rm -rf "$TMP"' EXIT
-
-"$VENV/bin/python" - "$TMP" <<'PY'
 import contextlib
 import io
 import json
@@ -32,6 +5,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -40,15 +14,19 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 from PIL import Image
 
-sys.path.insert(0, "scripts")
-sys.path.insert(0, "scripts/lib")
-import figures
-import schemas
-import synthetic_results
-import checks
-from checks import check
+ROOT = Path(__file__).resolve().parents[2]
+os.chdir(ROOT)
+sys.path.insert(0, str(ROOT / "scripts"))
+sys.path.insert(0, str(ROOT / "scripts/lib"))
+import figures  # noqa: E402
+import schemas  # noqa: E402
+import synthetic_results  # noqa: E402
 
-TMP = Path(sys.argv[1])
+TMP = Path(tempfile.mkdtemp(prefix="test_figures-"))
+
+
+def teardown_module():
+    shutil.rmtree(TMP, ignore_errors=True)
 PYTHON = sys.executable
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SVG_ROOT = "{http://www.w3.org/2000/svg}svg"
@@ -98,8 +76,8 @@ FULL = TMP / "synthetic"
 synthetic_results.write_synthetic(FULL, seed=0)
 
 
-@check("catalogue: 24 figures, the 14 of issue 6 and docs/protocol.md §6 plus 10 per-delta variants")
-def _():
+def test_catalogue_24_figures_the_14_of_issue_6_and_docs_protocol_md():
+    """catalogue: 24 figures, the 14 of issue 6 and docs/protocol.md §6 plus 10 per-delta variants"""
     required = {"task_layout", "hand_paths", "sr_box", "sr_heatmap_id", "sr_heatmap_hold1.5", "sr_heatmap_hold4",
                 "bars_by_k", "bars_by_lambda", "ood_bars", "mono_reach_hold_by_k", "mono_energy_vs_hold_variance",
                 "mono_sr_maps", "ci_ddi_delta0", "learning_curves"}
@@ -110,8 +88,8 @@ def _():
     assert len(ALL_NAMES) == len(set(ALL_NAMES)) == 24
 
 
-@check("synthetic set: deterministic for a seed, different for another")
-def _():
+def test_synthetic_set_deterministic_for_a_seed_different_for_another():
+    """synthetic set: deterministic for a seed, different for another"""
     again, other = TMP / "again", TMP / "other"
     synthetic_results.write_synthetic(again, seed=0)
     synthetic_results.write_synthetic(other, seed=1)
@@ -122,8 +100,8 @@ def _():
     assert not metrics[0].equals(metrics[1])
 
 
-@check("synthetic set: the schemas and the protocol's null rules")
-def _():
+def test_synthetic_set_the_schemas_and_the_protocol_s_null_rules():
+    """synthetic set: the schemas and the protocol's null rules"""
     m = figures.read_parquet(FULL / "metrics.parquet")
     c = figures.read_parquet(FULL / "curves.parquet")
     t = figures.read_parquet(FULL / "trajectories.parquet")
@@ -166,8 +144,8 @@ def _():
     assert (upper - 0.309).abs().max() < 1e-9 and (fore - 0.333).abs().max() < 1e-9
 
 
-@check("aggregation: d>0 average, partial flag, condition/lesion filter, cell means, sd (hand-computed)")
-def _():
+def test_aggregation_d_0_average_partial_flag_condition_lesion_filter():
+    """aggregation: d>0 average, partial flag, condition/lesion filter, cell means, sd (hand-computed)"""
     def row(model, delay, lam, k, seed, sr, condition="id", lesion="none"):
         return {"run_id": f"{model}{delay}-{lam}-{k}-{seed}", "model": model, "delay_steps": delay,
                 "energy_lambda": lam, "noise_k": k, "seed": seed, "condition": condition, "lesion": lesion,
@@ -198,21 +176,21 @@ def _():
     assert figures.status_counts(m, figures.MONOLITHIC) == {"done": 1}
 
 
-@check("figures.py on the complete synthetic set: all 48 promised files written and valid, none skipped")
-def _():
+def test_figures_py_on_the_complete_synthetic_set_all_48_promised_fil():
+    """figures.py on the complete synthetic set: all 48 promised files written and valid, none skipped"""
     stderr = check_output(FULL, FULL / "figures", ALL_NAMES)
     assert "skipping" not in stderr, stderr
 
 
-@check("figures.py --manifest prints exactly the promised files")
-def _():
+def test_figures_py_manifest_prints_exactly_the_promised_files():
+    """figures.py --manifest prints exactly the promised files"""
     out = subprocess.run([PYTHON, "scripts/figures.py", "--results", str(FULL), "--manifest"],
                          capture_output=True, text=True, check=True).stdout.split()
     assert [Path(p) for p in out] == figures.manifest(FULL, FULL / "figures")
 
 
-@check("figures.py on a degraded set (no trajectories, no monolithic, a partial cell): skips, no crash")
-def _():
+def test_figures_py_on_a_degraded_set_no_trajectories_no_monolithic_a():
+    """figures.py on a degraded set (no trajectories, no monolithic, a partial cell): skips, no crash"""
     degraded = TMP / "degraded"
     degraded.mkdir()
     m = figures.read_parquet(FULL / "metrics.parquet")
@@ -230,8 +208,8 @@ def _():
     assert int(values.partial.sum()) == 1
 
 
-@check("trim_trajectories.py keeps only the figures' runs: same picks, same rows, same figures promised")
-def _():
+def test_trim_trajectories_py_keeps_only_the_figures_runs_same_picks():
+    """trim_trajectories.py keeps only the figures' runs: same picks, same rows, same figures promised"""
     trimmed = TMP / "trimmed"
     shutil.copytree(FULL, trimmed, ignore=shutil.ignore_patterns("figures"))
     # the synthetic set's trajectories are all drawn: add two runs no figure picks (a later seed)
@@ -267,8 +245,8 @@ def _():
     assert missing.returncode == 2 and "trajectories.parquet" in missing.stderr, missing.stderr
 
 
-@check("figures.py on metrics lacking a column: exit 2 naming the column")
-def _():
+def test_figures_py_on_metrics_lacking_a_column_exit_2_naming_the_col():
+    """figures.py on metrics lacking a column: exit 2 naming the column"""
     broken = TMP / "broken"
     broken.mkdir()
     figures.read_parquet(FULL / "metrics.parquet").drop(columns=["success_rate"]).to_parquet(broken / "metrics.parquet")
@@ -276,8 +254,8 @@ def _():
     assert code == 2 and "success_rate" in stderr and not written, (code, stderr)
 
 
-@check("figures.py on a missing --results directory and on one without Parquet files: exit 2, nothing written")
-def _():
+def test_figures_py_on_a_missing_results_directory_and_on_one_without():
+    """figures.py on a missing --results directory and on one without Parquet files: exit 2, nothing written"""
     code, written, stderr = run_figures(TMP / "no-such-dir", TMP / "no-such-dir-figures")
     assert code == 2 and "no such directory" in stderr and not written, (code, stderr)
     empty = TMP / "empty"
@@ -287,8 +265,8 @@ def _():
     assert not (empty / "figures").exists() or not any((empty / "figures").iterdir())
 
 
-@check("rate axes stay on [0, 1] when every SR is 0 (learning curves, energy/CCI/SR bars)")
-def _():
+def test_rate_axes_stay_on_0_1_when_every_sr_is_0_learning_curves_ene():
+    """rate axes stay on [0, 1] when every SR is 0 (learning curves, energy/CCI/SR bars)"""
     import matplotlib.pyplot as plt
 
     results = figures.load_results(FULL)
@@ -302,8 +280,8 @@ def _():
         plt.close(fig)
 
 
-@check("notebook: nbformat 4 JSON, no outputs, its code cells run headless on the synthetic set")
-def _():
+def test_notebook_nbformat_4_json_no_outputs_its_code_cells_run_headl():
+    """notebook: nbformat 4 JSON, no outputs, its code cells run headless on the synthetic set"""
     nb = json.loads(Path("notebooks/figures.ipynb").read_text())
     assert nb["nbformat"] == 4 and nb["nbformat_minor"] >= 4
     code_cells = [c for c in nb["cells"] if c["cell_type"] == "code"]
@@ -321,7 +299,3 @@ def _():
             namespace["draw"] = lambda name, original=original: (drawn.append(name), original(name))[1]
     assert namespace["results"].metrics is not None
     assert set(drawn) == set(ALL_NAMES), set(ALL_NAMES) ^ set(drawn)
-
-
-checks.finish("check_figures")
-PY
