@@ -2,7 +2,7 @@
 //! `sensitivity_noise.parquet`, the study's numbers and (optionally) two `verdicts.parquet` only: the
 //! same inputs always give the same bytes (no timestamps; every list in a fixed order).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -13,9 +13,10 @@ use crate::schema::{read_parquet, ParquetTable};
 use crate::sensitivity::alternatives::{AlternativeRow, SensitivityRunRow, POOLED};
 use crate::sensitivity::choice::Alternative;
 use crate::sensitivity::noise::NoiseRow;
+use crate::sensitivity::orderings::judge_orderings;
 use crate::sensitivity::{variant_label, variant_order, SENSITIVITY_METRICS};
 use crate::study::Study;
-use crate::table::{POSITIVE_DELAYS, SIGNIFICANCE_LEVEL};
+use crate::table::SIGNIFICANCE_LEVEL;
 use crate::text::number::{mean_sd, number, optional};
 use crate::text::MdTable;
 use crate::verdict::{compare_verdicts, VerdictChange, VerdictRow};
@@ -51,68 +52,6 @@ fn listed(ids: &[String]) -> String {
         .map(|id| format!("`{id}`"))
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// The ordering claims checked under each alternative.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Ordering {
-    /// Every modular variant's mean SR above the monolithic one's.
-    ModularSuccess,
-    /// Every channel variant with δ > 0 has a lower mean CCI than every other variant.
-    ChannelLowestCci,
-}
-
-impl Ordering {
-    const ALL: [Ordering; 2] = [Ordering::ModularSuccess, Ordering::ChannelLowestCci];
-
-    fn metric(self) -> &'static str {
-        match self {
-            Ordering::ModularSuccess => "success_rate",
-            Ordering::ChannelLowestCci => "cci",
-        }
-    }
-
-    fn claim(self) -> &'static str {
-        match self {
-            Ordering::ModularSuccess => "SR: every bilateral variant above Monolithic",
-            Ordering::ChannelLowestCci => "CCI: Bi w/ CC (δ > 0) lowest",
-        }
-    }
-
-    /// `Some(holds)` from the variants' means, `None` when a mean the claim needs is missing.
-    fn holds(self, means: &BTreeMap<(u8, usize), (ModelSpec, Option<f64>)>) -> Option<bool> {
-        let all: Vec<(ModelSpec, f64)> = means
-            .values()
-            .map(|(m, v)| v.map(|v| (*m, v)))
-            .collect::<Option<_>>()?;
-        match self {
-            Ordering::ModularSuccess => {
-                let mono = all.iter().find(|(m, _)| *m == ModelSpec::Monolithic)?.1;
-                let modular: Vec<f64> = all
-                    .iter()
-                    .filter(|(m, _)| m.is_bilateral())
-                    .map(|x| x.1)
-                    .collect();
-                (!modular.is_empty()).then(|| modular.iter().all(|&v| v > mono))
-            }
-            Ordering::ChannelLowestCci => {
-                let is_channel = |m: &ModelSpec| {
-                    m.delay_steps()
-                        .is_some_and(|d| POSITIVE_DELAYS.contains(&d))
-                };
-                let (channel, other): (Vec<_>, Vec<_>) =
-                    all.iter().partition(|(m, _)| is_channel(m));
-                if channel.is_empty() || other.is_empty() {
-                    return None;
-                }
-                Some(
-                    channel
-                        .iter()
-                        .all(|(_, c)| other.iter().all(|(_, o)| c < o)),
-                )
-            }
-        }
-    }
 }
 
 fn verdict(h: Option<bool>) -> &'static str {
@@ -408,8 +347,8 @@ fn capitalised(text: &str) -> String {
 
 fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
     let _ = writeln!(s, "## The orderings under each alternative\n");
-    let set: BTreeSet<&Alternative> = alternatives.iter().map(|r| &r.alternative).collect();
-    if set.is_empty() {
+    let judged = judge_orderings(alternatives);
+    if judged.is_empty() {
         let _ = writeln!(s, "No alternative has rows yet.\n");
         return;
     }
@@ -417,39 +356,21 @@ fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
         s,
         "Means over each alternative's pairs (the default column: the same pairs' default runs).\n"
     );
-    let rows = set.into_iter().flat_map(|a| {
-        Ordering::ALL.into_iter().map(move |o| {
-            let of: Vec<&AlternativeRow> = alternatives
-                .iter()
-                .filter(|r| &r.alternative == a && r.metric == o.metric() && r.model.is_some())
-                .collect();
-            let means = |pick: fn(&AlternativeRow) -> Option<f64>| {
-                of.iter()
-                    .map(|r| {
-                        let m = r.model.expect("filtered");
-                        (
-                            variant_order(m),
-                            (m, if r.n_pairs > 0 { pick(r) } else { None }),
-                        )
-                    })
-                    .collect::<BTreeMap<_, _>>()
-            };
-            let text = |m: &BTreeMap<(u8, usize), (ModelSpec, Option<f64>)>| {
-                m.values()
-                    .map(|(model, v)| format!("{} {}", variant_label(*model), optional(*v)))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            };
-            let (d, alt) = (means(|r| r.mean_default), means(|r| r.mean_alternative));
-            vec![
-                format!("`{a}`"),
-                o.claim().to_string(),
-                verdict(o.holds(&d)).to_string(),
-                text(&d),
-                verdict(o.holds(&alt)).to_string(),
-                text(&alt),
-            ]
-        })
+    let text = |m: &[(ModelSpec, Option<f64>)]| {
+        m.iter()
+            .map(|(model, v)| format!("{} {}", variant_label(*model), optional(*v)))
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let rows = judged.iter().map(|j| {
+        vec![
+            format!("`{}`", j.alternative),
+            j.ordering.claim().to_string(),
+            verdict(j.under_default).to_string(),
+            text(&j.default_means),
+            verdict(j.under_alternative).to_string(),
+            text(&j.alternative_means),
+        ]
     });
     md_table(
         s,

@@ -11,6 +11,7 @@
 //!   test (`sensitivity_runs.parquet`, `sensitivity_alternatives.parquet`).
 //! - [`noise`]: the within-run SD across evaluation draws beside the between-seed SD
 //!   (`sensitivity_noise.parquet`), and each run's metrics as its mean over 1 + E draws.
+//! - [`orderings`]: the two orderings judged under each alternative, on its pairs' means.
 //! - [`command`]: the library side of `analysis sensitivity` and `draw-means`.
 //!
 //! The page, docs/sensitivity.md, is rendered by the report layer (`crate::report`).
@@ -20,6 +21,7 @@ pub mod choice;
 pub mod command;
 pub mod error;
 pub mod noise;
+pub(crate) mod orderings;
 pub mod run_dir;
 
 #[cfg(test)]
