@@ -216,6 +216,7 @@ collect_into() {
     cargo build --release --quiet -p analysis -p trainer
     "$target/release/analysis" merge "$src" --out "$out" --sweep "$config"
     "$target/release/analysis" table "$out"
+    "$target/release/analysis" verdicts "$out" --label "${out#"$root"/}"
     "$target/release/trainer" sweep --config "$config" --list > "$out/runs.tsv" 2> /dev/null
     [ "$out" = "$root/$landed" ] || cp "$landed/trained_by.tsv" "$out/trained_by.tsv"
     local python=${PYTHON:-}
@@ -230,7 +231,7 @@ collect_into() {
     # The converged sweep's report also sets each run beside its 2000-update counterpart.
     local capped=()
     [ "$name" = reduced_5000 ] && capped=(--capped results/reduced)
-    "$python" scripts/reproduction.py --results "$out" --out "$doc" \
+    "$target/release/analysis" reproduction-report "$out" --out "$doc" \
         --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
         --trained-by "$out/trained_by.tsv" "${capped[@]}"
 }

@@ -9,7 +9,7 @@
 //! Modules (private; what other crates use is re-exported below):
 //! - `evaluate`: the evaluation rollouts of a run, as records and trajectory rows.
 //! - `channel`: the channel analyses of a run with the channel (lesions, delay, link noise, probe)
-//!   and their Markdown report.
+//!   and the numbers of their page.
 //! - `record`: the plain-data record of one evaluation rollout.
 //! - `metric`: one function per metric of §5.
 //! - `schema`: the Parquet files ([`ParquetTable`], one row type per file, each listing its
@@ -17,6 +17,11 @@
 //! - `statistic`: paired Wilcoxon signed-rank test, Bonferroni, mean and sample sd.
 //! - `table`: Table 1, the per-δ, CI/DDI, out-of-distribution and λ tables, as Markdown and
 //!   Parquet.
+//! - `text`: the one number format and the one Markdown table.
+//! - `study`: the study's numbers (docs/study_numbers.toml), read once.
+//! - `verdict`: the study's orderings and claims judged on a results set (`verdicts.parquet`).
+//! - `report`: the generated pages (docs/reproduction.md, docs/sensitivity.md, docs/channel.md)
+//!   and `analysis report`, which regenerates them all.
 //! - `commands`: the binary's `table` and `merge` commands.
 //! - `error`: one error enum per layer.
 //!
@@ -24,8 +29,8 @@
 //! the plant (`docs/regime.md`).
 //!
 //! One public module, [`sensitivity`]: protocol sensitivity (issue 15), each alternative run
-//! against its default-protocol counterpart, the evaluation-noise table, draw means and
-//! `docs/sensitivity.md` (its commands, rows and errors are its own).
+//! against its default-protocol counterpart, the evaluation-noise table and draw means (its
+//! commands, rows and errors are its own).
 
 mod channel;
 mod commands;
@@ -34,10 +39,14 @@ mod evaluate;
 mod metric;
 mod record;
 pub mod regime;
+mod report;
 mod schema;
 pub mod sensitivity;
 mod statistic;
+mod study;
 mod table;
+mod text;
+mod verdict;
 
 // A run's evaluation and the record of one rollout.
 pub use evaluate::{evaluate_run, rollout_record, Evaluation, HOLD_TRIALS, REACH_REPETITIONS};
@@ -52,11 +61,19 @@ pub use schema::{
     EvaluationRecords, Hand, MetricsRow, ParquetTable, ProbeRow, RunInfo, RunKey, TrajectoryRow,
 };
 // The channel analyses.
-pub use channel::report::channel_markdown;
 pub use channel::{
     analyse_channel, ChannelResults, ChannelRun, CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES,
     PROBE_QUANTITIES,
 };
+// The generated pages.
+pub use report::{
+    channel_markdown, render_page, render_reproduction, render_sensitivity, report,
+    sensitivity_markdown, Outcome, Page, ReportError, ReportInputs, Sources, PAGES, STUDY,
+    VERDICT_SETS,
+};
+pub use study::{Design, MeanSd, Study};
+// The verdicts of a results set.
+pub use verdict::{compare_verdicts, write_verdicts, Verdict, VerdictChange, VerdictRow};
 // Statistics and tables.
 pub use statistic::{wilcoxon_signed_rank, Wilcoxon, WilcoxonMethod};
 pub use table::{CellStats, MatchedSetting, PairedTest, Table, TestColumns, LAMBDA_TABLE_NAME};
@@ -87,6 +104,7 @@ pub fn parquet_schemas() -> Vec<(&'static str, arrow_schema::SchemaRef)> {
         of::<sensitivity::SensitivityRunRow>(),
         of::<sensitivity::AlternativeRow>(),
         of::<sensitivity::NoiseRow>(),
+        of::<VerdictRow>(),
         of::<regime::OpenLoopRow>(),
     ]
 }

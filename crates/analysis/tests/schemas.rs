@@ -94,10 +94,13 @@ fn every_per_run_file_begins_with_the_run_key() {
         6,
         "run_id, model, delay_steps, energy_lambda, noise_k, seed"
     );
-    // Tables, the sensitivity study's files and the open-loop table (no run: no controller) are
-    // not per-run files.
-    let per_run =
-        |s: &str| !s.starts_with("table") && !s.starts_with("sensitivity") && s != "open_loop";
+    // Tables, the sensitivity study's files, the verdicts and the open-loop table (no run: no
+    // controller) are not per-run files.
+    let per_run = |s: &str| {
+        !s.starts_with("table")
+            && !s.starts_with("sensitivity")
+            && !["verdicts", "open_loop"].contains(&s)
+    };
     for (stem, schema) in schemas.iter().filter(|(s, _)| per_run(s)) {
         let names: Vec<&str> = schema.fields().iter().map(|f| f.name().as_str()).collect();
         assert_eq!(names[..key.len()], key[..], "{stem}");

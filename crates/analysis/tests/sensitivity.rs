@@ -6,11 +6,12 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use analysis::sensitivity::command::{render_report, write_draw_means, write_sensitivity_tables};
+use analysis::render_sensitivity;
+use analysis::sensitivity::command::{write_draw_means, write_sensitivity_tables};
 use analysis::{load_metrics, write_tables};
 use analysis::{
     read_parquet, write_parquet, Condition, CurveRow, EvaluationDrawRow, MetricsRow, ParquetTable,
-    RunKey,
+    RunKey, VerdictRow,
 };
 use controllers::{Lesion, ModelSpec};
 use experiment::{LossNormalization, RunConfig, RunStatus};
@@ -197,7 +198,7 @@ fn tables_and_report_from_run_directories_are_reproducible() {
         .contains("| `patience = 101` | SR: every bilateral variant above Monolithic | holds |"));
     assert!(text.contains("Not given: the verdict comparison"));
     // The library renders the same text.
-    assert_eq!(render_report(&out, &study(), None).unwrap(), text);
+    assert_eq!(render_sensitivity(&out, &study(), None).unwrap(), text);
     let _ = std::fs::remove_dir_all(&root);
 }
 
@@ -243,17 +244,17 @@ fn with_no_sensitivity_run_the_report_still_renders_and_says_so() {
     let s = write_sensitivity_tables(&root.join("absent"), &defs, Some(&defs), Some(&sweep), &out)
         .unwrap();
     assert_eq!((s.sensitivity_runs, s.runs, s.paired), (0, 36, 0));
-    let text = render_report(&out, &study(), None).unwrap();
+    let text = render_sensitivity(&out, &study(), None).unwrap();
     assert!(text.contains("No sensitivity run is paired yet"), "{text}");
     assert!(text.contains(
         "Sensitivity runs without metrics (expected by the sweep or not yet evaluated), 36"
     ));
     assert!(text.contains("No pairs yet: no numbers."));
     assert!(text.contains("No run has extra evaluation draws yet (6 run(s) with metrics only)"));
-    assert_eq!(render_report(&out, &study(), None).unwrap(), text);
+    assert_eq!(render_sensitivity(&out, &study(), None).unwrap(), text);
     // Without the sweep: nothing found or expected.
     write_sensitivity_tables(&root.join("absent"), &defs, None, None, &out).unwrap();
-    let text = render_report(&out, &study(), None).unwrap();
+    let text = render_sensitivity(&out, &study(), None).unwrap();
     assert!(
         text.contains("No sensitivity run was found or expected"),
         "{text}"
@@ -318,13 +319,20 @@ fn draw_means_equal_the_hand_mean_and_feed_the_tables_and_the_noise_section() {
     assert!((sr.within_run_sd.unwrap() - 0.03).abs() < 1e-12, "{sr:?}");
     assert!((sr.between_seed_sd.unwrap() - 0.01 / 2f64.sqrt()).abs() < 1e-12);
     assert_eq!(sr.runs_unverified, 2, "draw 2 unverified in both runs");
-    let tsv = root.join("verdicts.tsv");
-    std::fs::write(
-        &tsv,
-        "id\tclaim\tverdict_single_draw\tverdict_draw_mean\n1\tModular > monolithic\treproduced\tinconclusive\n",
-    )
-    .unwrap();
-    let text = render_report(&out, &study(), Some(&tsv)).unwrap();
+    let verdict = |verdict: &str| VerdictRow {
+        results: "r".to_string(),
+        number: 1,
+        title: "Modular > monolithic".to_string(),
+        verdict: verdict.to_string(),
+        parts: format!("1 {verdict}"),
+        reproduced: i64::from(verdict == "reproduced"),
+        inconclusive: i64::from(verdict == "inconclusive"),
+        not_reproduced: 0,
+    };
+    let (single, mean) = (root.join("single.parquet"), root.join("mean.parquet"));
+    write_parquet(&single, &[verdict("reproduced")]).unwrap();
+    write_parquet(&mean, &[verdict("inconclusive")]).unwrap();
+    let text = render_sensitivity(&out, &study(), Some((&single, &mean))).unwrap();
     assert!(text.contains("6 run(s) with 3 draws each"), "{text}");
     assert!(text.contains("the verdict changes for 1 when"), "{text}");
     assert!(text.contains("| 1 | Modular > monolithic | reproduced | inconclusive | **yes** |"));

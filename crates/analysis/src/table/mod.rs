@@ -32,11 +32,12 @@ pub use lambda::LAMBDA_TABLE_NAME;
 
 pub(crate) use lambda::{table_lambda, LambdaCellRow};
 pub use paired::{PairedTest, TestColumns};
-pub(crate) use render::{format_mean_sd, format_number, format_optional, TableCellRow};
+pub(crate) use render::TableCellRow;
 pub use runs::MatchedSetting;
 pub(crate) use runs::RunSet;
 pub(crate) use spec::{
-    metric_spec, ColumnKind, MetricSpec, OOD_CONDITIONS, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL,
+    metric_spec, ColumnKind, MetricSpec, ALL_DELAYS, OOD_CONDITIONS, POSITIVE_DELAYS,
+    SIGNIFICANCE_LEVEL,
 };
 pub(crate) use study::{table1, table_ci_ddi, table_delta, table_ood};
 pub use study::{CellStats, Table};

@@ -1,21 +1,25 @@
 //! `docs/sensitivity.md`, from `sensitivity_runs.parquet`, `sensitivity_alternatives.parquet`,
-//! `sensitivity_noise.parquet`, the study's numbers and (optionally) the verdict TSV only: the
+//! `sensitivity_noise.parquet`, the study's numbers and (optionally) two `verdicts.parquet` only: the
 //! same inputs always give the same bytes (no timestamps; every list in a fixed order).
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::fmt::Write as _;
+use std::path::Path;
 
 use controllers::ModelSpec;
 
-use super::alternatives::{AlternativeRow, SensitivityRunRow, POOLED};
-use super::choice::Alternative;
-use super::noise::NoiseRow;
-use super::study::StudyValues;
-use super::verdicts::VerdictRow;
-use super::{variant_label, variant_order, SENSITIVITY_METRICS};
-use crate::table::{
-    format_mean_sd, format_number, format_optional, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL,
-};
+use super::error::ReportError;
+use crate::schema::{read_parquet, ParquetTable};
+use crate::sensitivity::alternatives::{AlternativeRow, SensitivityRunRow, POOLED};
+use crate::sensitivity::choice::Alternative;
+use crate::sensitivity::noise::NoiseRow;
+use crate::sensitivity::orderings::judge_orderings;
+use crate::sensitivity::{variant_label, variant_order, SENSITIVITY_METRICS};
+use crate::study::Study;
+use crate::table::SIGNIFICANCE_LEVEL;
+use crate::text::number::{mean_sd, number, optional};
+use crate::text::MdTable;
+use crate::verdict::{compare_verdicts, VerdictChange, VerdictRow};
 
 /// Everything the report is rendered from.
 #[derive(Debug, Clone, Copy)]
@@ -27,23 +31,12 @@ pub struct ReportInputs<'a> {
     /// `sensitivity_noise.parquet`.
     pub noise: &'a [NoiseRow],
     /// The study's values.
-    pub study: &'a StudyValues,
+    pub study: &'a Study,
     /// The verdict comparison, if given.
-    pub verdicts: Option<&'a [VerdictRow]>,
+    pub verdicts: Option<&'a [VerdictChange]>,
 }
 
-/// One Markdown table row, `| a | b | … |`.
-fn md_row<S: AsRef<str>>(s: &mut String, cells: &[S]) {
-    s.push('|');
-    for c in cells {
-        s.push(' ');
-        s.push_str(c.as_ref());
-        s.push_str(" |");
-    }
-    s.push('\n');
-}
-
-/// A Markdown table: the `header` row, the alignment row `align` (`|:---|---:|…`), then one row
+/// A Markdown table: the `header` row, the alignment letters `align` (`l`/`r`), then one row
 /// per item of `rows`.
 fn md_table(
     s: &mut String,
@@ -51,11 +44,7 @@ fn md_table(
     align: &str,
     rows: impl IntoIterator<Item = Vec<String>>,
 ) {
-    md_row(s, header);
-    let _ = writeln!(s, "{align}");
-    for row in rows {
-        md_row(s, &row);
-    }
+    s.push_str(&MdTable::new(header).align(align).rows(rows).render());
 }
 
 fn listed(ids: &[String]) -> String {
@@ -63,68 +52,6 @@ fn listed(ids: &[String]) -> String {
         .map(|id| format!("`{id}`"))
         .collect::<Vec<_>>()
         .join(", ")
-}
-
-/// The ordering claims checked under each alternative.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Ordering {
-    /// Every modular variant's mean SR above the monolithic one's.
-    ModularSuccess,
-    /// Every channel variant with δ > 0 has a lower mean CCI than every other variant.
-    ChannelLowestCci,
-}
-
-impl Ordering {
-    const ALL: [Ordering; 2] = [Ordering::ModularSuccess, Ordering::ChannelLowestCci];
-
-    fn metric(self) -> &'static str {
-        match self {
-            Ordering::ModularSuccess => "success_rate",
-            Ordering::ChannelLowestCci => "cci",
-        }
-    }
-
-    fn claim(self) -> &'static str {
-        match self {
-            Ordering::ModularSuccess => "SR: every bilateral variant above Monolithic",
-            Ordering::ChannelLowestCci => "CCI: Bi w/ CC (δ > 0) lowest",
-        }
-    }
-
-    /// `Some(holds)` from the variants' means, `None` when a mean the claim needs is missing.
-    fn holds(self, means: &BTreeMap<(u8, usize), (ModelSpec, Option<f64>)>) -> Option<bool> {
-        let all: Vec<(ModelSpec, f64)> = means
-            .values()
-            .map(|(m, v)| v.map(|v| (*m, v)))
-            .collect::<Option<_>>()?;
-        match self {
-            Ordering::ModularSuccess => {
-                let mono = all.iter().find(|(m, _)| *m == ModelSpec::Monolithic)?.1;
-                let modular: Vec<f64> = all
-                    .iter()
-                    .filter(|(m, _)| m.is_bilateral())
-                    .map(|x| x.1)
-                    .collect();
-                (!modular.is_empty()).then(|| modular.iter().all(|&v| v > mono))
-            }
-            Ordering::ChannelLowestCci => {
-                let is_channel = |m: &ModelSpec| {
-                    m.delay_steps()
-                        .is_some_and(|d| POSITIVE_DELAYS.contains(&d))
-                };
-                let (channel, other): (Vec<_>, Vec<_>) =
-                    all.iter().partition(|(m, _)| is_channel(m));
-                if channel.is_empty() || other.is_empty() {
-                    return None;
-                }
-                Some(
-                    channel
-                        .iter()
-                        .all(|(_, c)| other.iter().all(|(_, o)| c < o)),
-                )
-            }
-        }
-    }
 }
 
 fn verdict(h: Option<bool>) -> &'static str {
@@ -157,25 +84,19 @@ fn rows_of<'a>(rows: &'a [AlternativeRow], alternative: &Alternative) -> Vec<&'a
     v
 }
 
-fn study_cell(study: &StudyValues, row: &AlternativeRow) -> String {
+fn study_cell(study: &Study, row: &AlternativeRow) -> String {
     let Some(model) = row.model else {
         return "–".to_string();
     };
     match row.metric.as_str() {
         "success_rate" => study.success_rate_for(model).map_or_else(
             || "–".to_string(),
-            |(column, (m, s))| format!("{} ± {} ({column})", format_number(m), format_number(s)),
+            |(column, (m, s))| format!("{} ± {} ({column})", number(m), number(s)),
         ),
-        "energy" => study.energy_range.map_or_else(
-            || "–".to_string(),
-            |(lo, hi)| {
-                format!(
-                    "{}–{} (Table 1 range)",
-                    format_number(lo),
-                    format_number(hi)
-                )
-            },
-        ),
+        "energy" => {
+            let (lo, hi) = study.energy_range();
+            format!("{}–{} (Table 1 range)", number(lo), number(hi))
+        }
         _ => "–".to_string(),
     }
 }
@@ -214,7 +135,7 @@ fn methods(s: &mut String, inputs: &ReportInputs<'_>) {
         match max_variant_pairs {
             Some(n) if n > 0 && n <= 16 => format!(
                 " With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {}, so a per-variant test cannot be significant after correction; those rows are descriptive.",
-                format_number(2.0 / 2f64.powi(n as i32))
+                number(2.0 / 2f64.powi(n as i32))
             ),
             _ => String::new(),
         }
@@ -258,7 +179,7 @@ fn section_runs(s: &mut String, runs: &[SensitivityRunRow]) {
             "paired",
             "hold_force_sampling (training and evaluation)",
         ],
-        "|:---|---:|---:|---:|---:|---:|:---|",
+        "lrrrrrl",
         alternatives.iter().map(|a| {
             let of: Vec<&SensitivityRunRow> =
                 runs.iter().filter(|r| &r.alternative == *a).collect();
@@ -357,7 +278,7 @@ fn section_alternative(
     s: &mut String,
     alternative: &Alternative,
     rows: &[&AlternativeRow],
-    study: &StudyValues,
+    study: &Study,
 ) {
     let _ = writeln!(s, "## `{alternative}` against the default\n");
     let _ = writeln!(
@@ -383,7 +304,7 @@ fn section_alternative(
             "p adjusted",
             "study",
         ],
-        "|:---|:---|---:|---:|---:|---:|---:|---:|:---|",
+        "llrrrrrrl",
         rows.iter().map(|r| {
             let star = if r.test.significant == Some(true) {
                 "\\*"
@@ -398,16 +319,16 @@ fn section_alternative(
                     r.variant.clone()
                 },
                 r.n_pairs.to_string(),
-                format_optional(r.mean_default),
-                format_optional(r.mean_alternative),
+                optional(r.mean_default),
+                optional(r.mean_alternative),
                 format!(
                     "{}{star}",
-                    format_mean_sd(r.test.mean_difference, r.test.sd_difference)
+                    mean_sd(r.test.mean_difference, r.test.sd_difference)
                 ),
-                format_optional(r.test.p_value),
+                optional(r.test.p_value),
                 r.test.p_adjusted.map_or_else(
                     || "–".to_string(),
-                    |p| format!("{} (×{})", format_number(p), r.comparisons),
+                    |p| format!("{} (×{})", number(p), r.comparisons),
                 ),
                 study_cell(study, r),
             ]
@@ -426,8 +347,8 @@ fn capitalised(text: &str) -> String {
 
 fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
     let _ = writeln!(s, "## The orderings under each alternative\n");
-    let set: BTreeSet<&Alternative> = alternatives.iter().map(|r| &r.alternative).collect();
-    if set.is_empty() {
+    let judged = judge_orderings(alternatives);
+    if judged.is_empty() {
         let _ = writeln!(s, "No alternative has rows yet.\n");
         return;
     }
@@ -435,39 +356,21 @@ fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
         s,
         "Means over each alternative's pairs (the default column: the same pairs' default runs).\n"
     );
-    let rows = set.into_iter().flat_map(|a| {
-        Ordering::ALL.into_iter().map(move |o| {
-            let of: Vec<&AlternativeRow> = alternatives
-                .iter()
-                .filter(|r| &r.alternative == a && r.metric == o.metric() && r.model.is_some())
-                .collect();
-            let means = |pick: fn(&AlternativeRow) -> Option<f64>| {
-                of.iter()
-                    .map(|r| {
-                        let m = r.model.expect("filtered");
-                        (
-                            variant_order(m),
-                            (m, if r.n_pairs > 0 { pick(r) } else { None }),
-                        )
-                    })
-                    .collect::<BTreeMap<_, _>>()
-            };
-            let text = |m: &BTreeMap<(u8, usize), (ModelSpec, Option<f64>)>| {
-                m.values()
-                    .map(|(model, v)| format!("{} {}", variant_label(*model), format_optional(*v)))
-                    .collect::<Vec<_>>()
-                    .join("; ")
-            };
-            let (d, alt) = (means(|r| r.mean_default), means(|r| r.mean_alternative));
-            vec![
-                format!("`{a}`"),
-                o.claim().to_string(),
-                verdict(o.holds(&d)).to_string(),
-                text(&d),
-                verdict(o.holds(&alt)).to_string(),
-                text(&alt),
-            ]
-        })
+    let text = |m: &[(ModelSpec, Option<f64>)]| {
+        m.iter()
+            .map(|(model, v)| format!("{} {}", variant_label(*model), optional(*v)))
+            .collect::<Vec<_>>()
+            .join("; ")
+    };
+    let rows = judged.iter().map(|j| {
+        vec![
+            format!("`{}`", j.alternative),
+            j.ordering.claim().to_string(),
+            verdict(j.under_default).to_string(),
+            text(&j.default_means),
+            verdict(j.under_alternative).to_string(),
+            text(&j.alternative_means),
+        ]
     });
     md_table(
         s,
@@ -479,7 +382,7 @@ fn section_orderings(s: &mut String, alternatives: &[AlternativeRow]) {
             "under the alternative",
             "means (alternative)",
         ],
-        "|:---|:---|:---|:---|:---|:---|",
+        "llllll",
         rows,
     );
     s.push('\n');
@@ -529,16 +432,16 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
             "between-seed SD",
             "within / between",
         ],
-        "|:---|:---|---:|---:|---:|---:|---:|",
+        "llrrrrr",
         noise.iter().map(|r| {
             vec![
                 r.metric.clone(),
                 r.variant.clone(),
                 r.n_runs.to_string(),
-                format_optional(r.within_run_sd),
+                optional(r.within_run_sd),
                 r.n_cells.to_string(),
-                format_optional(r.between_seed_sd),
-                format_optional(r.within_to_between()),
+                optional(r.between_seed_sd),
+                optional(r.within_to_between()),
             ]
         }),
     );
@@ -565,7 +468,7 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
     );
 }
 
-fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
+fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictChange]>) {
     let _ = writeln!(
         s,
         "## The verdicts of docs/reproduction.md under 1 + E draws\n"
@@ -573,7 +476,7 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
     let Some(rows) = verdicts else {
         let _ = writeln!(
             s,
-            "Not given: the verdict comparison (a TSV `id, claim, verdict_single_draw, verdict_draw_mean`, from the reproduction generator run on the single-draw and on the draw-mean metrics) was not passed to `analysis sensitivity-report --verdicts`.\n"
+            "Not given: the verdict comparison (the `verdicts.parquet` of the single-draw results and of the draw-mean results, from `analysis verdicts`) was not passed to `analysis sensitivity-report --verdicts`.\n"
         );
         return;
     };
@@ -592,13 +495,13 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictRow]>) {
             "mean over 1 + E draws",
             "changed",
         ],
-        "|---:|:---|:---|:---|:---|",
+        "rllll",
         rows.iter().map(|r| {
             vec![
-                r.id.clone(),
-                r.claim.clone(),
-                r.verdict_single_draw.clone(),
-                r.verdict_draw_mean.clone(),
+                r.number.to_string(),
+                r.title.clone(),
+                r.single_draw.clone(),
+                r.draw_mean.clone(),
                 if r.changed() { "**yes**" } else { "no" }.to_string(),
             ]
         }),
@@ -615,7 +518,7 @@ pub fn sensitivity_markdown(inputs: &ReportInputs<'_>) -> String {
     );
     let _ = writeln!(
         s,
-        "Generated by `analysis sensitivity-report DIR` from `sensitivity_runs.parquet`, `sensitivity_alternatives.parquet` and `sensitivity_noise.parquet` (written by `analysis sensitivity`; `scripts/sensitivity_report.sh` runs both), the study's numbers in `docs/study_numbers.toml` and, when given, a verdict comparison; the same inputs give this file byte for byte. The protocol's single evaluation draw stays the headline result (docs/reproduction.md), and no default changes because of this study: it reports.\n"
+        "Generated by `analysis report` (`analysis sensitivity-report DIR` for another directory) from `sensitivity_runs.parquet`, `sensitivity_alternatives.parquet` and `sensitivity_noise.parquet` (written by `analysis sensitivity`; `scripts/sensitivity_report.sh` runs both), the study's numbers in `docs/study_numbers.toml` and, when given, a verdict comparison; the same inputs give this file byte for byte. The protocol's single evaluation draw stays the headline result (docs/reproduction.md), and no default changes because of this study: it reports.\n"
     );
     methods(&mut s, inputs);
     section_runs(&mut s, inputs.runs);
@@ -631,4 +534,53 @@ pub fn sensitivity_markdown(inputs: &ReportInputs<'_>) -> String {
     s.truncate(s.trim_end().len());
     s.push('\n');
     s
+}
+
+/// The page's text from `dir`'s three tables, the study file and, if given, the
+/// `verdicts.parquet` of the single-draw results and of the draw-mean results.
+///
+/// # Errors
+/// Read errors; a malformed study file; two verdict files of different claims.
+pub fn render_sensitivity(
+    dir: &Path,
+    study: &Path,
+    verdicts: Option<(&Path, &Path)>,
+) -> Result<String, ReportError> {
+    let runs: Vec<SensitivityRunRow> = read_parquet(&dir.join(SensitivityRunRow::FILE_NAME))?;
+    let alternatives: Vec<AlternativeRow> = read_parquet(&dir.join(AlternativeRow::FILE_NAME))?;
+    let noise: Vec<NoiseRow> = read_parquet(&dir.join(NoiseRow::FILE_NAME))?;
+    let study = Study::load(study)?;
+    let verdicts = verdicts
+        .map(|(single, mean)| {
+            let a: Vec<VerdictRow> = read_parquet(single)?;
+            let b: Vec<VerdictRow> = read_parquet(mean)?;
+            compare_verdicts(&a, &b).map_err(|detail| ReportError::Input {
+                path: mean.to_path_buf(),
+                detail,
+            })
+        })
+        .transpose()?;
+    Ok(sensitivity_markdown(&ReportInputs {
+        runs: &runs,
+        alternatives: &alternatives,
+        noise: &noise,
+        study: &study,
+        verdicts: verdicts.as_deref(),
+    }))
+}
+
+/// docs/sensitivity.md from the committed sensitivity results under `root`, with the verdicts of
+/// the single-draw results beside those of the draw means.
+///
+/// # Errors
+/// As [`render_sensitivity`].
+pub(crate) fn render_committed(root: &Path) -> Result<String, ReportError> {
+    let dir = root.join("results/sensitivity");
+    let single = root.join("results/reduced_5000/verdicts.parquet");
+    let mean = dir.join("draw_means/verdicts.parquet");
+    render_sensitivity(
+        &dir,
+        &root.join(super::pages::STUDY),
+        Some((&single, &mean)),
+    )
 }
