@@ -147,52 +147,116 @@ build_binaries() {
     echo "$commit" > "$sweep_dir/bin/COMMIT"
 }
 
-# copy_run SRC DST [--checkpoint]: the files of a run that land (see the header).
-copy_run() {
-    local src=$1 dst=$2 file
-    rm -rf "$dst.tmp"
-    mkdir -p "$dst.tmp"
-    if [ "${3:-}" = --checkpoint ]; then
+# landed_files SRC [--checkpoint]: the names of the files of the working copy's run SRC that land
+# (see the header), one a line; a checkpoint's landing also has a `status` (written, not copied).
+landed_files() {
+    local src=$1 file
+    if [ "${2:-}" = --checkpoint ]; then
         for file in config.toml checkpoint.safetensors extended_from; do
-            [ -e "$src/$file" ] && cp "$src/$file" "$dst.tmp/"
+            if [ -e "$src/$file" ]; then echo "$file"; fi
         done
-        echo running > "$dst.tmp/status"
+        echo status
     else
         for file in config.toml metrics.parquet curves.parquet best.safetensors extended_from status; do
-            [ -e "$src/$file" ] && cp "$src/$file" "$dst.tmp/"
+            if [ -e "$src/$file" ]; then echo "$file"; fi
         done
         # The figures draw the first run of each column by (λ, k, seed): scripts/figures.py's
         # figure_trajectory_runs picks, for this grid, the runs at λ = 0, k = 0, seed 0.
         case "$(basename "$src")" in
-        *-lam0-k0-seed0-*) [ -e "$src/trajectories.parquet" ] && cp "$src/trajectories.parquet" "$dst.tmp/" ;;
+        *-lam0-k0-seed0-*) if [ -e "$src/trajectories.parquet" ]; then echo trajectories.parquet; fi ;;
         esac
     fi
+}
+
+# copy_run SRC DST [--checkpoint]: the files of a run that land (landed_files), replacing DST whole.
+copy_run() {
+    local src=$1 dst=$2 file
+    rm -rf "$dst.tmp"
+    mkdir -p "$dst.tmp"
+    for file in $(landed_files "$src" "${3:-}"); do
+        if [ "${3:-}" = --checkpoint ] && [ "$file" = status ]; then
+            echo running > "$dst.tmp/status"
+        else
+            cp "$src/$file" "$dst.tmp/"
+        fi
+    done
     rm -rf "$dst"
     mv "$dst.tmp" "$dst"
 }
 
-# land [--checkpoints]: the working copy's progress into results/NAME, committed.
+# landed_as_copied SRC DST [--checkpoint]: whether DST is exactly what copy_run SRC DST would make:
+# a real directory holding the files of landed_files and nothing else, each byte for byte SRC's
+# (a checkpoint landing's status: `running`).
+landed_as_copied() {
+    local src=$1 dst=$2 file want have
+    [ -d "$dst" ] && [ ! -L "$dst" ] || return 1
+    want=$(landed_files "$src" "${3:-}" | sort)
+    have=$(cd "$dst" && find . -mindepth 1 -printf '%P\n' | sort)
+    [ "$want" = "$have" ] || return 1
+    for file in $want; do
+        [ -f "$dst/$file" ] && [ ! -L "$dst/$file" ] || return 1
+        if [ "${3:-}" = --checkpoint ] && [ "$file" = status ]; then
+            [ "$(cat "$dst/status")" = running ] || return 1
+        else
+            cmp -s "$src/$file" "$dst/$file" || return 1
+        fi
+    done
+}
+
+# land [--checkpoints]: the working copy's progress into results/NAME, committed. Each finished run
+# already landed is verified against the working copy (landed_as_copied) and landed again when it
+# differs (a deleted, damaged or added file); any other change under results/NAME/runs that this
+# land did not write (a stray file, a damaged run the working copy cannot restore) is refused,
+# committing nothing. Refused on a detached HEAD, where no branch would keep the commit.
 land() {
-    local with_checkpoints=${1:-} dir id dst finished=0 checkpoints=0
+    local with_checkpoints=${1:-} dir id dst finished=0 repaired=0 checkpoints=0
+    if ! git symbolic-ref -q HEAD > /dev/null; then
+        echo "error: HEAD is detached (at $(git rev-parse --short HEAD)): a land commit would be on no branch; check out a branch first" >&2
+        exit 1
+    fi
     record_finished
     mkdir -p "$landed/runs"
+    local written=" "
     for dir in "$sweep_dir"/runs/*/; do
         [ -d "$dir" ] || continue
         dir=${dir%/}
         id=$(basename "$dir")
         dst="$landed/runs/$id"
         if is_finished "$dir"; then
-            if ! is_finished "$dst" || ! cmp -s "$dir/metrics.parquet" "$dst/metrics.parquet"; then
+            if ! landed_as_copied "$dir" "$dst"; then
+                if is_finished "$dst" && cmp -s "$dir/metrics.parquet" "$dst/metrics.parquet"; then
+                    repaired=$((repaired + 1))
+                    echo "repairing $dst: it differs from the working copy's run"
+                else
+                    finished=$((finished + 1))
+                fi
                 copy_run "$dir" "$dst"
-                finished=$((finished + 1))
+                written="$written$id "
             fi
         elif [ "$with_checkpoints" = --checkpoints ] && [ -e "$dir/checkpoint.safetensors" ]; then
-            if ! cmp -s "$dir/checkpoint.safetensors" "$dst/checkpoint.safetensors" 2> /dev/null; then
+            if ! landed_as_copied "$dir" "$dst" --checkpoint; then
                 copy_run "$dir" "$dst" --checkpoint
+                written="$written$id "
                 checkpoints=$((checkpoints + 1))
             fi
         fi
     done
+    # Every change under runs/ (against HEAD) must be in a run directory written just now.
+    local entry path strays=""
+    while IFS= read -r -d '' entry; do
+        path=${entry:3}
+        id=${path#"$landed/runs/"}
+        id=${id%%/*}
+        case "$written" in
+        *" $id "*) ;;
+        *) strays="$strays  $path"$'\n' ;;
+        esac
+    done < <(git status --porcelain -z --untracked-files=all --no-renames -- "$landed/runs")
+    if [ -n "$strays" ]; then
+        echo "error: land did not write these changes under $landed/runs (not runs of $sweep_dir/runs, or landed runs the working copy cannot restore); nothing committed. Remove or restore them (git checkout/clean), then land again:" >&2
+        printf '%s' "$strays" >&2
+        exit 1
+    fi
     cp "$sweep_dir/COMMIT" "$landed/build_commit"
     cp "$sweep_dir/trained_by.tsv" "$landed/trained_by.tsv"
     cp "$sweep_dir/sessions.log" "$landed/sessions.log"
@@ -204,9 +268,11 @@ land() {
         echo "nothing new to land ($done_now of $total runs finished)"
         return
     fi
-    git commit --quiet -m "$name sweep: $done_now of $total runs finished and landed (+$finished finished, $checkpoints checkpoint(s) of unfinished runs)" \
+    local repairs=""
+    [ "$repaired" -eq 0 ] || repairs=", $repaired repaired"
+    git commit --quiet -m "$name sweep: $done_now of $total runs finished and landed (+$finished finished$repairs, $checkpoints checkpoint(s) of unfinished runs)" \
         -- "$landed/runs" "$landed/build_commit" "$landed/trained_by.tsv" "$landed/sessions.log"
-    echo "landed: +$finished finished, $checkpoints checkpoint(s); $done_now of $total runs finished"
+    echo "landed: +$finished finished$repairs, $checkpoints checkpoint(s); $done_now of $total runs finished"
 }
 
 # collect_into OUT DOC: merge the landed runs into OUT, the tables, the figures, the report DOC.
@@ -242,7 +308,11 @@ collect_into() {
 running_time() {
     local end
     if running; then end=$(now); else end=$(cat "$sweep_dir/last_alive" 2> /dev/null || true); fi
-    { cat "$sweep_dir/sessions.log"; [ -n "$end" ] && echo "$end end"; } | while read -r stamp event _; do
+    # A stopped sweep has no last_alive: no "end" line then (and no failing test in the pipeline).
+    {
+        cat "$sweep_dir/sessions.log" 2> /dev/null || true
+        if [ -n "$end" ]; then echo "$end end"; fi
+    } | while read -r stamp event _; do
         echo "$(date -u -d "$stamp" +%s) $event"
     done | awk '
         $2 == "start" { if (open) { total += $1 - opened; unclosed++ } open = 1; opened = $1; first = first ? first : $1 }
@@ -350,7 +420,7 @@ status)
             if (k == 0) { print "  time left: unknown (no run is training)"; exit }
             rate /= k
             printf "  time left: at most ~%.1f h at %.3f s per update on %d job(s) (%d updates at the cap)\n", left * rate / jobs / 3600, rate, jobs, left
-        }' "$sweep_dir/sweep.log"
+        }' "$( [ -e "$sweep_dir/sweep.log" ] && echo "$sweep_dir/sweep.log" || echo /dev/null)"
     running_time
     cat "$sweep_dir/sessions.log" 2> /dev/null || true
     ;;
