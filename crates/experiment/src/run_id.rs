@@ -4,8 +4,27 @@
 //! channel width and init when not the default (`-w16`, `-init_pytorch`), λ, k and seed for
 //! humans, then 48 bits of the FNV-1a hash of [`RunConfig::to_toml_string`], so two configs that
 //! differ in any key (batch size, truncation, …) never share a directory.
+//!
+//! λ and k are written in their plain decimal form (`0.001`, `0.2`) when it has at most
+//! [`MAX_PLAIN_NUMBER_CHARS`] characters, else in Rust's shortest exponent form (`1e-300`,
+//! `1.5e-11`): every id that had a short number keeps it, and no valid value makes an id too long
+//! for a file name (its readable part stays under 160 bytes; a file name may have 255).
 
 use crate::config::RunConfig;
+
+/// The longest plain decimal form of λ or k written into a run id (`0.0000000001`, 1e-10, is the
+/// longest); longer ones are written as exponents.
+pub const MAX_PLAIN_NUMBER_CHARS: usize = 12;
+
+/// A number as a run id writes it (see the module docs).
+fn id_number(x: f64) -> String {
+    let plain = x.to_string();
+    if plain.len() <= MAX_PLAIN_NUMBER_CHARS {
+        plain
+    } else {
+        format!("{x:e}")
+    }
+}
 
 const FNV_OFFSET_BASIS: u64 = 0xcbf2_9ce4_8422_2325;
 const FNV_PRIME: u64 = 0x0000_0100_0000_01b3;
@@ -38,8 +57,8 @@ impl RunConfig {
         format!(
             "{}{delay}{width}{init}-lam{}-k{}-seed{}-{hash:012x}",
             self.model.name(),
-            self.energy_lambda,
-            self.noise_k,
+            id_number(self.energy_lambda),
+            id_number(self.noise_k),
             self.seed
         )
     }
