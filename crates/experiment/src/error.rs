@@ -13,6 +13,12 @@ pub enum ConfigError {
         #[source]
         source: std::io::Error,
     },
+    /// The path names something other than a regular file (a directory, a device, a FIFO).
+    #[error("`{path}` is not a regular file")]
+    NotAFile { path: PathBuf },
+    /// The file is larger than any config or sweep file (a runaway or wrong file).
+    #[error("`{path}` is larger than {limit} bytes, the most a config or sweep file may hold")]
+    TooLarge { path: PathBuf, limit: u64 },
     /// The text is not valid TOML.
     #[error("`{origin}` is not valid TOML: {message}")]
     Parse { origin: String, message: String },

@@ -159,15 +159,36 @@ pub fn temporary_path(path: &Path) -> PathBuf {
     path.with_file_name(name)
 }
 
-/// Writes `bytes` to `path` atomically: to a temporary file in the same directory, flushed to disk,
-/// then renamed over `path` (creating the parent directory if needed), then the directory synced.
-/// The file is created with mode 0666 less the umask (0644 under the usual 022).
+/// Creates the temporary file `tmp` afresh, never through a symbolic link: whatever has that name
+/// (a stale temporary of a killed writer, a symbolic link planted in a run directory) is removed
+/// first (a link itself, not its target), and the file is created exclusively (`O_CREAT|O_EXCL`,
+/// which does not follow a link), with mode 0666 less the umask.
+///
+/// # Errors
+/// I/O failures, including something created at `tmp` between the removal and the creation.
+pub fn create_temporary(tmp: &Path) -> std::io::Result<std::fs::File> {
+    match std::fs::remove_file(tmp) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(e),
+    }
+    std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(tmp)
+}
+
+/// Writes `bytes` to `path` atomically: to a temporary file in the same directory
+/// ([`create_temporary`]), flushed to disk, then renamed over `path` (creating the parent
+/// directory if needed), then the directory synced. The rename replaces whatever `path` named (a
+/// symbolic link included) without writing through it. The file is created with mode 0666 less
+/// the umask (0644 under the usual 022).
 ///
 /// # Errors
 /// I/O failures; the temporary file is removed on failure.
 pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     atomic_write_with(path, |tmp| {
-        let mut file = std::fs::File::create(tmp)?;
+        let mut file = create_temporary(tmp)?;
         file.write_all(bytes)
     })
 }
@@ -189,6 +210,12 @@ where
         std::fs::create_dir_all(parent)?;
     }
     let tmp = temporary_path(path);
+    // A stale temporary or a planted link is removed, so that `write` creates a file of its own.
+    match std::fs::remove_file(&tmp) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(E::from(e)),
+    }
     let result = write(&tmp).and_then(|()| {
         std::fs::File::open(&tmp)
             .and_then(|f| f.sync_all())

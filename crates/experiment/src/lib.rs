@@ -12,11 +12,14 @@ mod settings;
 mod sweep;
 
 pub use config::{
-    apply_override, key_names, load_table, parse_table, LossNormalization, RunConfig,
-    DEFAULT_DELAY_STEPS,
+    apply_override, key_names, load_table, parse_table, read_config_text, LossNormalization,
+    RunConfig, DEFAULT_DELAY_STEPS, MAX_CONFIG_BYTES,
 };
 pub use error::ConfigError;
-pub use layout::{atomic_write, atomic_write_with, sync_dir, temporary_path, RunPaths, RunStatus};
+pub use layout::{
+    atomic_write, atomic_write_with, create_temporary, sync_dir, temporary_path, RunPaths,
+    RunStatus,
+};
 pub use report::error_chain;
 pub use rng::{
     evaluation_generators, evaluation_streams, generator, RngState, RngStream,

@@ -30,7 +30,7 @@ use std::path::{Path, PathBuf};
 
 use toml::{Table, Value};
 
-use crate::config::{load_table, parse_table, RunConfig};
+use crate::config::{load_table, parse_table, read_config_text, RunConfig};
 use crate::error::ConfigError;
 
 /// One run of a sweep.
@@ -65,10 +65,7 @@ impl SweepSpec {
     /// [`ConfigError`] naming the file and key: unreadable files, non-TOML, unknown top-level keys,
     /// empty grid axes, invalid run configs, duplicate runs.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-            path: path.to_path_buf(),
-            source,
-        })?;
+        let text = read_config_text(path)?;
         let folder = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Self::from_toml_str(&text, &path.display().to_string(), &folder)
     }

@@ -82,7 +82,7 @@ impl<T: ParquetTable> ParquetSink<T> {
         let props = WriterProperties::builder()
             .set_compression(Compression::UNCOMPRESSED)
             .build();
-        let file = File::create(&tmp).map_err(io_err("create", &tmp))?;
+        let file = experiment::create_temporary(&tmp).map_err(io_err("create", &tmp))?;
         let writer = ArrowWriter::try_new(file, T::schema(), Some(props))
             .map_err(pq_err("open writer", &tmp))?;
         Ok(Self {

@@ -146,7 +146,7 @@ fn type_name(value: &Value) -> String {
     match value {
         Value::String(s) => format!("the string {s:?}"),
         Value::Integer(i) => format!("the integer {i}"),
-        Value::Float(x) => format!("the float {x}"),
+        Value::Float(x) => format!("the float {x:?}"),
         Value::Boolean(b) => format!("the boolean {b}"),
         Value::Datetime(d) => format!("the datetime {d}"),
         Value::Array(_) => "an array".to_string(),
@@ -222,9 +222,10 @@ pub(super) fn get_float(key: &str, value: &Value) -> Result<f64, ConfigError> {
     check_float(key, x)
 }
 
-/// Checks the number `x` against the range of `key`.
+/// Checks the number `x` against the range of `key`. A refused value is shown in Rust's shortest
+/// round-trip form (`1e300`, not its 301 digits).
 pub(super) fn check_float(key: &str, x: f64) -> Result<f64, ConfigError> {
-    check_in(key, x, |range| match range {
+    check_in(key, ShortFloat(x), |range| match range {
         Range::Float {
             min,
             max,
@@ -235,6 +236,17 @@ pub(super) fn check_float(key: &str, x: f64) -> Result<f64, ConfigError> {
         }
         _ => unreachable!("{key} is not a float key"),
     })
+    .map(|ShortFloat(x)| x)
+}
+
+/// A float displayed in its shortest round-trip form (`1e300`, `0.001`, `inf`).
+#[derive(Clone, Copy)]
+struct ShortFloat(f64);
+
+impl fmt::Display for ShortFloat {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{:?}", self.0)
+    }
 }
 
 pub(super) fn get_choice<T: FromStr<Err = ConfigError>>(

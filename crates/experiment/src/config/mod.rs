@@ -22,7 +22,7 @@ use toml::Table;
 
 pub use choice::LossNormalization;
 pub use key::key_names;
-pub use table::{apply_override, load_table, parse_table};
+pub use table::{apply_override, load_table, parse_table, read_config_text, MAX_CONFIG_BYTES};
 
 use closed_loop::Truncation;
 use controllers::{BuildOptions, Implementation, Init, ModelSpec, DEFAULT_CHANNEL_WIDTH};

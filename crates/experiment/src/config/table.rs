@@ -1,6 +1,7 @@
 //! Raw TOML tables before validation: reading a file or text, and command-line `key=value`
 //! overrides.
 
+use std::io::Read;
 use std::path::Path;
 
 use toml::{Table, Value};
@@ -8,15 +9,47 @@ use toml::{Table, Value};
 use super::key::key_names;
 use crate::error::ConfigError;
 
+/// The largest config or sweep file read (bytes). A real one is a few kB; the cap keeps a device
+/// or a runaway file (`--config /dev/zero`) from being read until memory runs out.
+pub const MAX_CONFIG_BYTES: u64 = 1 << 20;
+
+/// Reads the text of a config or sweep file: a regular file (after following symbolic links) of at
+/// most [`MAX_CONFIG_BYTES`].
+///
+/// # Errors
+/// [`ConfigError::NotAFile`] for a directory, device, FIFO or socket; [`ConfigError::TooLarge`]
+/// past the cap; [`ConfigError::Io`] when it cannot be read or is not UTF-8.
+pub fn read_config_text(path: &Path) -> Result<String, ConfigError> {
+    let io = |source| ConfigError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let file = std::fs::File::open(path).map_err(io)?;
+    if !file.metadata().map_err(io)?.is_file() {
+        return Err(ConfigError::NotAFile {
+            path: path.to_path_buf(),
+        });
+    }
+    let mut bytes = Vec::new();
+    file.take(MAX_CONFIG_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > MAX_CONFIG_BYTES {
+        return Err(ConfigError::TooLarge {
+            path: path.to_path_buf(),
+            limit: MAX_CONFIG_BYTES,
+        });
+    }
+    String::from_utf8(bytes)
+        .map_err(|e| io(std::io::Error::new(std::io::ErrorKind::InvalidData, e)))
+}
+
 /// Reads a TOML file into a table (no validation yet).
 ///
 /// # Errors
-/// [`ConfigError::Io`] when the file cannot be read, [`ConfigError::Parse`] when it is not TOML.
+/// As [`read_config_text`]; [`ConfigError::Parse`] when it is not TOML.
 pub fn load_table(path: &Path) -> Result<Table, ConfigError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = read_config_text(path)?;
     parse_table(&text, &path.display().to_string())
 }
 
