@@ -15,13 +15,20 @@
 //! very file it locked (same device and inode) and otherwise starts again. Only the owner removes
 //! the file.
 //!
+//! A run directory that is a symbolic link, or holds one (or a device, FIFO or socket), is refused
+//! before anything is opened in it: git stores symbolic links, landed run directories come from
+//! git, and a link named `lock` (or `status`, …) would otherwise make the trainer write through it,
+//! outside `--out`. The lock file is opened with `O_NOFOLLOW` besides, and every other file is
+//! written to a fresh temporary file renamed into place ([`experiment::atomic_write`]), which
+//! never writes through a link.
+//!
 //! On a shared file system the lock is as good as the file system's `flock`: Linux NFS clients
 //! map it to NFS byte-range locks, which the server enforces across hosts; a mount without lock
 //! support makes [`RunLock::acquire`] fail with the file named rather than run unlocked.
 
 use std::fs::{File, OpenOptions, TryLockError};
 use std::io::{Read, Seek, SeekFrom, Write};
-use std::os::unix::fs::MetadataExt;
+use std::os::unix::fs::{MetadataExt, OpenOptionsExt};
 use std::path::{Path, PathBuf};
 
 /// Attempts at locking a file that another process keeps removing (its owner releasing it) before
@@ -38,6 +45,15 @@ pub enum LockError {
         dir: PathBuf,
         /// Who holds it: `process PID on HOST`, or `another process` before it wrote its record.
         holder: String,
+    },
+    /// The run directory is a symbolic link or holds something that is not a regular file or a
+    /// directory: nothing is opened in it.
+    #[error("{} is {what}: a run directory and its files must be its own (remove it, or start the run over in another --out)", path.display())]
+    Unsafe {
+        /// The offending path.
+        path: PathBuf,
+        /// What it is (`a symbolic link`, `not a regular file`).
+        what: &'static str,
     },
     /// The lock file could not be created, locked or written.
     #[error("cannot lock {}", path.display())]
@@ -88,18 +104,64 @@ fn names_file(path: &Path, file: &File) -> std::io::Result<bool> {
     }
 }
 
+/// What is wrong with `path` as (part of) a run directory, judged without following links.
+fn unsafe_kind(file_type: std::fs::FileType) -> Option<&'static str> {
+    if file_type.is_symlink() {
+        Some("a symbolic link")
+    } else if !file_type.is_file() && !file_type.is_dir() {
+        Some("not a regular file")
+    } else {
+        None
+    }
+}
+
+/// Refuses a run directory `dir` that is a symbolic link, or any entry of it that is one (or a
+/// device, FIFO or socket). A missing `dir` passes.
+///
+/// # Errors
+/// [`LockError::Unsafe`] naming the path; [`LockError::Io`] when `dir` cannot be listed.
+pub fn check_run_dir(dir: &Path) -> Result<(), LockError> {
+    let io = |source| LockError::Io {
+        path: dir.to_path_buf(),
+        source,
+    };
+    match std::fs::symlink_metadata(dir) {
+        Ok(meta) if meta.file_type().is_symlink() => {
+            return Err(LockError::Unsafe {
+                path: dir.to_path_buf(),
+                what: "a symbolic link",
+            })
+        }
+        Ok(_) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(()),
+        Err(e) => return Err(io(e)),
+    }
+    for entry in std::fs::read_dir(dir).map_err(io)? {
+        let entry = entry.map_err(io)?;
+        if let Some(what) = unsafe_kind(entry.file_type().map_err(io)?) {
+            return Err(LockError::Unsafe {
+                path: entry.path(),
+                what,
+            });
+        }
+    }
+    Ok(())
+}
+
 impl RunLock {
     /// Takes the lock of run directory `dir` (created if missing).
     ///
     /// # Errors
-    /// [`LockError::Held`] when another process holds it; [`LockError::Io`] otherwise (including
-    /// a file system without lock support).
+    /// [`LockError::Unsafe`] for a run directory that is or holds a symbolic link
+    /// ([`check_run_dir`]); [`LockError::Held`] when another process holds it; [`LockError::Io`]
+    /// otherwise (including a file system without lock support).
     pub fn acquire(dir: &Path) -> Result<Self, LockError> {
         let path = dir.join("lock");
         let io = |source| LockError::Io {
             path: path.clone(),
             source,
         };
+        check_run_dir(dir)?;
         std::fs::create_dir_all(dir).map_err(io)?;
         for _ in 0..ATTEMPTS {
             let mut file = OpenOptions::new()
@@ -107,6 +169,7 @@ impl RunLock {
                 .write(true)
                 .create(true)
                 .truncate(false)
+                .custom_flags(libc::O_NOFOLLOW)
                 .open(&path)
                 .map_err(io)?;
             match file.try_lock() {
