@@ -2,8 +2,9 @@
 //! bilateral w/ CC run under RUNS_DIR, from its `best.safetensors`, without training.
 //!
 //! Each run's rows are written first to `DIR/runs/RUN_ID/channel.parquet` and
-//! `DIR/runs/RUN_ID/channel_probe.parquet` (atomically; a run whose two files exist and belong to it
-//! is skipped, so a stopped command resumes), then all runs' rows are merged into
+//! `DIR/runs/RUN_ID/channel_probe.parquet` (atomically; a run whose two files exist and belong to it,
+//! derived from the weights it has now, is skipped, so a stopped command resumes; the weights are
+//! named by `DIR/runs/RUN_ID/channel.best_sha256`, [`crate::finished::weights_key_path`]), then all runs' rows are merged into
 //! `DIR/channel.parquet` and `DIR/channel_probe.parquet` and the report `DIR/channel.md` is
 //! rendered from them ([`analysis::channel_markdown`]). Runs of the other models are skipped and
 //! counted.
@@ -46,7 +47,8 @@ fn run_rows(dir: &Path, cache: &Path) -> Result<Option<(ChannelResults, bool)>, 
         out.join(ChannelRow::FILE_NAME),
         out.join(ProbeRow::FILE_NAME),
     );
-    if let (Ok(rows), Ok(probes)) = (
+    if let (true, Ok(rows), Ok(probes)) = (
+        run.weights_match(&rows_path),
         read_parquet::<ChannelRow>(&rows_path),
         read_parquet::<ProbeRow>(&probes_path),
     ) {
@@ -85,6 +87,7 @@ fn run_rows(dir: &Path, cache: &Path) -> Result<Option<(ChannelResults, bool)>, 
     })?;
     write_parquet(&rows_path, &analysed.rows)?;
     write_parquet(&probes_path, &analysed.probes)?;
+    run.write_weights_key(&rows_path)?;
     Ok(Some((analysed, false)))
 }
 

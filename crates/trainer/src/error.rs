@@ -64,11 +64,32 @@ pub enum TrainError {
         reason: crate::integrity::IntegrityError,
     },
     /// `--out` names something that is not a directory.
-    #[error("--out {} is a file, not a directory", out.display())]
-    OutIsAFile { out: PathBuf },
+    #[error("--out {}: {} is a file, not a directory", out.display(), file.display())]
+    OutIsAFile {
+        /// The `--out` given.
+        out: PathBuf,
+        /// The file it is or lies under.
+        file: PathBuf,
+    },
     /// A sweep's run index past its end.
     #[error("run index {index} is out of range: the sweep has {total} runs (0..{})", total.saturating_sub(1))]
     IndexOutOfRange { index: usize, total: usize },
+    /// A run directory whose name is not the run id of its `config.toml` (an edited config, or a
+    /// renamed directory): its weights cannot be reported under that config.
+    #[error("{} holds the config of run {derived}, not of its own name: config.toml was edited or the directory renamed; restore it, or train that config in its own directory", dir.display())]
+    RunIdMismatch {
+        /// The run directory.
+        dir: PathBuf,
+        /// The run id of its `config.toml`.
+        derived: String,
+    },
+    /// A finished status whose `metrics.parquet` is missing or unreadable (torn): the run is not
+    /// finished until the trainer evaluates it again from its checkpoint.
+    #[error("{} is missing or unreadable (torn, or not Parquet): the run is not finished; run the trainer on its config again to evaluate it from its checkpoint", path.display())]
+    MetricsUnreadable {
+        /// The metrics file.
+        path: PathBuf,
+    },
     /// A directory that is not a finished run (no finished `status`, `config.toml` or
     /// `best.safetensors`), given to an evaluation-only command.
     #[error("{} is not a finished run (it needs config.toml, a finished status and best.safetensors)", dir.display())]

@@ -3,9 +3,15 @@
 //! `best.safetensors` loaded into the model it trained (float32, the fused kernels), or into a
 //! variant of it with the same parameters (another channel delay).
 //!
-//! `best.safetensors` is verified against the SHA-256 in its metadata when it has one. Files written
-//! before checksums existed (the builds before issue 20, e.g. the converged sweep's build) have none;
-//! they are loaded anyway and [`FinishedRun::verified`] says so, so every output can state it.
+//! `best.safetensors` is verified against the SHA-256 in its metadata when it has one (bound to the
+//! run's config for files written since the binding, [`crate::integrity`]). Files written before
+//! checksums existed (e.g. the converged sweep's build) have none; they are loaded anyway and
+//! [`FinishedRun::verified`] says so, so every output can state it.
+//!
+//! A run is opened only when it is whole and its own: no symbolic link in its directory, the run id
+//! derived from its `config.toml` equal to the directory's name (so an edited config is refused
+//! even for weights from before the binding), a final status, and a readable `metrics.parquet`
+//! ([`metrics_readable`]; a torn one means the run is not finished).
 
 use std::path::{Path, PathBuf};
 
@@ -15,8 +21,20 @@ use experiment::{RunConfig, RunPaths, RunStatus};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use parquet::file::reader::{FileReader, SerializedFileReader};
+use sha2::{Digest, Sha256};
+
 use crate::integrity::{self, IntegrityError};
 use crate::TrainError;
+
+/// Whether the run's `metrics.parquet` is there and readable: a Parquet file whose footer parses
+/// and counts at least one row. A torn copy (cut anywhere) has no footer and is not.
+pub fn metrics_readable(paths: &RunPaths) -> bool {
+    let Ok(file) = std::fs::File::open(paths.metrics()) else {
+        return false;
+    };
+    SerializedFileReader::new(file).is_ok_and(|r| r.metadata().file_metadata().num_rows() > 0)
+}
 
 /// A finished run and its best parameters.
 #[derive(Debug)]
@@ -29,6 +47,9 @@ pub struct FinishedRun {
     pub status: RunStatus,
     /// Whether `best.safetensors` carried a checksum and matched it (`false`: it had none).
     pub verified: bool,
+    /// The SHA-256 of `best.safetensors`'s bytes (64 hex digits): what results derived from these
+    /// weights (evaluation draws, channel analyses) are keyed by.
+    pub weights_sha256: String,
 }
 
 impl FinishedRun {
@@ -36,11 +57,25 @@ impl FinishedRun {
     /// `best.safetensors`).
     ///
     /// # Errors
-    /// [`TrainError::NotFinished`] when its status is missing or `running`; config errors; an
-    /// unreadable status.
+    /// [`TrainError::Locked`] ([`crate::lock::LockError::Unsafe`]) for a symbolic link in it;
+    /// [`TrainError::RunIdMismatch`] when its config is not the one its name says;
+    /// [`TrainError::NotFinished`] when its status is missing or `running`;
+    /// [`TrainError::MetricsUnreadable`]; config errors; an unreadable status; a `best.safetensors`
+    /// that does not match its checksum.
     pub fn open(dir: &Path) -> Result<Self, TrainError> {
+        crate::lock::check_run_dir(dir)?;
         let paths = run_paths(dir)?;
         let config = RunConfig::load(&paths.config())?;
+        let derived = config.run_id();
+        if dir
+            .file_name()
+            .is_none_or(|name| name.to_string_lossy() != derived)
+        {
+            return Err(TrainError::RunIdMismatch {
+                dir: dir.to_path_buf(),
+                derived,
+            });
+        }
         let status = paths
             .read_status()
             .map_err(TrainError::Corrupt)?
@@ -53,19 +88,30 @@ impl FinishedRun {
                 dir: dir.to_path_buf(),
             });
         }
-        let mut run = Self {
+        if !metrics_readable(&paths) {
+            return Err(TrainError::MetricsUnreadable {
+                path: paths.metrics(),
+            });
+        }
+        // Verify once, so that `verified` is known before any controller is built.
+        let bytes = read(&paths.best())?;
+        let verified =
+            match integrity::verify_bound(&paths.best(), &bytes, Some(&config.to_toml_string())) {
+                Ok(_) => true,
+                Err(IntegrityError::NoChecksum { .. }) => false,
+                Err(e) => return Err(e.into()),
+            };
+        let weights_sha256 = Sha256::digest(&bytes)
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
+        Ok(Self {
             paths,
             config,
             status,
-            verified: false,
-        };
-        // Verify once, so that `verified` is known before any controller is built.
-        run.verified = match integrity::verify(&run.paths.best(), &read(&run.paths.best())?) {
-            Ok(()) => true,
-            Err(IntegrityError::NoChecksum { .. }) => false,
-            Err(e) => return Err(e.into()),
-        };
-        Ok(run)
+            verified,
+            weights_sha256,
+        })
     }
 
     /// The run's model with its best parameters.
@@ -94,15 +140,47 @@ impl FinishedRun {
             DType::F32,
         )?;
         let best = self.paths.best();
-        let tensors = if self.verified {
-            integrity::load(&best, &Device::Cpu)?
-        } else {
-            candle_core::safetensors::load(&best, &Device::Cpu)?
-        };
+        let bytes = read(&best)?;
+        if self.verified {
+            integrity::verify_bound(&best, &bytes, Some(&self.config.to_toml_string()))?;
+        }
+        let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu)?;
         controller
             .parameters()
             .load_tensors(&tensors, &best.display().to_string())?;
         Ok(controller)
+    }
+}
+
+/// The file beside a cache of results derived from a run's weights that names those weights: the
+/// SHA-256 of the `best.safetensors` they came from (`evaluation_draws.parquet` →
+/// `evaluation_draws.best_sha256`).
+pub fn weights_key_path(cache: &Path) -> PathBuf {
+    let mut name = cache
+        .file_stem()
+        .map(|n| n.to_os_string())
+        .unwrap_or_default();
+    name.push(".best_sha256");
+    cache.with_file_name(name)
+}
+
+impl FinishedRun {
+    /// Whether the cache `cache` (a file derived from this run's weights) was derived from the
+    /// weights the run has now: its [`weights_key_path`] names them. A cache without one (written
+    /// before the key existed) is not.
+    pub fn weights_match(&self, cache: &Path) -> bool {
+        std::fs::read_to_string(weights_key_path(cache))
+            .is_ok_and(|text| text.trim() == self.weights_sha256)
+    }
+
+    /// Records that `cache` was derived from the run's current weights (write it after the cache).
+    ///
+    /// # Errors
+    /// I/O failures.
+    pub fn write_weights_key(&self, cache: &Path) -> Result<(), TrainError> {
+        let path = weights_key_path(cache);
+        experiment::atomic_write(&path, format!("{}\n", self.weights_sha256).as_bytes())
+            .map_err(|source| TrainError::Io { path, source })
     }
 }
 

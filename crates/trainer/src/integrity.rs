@@ -7,6 +7,13 @@
 //! hex digits. Readers that ignore metadata (PyTorch's `safetensors.torch.load_file`) read the
 //! files as before.
 //!
+//! `best.safetensors` is bound to its run's config as well: its digest also covers the resolved
+//! config (`config.toml`'s text, [`Binding::Config`]), so weights are never reported under a config
+//! they were not trained with. Files written before the binding (the converged sweep's, landed
+//! under `results/`) carry the digest of their tensors alone and still verify ([`Binding::Tensors`]);
+//! for them the run id derived from `config.toml`, which must name the run's directory, is the
+//! check ([`crate::finished`]).
+//!
 //! Files are written whole into memory, then with [`experiment::atomic_write`]: a temporary file
 //! (mode 0644 under the usual umask, like every other result file), synced, renamed into place, the
 //! directory synced.
@@ -46,8 +53,9 @@ pub enum IntegrityError {
         /// The file.
         path: PathBuf,
     },
-    /// The tensors do not match the checksum recorded when the file was written.
-    #[error("{} is corrupt: its tensors do not match the checksum recorded when it was written", path.display())]
+    /// The tensors (with the run's config, for best parameters) do not match the checksum recorded
+    /// when the file was written.
+    #[error("{} is corrupt: its tensors do not match the checksum recorded when it was written (for best parameters: or they belong to another config than the run's config.toml)", path.display())]
     Mismatch {
         /// The file.
         path: PathBuf,
@@ -62,12 +70,31 @@ pub enum IntegrityError {
     },
 }
 
+/// What a verified digest covered.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Binding {
+    /// The tensors alone (checkpoints; `best.safetensors` written before the binding).
+    Tensors,
+    /// The tensors and the run's resolved config.
+    Config,
+}
+
 /// The SHA-256 of `(name, dtype, shape, bytes)` items, taken in the order given (callers sort by
 /// name), as 64 lowercase hex digits. Each item contributes its name's length and bytes, the
 /// dtype's name's length and bytes, the rank and each dimension (u64 little endian), then the
 /// data's length and bytes, so that no two different sets of tensors share one input.
 pub fn tensor_digest<'a>(
     items: impl IntoIterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+) -> String {
+    bound_digest(items, None)
+}
+
+/// As [`tensor_digest`], followed, when `config` is given, by one more item: the name
+/// `__config__`, the type field `toml` (no dtype is named so, so no tensor gives this item), no
+/// dimensions, and the config's text as data.
+pub fn bound_digest<'a>(
+    items: impl IntoIterator<Item = (&'a str, Dtype, &'a [usize], &'a [u8])>,
+    config: Option<&str>,
 ) -> String {
     let mut hash = Sha256::new();
     let mut field = |bytes: &[u8]| {
@@ -84,19 +111,26 @@ pub fn tensor_digest<'a>(
         field(&dims);
         field(data);
     }
+    if let Some(text) = config {
+        field(b"__config__");
+        field(b"toml");
+        field(&[]);
+        field(text.as_bytes());
+    }
     hash.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// The digest of in-memory tensors (as [`tensor_digest`]).
-fn digest_of(tensors: &HashMap<String, Tensor>) -> String {
+/// The digest of in-memory tensors (as [`bound_digest`]).
+fn digest_of(tensors: &HashMap<String, Tensor>, config: Option<&str>) -> String {
     let mut named: Vec<(&String, &Tensor)> = tensors.iter().collect();
     named.sort_by_key(|(name, _)| *name);
     let bytes: Vec<_> = named.iter().map(|(_, t)| View::data(*t)).collect();
-    tensor_digest(
+    bound_digest(
         named
             .iter()
             .zip(&bytes)
             .map(|((name, t), b)| (name.as_str(), View::dtype(*t), t.dims(), b.as_ref())),
+        config,
     )
 }
 
@@ -105,7 +139,20 @@ fn digest_of(tensors: &HashMap<String, Tensor>) -> String {
 /// # Errors
 /// [`IntegrityError::Malformed`] when safetensors refuses the tensors; [`IntegrityError::Io`].
 pub fn save(path: &Path, tensors: &HashMap<String, Tensor>) -> Result<(), IntegrityError> {
-    let metadata = HashMap::from([(CHECKSUM_KEY.to_string(), digest_of(tensors))]);
+    save_bound(path, tensors, None)
+}
+
+/// As [`save`], the digest also covering the resolved config's text `config` when given
+/// ([`bound_digest`]; one metadata key either way, so identical files have identical bytes).
+///
+/// # Errors
+/// As [`save`].
+pub fn save_bound(
+    path: &Path,
+    tensors: &HashMap<String, Tensor>,
+    config: Option<&str>,
+) -> Result<(), IntegrityError> {
+    let metadata = HashMap::from([(CHECKSUM_KEY.to_string(), digest_of(tensors, config))]);
     let bytes = safetensors::tensor::serialize(tensors, Some(metadata)).map_err(|e| {
         IntegrityError::Malformed {
             path: path.to_path_buf(),
@@ -140,6 +187,21 @@ pub fn load(path: &Path, device: &Device) -> Result<HashMap<String, Tensor>, Int
 /// # Errors
 /// As [`load`].
 pub fn verify(path: &Path, bytes: &[u8]) -> Result<(), IntegrityError> {
+    verify_bound(path, bytes, None).map(|_| ())
+}
+
+/// Verifies a file whose digest may cover the resolved config `config` as well: it matches either
+/// its tensors alone (a file from before the binding) or, when `config` is given, its tensors
+/// and `config`; which one it matched is returned.
+///
+/// # Errors
+/// [`IntegrityError::Mismatch`] when neither matches (a corrupt file, or weights of another
+/// config); otherwise as [`load`].
+pub fn verify_bound(
+    path: &Path,
+    bytes: &[u8],
+    config: Option<&str>,
+) -> Result<Binding, IntegrityError> {
     let malformed = |e: safetensors::SafeTensorError| IntegrityError::Malformed {
         path: path.to_path_buf(),
         message: e.to_string(),
@@ -157,17 +219,23 @@ pub fn verify(path: &Path, bytes: &[u8]) -> Result<(), IntegrityError> {
     let file = SafeTensors::deserialize(bytes).map_err(malformed)?;
     let mut views = file.tensors();
     views.sort_by(|a, b| a.0.cmp(&b.0));
-    let actual = tensor_digest(
-        views
-            .iter()
-            .map(|(name, view)| (name.as_str(), view.dtype(), view.shape(), view.data())),
-    );
-    if &actual != recorded {
-        return Err(IntegrityError::Mismatch {
-            path: path.to_path_buf(),
-        });
+    let digest = |config| {
+        bound_digest(
+            views
+                .iter()
+                .map(|(name, view)| (name.as_str(), view.dtype(), view.shape(), view.data())),
+            config,
+        )
+    };
+    if &digest(None) == recorded {
+        return Ok(Binding::Tensors);
     }
-    Ok(())
+    if config.is_some() && &digest(config) == recorded {
+        return Ok(Binding::Config);
+    }
+    Err(IntegrityError::Mismatch {
+        path: path.to_path_buf(),
+    })
 }
 
 #[cfg(test)]

@@ -251,6 +251,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
+    trainer::run::check_out_dir(&args.start.out)?;
     let options = args.start.options(ProgressMode::Lines);
     if let Some(index) = args.index {
         sweep::exit_with_parent();
@@ -271,7 +272,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
             shard.count,
             summary.failed.len(),
             summary.busy.len(),
-            if summary.interrupted {
+            if summary.interrupted && !summary.all_finished {
                 "; stopped by a signal"
             } else {
                 ""
@@ -293,7 +294,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     eprintln!(
         "sweep {}: {} run now, {} already finished, {} busy in other processes, {} failed; \
          statuses: {}",
-        if summary.interrupted {
+        if summary.interrupted && !summary.all_finished {
             "stopped by a signal"
         } else {
             "finished"
@@ -313,13 +314,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
     if !summary.failed.is_empty() {
         eprintln!("failed run indices: {:?}", summary.failed);
     }
-    Ok(ExitCode::from(if summary.interrupted {
-        EXIT_INTERRUPTED
-    } else if summary.failed.is_empty() {
-        0
-    } else {
-        1
-    }))
+    Ok(ExitCode::from(summary.exit_code()))
 }
 
 fn main_evaluate(args: EvaluateArgs) -> Result<ExitCode> {
@@ -348,6 +343,7 @@ fn main_evaluate(args: EvaluateArgs) -> Result<ExitCode> {
 }
 
 fn main_channel(args: ChannelArgs) -> Result<ExitCode> {
+    trainer::run::check_out_dir(&args.out)?;
     let summary =
         trainer::channel::channel_all(&args.runs_dir, &args.out, |line| println!("{line}"))?;
     match summary.interrupted {

@@ -35,19 +35,36 @@ pub fn write_curves(
 }
 
 /// Writes `best.safetensors`: the best parameters under their PyTorch names, with their checksum
-/// ([`crate::integrity`]).
+/// bound to the run's resolved config ([`crate::integrity::save_bound`]).
 ///
 /// # Errors
 /// I/O failures.
-pub fn write_best(paths: &RunPaths, checkpoint: &Checkpoint) -> Result<(), TrainError> {
+pub fn write_best(
+    paths: &RunPaths,
+    config: &RunConfig,
+    checkpoint: &Checkpoint,
+) -> Result<(), TrainError> {
     let tensors: std::collections::HashMap<String, candle_core::Tensor> = checkpoint
         .params
         .iter()
         .zip(&checkpoint.best)
         .map(|((name, _), best)| (name.clone(), best.clone()))
         .collect();
-    let path = paths.best();
-    crate::integrity::save(&path, &tensors).map_err(|e| match e {
+    save_best(&paths.best(), config, &tensors)
+}
+
+/// Writes the best parameters `tensors` to `path`, bound to `config` (as [`write_best`]).
+///
+/// # Errors
+/// I/O failures.
+pub fn save_best(
+    path: &std::path::Path,
+    config: &RunConfig,
+    tensors: &std::collections::HashMap<String, candle_core::Tensor>,
+) -> Result<(), TrainError> {
+    let path = path.to_path_buf();
+    let text = config.to_toml_string();
+    crate::integrity::save_bound(&path, tensors, Some(&text)).map_err(|e| match e {
         crate::integrity::IntegrityError::Io { source, .. } => TrainError::Io { path, source },
         other => TrainError::Integrity(other),
     })

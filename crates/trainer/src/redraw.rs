@@ -13,7 +13,10 @@
 //! holds draws 1..=E (complete, for this run, status and parameter verification) is skipped and
 //! its file left untouched, so a stopped command resumes; a file holding other draws is rewritten
 //! with draws 1..=E, keeping the complete draws it had among them (the same bytes as evaluating
-//! them again: a draw's rows are a function of the run and the draw alone).
+//! them again: a draw's rows are a function of the run and the draw alone). The file is keyed by the
+//! weights it was evaluated from: `evaluation_draws.best_sha256` holds the SHA-256 of that
+//! `best.safetensors`, and a file whose key is missing or names other weights (a replaced
+//! `best.safetensors`) holds no draws of this run and is evaluated again.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -96,8 +99,8 @@ pub enum DrawsOutcome {
     Interrupted(&'static str),
 }
 
-/// The complete draws of the run's previous file that belong to this run as it is now (same
-/// identity columns, status and parameter verification), by draw. A file that cannot be read (a
+/// The complete draws of the run's previous file that belong to this run as it is now (the same
+/// weights, identity columns, status and parameter verification), by draw. A file that cannot be read (a
 /// schema from another build) counts as holding none, and is rewritten.
 fn previous_draws(
     path: &Path,
@@ -105,6 +108,9 @@ fn previous_draws(
     rows_per_draw: usize,
 ) -> BTreeMap<u32, Vec<EvaluationDrawRow>> {
     let mut by_draw: BTreeMap<u32, Vec<EvaluationDrawRow>> = BTreeMap::new();
+    if !run.weights_match(path) {
+        return by_draw;
+    }
     let Ok(rows) = read_parquet::<EvaluationDrawRow>(path) else {
         return by_draw;
     };
@@ -160,6 +166,7 @@ pub fn evaluate_draws(dir: &Path, draws: u32) -> Result<DrawsOutcome, TrainError
     }
     let rows: Vec<EvaluationDrawRow> = previous.into_values().flatten().collect();
     write_parquet(&path, &rows)?;
+    run.write_weights_key(&path)?;
     Ok(DrawsOutcome::Written {
         evaluated: missing.len() as u32,
         kept,

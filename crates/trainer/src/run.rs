@@ -89,11 +89,7 @@ fn note(options: &RunOptions, message: &str) {
 /// failures. Non-finite values during training are not errors: the run ends as `diverged`.
 pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, TrainError> {
     config.check()?;
-    if options.out.exists() && !options.out.is_dir() {
-        return Err(TrainError::OutIsAFile {
-            out: options.out.clone(),
-        });
-    }
+    check_out_dir(&options.out)?;
     let run_id = config.run_id();
     let paths = RunPaths::new(&options.out, &run_id);
     let _lock = RunLock::acquire(&paths.dir)?;
@@ -101,7 +97,7 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
     let config_text = config.to_toml_string();
     if options.force {
         clear_run_dir(&paths)?;
-    } else if let Some(existing) = read_optional(&paths.config())? {
+    } else if let Some(existing) = read_config_optional(&paths.config())? {
         if existing != config_text {
             return Err(TrainError::RunDirConflict {
                 dir: paths.dir.clone(),
@@ -111,14 +107,19 @@ pub fn run(config: &RunConfig, options: &RunOptions) -> Result<RunOutcome, Train
         }
         let status = paths.read_status().map_err(TrainError::Corrupt)?;
         match status {
-            Some(status) if status.is_finished() && paths.metrics().is_file() => {
+            Some(status) if status.is_finished() && crate::finished::metrics_readable(&paths) => {
                 return Ok(RunOutcome::AlreadyFinished(status));
             }
             Some(status) if status.is_finished() => note(
                 options,
                 &format!(
-                    "{run_id}: status is {status} but metrics.parquet is missing: the run is not \
-                     finished; evaluating it again from its checkpoint"
+                    "{run_id}: status is {status} but metrics.parquet is {}: the run is not \
+                     finished; evaluating it again from its checkpoint",
+                    if paths.metrics().exists() {
+                        "unreadable (torn or not Parquet)"
+                    } else {
+                        "missing"
+                    }
                 ),
             ),
             _ => {}
@@ -266,7 +267,7 @@ fn seed_from_shorter_run(
             continue;
         }
         let candidate = RunPaths::new(root, &name);
-        let Some(text) = read_optional(&candidate.config())? else {
+        let Some(text) = read_config_optional(&candidate.config())? else {
             continue;
         };
         let Ok(other) = RunConfig::from_toml_str(&text, &candidate.config().display().to_string())
@@ -298,18 +299,22 @@ fn seed_from_shorter_run(
         });
     }
     // The checkpoint last: it alone decides where the run continues. Both are verified first, so
-    // that a corrupt source is named as such.
-    for (from_path, to_path) in [
-        (source.best(), paths.best()),
-        (source.checkpoint(), paths.checkpoint()),
-    ] {
-        let bytes = std::fs::read(&from_path).map_err(|source| io(&from_path, source))?;
-        crate::integrity::verify(&from_path, &bytes).map_err(|e| TrainError::CannotExtend {
-            from: from.clone(),
-            reason: format!("{e}; train that run again (--force there)"),
-        })?;
-        write(&to_path, &bytes)?;
-    }
+    // that a corrupt source is named as such. The best parameters are bound to the source's config
+    // and written again bound to this one, as a run trained with this cap from the start has them.
+    let cannot = |e: crate::integrity::IntegrityError| TrainError::CannotExtend {
+        from: from.clone(),
+        reason: format!("{e}; train that run again (--force there)"),
+    };
+    let best = source.best();
+    let bytes = std::fs::read(&best).map_err(|source| io(&best, source))?;
+    let source_config = read_config_optional(&source.config())?.unwrap_or_default();
+    crate::integrity::verify_bound(&best, &bytes, Some(&source_config)).map_err(cannot)?;
+    let tensors = candle_core::safetensors::load_buffer(&bytes, &Device::Cpu)?;
+    output::save_best(&paths.best(), config, &tensors)?;
+    let checkpoint = source.checkpoint();
+    let bytes = std::fs::read(&checkpoint).map_err(|source| io(&checkpoint, source))?;
+    crate::integrity::verify(&checkpoint, &bytes).map_err(cannot)?;
+    write(&paths.checkpoint(), &bytes)?;
     let note = format!(
         "extending {from} (max_updates = {cap}, finished {}) to max_updates = {}",
         status.map_or_else(String::new, |s| s.to_string()),
@@ -332,23 +337,27 @@ fn save_progress(
     output::write_curves(paths, config, &trainer.progress().curve)?;
     let checkpoint = trainer.checkpoint()?;
     if best_changed {
-        output::write_best(paths, &checkpoint)?;
+        output::write_best(paths, config, &checkpoint)?;
     }
     checkpoint.save(&paths.checkpoint())?;
     Ok(())
 }
 
+/// Removes every file of the run directory but its `lock` (held by the caller): the run's own
+/// files, `extended_from`, and what was derived from them (`evaluation_draws.parquet`, …), so that
+/// nothing of the old run outlives `--force`.
 fn clear_run_dir(paths: &RunPaths) -> Result<(), TrainError> {
-    for file in [
-        paths.checkpoint(),
-        paths.best(),
-        paths.curves(),
-        paths.metrics(),
-        paths.trajectories(),
-        paths.status(),
-        paths.config(),
-        paths.extended_from(),
-    ] {
+    let entries = std::fs::read_dir(&paths.dir).map_err(|source| io(&paths.dir, source))?;
+    for entry in entries {
+        let entry = entry.map_err(|source| io(&paths.dir, source))?;
+        let file = entry.path();
+        let is_file = entry
+            .file_type()
+            .map_err(|source| io(&file, source))?
+            .is_file();
+        if !is_file || entry.file_name() == "lock" {
+            continue;
+        }
         match std::fs::remove_file(&file) {
             Ok(()) => {}
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
@@ -356,6 +365,25 @@ fn clear_run_dir(paths: &RunPaths) -> Result<(), TrainError> {
         }
     }
     Ok(())
+}
+
+/// Refuses an `--out` that is, or lies under, something other than a directory: the nearest
+/// existing one of `out` and its ancestors must be a directory (a usage error otherwise, before
+/// anything is created).
+///
+/// # Errors
+/// [`TrainError::OutIsAFile`] naming `out`.
+pub fn check_out_dir(out: &Path) -> Result<(), TrainError> {
+    let existing = out
+        .ancestors()
+        .find(|a| !a.as_os_str().is_empty() && std::fs::symlink_metadata(a).is_ok());
+    match existing {
+        Some(a) if !a.is_dir() => Err(TrainError::OutIsAFile {
+            out: out.to_path_buf(),
+            file: a.to_path_buf(),
+        }),
+        _ => Ok(()),
+    }
 }
 
 /// Removes the temporary files (`NAME.<pid>.tmp`, `experiment::temporary_path`) that a writer killed
@@ -389,11 +417,17 @@ pub(crate) fn remove_stale_temporaries_in(dir: &Path) -> Result<(), TrainError> 
     Ok(())
 }
 
-fn read_optional(path: &Path) -> Result<Option<String>, TrainError> {
-    match std::fs::read_to_string(path) {
+/// The text of a run's `config.toml` (bounded as every config is, [`experiment::read_config_text`]),
+/// or `None` when there is none.
+fn read_config_optional(path: &Path) -> Result<Option<String>, TrainError> {
+    match experiment::read_config_text(path) {
         Ok(text) => Ok(Some(text)),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(io(path, e)),
+        Err(experiment::ConfigError::Io { source, .. })
+            if source.kind() == std::io::ErrorKind::NotFound =>
+        {
+            Ok(None)
+        }
+        Err(e) => Err(e.into()),
     }
 }
 

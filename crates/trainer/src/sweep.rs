@@ -13,6 +13,7 @@ use std::time::Duration;
 use experiment::{RunPaths, RunStatus, SweepRun, SweepSpec};
 
 use crate::error::TrainError;
+use crate::finished::metrics_readable;
 use crate::lock::RunLock;
 use crate::preemption::{self, EXIT_INTERRUPTED};
 use crate::run::{run, RunOptions, RunOutcome};
@@ -65,7 +66,8 @@ pub fn list_line(run: &SweepRun) -> String {
 pub enum RunState {
     /// Final status and `metrics.parquet` present: skipped by every mode.
     Finished(RunStatus),
-    /// A final status without `metrics.parquet` (an interrupted or damaged run directory).
+    /// A final status without a readable `metrics.parquet` (an interrupted or damaged run
+    /// directory): evaluated again from its checkpoint.
     Incomplete(RunStatus),
     /// Unfinished, with a checkpoint: continues from it.
     Resumable,
@@ -84,7 +86,10 @@ impl std::fmt::Display for RunState {
         match self {
             RunState::Finished(status) => write!(f, "finished ({status})"),
             RunState::Incomplete(status) => {
-                write!(f, "incomplete (status {status} but no metrics.parquet)")
+                write!(
+                    f,
+                    "incomplete (status {status} but no readable metrics.parquet)"
+                )
             }
             RunState::Resumable => write!(f, "resumes from its checkpoint"),
             RunState::NoCheckpoint => write!(f, "started, no checkpoint: trains from update 0"),
@@ -101,7 +106,7 @@ pub fn run_state(out: &Path, run: &SweepRun) -> RunState {
     if !paths.dir.is_dir() {
         return RunState::NotStarted;
     }
-    match std::fs::read_to_string(paths.config()) {
+    match experiment::read_config_text(&paths.config()) {
         Ok(existing) if existing != run.config.to_toml_string() => return RunState::Conflict,
         Ok(_) => {}
         Err(_) if !paths.status().exists() && !paths.checkpoint().exists() => {
@@ -111,7 +116,7 @@ pub fn run_state(out: &Path, run: &SweepRun) -> RunState {
     }
     match paths.read_status() {
         Err(why) => RunState::Unreadable(why),
-        Ok(Some(status)) if status.is_finished() && paths.metrics().exists() => {
+        Ok(Some(status)) if status.is_finished() && metrics_readable(&paths) => {
             RunState::Finished(status)
         }
         Ok(Some(status)) if status.is_finished() => RunState::Incomplete(status),
@@ -125,11 +130,17 @@ pub fn status_line(run: &SweepRun, state: &RunState) -> String {
     format!("{}\t{}\t{state}", run.index, run.run_id)
 }
 
-/// Whether a run is finished: its status is final and its results (`metrics.parquet`) exist.
+/// Whether a run is finished: its status is final and its results (`metrics.parquet`) exist and
+/// are readable.
 pub fn is_finished(out: &Path, run: &SweepRun) -> bool {
     let paths = RunPaths::new(out, &run.run_id);
     matches!(paths.read_status(), Ok(Some(status)) if status.is_finished())
-        && paths.metrics().is_file()
+        && metrics_readable(&paths)
+}
+
+/// Whether every run of `runs` is finished under `out` ([`is_finished`]).
+pub fn all_finished(out: &Path, runs: &[SweepRun]) -> bool {
+    runs.iter().all(|r| is_finished(out, r))
 }
 
 /// The sweep's run at `index`.
@@ -173,12 +184,16 @@ pub struct SequentialSummary {
     /// Whether a stop signal ended the sequence (the run it interrupted is checkpointed; later runs
     /// were not started).
     pub interrupted: bool,
+    /// Whether every run of the sequence was finished when it ended.
+    pub all_finished: bool,
 }
 
 impl SequentialSummary {
-    /// The process's exit code: interrupted, else failed, else (for a single run) busy, else 0.
+    /// The process's exit code: [`EXIT_INTERRUPTED`] when a stop signal ended it with a run
+    /// unfinished, else 1 when a run failed, else (for a single run) [`EXIT_BUSY`] when it was busy,
+    /// else 0. A signal that arrived when every run was finished changes nothing.
     pub fn exit_code(&self, single_run: bool) -> u8 {
-        if self.interrupted {
+        if self.interrupted && !self.all_finished {
             EXIT_INTERRUPTED
         } else if !self.failed.is_empty() {
             1
@@ -226,6 +241,7 @@ pub fn run_sequentially(runs: &[SweepRun], options: &RunOptions) -> SequentialSu
             }
         }
     }
+    summary.all_finished = all_finished(&options.out, runs);
     summary
 }
 
@@ -242,6 +258,23 @@ pub struct LocalSummary {
     pub busy: Vec<usize>,
     /// Whether a stop signal ended the sweep (passed on to the workers, which checkpointed).
     pub interrupted: bool,
+    /// Whether every run of the sweep was finished when it ended.
+    pub all_finished: bool,
+}
+
+impl LocalSummary {
+    /// The process's exit code: [`EXIT_INTERRUPTED`] when a stop signal ended the sweep with a
+    /// run unfinished, else 1 when a run failed, else 0. A signal that arrived when every run was
+    /// finished changes nothing.
+    pub fn exit_code(&self) -> u8 {
+        if self.interrupted && !self.all_finished {
+            EXIT_INTERRUPTED
+        } else if self.failed.is_empty() {
+            0
+        } else {
+            1
+        }
+    }
 }
 
 /// Runs every unfinished run of the sweep in `config` on `jobs` worker processes of this binary
@@ -352,6 +385,7 @@ pub fn run_local(
         }
         workers = still_running;
     }
+    summary.all_finished = all_finished(out, &runs);
     Ok(summary)
 }
 

@@ -359,7 +359,10 @@ fn status_reports_what_a_start_would_do_and_writes_nothing() {
     let (states, summary) = status_of(&sweep, &out);
     assert_eq!(states[0], "not started");
     assert_eq!(states[1], "finished (done)");
-    assert_eq!(states[2], "incomplete (status done but no metrics.parquet)");
+    assert_eq!(
+        states[2],
+        "incomplete (status done but no readable metrics.parquet)"
+    );
     assert_eq!(states[3], "resumes from its checkpoint");
     assert_eq!(states[4], "started, no checkpoint: trains from update 0");
     assert_eq!(states[5], "conflict: its directory holds another config");
