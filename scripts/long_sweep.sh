@@ -9,7 +9,10 @@
 #   scripts/long_sweep.sh NAME land [--checkpoints]
 #                                         # copy the finished runs into results/NAME/runs/ and
 #                                         # commit them (with --checkpoints also the unfinished
-#                                         # runs' latest checkpoints: do it before work stops)
+#                                         # runs' latest checkpoints: do it before work stops);
+#                                         # landed runs that differ from the working copy are
+#                                         # landed again, other changes it did not write (and a
+#                                         # detached HEAD) are refused
 #   scripts/long_sweep.sh NAME collect    # merge results/NAME/runs into results/NAME: tables,
 #                                         # figures, the report (NAME's report, see below)
 #   scripts/long_sweep.sh NAME preview [DIR]  # the same from the runs finished so far, into DIR

@@ -353,3 +353,24 @@ fn out_under_a_file_is_a_usage_error() {
         stderr(&output)
     );
 }
+
+#[test]
+fn every_landed_finished_run_still_opens_and_verifies() {
+    // The runs under results/ were written by builds from before the config binding (and some
+    // before checksums): each must still open, and those with a checksum must verify.
+    let results = configs().join("../results");
+    let mut opened = 0;
+    for dir in trainer::finished::finished_run_dirs(&results).unwrap() {
+        let run = FinishedRun::open(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+        let best = std::fs::read(dir.join("best.safetensors")).unwrap();
+        let has_checksum = safetensors::SafeTensors::read_metadata(&best)
+            .unwrap()
+            .1
+            .metadata()
+            .as_ref()
+            .is_some_and(|m| m.contains_key(trainer::integrity::CHECKSUM_KEY));
+        assert_eq!(run.verified, has_checksum, "{}", dir.display());
+        opened += 1;
+    }
+    assert!(opened >= 100, "only {opened} landed finished runs");
+}
