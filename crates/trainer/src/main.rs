@@ -267,7 +267,7 @@ fn main_sweep(args: SweepArgs) -> Result<ExitCode> {
         );
         return Ok(ExitCode::SUCCESS);
     }
-    trainer::run::check_out_dir(&args.start.out)?;
+    trainer::run::check_out_dir(&args.start.out())?;
     let options = args.start.options(ProgressMode::Lines);
     if let Some(index) = args.index {
         sweep::exit_with_parent();
