@@ -76,7 +76,7 @@ SCHEMAS = {
 # Axis labels with units, one place.
 LABELS = {
     "success_rate": "success rate SR (fraction)",
-    "energy": "energy (mean u², dimensionless)",
+    "energy": "energy (Σ over 12 muscles of u², mean over steps)",
     "cci": "co-contraction index CCI (0–1)",
     "ci": "contralaterality index CI (−1…1)",
     "ddi": "double-dissociation index DDI (−1…1)",
