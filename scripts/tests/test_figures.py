@@ -76,8 +76,8 @@ FULL = TMP / "synthetic"
 synthetic_results.write_synthetic(FULL, seed=0)
 
 
-def test_catalogue_24_figures_the_14_of_issue_6_and_docs_protocol_md():
-    """catalogue: 24 figures, the 14 of issue 6 and docs/protocol.md §6 plus 10 per-delta variants"""
+def test_catalogue_24_figures_the_14_of_docs_protocol_md_and_10_per_delta():
+    """catalogue: 24 figures, the 14 of docs/protocol.md §6 plus 10 per-delta variants"""
     required = {"task_layout", "hand_paths", "sr_box", "sr_heatmap_id", "sr_heatmap_hold1.5", "sr_heatmap_hold4",
                 "bars_by_k", "bars_by_lambda", "ood_bars", "mono_reach_hold_by_k", "mono_energy_vs_hold_variance",
                 "mono_sr_maps", "ci_ddi_delta0", "learning_curves"}

@@ -116,7 +116,7 @@ TITLES = {
     4: "Bi w/ CC, d>0 has the lowest co-contraction (CCI)",
     5: "CI and DDI are larger with the channel at δ = 0",
 }
-# The further claims (issue 14), numbered after the five orderings, from the study file's lists.
+# The further claims, numbered after the five orderings, from the study file's lists.
 for metric in STUDY["table1"]["metrics"]:
     TITLES[len(TITLES) + 1] = f"Table 1, {metric}: Bi w/ CC, d>0 is best, with asterisks where significant"
 TITLES[len(TITLES) + 1] = "Contribution 2: Bi w/ CC, d>0 beats Bi w/ CC, d=0 on every row of Table 1"
@@ -375,7 +375,7 @@ def test_verdicts_parquet_one_row_per_claim_as_the_page_says():
     assert verdicts_a[2] == verdicts_a[3] == "inconclusive", verdicts_a
 
 
-# ---- issue 14: the new tables, energy and λ, the cap, the further claims -------------------------
+# ---- the new tables, energy and λ, the cap, the further claims ----------------------------------
 RUST_VARIANT = {("bilateral_cc", d): f"Bi w/ CC, d={d}" for d in (0, 5, 10, 20)}
 RUST_VARIANT |= {("bilateral", None): "Bi w/o CC", ("monolithic", None): "Monolithic"}
 
