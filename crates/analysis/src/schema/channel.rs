@@ -23,7 +23,7 @@ use super::column::ColumnList;
 use super::io::ParquetTable;
 use super::metrics::MetricsRow;
 use super::read::Columns;
-use super::row::parquet_row;
+use super::row::{parquet_row, stored_as_text};
 use super::run_key::RunKey;
 use crate::error::SchemaError;
 
@@ -59,6 +59,10 @@ impl ChannelAnalysis {
     pub fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|a| a.as_str() == s)
     }
+}
+
+stored_as_text! {
+    ChannelAnalysis => ChannelAnalysis::parse,
 }
 
 /// One row of `channel.parquet` (see the module docs).

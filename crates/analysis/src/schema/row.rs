@@ -8,13 +8,11 @@ use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
 use plant::Task;
 
-use super::channel::ChannelAnalysis;
 use super::column::ColumnList;
 use super::condition::Condition;
 use super::metrics::MetricsRow;
 use super::read::Columns;
 use super::run_key::RunKey;
-use super::trajectories::Hand;
 use crate::error::SchemaError;
 
 /// How a row field of this type is stored: the column(s) it appends to a [`ColumnList`] and how
@@ -104,10 +102,12 @@ stored_as_column! {
 }
 
 /// [`stored_field!`] for text: the type as a required Utf8 column of its `as_str` and `Option`
-/// of it as a nullable one, read back by `$parse`.
+/// of it as a nullable one, read back by `$parse`. A text-valued type declared in this crate
+/// invokes it beside its own definition, so that this module names none of the row modules'
+/// types: they depend on it, not it on them.
 macro_rules! stored_as_text {
     ($($t:ty => $parse:expr),* $(,)?) => {$(
-        stored_field! {
+        $crate::schema::stored_field! {
             $t {
                 append(list, name, get) => list.text(name, move |r| get(r).as_str()),
                 read(columns, name) => columns.parsed(name, $parse),
@@ -128,9 +128,9 @@ stored_as_text! {
     Lesion => |s: &str| s.parse::<Lesion>().ok(),
     RunStatus => |s: &str| s.parse::<RunStatus>().ok(),
     Task => |s: &str| [Task::Reach, Task::Hold].into_iter().find(|t| t.as_str() == s),
-    Hand => Hand::parse,
-    ChannelAnalysis => ChannelAnalysis::parse,
 }
+
+pub(crate) use stored_as_text;
 
 // The groups of columns with names of their own.
 stored_field! {

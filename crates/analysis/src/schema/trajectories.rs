@@ -1,6 +1,6 @@
 //! `trajectories.parquet`: joint and hand positions of evaluation trials, for figures.
 
-use super::row::parquet_row;
+use super::row::{parquet_row, stored_as_text};
 use super::run_key::RunKey;
 use plant::Task;
 
@@ -28,6 +28,10 @@ impl Hand {
             .into_iter()
             .find(|h| h.as_str() == s)
     }
+}
+
+stored_as_text! {
+    Hand => Hand::parse,
 }
 
 parquet_row! {
