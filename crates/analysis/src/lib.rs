@@ -28,9 +28,9 @@
 //! Public module [`regime`]: the energy regime of each initialisation and the open-loop bound of
 //! the plant (`docs/regime.md`).
 //!
-//! One public module, [`sensitivity`]: protocol sensitivity (issue 15), each alternative run
-//! against its default-protocol counterpart, the evaluation-noise table and draw means (its
-//! commands, rows and errors are its own).
+//! One public module, [`sensitivity`]: protocol sensitivity (docs/sensitivity.md), each
+//! alternative run against its default-protocol counterpart, the evaluation-noise table and draw
+//! means (its commands, rows and errors are its own).
 
 mod channel;
 mod commands;

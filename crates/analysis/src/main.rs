@@ -137,7 +137,7 @@ enum Command {
         #[arg(long, default_value = "docs/study_numbers.toml")]
         study: PathBuf,
     },
-    // ---- protocol sensitivity (issue 15), crate::sensitivity ----
+    // ---- protocol sensitivity, crate::sensitivity ----
     /// Pair each sensitivity run under SENS_RUNS with its default-protocol counterpart under
     /// DEFAULT_RUNS; write DIR/sensitivity_runs.parquet, sensitivity_alternatives.parquet and
     /// sensitivity_noise.parquet (the within-run vs between-seed SD of the runs under --draws).
@@ -369,7 +369,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                 );
             }
         }
-        // ---- protocol sensitivity (issue 15) ----
+        // ---- protocol sensitivity ----
         command @ (Command::Sensitivity { .. }
         | Command::DrawMeans { .. }
         | Command::SensitivityReport { .. }) => run_sensitivity(command)?,
@@ -377,7 +377,7 @@ fn run(command: Command) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The sensitivity commands (issue 15), see `analysis::sensitivity::command`.
+/// The sensitivity commands, see `analysis::sensitivity::command`.
 fn run_sensitivity(command: Command) -> anyhow::Result<()> {
     use analysis::sensitivity::command as sc;
     match command {

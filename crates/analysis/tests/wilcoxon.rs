@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use analysis::wilcoxon_signed_rank;
 
-/// Relative tolerance on every p-value and statistic (issue 4's proof).
+/// Relative tolerance on every p-value and statistic against SciPy's.
 const REL_TOL: f64 = 1e-6;
 
 fn golden_path() -> PathBuf {

@@ -1,5 +1,5 @@
 //! The f32 matmul rate candle 0.11 reaches at the controllers' shapes (B = 128), against the
-//! core's measured FMA peak (issue 7, docs/performance.md).
+//! core's measured FMA peak (docs/performance.md).
 //!
 //! Run on one pinned core: `RAYON_NUM_THREADS=1 taskset -c 0 cargo run --release -p controllers
 //! --example matmul_rate`. Takes ~10 s.

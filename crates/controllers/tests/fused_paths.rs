@@ -1,12 +1,13 @@
-//! Issue 7's proof for the controller side: the fused kernels ([`Implementation::Fused`], what training
-//! runs) and the readable composed ops ([`Implementation::Reference`]) agree over a 30-step rollout with
+//! The speed-ups may not change a result, controller side: the fused kernels
+//! ([`Implementation::Fused`], what training runs) and the readable composed ops
+//! ([`Implementation::Reference`]) agree over a 30-step rollout with
 //! 10-step truncation, in the commands u(t) and in the gradients of a loss with respect to every
 //! parameter and every input x(t) (in training x depends on the plant, so its gradient matters),
 //! for every model; and on the parameters after 3 Adam updates. The fused side is differentiated
 //! with [`controllers::backward`] (the backward training runs; the fused GRU step's weight
 //! gradients exist only through it), the reference side with candle's own backward.
 //!
-//! Tolerances, the bounds of the issue: 1e-10 in f64 and 1e-5 in f32. Rollout values and
+//! Tolerances: 1e-10 in f64 and 1e-5 in f32. Rollout values and
 //! gradients are compared entry-wise (max |fused − reference| over a tensor divided by
 //! max |reference| of that tensor). Parameters after the Adam updates are compared norm-wise
 //! (‖fused − reference‖₂ / ‖reference‖₂ per tensor): Adam divides each gradient entry by its own

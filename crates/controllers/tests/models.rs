@@ -1,4 +1,4 @@
-//! Model-level proofs of issue 3: parameter names, shapes and counts; init (orthogonality,
+//! What the controller models must be: parameter names, shapes and counts; init (orthogonality,
 //! Xavier bounds, determinism); agreement with an independent f64 reference; exact channel
 //! delay; δ = 0 with a zero channel equals the no-channel model; lesions; taps; safetensors
 //! round trip; truncated-BPTT detach; typed errors.

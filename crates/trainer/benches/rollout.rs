@@ -1,4 +1,4 @@
-//! Evaluation throughput without gradients (issue 7): trials per second of the closed loop in
+//! Evaluation throughput without gradients: trials per second of the closed loop in
 //! evaluation mode ([`closed_loop::Gradients::None`]: everything detached every step).
 //!
 //! ```text
@@ -36,7 +36,7 @@ use plant::task;
 use plant::Task;
 
 #[derive(Parser, Debug)]
-#[command(about = "Evaluation throughput in trials per second (issue 7).")]
+#[command(about = "Evaluation throughput in trials per second.")]
 struct Args {
     #[command(flatten)]
     common: BenchArgs,

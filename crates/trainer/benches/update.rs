@@ -1,6 +1,6 @@
 //! Time of one training update (docs/protocol.md §3) at the protocol's full size, the counterpart
 //! of the anchors' `torch_reference.py` and `jax_reference.py` (not in this repository;
-//! `scripts/bench_anchors.sh` runs all three side by side, issue 7).
+//! `scripts/bench_anchors.sh` runs all three side by side, docs/performance.md).
 //!
 //! ```text
 //! cargo bench -p trainer --bench update -- --model M --delay D --updates N --threads T
@@ -34,7 +34,7 @@ use common::{median, print_peak_rss, thread_cpu_ns, BenchArgs};
 use trainer::Trainer;
 
 #[derive(Parser, Debug)]
-#[command(about = "Time full-size training updates (issue 7).")]
+#[command(about = "Time full-size training updates.")]
 struct Args {
     #[command(flatten)]
     common: BenchArgs,

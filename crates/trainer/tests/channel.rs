@@ -1,4 +1,4 @@
-//! The channel analyses of finished runs (issue 19, `trainer channel RUNS_DIR --out DIR`,
+//! The channel analyses of finished runs (`trainer channel RUNS_DIR --out DIR`,
 //! docs/channel.md), on tiny runs trained here:
 //!
 //! - the intact rows of the lesion analysis equal the run's own `metrics.parquet` (same draws,
@@ -189,7 +189,7 @@ fn runs_without_the_channel_are_refused_clearly() {
     assert_eq!(output.status.code(), Some(1));
 }
 
-/// `channel_width` (issue 19): a short run with a 16-value channel trains, names the width in its
+/// `channel_width`: a short run with a 16-value channel trains, names the width in its
 /// id, saves (16, 64) channel maps and goes through the channel analyses (link noise and probe on
 /// 16-value messages).
 #[test]

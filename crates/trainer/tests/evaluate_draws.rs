@@ -1,5 +1,6 @@
-//! Evaluation-only re-evaluation of finished runs under extra evaluation draws (issue 15,
-//! `trainer evaluate RUNS_DIR --draws E`, docs/protocol.md §5):
+//! Evaluation-only re-evaluation of finished runs under extra evaluation draws, for the
+//! evaluation-noise estimate of docs/sensitivity.md (`trainer evaluate RUNS_DIR --draws E`,
+//! docs/protocol.md §5):
 //!
 //! - a finished tiny run evaluated through the new path (loaded from `best.safetensors`) under
 //!   draw 0 reproduces its `metrics.parquet` rows exactly;

@@ -1,5 +1,6 @@
 //! The fused kernels (plant step and controller ops) against the composed reference ops, end to
-//! end (issue 7): the same seed, three training updates each, and the parameters must agree.
+//! end, so that the fast path changes no result: the same seed, three training updates each, and
+//! the parameters must agree.
 //!
 //! Relative error per parameter tensor is ‖fused − reference‖ / ‖reference‖ (norm-wise: Adam
 //! divides each gradient entry by its own running magnitude, so entries whose gradient is at

@@ -1,4 +1,4 @@
-//! The run lock under simultaneous starts (issue 20, item 1): the same run is started in
+//! The run lock under simultaneous starts: the same run is started in
 //! [`PROCESSES`] processes at the same instant, [`ROUNDS`] times, each round in a fresh output
 //! directory. Each time exactly one process trains the run; every other one either finds it busy
 //! (exit code 4, naming the holder) or, if it starts after the trainer has finished, already

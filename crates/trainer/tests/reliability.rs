@@ -1,4 +1,4 @@
-//! Faults and bad input (issue 20, and issue 16's messages), against the `trainer` binary:
+//! Faults and bad input, and the messages they give, against the `trainer` binary:
 //!
 //! - a flipped bit in a checkpoint, or a checkpoint without checksum (an earlier build's), is
 //!   refused naming the file and `--force`;

@@ -1,4 +1,4 @@
-//! End-to-end runs of the trainer binary (issue 5's proofs): the smoke config learns, a killed run
+//! End-to-end runs of the trainer binary: the smoke config learns, a killed run
 //! resumes to the same results bit for bit, the same seed gives the same files and another seed
 //! different ones, and malformed configs are refused with the key or path named and nothing
 //! written.

@@ -1,4 +1,4 @@
-//! The sweep proofs of issue 6, run against the `trainer` binary itself:
+//! What a sweep must do, checked against the `trainer` binary itself:
 //!
 //! 1. `sweep --list` of the paper sweep (configs/sweeps/paper.toml) prints exactly the 960 runs of
 //!    docs/protocol.md §4 on stdout, one line each, with distinct run ids, and nothing else there; the set

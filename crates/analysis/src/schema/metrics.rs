@@ -1,4 +1,4 @@
-//! `metrics.parquet`: one row per (condition, lesion) of a run (issue 4, docs/protocol.md §5).
+//! `metrics.parquet`: one row per (condition, lesion) of a run (docs/protocol.md §5).
 
 use std::path::Path;
 

@@ -63,8 +63,9 @@ fn metrics_row(i: usize) -> MetricsRow {
 }
 
 #[test]
-fn metrics_columns_are_the_issues_columns_in_order() {
-    // Typed from issue 4's text, not from the code.
+fn metrics_columns_are_the_specified_columns_in_order() {
+    // Typed by hand from the specified column list, not from the code: a column added, removed or
+    // moved must be changed here on purpose (and in every reader of the file).
     let want = "run_id, model, delay_steps, energy_lambda, noise_k, seed, condition, lesion, status, \
         p_reach_left, p_reach_right, p_hold_left, p_hold_right, success_rate, endpoint_error_m, \
         trajectory_error_m, movement_variance, hold_variance_m2, energy, cci, e_arm_left, e_arm_right, \

@@ -1,4 +1,4 @@
-//! Protocol sensitivity (issue 15, `docs/sensitivity.md`): do the study's conclusions depend on a
+//! Protocol sensitivity (`docs/sensitivity.md`): do the study's conclusions depend on a
 //! choice the protocol fixed where the study left it open, and how large is the evaluation's own
 //! draw-to-draw noise?
 //!

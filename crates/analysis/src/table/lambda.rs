@@ -1,4 +1,4 @@
-//! The effect of the energy cost λ (issue 14): per model variant, each λ of the runs above the
+//! The effect of the energy cost λ: per model variant, each λ of the runs above the
 //! lowest one (the reference, λ = 0 in every sweep of this project) against the reference,
 //! paired by (k, seed) on the (`id`, `none`) rows.
 //!
@@ -143,7 +143,7 @@ fn exclusion_note(cell: &LambdaCell, reference_lambda: f64) -> Option<String> {
     ))
 }
 
-/// The λ table (issue 14): per variant of [`LAMBDA_VARIANTS`] and metric of [`LAMBDA_METRICS`],
+/// The λ table: per variant of [`LAMBDA_VARIANTS`] and metric of [`LAMBDA_METRICS`],
 /// each λ of the runs against the lowest, paired by (k, seed).
 ///
 /// # Errors

@@ -182,7 +182,7 @@ fn check_refuses_what_parsing_refuses() {
     }
 }
 
-/// `channel_width` (issue 19): 64 by default and then written nowhere (the run ids and resolved
+/// `channel_width`: 64 by default and then written nowhere (the run ids and resolved
 /// configs of every run from before the key are unchanged); another width is in the resolved
 /// config and in the readable run id; out of range or on a model without a channel, refused.
 #[test]
