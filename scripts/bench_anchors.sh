@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Times one training update (docs/protocol.md §3: reach + hold batch of 128, 100 steps each, 10-step
 # truncated BPTT, clipping, Adam) of ours and of both anchors side by side, on one pinned core, for
-# all three models, and prints the table with the ratios (issue 7, docs/performance.md).
+# all three models, and prints the table with the ratios (docs/performance.md).
 #
 #   ANCHORS=DIR PYTHON=VENV/bin/python scripts/bench_anchors.sh
 #   UPDATES=10 WARMUP=2 CORE=0 DELAY=5 MODELS="monolithic bilateral bilateral_cc" ANCHORS=DIR PYTHON=… scripts/bench_anchors.sh

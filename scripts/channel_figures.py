@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The channel analyses' figures (docs/channel.md, issue 19) from ``trainer channel``'s output.
+"""The channel analyses' figures (docs/channel.md) from ``trainer channel``'s output.
 
 Reads ``DIR/channel.parquet`` and ``DIR/channel_probe.parquet`` and writes, as PNG into
 ``--out`` (default ``DIR/figures``), the four figures the report links

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The channel analyses' report (issue 19, docs/channel.md) of the runs under RUNS_DIR:
+# The channel analyses' report (docs/channel.md) of the runs under RUNS_DIR:
 #   1. `trainer channel RUNS_DIR --out DIR` (evaluation only; per-run rows kept in DIR/runs, so a
 #      stopped call resumes): DIR/channel.parquet, DIR/channel_probe.parquet;
 #   2. scripts/channel_figures.py DIR: DIR/figures/channel_{cut,delay,noise,probe}.png;

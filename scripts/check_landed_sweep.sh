@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Check that a sweep landed in the repository (scripts/long_sweep.sh NAME land) resumes from a
-# fresh clone (issue 14's proof): in a `git clone` of this checkout's HEAD, in an empty temporary
-# directory with nothing beside it,
+# fresh clone, so that a new checkout never trains a landed run again: in a `git clone` of this
+# checkout's HEAD, in an empty temporary directory with nothing beside it,
 #   1. `trainer sweep --config configs/sweeps/NAME.toml --out results/NAME/runs --status` lists every
 #      run of results/NAME/trained_by.tsv as finished, every landed unfinished run as resuming from
 #      its checkpoint, and no run as incomplete, conflicting or unreadable;

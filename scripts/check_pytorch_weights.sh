@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Check that best.safetensors is what the README says: PyTorch's names and layouts (issue 16).
+# Check that best.safetensors is what the README says: PyTorch's names and layouts, so that the
+# weights load into the PyTorch model unchanged.
 # For a tiny trained run of each model family (monolithic, bilateral, bilateral_cc at δ = 0 and 5)
 # and for every run landed under results/*/runs/ of a family not yet covered (the trained ones of
 # the converged sweep, when present), the Rust controller's commands for a fixed input sequence

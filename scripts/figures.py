@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The study's figures (docs/protocol.md §6, issue 6) from the merged results.
+"""The study's figures (docs/protocol.md §6) from the merged results.
 
 Reads, from one results directory (default ``results/``):
 
@@ -877,7 +877,7 @@ def _need_curves(columns: Sequence[Column]):
 
 
 def catalogue() -> list[FigureSpec]:
-    """Every figure of issue 6 / docs/protocol.md §6, in drawing order; names are file stems."""
+    """Every figure of docs/protocol.md §6, in drawing order; names are file stems."""
     specs = [FigureSpec("task_layout", _need_trajectories(), lambda r: fig_task_layout(r.trajectories))]
     bilateral_per_delta = [c for c in PER_DELTA_COLUMNS if c.model != "monolithic"]
     for suffix, cols in (("", STUDY_COLUMNS), ("_per_delta", PER_DELTA_COLUMNS)):

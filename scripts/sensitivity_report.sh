@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The protocol-sensitivity report (issue 15, docs/sensitivity.md) from the sensitivity runs under
+# The protocol-sensitivity report (docs/sensitivity.md) from the sensitivity runs under
 # SENS_RUNS and their default-protocol counterparts under DEFAULT_RUNS:
 #   1. `analysis sensitivity SENS_RUNS DEFAULT_RUNS --draws DEFAULT_RUNS --sweep
 #      configs/sweeps/sensitivity.toml --out OUT`: OUT/sensitivity_{runs,alternatives,noise}.parquet

@@ -1,5 +1,5 @@
 #!/bin/bash
-# The longer interruption proof (issue 6) on the real smoke sweep, configs/sweeps/smoke.toml
+# The longer interruption proof on the real smoke sweep, configs/sweeps/smoke.toml
 # (cargo's crates/trainer/tests/sweep.rs proves the same on a tiny sweep in seconds):
 #   1. `trainer sweep --jobs 2` on the smoke sweep; kill -9 its parent (not the workers) while some
 #      run is training, ROUNDS times, restarting the sweep after each kill;

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Write a small, seeded, synthetic results set in the merged-results schemas.
 
-The three files are the ones ``analysis merge`` and the trainer write (docs/protocol.md §5-§6, issue 6):
+The three files are the ones ``analysis merge`` and the trainer write (docs/protocol.md §5-§6):
 
 * ``metrics.parquet``: one row per (run, condition, lesion);
 * ``curves.parquet``: one row per validation of a run;

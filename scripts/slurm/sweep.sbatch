@@ -30,7 +30,8 @@
 #     peak is their evaluation's lesion rollouts; training alone needs 70-90 MiB).
 #   wall time per update including validations (curves.parquet wall_seconds, updates 0-20, the
 #   other core busy): monolithic 0.31 s, bilateral 0.24 s, bilateral_cc (delay 20) 0.36 s
-#     (0.72, 0.50 and 0.65 s with the code of the first SLURM test, before issue 7's speed-ups).
+#     (0.72, 0.50 and 0.65 s with the code of the first SLURM test, before the speed-ups of
+#     docs/performance.md).
 #   extrapolated to max_updates = 5000: 5000 x 0.36 s = 1800 s = 0.5 h, plus about 2 s of evaluation.
 # Hence 1 CPU, 1 GiB (4x the peak) and 3 h (6x, for slower nodes; early-stopped runs finish
 # sooner). On still slower nodes the USR1 requeue carries a run across allocations instead of

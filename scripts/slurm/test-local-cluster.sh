@@ -1,5 +1,5 @@
 #!/bin/bash
-# Prove the SLURM path on a real single-node SLURM on this machine (issue 6):
+# Prove the SLURM path on a real single-node SLURM on this machine:
 #   1. install Debian's slurm-wlm and munge (apt-get update first) unless both are present;
 #   2. start munged, configure one node on localhost in a temp folder (SLURM_CONF points there: the
 #      machine's /etc/slurm is not touched; cgroup plugins off: they do not work in this sandbox),
