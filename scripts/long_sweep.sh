@@ -14,7 +14,9 @@
 #                                         # landed again, other changes it did not write (and a
 #                                         # detached HEAD) are refused
 #   scripts/long_sweep.sh NAME collect    # merge results/NAME/runs into results/NAME: tables,
-#                                         # figures, the report (NAME's report, see below)
+#                                         # figures, the reproduction report (REPORT, default
+#                                         # docs/reproduction.md); for `regime` its figures and
+#                                         # docs/regime.md (`analysis report`) instead
 #   scripts/long_sweep.sh NAME preview [DIR]  # the same from the runs finished so far, into DIR
 #                                         # (default /tmp/NAME-preview), nothing in the checkout
 #   scripts/long_sweep.sh NAME rebuild WHY    # (stopped) train the rest with a new build, below
@@ -284,8 +286,6 @@ collect_into() {
     [ "$out" = "$root/$landed" ] || { rm -rf "$out"; mkdir -p "$out"; }
     cargo build --release --quiet -p analysis -p trainer
     "$target/release/analysis" merge "$src" --out "$out" --sweep "$config"
-    "$target/release/analysis" table "$out"
-    "$target/release/analysis" verdicts "$out" --label "${out#"$root"/}"
     "$target/release/trainer" sweep --config "$config" --list > "$out/runs.tsv" 2> /dev/null
     [ "$out" = "$root/$landed" ] || cp "$landed/trained_by.tsv" "$out/trained_by.tsv"
     local python=${PYTHON:-}
@@ -295,6 +295,17 @@ collect_into() {
         ensure_figures_venv "$name"
         python=$VENV/bin/python
     fi
+    if [ "$name" = regime ]; then
+        # Its page is docs/regime.md, rendered by `analysis report` from the landed copy (the
+        # merged runs, open_loop.parquet, NOTE.md); it draws no trajectory and judges no claim.
+        rm -f "$out/trajectories.parquet"
+        [ "$out" = "$root/$landed" ] || cp "$landed/open_loop.parquet" "$landed/NOTE.md" "$out/"
+        "$python" scripts/regime_figures.py --results "$out"
+        [ "$out" != "$root/$landed" ] || "$target/release/analysis" report
+        return
+    fi
+    "$target/release/analysis" table "$out"
+    "$target/release/analysis" verdicts "$out" --label "${out#"$root"/}"
     "$python" scripts/trim_trajectories.py --results "$out"
     "$python" scripts/figures.py --results "$out"
     # The converged sweep's report also sets each run beside its 2000-update counterpart.

@@ -433,7 +433,8 @@ def energy_rows(text, metric):
 def test_b_the_energy_range_over_runs_and_across_table1_s_means_the_s():
     """B: the energy range over runs and across table1's means, the study's range as typed, and the λ rows as in table_lambda"""
     energy = headline(metrics_b)["energy"]
-    lo, hi = STUDY["table1"]["energy_min"], STUDY["table1"]["energy_max"]
+    means = [e["mean"] for e in STUDY["table1"]["energy"]]
+    lo, hi = min(means), max(means)
     assert f"{energy.min():.3g}–{energy.max():.3g} over the {len(energy)} runs here" in text_b
     assert f"the study's Table 1: {lo:g}–{hi:g}" in text_b
     assert f"The study's lowest value is {lo / energy.max():.3g} times the highest here." in text_b

@@ -14,7 +14,7 @@
 //! analysis draw-means RUNS_OR_MERGED --out DIR
 //!                                            # DIR/metrics.parquet: each run's mean over 1 + E draws
 //! analysis report [--root DIR] [--check]      # every generated page (docs/reproduction.md,
-//!                                            # docs/sensitivity.md, docs/channel.md) and the
+//!                                            # docs/sensitivity.md, docs/channel.md, docs/regime.md) and the
 //!                                            # verdicts.parquet beside the committed tables
 //! analysis reproduction-report RESULTS --out FILE [--runs FILE] [--sweep FILE] [--figures DIR]
 //!     [--trained-by FILE] [--capped DIR] [--study FILE]
@@ -88,7 +88,7 @@ enum Command {
         figures: Option<String>,
     },
     /// Regenerate every generated page and the committed results' verdicts.parquet from the
-    /// committed Parquet files: docs/reproduction.md, docs/sensitivity.md, docs/channel.md.
+    /// committed Parquet files: docs/reproduction.md, docs/sensitivity.md, docs/channel.md, docs/regime.md.
     Report {
         /// The repository's root.
         #[arg(long, default_value = ".")]

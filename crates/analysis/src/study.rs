@@ -110,15 +110,24 @@ pub struct Orderings {
     pub rebound_collapses_condition: String,
 }
 
-/// `[table1]`: the study's Table 1 rows and its energy range.
+/// One column's value in a row of the study's Table 1.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+pub struct ColumnValue {
+    /// The study column's label.
+    pub column: String,
+    /// Mean over the column's matched settings.
+    pub mean: f64,
+    /// Standard deviation over them.
+    pub sd: f64,
+}
+
+/// `[table1]`: the study's Table 1 rows and its energy row.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 pub struct Table1 {
     /// The metric rows, in the study's order.
     pub metrics: Vec<String>,
-    /// Lowest energy of its energy row.
-    pub energy_min: f64,
-    /// Highest energy of its energy row.
-    pub energy_max: f64,
+    /// Its energy row, one entry per study column (Σ over the 12 muscles of u², per step).
+    pub energy: Vec<ColumnValue>,
 }
 
 /// `[ood]`: where the study reports d>0 best out of distribution.
@@ -227,6 +236,26 @@ impl Study {
                 return Err(err(format!("no lateralization entry for {metric}")));
             }
         }
+        for e in &file.table1.energy {
+            if !labels.contains(&e.column) {
+                return Err(err(format!(
+                    "[[table1.energy]]: unknown column {:?}; known {labels:?}",
+                    e.column
+                )));
+            }
+            if !(e.mean.is_finite() && e.sd.is_finite() && e.mean >= 0.0 && e.sd >= 0.0) {
+                return Err(err(format!(
+                    "[[table1.energy]] {:?}: mean and sd must be finite and non-negative",
+                    e.column
+                )));
+            }
+        }
+        if let Some(missing) = labels
+            .iter()
+            .find(|l| !file.table1.energy.iter().any(|e| &e.column == *l))
+        {
+            return Err(err(format!("no [[table1.energy]] for {missing:?}")));
+        }
         for c in &file.ood.conditions {
             if !OOD_CONDITIONS.iter().any(|o| o.as_str() == c) {
                 return Err(err(format!("[ood] condition {c:?} has no table")));
@@ -265,9 +294,25 @@ impl Study {
         self.protocol.significance_level
     }
 
-    /// The study's Table 1 energy range (lowest, highest).
+    /// The study's Table 1 energy range: the lowest and the highest column mean.
     pub fn energy_range(&self) -> (f64, f64) {
-        (self.table1.energy_min, self.table1.energy_max)
+        let means = self.table1.energy.iter().map(|e| e.mean);
+        (
+            means.clone().fold(f64::INFINITY, f64::min),
+            means.fold(f64::NEG_INFINITY, f64::max),
+        )
+    }
+
+    /// The study's Table 1 energy (mean ± SD) of a study column, by label.
+    pub fn energy_of(&self, column: &str) -> Option<MeanSd> {
+        self.table1
+            .energy
+            .iter()
+            .find(|e| e.column == column)
+            .map(|e| MeanSd {
+                mean: e.mean,
+                sd: e.sd,
+            })
     }
 
     /// The study column whose SR stands beside a variant's and its SR as fractions (mean, sd):
@@ -283,5 +328,61 @@ impl Study {
         self.success_rate
             .get(&column)
             .map(|v| (column.clone(), (v.mean / PERCENT, v.sd / PERCENT)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn committed() -> (String, PathBuf) {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../docs/study_numbers.toml");
+        (std::fs::read_to_string(&path).unwrap(), path)
+    }
+
+    #[test]
+    fn the_energy_row_gives_each_column_and_the_range_of_the_means() {
+        let (text, path) = committed();
+        let study = Study::parse(&text, &path).unwrap();
+        assert_eq!(study.energy_range(), (1.09, 1.77));
+        assert_eq!(
+            study.energy_of("Monolithic"),
+            Some(MeanSd {
+                mean: 1.77,
+                sd: 1.91
+            })
+        );
+        assert_eq!(study.energy_of("Bi w/ CC, d>0").map(|m| m.sd), Some(1.70));
+        assert_eq!(study.energy_of("no such column"), None);
+    }
+
+    #[test]
+    fn an_energy_row_without_a_column_or_with_an_unknown_one_is_refused() {
+        let (text, path) = committed();
+        let negative = text.replacen(
+            "column = \"Bi w/o CC\"\nmean = 1.19",
+            "column = \"Bi w/o CC\"\nmean = -1.19",
+            1,
+        );
+        assert!(matches!(
+            Study::parse(&negative, &path),
+            Err(ReportError::Study { .. })
+        ));
+        let entry = "[[table1.energy]]\ncolumn = \"Monolithic\"\nmean = 1.77\nsd = 1.91\n";
+        assert!(text.contains(entry));
+        let err = Study::parse(&text.replacen(entry, "", 1), &path)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("no [[table1.energy]] for \"Monolithic\""),
+            "{err}"
+        );
+        let unknown = text.replacen(
+            "column = \"Monolithic\"\nmean = 1.77",
+            "column = \"Mono\"\nmean = 1.77",
+            1,
+        );
+        let err = Study::parse(&unknown, &path).unwrap_err().to_string();
+        assert!(err.contains("Mono"), "{err}");
     }
 }

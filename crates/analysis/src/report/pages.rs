@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use super::{channel, reproduction, sensitivity, ReportError};
+use super::{channel, regime, reproduction, sensitivity, ReportError};
 use crate::schema::{read_parquet, ParquetTable};
 use crate::study::Study;
 use crate::verdict::{verdict_rows, write_verdicts, ResultsTables, VerdictRow};
@@ -32,7 +32,7 @@ pub const VERDICT_SETS: [&str; 3] = [
 ];
 
 /// Every generated page, in the order they are rendered.
-pub const PAGES: [Page; 3] = [
+pub const PAGES: [Page; 4] = [
     Page {
         path: "docs/reproduction.md",
         render: |root| reproduction::render_reproduction(root, reproduction::committed_sources()),
@@ -44,6 +44,10 @@ pub const PAGES: [Page; 3] = [
     Page {
         path: "docs/channel.md",
         render: channel::render_committed,
+    },
+    Page {
+        path: "docs/regime.md",
+        render: regime::render_committed,
     },
 ];
 

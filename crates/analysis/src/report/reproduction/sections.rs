@@ -302,7 +302,7 @@ pub(crate) fn section_energy(inputs: &Inputs) -> String {
         "## Energy and the energy cost λ".to_string(),
         String::new(),
         format!(
-            "Energy (docs/protocol.md §5: Σ over the 12 muscles of u², the command before the noise, mean over steps and trials; (id, none) rows): {}–{} over the {} runs here, {}–{} across table1's column means; the study's Table 1: {}–{} (`{study_file}`). The study's lowest value is {} times the highest here.",
+            "Energy (docs/protocol.md §5: Σ over the 12 muscles of u², the command before the noise, mean over steps and trials; (id, none) rows): {}–{} over the {} runs here, {}–{} across table1's column means; the study's Table 1: {}–{} (`{study_file}`). The study's lowest value is {} times the highest here. Which open choice sets the scale (the initialisation, measured with a sweep from PyTorch's default start, and what the plant allows open-loop): [regime.md](regime.md).",
             g3(min(&energy)),
             g3(max(&energy)),
             energy.len(),
