@@ -67,41 +67,46 @@ fn parameter_names_shapes_and_counts_match_the_protocol() {
     }
     println!("parameters = 64524 / 39948 / 72716 (monolithic / bilateral / bilateral_cc)");
 
-    // A narrower channel (`channel_width` W = 16): each GRU reads 34 + 16 values, each map is
-    // (16, 64): 2 · (3·64·(50 + 64) + 2·3·64) + 2·12·64 + 12 + 2·16·64
-    // = 44,544 + 1,536 + 12 + 2,048 = 48,140 by hand.
-    let mut narrow = bilateral(50);
-    narrow.push(("channel_right_to_left.weight".into(), vec![16, 64]));
-    narrow.push(("channel_left_to_right.weight".into(), vec![16, 64]));
-    let ctrl = cc5_of_width(16, 0).unwrap();
-    let got: Vec<(String, Vec<usize>)> = ctrl
-        .parameters()
-        .iter()
-        .map(|(n, v)| (n.to_string(), v.dims().to_vec()))
-        .collect();
-    assert_eq!(got, narrow);
-    assert_eq!(ctrl.parameter_count(), 48_140);
-    assert_eq!(CC5.parameter_count_with_channel_width(34, 16), 48_140);
+    // Narrower channels (`channel_width` W): each GRU reads 34 + W values, each map is (W, 64).
+    // By hand, 2 · (3·64·(34 + W + 64) + 2·3·64) + 2·12·64 + 12 + 2·W·64:
+    //   W = 1:  2 · (19,008 + 384) + 1,536 + 12 + 128   = 40,460
+    //   W = 4:  2 · (19,584 + 384) + 1,536 + 12 + 512   = 41,996
+    //   W = 16: 2 · (21,888 + 384) + 1,536 + 12 + 2,048 = 48,140
+    // (W = 64 is the default model's 72,716 above).
+    for (width, count) in [(1, 40_460), (4, 41_996), (16, 48_140)] {
+        let mut narrow = bilateral(34 + width);
+        narrow.push(("channel_right_to_left.weight".into(), vec![width, 64]));
+        narrow.push(("channel_left_to_right.weight".into(), vec![width, 64]));
+        let ctrl = cc5_of_width(width, 0).unwrap();
+        let got: Vec<(String, Vec<usize>)> = ctrl
+            .parameters()
+            .iter()
+            .map(|(n, v)| (n.to_string(), v.dims().to_vec()))
+            .collect();
+        assert_eq!(got, narrow, "W = {width}");
+        assert_eq!(ctrl.parameter_count(), count, "W = {width}");
+        assert_eq!(CC5.parameter_count_with_channel_width(34, width), count);
+        // A step of the narrow model works and reports W-wide messages.
+        let x = &inputs(1, 1, 2, DType::F32)[0];
+        let out = ctrl
+            .step(x, &ctrl.zero_state(2).unwrap(), Lesion::None)
+            .unwrap();
+        assert_eq!(out.messages.unwrap().to_left.dims(), &[2, width]);
+        // Silenced messages are W wide too (a lesioned or cut direction sends W zeros).
+        for lesion in [Lesion::Left, Lesion::Right, Lesion::ChannelCut] {
+            let out = ctrl.step(x, &ctrl.zero_state(2).unwrap(), lesion).unwrap();
+            let m = out.messages.unwrap();
+            assert_eq!(
+                (m.to_left.dims(), m.to_right.dims()),
+                (&[2, width][..], &[2, width][..])
+            );
+        }
+    }
     // The default width is exactly the default model, draw for draw.
     let wide = cc5_of_width(64, 9).unwrap();
     let plain = model(CC5, 9, DType::F32);
     for ((n, a), (_, b)) in wide.parameters().iter().zip(plain.parameters().iter()) {
         assert!(bits_equal(a.as_tensor(), b.as_tensor()), "{n}");
-    }
-    // A step of the narrow model works and reports W-wide messages; zero width is refused.
-    let x = &inputs(1, 1, 2, DType::F32)[0];
-    let out = ctrl
-        .step(x, &ctrl.zero_state(2).unwrap(), Lesion::None)
-        .unwrap();
-    assert_eq!(out.messages.unwrap().to_left.dims(), &[2, 16]);
-    // Silenced messages are W wide too (a lesioned or cut direction sends W zeros).
-    for lesion in [Lesion::Left, Lesion::Right, Lesion::ChannelCut] {
-        let out = ctrl.step(x, &ctrl.zero_state(2).unwrap(), lesion).unwrap();
-        let m = out.messages.unwrap();
-        assert_eq!(
-            (m.to_left.dims(), m.to_right.dims()),
-            (&[2, 16][..], &[2, 16][..])
-        );
     }
     assert!(cc5_of_width(0, 0).is_err());
 }

@@ -189,44 +189,46 @@ fn runs_without_the_channel_are_refused_clearly() {
     assert_eq!(output.status.code(), Some(1));
 }
 
-/// `channel_width`: a short run with a 16-value channel trains, names the width in its
-/// id, saves (16, 64) channel maps and goes through the channel analyses (link noise and probe on
-/// 16-value messages).
+/// `channel_width`: a short run with the narrowest channel, one value per direction, trains,
+/// names the width in its id, saves (1, 64) channel maps and goes through the channel analyses
+/// (link noise and a probe with one regressor), and the dry run counts its parameters.
 #[test]
-fn a_narrow_channel_trains_and_is_analysed() {
+fn a_one_value_channel_trains_and_is_analysed() {
     let scratch = Scratch::new("channel", "narrow");
     let runs = scratch.path("runs");
     let dir = tiny_run(
         "bilateral_cc.toml",
         "0",
         &runs,
-        &["--set", "channel_width=16"],
+        &["--set", "channel_width=1"],
     );
     let name = dir.file_name().unwrap().to_string_lossy().into_owned();
-    assert!(name.starts_with("bilateral_cc-d5-w16-"), "{name}");
+    assert!(name.starts_with("bilateral_cc-d5-w1-"), "{name}");
     let config = std::fs::read_to_string(dir.join("config.toml")).unwrap();
-    assert!(config.contains("\nchannel_width = 16\n"), "{config}");
+    assert!(config.contains("\nchannel_width = 1\n"), "{config}");
     let best = candle_core::safetensors::load(dir.join("best.safetensors"), &Device::Cpu).unwrap();
-    assert_eq!(best["channel_right_to_left.weight"].dims(), &[16, 64]);
-    assert_eq!(best["gru_left.weight_ih"].dims(), &[192, 34 + 16]);
+    assert_eq!(best["channel_right_to_left.weight"].dims(), &[1, 64]);
+    assert_eq!(best["gru_left.weight_ih"].dims(), &[192, 34 + 1]);
+    let metrics: Vec<MetricsRow> = read_parquet(&dir.join("metrics.parquet")).unwrap();
+    assert!(metrics.iter().all(|r| r.success_rate.is_some()));
     let out = scratch.path("out");
     let output = channel(&runs, &out);
     assert!(output.status.success(), "{}", text(&output.stderr));
     let probes: Vec<ProbeRow> = read_parquet(&out.join("channel_probe.parquet")).unwrap();
     assert_eq!(probes.len(), 2 * PROBE_QUANTITIES.len());
     assert!(probes.iter().all(|p| p.r2.is_some()));
-    // The dry run counts the narrow model's parameters.
+    // The dry run counts the narrow model's parameters: 40,460 by hand (controllers' tests).
     let config = configs().join("bilateral_cc.toml");
     let output = trainer(&[
         "--config",
         config.to_str().unwrap(),
         "--set",
-        "channel_width=16",
+        "channel_width=1",
         "--dry-run",
     ]);
     assert!(output.status.success(), "{}", text(&output.stderr));
     assert!(
-        text(&output.stdout).contains("48140") || text(&output.stdout).contains("48,140"),
+        text(&output.stdout).contains("40460") || text(&output.stdout).contains("40,460"),
         "{}",
         text(&output.stdout)
     );
