@@ -1,6 +1,7 @@
 //! docs/channel.md: does the trained controller use its channel? Rendered from the
-//! [`ChannelSummary`] of `channel.parquet` and `channel_probe.parquet`; the same rows always give
-//! the same bytes.
+//! [`ChannelSummary`] of `channel.parquet` and `channel_probe.parquet`, and, once the narrow
+//! channels' analyses are committed, their section (`super::bottleneck`); the same rows always
+//! give the same bytes.
 
 use std::fmt::Write as _;
 
@@ -113,12 +114,15 @@ pub(crate) fn render_committed(root: &Path) -> Result<String, ReportError> {
         source,
     })?;
     let figures = format!("../{RESULTS}/figures");
-    Ok(channel_markdown(
-        &rows,
-        &probes,
-        Some(&note),
-        Some(&figures),
-    ))
+    let mut page = channel_markdown(&rows, &probes, Some(&note), Some(&figures));
+    let narrow_figures = format!("../{}/figures", super::bottleneck::RESULTS);
+    if let Some(section) =
+        super::bottleneck::committed_section(root, &rows, &probes, &narrow_figures)?
+    {
+        page.push('\n');
+        page.push_str(&section);
+    }
+    Ok(page)
 }
 
 /// The page from its summary.

@@ -7,6 +7,7 @@
 //! of `docs/study_numbers.toml`. `pages.rs` lists the pages and is `analysis report`: it judges
 //! the verdicts, then renders every page.
 
+mod bottleneck;
 mod channel;
 mod error;
 mod pages;
