@@ -3,22 +3,27 @@
 
 Reads ``DIR/channel.parquet`` and ``DIR/channel_probe.parquet`` and writes, as PNG into
 ``--out`` (default ``DIR/figures``), the four figures the report links
-(``analysis::channel::report::FIGURES``):
+(``analysis::report::channel::FIGURES``):
 
 * ``channel_cut``: SR of the ``id`` condition intact and under each channel lesion, per trained delta;
 * ``channel_delay``: SR vs the delay delta' set at inference, one line per trained delta;
 * ``channel_noise``: SR vs link-noise multiple (0 = intact), one line per trained delta;
 * ``channel_probe``: held-out probe R^2 per quantity and direction, per trained delta.
 
+With ``--widths-from RUNS --wide DIR64`` (the narrow-channel runs, their configs under RUNS, and the
+analyses of the W = 64 runs in DIR64) it draws ``channel_width`` instead: SR intact and with the
+channel cut against the channel width W, per trained delta.
+
 Every point is the mean over runs, bars the sample SD where there are two runs or more. The column
 names are those of the schema in ``crates/analysis/src/schema/channel.rs``.
 
-Usage: ``python scripts/channel_figures.py DIR [--out DIR]``
+Usage: ``python scripts/channel_figures.py DIR [--out DIR] [--widths-from RUNS --wide DIR64]``
 """
 
 from __future__ import annotations
 
 import argparse
+import tomllib
 from pathlib import Path
 
 import matplotlib
@@ -124,22 +129,69 @@ def probe_figure(probes: pd.DataFrame) -> Figure:
     return fig
 
 
+DEFAULT_CHANNEL_WIDTH = 64
+SETTING = ["model", "delay_steps", "energy_lambda", "noise_k", "seed"]
+
+
+def channel_widths(runs: Path) -> dict[str, int]:
+    """Each run's ``channel_width`` (64 when its resolved config does not name it), by run id."""
+    widths = {}
+    for config in sorted(runs.glob("*/config.toml")):
+        with config.open("rb") as f:
+            widths[config.parent.name] = int(tomllib.load(f).get("channel_width", DEFAULT_CHANNEL_WIDTH))
+    return widths
+
+
+def width_figure(narrow: pd.DataFrame, widths: dict[str, int], wide: pd.DataFrame) -> Figure:
+    """SR (``id``) intact and with the channel cut against W, per trained delta; the W = 64 points
+    are the wide runs of the narrow runs' settings."""
+    narrow = narrow.assign(width=narrow["run_id"].map(widths))
+    narrow = narrow[narrow["width"].notna()]
+    settings = narrow[SETTING].drop_duplicates()
+    wide = wide.merge(settings, on=SETTING).assign(width=DEFAULT_CHANNEL_WIDTH)
+    rows = pd.concat([narrow, wide], ignore_index=True)
+    rows = rows[(rows["analysis"] == "lesion") & (rows["condition"] == "id")]
+    rows = rows.assign(trained=_trained_delay(rows), width=rows["width"].astype(int))
+    fig = Figure(figsize=(6, 3.5))
+    ax = fig.add_subplot()
+    ws = sorted(rows["width"].unique())
+    for d in sorted(rows["trained"].unique()):
+        for lesion, style in (("none", "-"), ("channel_cut", "--")):
+            sel = rows[(rows["trained"] == d) & (rows["lesion"] == lesion)]
+            stats = [_mean_sd(sel[sel["width"] == w]["success_rate"]) for w in ws]
+            label = f"δ = {d}, " + ("intact" if lesion == "none" else "channel cut")
+            ax.errorbar(ws, [m for m, _ in stats], yerr=[s for _, s in stats], marker="o", ls=style, capsize=3,
+                        label=label)
+    ax.set_xscale("log", base=2)
+    ax.set_xticks(ws, [str(w) for w in ws])
+    return _finish_sr_figure(fig, ax, "channel width W (values per direction)", "SR against the channel's width")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("dir", type=Path)
     parser.add_argument("--out", type=Path)
+    parser.add_argument("--widths-from", type=Path, help="the analysed runs' directory (their config.toml "
+                        "names channel_width): draw only the width figure, with --wide")
+    parser.add_argument("--wide", type=Path, help="the channel analyses of the W = 64 runs (with --widths-from)")
     args = parser.parse_args()
     matplotlib.rcParams["svg.hashsalt"] = "bilateral-motor"
     out = args.out or args.dir / "figures"
     out.mkdir(parents=True, exist_ok=True)
     rows = pd.read_parquet(args.dir / "channel.parquet")
     probes = pd.read_parquet(args.dir / "channel_probe.parquet")
-    figures = {
-        "channel_cut": cut_figure(rows),
-        "channel_delay": delay_figure(rows),
-        "channel_noise": noise_figure(rows),
-        "channel_probe": probe_figure(probes),
-    }
+    if args.widths_from is not None:
+        if args.wide is None:
+            parser.error("--widths-from needs --wide")
+        wide = pd.read_parquet(args.wide / "channel.parquet")
+        figures = {"channel_width": width_figure(rows, channel_widths(args.widths_from), wide)}
+    else:
+        figures = {
+            "channel_cut": cut_figure(rows),
+            "channel_delay": delay_figure(rows),
+            "channel_noise": noise_figure(rows),
+            "channel_probe": probe_figure(probes),
+        }
     for name, fig in figures.items():
         path = out / f"{name}.png"
         fig.savefig(path, format="png", dpi=PNG_DPI)

@@ -25,7 +25,9 @@ pub(crate) const RESULTS: &str = "results/channel_bottleneck";
 /// The channel width of the default model (the hidden state's size).
 const DEFAULT_WIDTH: usize = 64;
 
-/// The figure the section links, drawn by `scripts/channel_figures.py --bottleneck`.
+/// The figure the section links, drawn by
+/// `scripts/channel_figures.py results/channel_bottleneck --widths-from results/bottleneck/runs --wide
+/// results/channel_5000`.
 pub(crate) const FIGURE: (&str, &str) = (
     "channel_width",
     "SR intact and with the channel cut against the channel width W, per trained δ",
