@@ -11,7 +11,7 @@ use std::path::Path;
 
 use controllers::Lesion;
 
-use super::ReportError;
+use super::{read_text, ReportError};
 use crate::channel::summary::{channel_summary, ChannelSummary, Spread};
 use crate::channel::LINK_NOISE_MULTIPLES;
 use crate::schema::{read_parquet, ChannelRow, ParquetTable, ProbeRow, RunKey};
@@ -130,12 +130,7 @@ pub(crate) fn committed_section(
         .into_iter()
         .map(|r| (r.run_id, r.config.channel_width))
         .collect();
-    let note_path = dir.join("NOTE.md");
-    let note = std::fs::read_to_string(&note_path).map_err(|source| ReportError::Io {
-        op: "read",
-        path: note_path,
-        source,
-    })?;
+    let note = read_text(&dir.join("NOTE.md"))?;
     let groups = rows_by_width(narrow, narrow_probes, &widths, wide, wide_probes);
     Ok(Some(render(&groups, &note, figures)))
 }

@@ -9,7 +9,7 @@ use crate::channel::summary::{channel_summary, ChannelSummary, Spread};
 use crate::channel::{CHANNEL_EVAL_DELAYS, LINK_NOISE_MULTIPLES};
 use std::path::Path;
 
-use super::ReportError;
+use super::{read_text, ReportError};
 use crate::schema::{read_parquet, ChannelRow, ParquetTable, ProbeRow};
 use crate::text::number::{mean_sd, optional};
 use crate::text::MdTable;
@@ -107,12 +107,7 @@ pub(crate) fn render_committed(root: &Path) -> Result<String, ReportError> {
             detail: "no channel rows".to_string(),
         });
     }
-    let note_path = dir.join("NOTE.md");
-    let note = std::fs::read_to_string(&note_path).map_err(|source| ReportError::Io {
-        op: "read",
-        path: note_path,
-        source,
-    })?;
+    let note = read_text(&dir.join("NOTE.md"))?;
     let figures = format!("../{RESULTS}/figures");
     let mut page = channel_markdown(&rows, &probes, Some(&note), Some(&figures));
     let narrow_figures = format!("../{}/figures", super::bottleneck::RESULTS);

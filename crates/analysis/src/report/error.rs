@@ -1,6 +1,6 @@
 //! What can go wrong rendering a page: an input it cannot be read from or cannot trust.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use crate::error::SchemaError;
 
@@ -23,4 +23,16 @@ pub enum ReportError {
     /// An input the page cannot be built from (a missing file, a stale or inconsistent table).
     #[error("{path}: {detail}")]
     Input { path: PathBuf, detail: String },
+}
+
+/// The text of a page's input file.
+///
+/// # Errors
+/// [`ReportError::Io`] naming the file.
+pub(crate) fn read_text(path: &Path) -> Result<String, ReportError> {
+    std::fs::read_to_string(path).map_err(|source| ReportError::Io {
+        op: "read",
+        path: path.to_path_buf(),
+        source,
+    })
 }

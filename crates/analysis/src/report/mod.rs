@@ -16,6 +16,7 @@ mod reproduction;
 mod sensitivity;
 
 pub use channel::channel_markdown;
+pub(crate) use error::read_text;
 pub use error::ReportError;
 pub use pages::{render_page, report, Outcome, Page, PAGES, STUDY, VERDICT_SETS};
 pub use reproduction::{render_reproduction, Sources};

@@ -12,12 +12,12 @@ use std::path::Path;
 use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
 
-use super::ReportError;
+use super::{read_text, ReportError};
 use crate::metric::HOLD_VARIANCE_THRESHOLD_M2;
 use crate::regime::OpenLoopRow;
 use crate::schema::{read_parquet, Condition, CurveRow, MetricsRow, ParquetTable};
 use crate::sensitivity::{variant_label, variant_order};
-use crate::statistic::{mean, sample_sd};
+use crate::statistic::{mean, median, sample_sd};
 use crate::study::Study;
 use crate::table::{ColumnKind, POSITIVE_DELAYS};
 use crate::text::number::{grid_value, number, significant};
@@ -73,6 +73,16 @@ pub(crate) struct RegimeInputs {
     pub study: Study,
 }
 
+impl RegimeInputs {
+    /// The rows of each initialisation, labelled: the default's, then `pytorch`'s.
+    fn by_init(&self) -> [(&'static str, &[MetricsRow]); 2] {
+        [
+            ("motornet (default)", &self.default),
+            ("pytorch", &self.regime),
+        ]
+    }
+}
+
 /// The (`id`, `none`) rows: one per run, its headline metrics.
 fn headline(rows: Vec<MetricsRow>) -> Vec<MetricsRow> {
     rows.into_iter()
@@ -103,12 +113,7 @@ pub(crate) fn render_committed(root: &Path) -> Result<String, ReportError> {
         path: sweep.clone(),
         detail: e.to_string(),
     })?;
-    let note_path = dir.join("NOTE.md");
-    let note = std::fs::read_to_string(&note_path).map_err(|source| ReportError::Io {
-        op: "read",
-        path: note_path,
-        source,
-    })?;
+    let note = read_text(&dir.join("NOTE.md"))?;
     let study = Study::load(&root.join(super::STUDY))?;
     Ok(render(&RegimeInputs {
         regime,
@@ -572,21 +577,14 @@ fn section_lambda(runs: &[RegimeRun]) -> String {
         .iter()
         .filter(|p| matches!((p.reference.energy, p.other.energy), (Some(a), Some(b)) if b < a))
         .count();
-    let mut ratios: Vec<f64> = pairs
+    let ratios: Vec<f64> = pairs
         .iter()
         .filter_map(|p| match (p.reference.energy, p.other.energy) {
             (Some(a), Some(b)) if a > 0.0 => Some(b / a),
             _ => None,
         })
         .collect();
-    ratios.sort_by(f64::total_cmp);
-    let median = if ratios.is_empty() {
-        None
-    } else if ratios.len() % 2 == 1 {
-        Some(ratios[ratios.len() / 2])
-    } else {
-        Some(0.5 * (ratios[ratios.len() / 2 - 1] + ratios[ratios.len() / 2]))
-    };
+    let median_ratio = median(&ratios);
     let loss_terms: Vec<f64> = pairs
         .iter()
         .filter_map(|p| p.other.energy.map(|e| p.other.energy_lambda * e / MUSCLES))
@@ -595,7 +593,7 @@ fn section_lambda(runs: &[RegimeRun]) -> String {
         s,
         "Each run beside the run of the same variant and k at λ = {reference} (one seed: a description, not a test). The higher λ lowered the energy in {lowered} of {} pairs; the median ratio of the energies is {}. Under the default initialisation λ·E is ~10⁻⁶ of the loss and λ changes nothing measurable ([reproduction.md](reproduction.md#energy-and-the-energy-cost-λ)); here the loss's energy term λ·E/M (M = 12 muscles) of the higher-λ runs is {}–{} at their evaluated energies.\n",
         pairs.len(),
-        g3(median),
+        g3(median_ratio),
         g3(loss_terms.iter().copied().reduce(f64::min)),
         g3(loss_terms.iter().copied().reduce(f64::max)),
     );
@@ -679,10 +677,7 @@ fn section_hold_energy(inputs: &RegimeInputs) -> String {
         "p_hold > 0",
     ])
     .align("lrrrrr");
-    for (label, rows) in [
-        ("motornet (default)", &inputs.default),
-        ("pytorch", &inputs.regime),
-    ] {
+    for (label, rows) in inputs.by_init() {
         let energy: Vec<f64> = rows.iter().filter_map(|r| r.energy).collect();
         let var: Vec<f64> = rows.iter().filter_map(|r| r.hold_variance_m2).collect();
         t.row([
@@ -705,18 +700,6 @@ fn section_hold_energy(inputs: &RegimeInputs) -> String {
     s
 }
 
-/// The median, `None` for no values.
-fn median(values: &[f64]) -> Option<f64> {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(v[n / 2]),
-        _ => Some(0.5 * (v[n / 2 - 1] + v[n / 2])),
-    }
-}
-
 /// "Other readings of the energy": the metric, the loss's mean over muscles, a sum over steps.
 fn section_readings(inputs: &RegimeInputs) -> String {
     let mut s = String::from("## Other readings of the energy\n\n");
@@ -734,10 +717,7 @@ fn section_readings(inputs: &RegimeInputs) -> String {
         "SD/mean",
     ])
     .align("llrrrr");
-    for (label, rows) in [
-        ("motornet (default)", &inputs.default),
-        ("pytorch", &inputs.regime),
-    ] {
+    for (label, rows) in inputs.by_init() {
         for (model, values) in energies_by_variant(rows).into_values() {
             let spread = Spread::of(&values);
             t.row([

@@ -9,7 +9,7 @@ use std::path::Path;
 use controllers::ModelSpec;
 use experiment::RunStatus;
 
-use crate::report::ReportError;
+use crate::report::{read_text, ReportError};
 use crate::schema::{read_parquet, CurveRow, MetricsRow, ParquetTable};
 use crate::study::Study;
 use crate::table::ALL_DELAYS;
@@ -117,14 +117,6 @@ fn input_error(path: &Path, detail: impl Into<String>) -> ReportError {
         path: path.to_path_buf(),
         detail: detail.into(),
     }
-}
-
-fn read_text(path: &Path) -> Result<String, ReportError> {
-    std::fs::read_to_string(path).map_err(|source| ReportError::Io {
-        op: "read",
-        path: path.to_path_buf(),
-        source,
-    })
 }
 
 /// `curves.parquet` of `dir`, `None` when absent.

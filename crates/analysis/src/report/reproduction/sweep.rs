@@ -8,6 +8,7 @@ use controllers::ModelSpec;
 use experiment::RunStatus;
 
 use super::inputs::{mean, variant_label, variant_order, Inputs, RunSummary};
+use crate::statistic::median;
 use crate::study::STUDY_COLUMNS;
 use crate::table::ColumnKind;
 use crate::text::number::{fixed, grid_set, percent, significant};
@@ -214,16 +215,6 @@ fn status_lines(inputs: &Inputs) -> Vec<String> {
     }
     lines.push(String::new());
     lines
-}
-
-/// The median of sorted values.
-fn median(sorted: &[f64]) -> Option<f64> {
-    let n = sorted.len();
-    match n {
-        0 => None,
-        _ if n % 2 == 1 => Some(sorted[n / 2]),
-        _ => Some((sorted[n / 2 - 1] + sorted[n / 2]) / 2.0),
-    }
 }
 
 fn cap_lines(inputs: &Inputs) -> Vec<String> {
