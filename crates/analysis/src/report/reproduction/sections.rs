@@ -298,11 +298,24 @@ pub(crate) fn section_energy(inputs: &Inputs) -> String {
     let study_file = std::path::Path::new(&inputs.sources.study)
         .file_name()
         .map_or_else(String::new, |n| n.to_string_lossy().into_owned());
+    // The regime page lives beside the study's numbers, as the sensitivity page does.
+    let regime = match inputs.sources.study.rsplit_once('/') {
+        Some((dir, _)) => format!("{dir}/regime.md"),
+        None => "regime.md".to_string(),
+    };
+    let regime_link = if inputs.exists(&regime) {
+        format!(
+            " Which open choice sets the scale (the initialisation, measured with a sweep from PyTorch's default start, and what the plant allows open-loop): [regime.md]({}).",
+            inputs.rel(&regime)
+        )
+    } else {
+        String::new()
+    };
     let mut lines = vec![
         "## Energy and the energy cost λ".to_string(),
         String::new(),
         format!(
-            "Energy (docs/protocol.md §5: Σ over the 12 muscles of u², the command before the noise, mean over steps and trials; (id, none) rows): {}–{} over the {} runs here, {}–{} across table1's column means; the study's Table 1: {}–{} (`{study_file}`). The study's lowest value is {} times the highest here. Which open choice sets the scale (the initialisation, measured with a sweep from PyTorch's default start, and what the plant allows open-loop): [regime.md](regime.md).",
+            "Energy (docs/protocol.md §5: Σ over the 12 muscles of u², the command before the noise, mean over steps and trials; (id, none) rows): {}–{} over the {} runs here, {}–{} across table1's column means; the study's Table 1: {}–{} (`{study_file}`). The study's lowest value is {} times the highest here.{}",
             g3(min(&energy)),
             g3(max(&energy)),
             energy.len(),
@@ -310,7 +323,8 @@ pub(crate) fn section_energy(inputs: &Inputs) -> String {
             g3(max(&means)),
             significant(lo, 6),
             significant(hi, 6),
-            g3(ratio)
+            g3(ratio),
+            regime_link
         ),
         String::new(),
     ];
