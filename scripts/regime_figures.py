@@ -27,9 +27,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
 
-PNG_DPI = 120
-# Hold success: Var_t x + Var_t y below this (m², docs/protocol.md §5).
-HOLD_THRESHOLD_M2 = 2.5e-5
+from figures import HOLD_VARIANCE_THRESHOLD_M2, PNG_DPI
+
 # The variants in the pages' order, and the study column each stands beside.
 VARIANTS = (
     ("bilateral_cc", 0, "Bi w/ CC, δ=0", "Bi w/ CC, d=0"),
@@ -102,7 +101,8 @@ def hold_figure(default: pd.DataFrame, regime: pd.DataFrame, open_loop: pd.DataF
     for (name, color, marker), rows in zip(INITS, (default, regime), strict=True):
         ax.scatter(rows["energy"], rows["hold_variance_m2"], s=14, color=color, marker=marker, alpha=0.7,
                    label=f"trained, {name}")
-    ax.axhline(HOLD_THRESHOLD_M2, color="green", lw=1, label="hold threshold 2.5e-5 m²")
+    ax.axhline(HOLD_VARIANCE_THRESHOLD_M2, color="green", lw=1,
+               label=f"hold threshold {HOLD_VARIANCE_THRESHOLD_M2:g} m²")
     for i, (mean, _) in enumerate(sorted(set(study.values()))):
         ax.axvline(mean, color="black", lw=0.6, alpha=0.5, label="study's column energies" if i == 0 else None)
     ax.set_xscale("log")
