@@ -102,10 +102,14 @@ pub struct MergeReport {
     pub rows: [usize; 3],
     /// Distinct runs with metrics rows.
     pub runs: usize,
+    /// Each source and the distinct runs with metrics rows under it, in the order given.
+    pub runs_per_source: Vec<(PathBuf, usize)>,
     /// Runs whose metrics rows say `diverged`, sorted.
     pub diverged: Vec<String>,
     /// Runs the sweep expects without metrics rows, sorted; `None` without a sweep.
     pub missing: Option<Vec<String>>,
+    /// Runs with metrics rows that the sweep does not expect, sorted; `None` without a sweep.
+    pub unexpected: Option<Vec<String>>,
     /// Runs with metrics but no curves rows, sorted.
     pub without_curves: Vec<String>,
     /// `evaluation_draws.parquet` source files read and rows written (`trainer evaluate`'s extra
@@ -120,17 +124,45 @@ fn is_staging(name: &std::ffi::OsStr) -> bool {
         .is_some_and(|n| n.starts_with(".merge.") && n.ends_with(".tmp"))
 }
 
-/// Source files of `T` under `src`, minus those in `dst` itself (a previous merge's outputs) and
-/// those in a merge's staging folder.
-fn sources<T: ParquetTable>(src: &Path, dst: &Path) -> Result<Vec<PathBuf>, CommandError> {
+/// Source files of `T` under each of `srcs` in turn, minus those in `dst` itself (a previous
+/// merge's outputs) and those in a merge's staging folder.
+fn sources<T: ParquetTable>(srcs: &[PathBuf], dst: &Path) -> Result<Vec<PathBuf>, CommandError> {
     let dst = dst.canonicalize().ok();
-    Ok(find_files(src, T::FILE_NAME)?
-        .into_iter()
-        .filter(|p| {
+    let mut out = Vec::new();
+    for src in srcs {
+        out.extend(find_files(src, T::FILE_NAME)?.into_iter().filter(|p| {
             let parent = p.parent().and_then(|d| d.canonicalize().ok());
             (dst.is_none() || parent != dst) && !p.components().any(|c| is_staging(c.as_os_str()))
-        })
-        .collect())
+        }));
+    }
+    Ok(out)
+}
+
+/// Refuses an empty list of sources and two sources of which one holds the other (or both are
+/// one directory): their runs would be read twice.
+fn check_sources(srcs: &[PathBuf]) -> Result<(), CommandError> {
+    if srcs.is_empty() {
+        return Err(CommandError::NoSources);
+    }
+    let mut seen: Vec<(&PathBuf, PathBuf)> = Vec::new();
+    for src in srcs {
+        let canonical = src.canonicalize().map_err(|source| CommandError::Io {
+            op: "read_dir",
+            path: src.clone(),
+            source,
+        })?;
+        if let Some((first, _)) = seen
+            .iter()
+            .find(|(_, c)| c.starts_with(&canonical) || canonical.starts_with(c))
+        {
+            return Err(CommandError::OverlappingSources {
+                first: (*first).clone(),
+                second: src.clone(),
+            });
+        }
+        seen.push((src, canonical));
+    }
+    Ok(())
 }
 
 /// Records which file each run id came from; errors if a run id comes from two files.
@@ -155,13 +187,13 @@ fn claim(
 
 /// Reads `files` of `T`, checks that no run id comes from two files, and writes them to
 /// `dst/T::FILE_NAME`: rows of small tables (`sort = true`) stably sorted by run id, large ones
-/// (`sort = false`) streamed in path order. Returns (files, rows, run ids).
+/// (`sort = false`) streamed in path order. Returns (files, rows, the file of each run id).
 fn merge_kind<T: ParquetTable>(
     files: &[PathBuf],
     dst: &Path,
     run_id: fn(&T) -> &str,
     sort: bool,
-) -> Result<(usize, usize, Vec<String>), CommandError> {
+) -> Result<(usize, usize, BTreeMap<String, PathBuf>), CommandError> {
     let mut owner = BTreeMap::new();
     let mut sink = ParquetSink::<T>::create(&dst.join(T::FILE_NAME))?;
     let mut kept = Vec::new();
@@ -183,7 +215,7 @@ fn merge_kind<T: ParquetTable>(
         sink.write(&kept)?;
     }
     sink.finish()?;
-    Ok((files.len(), n, owner.into_keys().collect()))
+    Ok((files.len(), n, owner))
 }
 
 /// The kinds of file a merge writes, in order.
@@ -226,45 +258,67 @@ impl Drop for Staging {
     }
 }
 
-/// Merges every run under `src` into `dst/metrics.parquet`, `dst/curves.parquet` and
-/// `dst/trajectories.parquet`, and, when any run has one, `dst/evaluation_draws.parquet` (rows
-/// sorted by run id, each run's in file order). `expected` is the sweep's run ids.
+/// Merges every run under each directory of `srcs` into `dst/metrics.parquet`,
+/// `dst/curves.parquet` and `dst/trajectories.parquet`, and, when any run has one,
+/// `dst/evaluation_draws.parquet` (rows sorted by run id, each run's in file order). `expected`
+/// is the sweep's run ids. Several sources make one set of runs kept apart (two sweeps that
+/// together cover a grid) without copying them: no source may hold another, and a run id may
+/// come from one file only.
 ///
 /// The set is replaced whole or not at all: the files are written (and synced) into a
 /// staging folder inside `dst`, and only once all are complete are they renamed over the
 /// previous ones (renames in a row, then `dst` is synced); any failure before that leaves
 /// the previous merged set untouched and removes the staging folder. Without any
-/// `evaluation_draws.parquet` under `src`, a previous merge's `dst/evaluation_draws.parquet` is
-/// removed with the renames, so the set never mixes merges.
+/// `evaluation_draws.parquet` under the sources, a previous merge's `dst/evaluation_draws.parquet`
+/// is removed with the renames, so the set never mixes merges.
 ///
-/// A source without any run is refused unless `allow_empty` (then the three files are written
-/// with no rows).
+/// A source without any run is refused unless `allow_empty` (then the files are written with
+/// the other sources' rows, or none).
 ///
 /// # Errors
+/// [`CommandError::NoSources`]; [`CommandError::OverlappingSources`];
 /// [`CommandError::EmptySource`]; [`CommandError::DuplicateRun`] if one run id comes from two files
 /// of a kind; [`CommandError::OutIsAFile`]; read/write errors.
 pub fn merge(
-    src: &Path,
+    srcs: &[PathBuf],
     dst: &Path,
     expected: Option<&[String]>,
     allow_empty: bool,
 ) -> Result<MergeReport, CommandError> {
+    check_sources(srcs)?;
     // Every source is listed before anything is written.
-    let metrics_files = sources::<MetricsRow>(src, dst)?;
-    let curve_files = sources::<CurveRow>(src, dst)?;
-    let trajectory_files = sources::<TrajectoryRow>(src, dst)?;
-    let draw_files = sources::<EvaluationDrawRow>(src, dst)?;
-    if metrics_files.is_empty() && !allow_empty {
-        return Err(CommandError::EmptySource(src.to_path_buf()));
+    let metrics_files = sources::<MetricsRow>(srcs, dst)?;
+    let curve_files = sources::<CurveRow>(srcs, dst)?;
+    let trajectory_files = sources::<TrajectoryRow>(srcs, dst)?;
+    let draw_files = sources::<EvaluationDrawRow>(srcs, dst)?;
+    let empty = |files: &mut dyn Iterator<Item = &PathBuf>| {
+        let files: Vec<&PathBuf> = files.collect();
+        srcs.iter()
+            .find(|src| !files.iter().any(|f| f.starts_with(src)))
+            .cloned()
+    };
+    if let Some(src) = empty(&mut metrics_files.iter()).filter(|_| !allow_empty) {
+        return Err(CommandError::EmptySource(src));
     }
     let staging = Staging::create(dst)?;
     let stage = staging.0.as_path();
-    let (mf, mr, runs) = merge_kind::<MetricsRow>(&metrics_files, stage, |r| &r.key.run_id, true)?;
-    if runs.is_empty() && !allow_empty {
-        return Err(CommandError::EmptySource(src.to_path_buf()));
+    let (mf, mr, owner) = merge_kind::<MetricsRow>(&metrics_files, stage, |r| &r.key.run_id, true)?;
+    if let Some(src) = empty(&mut owner.values()).filter(|_| !allow_empty) {
+        return Err(CommandError::EmptySource(src));
     }
+    let runs_per_source = srcs
+        .iter()
+        .map(|src| {
+            (
+                src.clone(),
+                owner.values().filter(|f| f.starts_with(src)).count(),
+            )
+        })
+        .collect();
+    let runs: Vec<String> = owner.into_keys().collect();
     let (cf, cr, curve_runs) =
         merge_kind::<CurveRow>(&curve_files, stage, |r| &r.key.run_id, true)?;
+    let curve_runs: Vec<String> = curve_runs.into_keys().collect();
     let (tf, tr, _) =
         merge_kind::<TrajectoryRow>(&trajectory_files, stage, |r| &r.key.run_id, false)?;
     let evaluation_draws = if draw_files.is_empty() {
@@ -320,6 +374,12 @@ pub fn merge(
         m.dedup();
         m
     });
+    let unexpected = expected.map(|e| {
+        runs.iter()
+            .filter(|id| !e.contains(id))
+            .cloned()
+            .collect::<Vec<_>>()
+    });
     let without_curves = runs
         .iter()
         .filter(|id| !curve_runs.contains(id))
@@ -329,8 +389,10 @@ pub fn merge(
         files: [mf, cf, tf],
         rows: [mr, cr, tr],
         runs: runs.len(),
+        runs_per_source,
         diverged,
         missing,
+        unexpected,
         without_curves,
         evaluation_draws,
     })

@@ -233,6 +233,12 @@ pub enum CommandError {
     /// Metrics files without a single run: no table to make.
     #[error("the metrics in or under {0} hold no run: no table written")]
     NoRuns(PathBuf),
+    /// A merge given no source.
+    #[error("no source to merge from")]
+    NoSources,
+    /// Two merge sources of which one holds the other.
+    #[error("the merge sources {first} and {second} overlap (one holds the other): their runs would be read twice")]
+    OverlappingSources { first: PathBuf, second: PathBuf },
     /// A merge source without any run (refused unless asked for).
     #[error("no run under {0}: nothing to merge (the merged set is left as it was; --allow-empty writes empty files)")]
     EmptySource(PathBuf),

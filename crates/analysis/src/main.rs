@@ -6,9 +6,9 @@
 //! analysis channel-report DIR [--out FILE] [--note FILE] [--figures REL]
 //!                                            # the channel report from DIR/channel.parquet and
 //!                                            # DIR/channel_probe.parquet (default FILE DIR/channel.md)
-//! analysis merge SRC --out DST [--sweep FILE] [--allow-empty]
+//! analysis merge SRC... --out DST [--sweep FILE] [--allow-empty]
 //!                                            # DST/metrics.parquet, curves.parquet, trajectories.parquet,
-//!                                            # evaluation_draws.parquet (when SRC has any)
+//!                                            # evaluation_draws.parquet (when a SRC has any)
 //! analysis sensitivity SENS_RUNS DEFAULT_RUNS --out DIR [--draws RUNS_OR_MERGED] [--sweep FILE]
 //!                                            # DIR/sensitivity_{runs,alternatives,noise}.parquet
 //! analysis draw-means RUNS_OR_MERGED --out DIR
@@ -56,19 +56,23 @@ enum Command {
         #[arg(long)]
         sweep: Option<PathBuf>,
     },
-    /// Merge every run's metrics, curves and trajectories under SRC into DST, and its extra
+    /// Merge every run's metrics, curves and trajectories under each SRC into DST, and its extra
     /// evaluation draws (evaluation_draws.parquet, from `trainer evaluate`) when any run has them.
+    /// Several SRC make one set (e.g. two sweeps that together cover a grid); none may hold
+    /// another, and a run may be under one only.
     Merge {
-        /// Directory holding the runs (searched recursively).
-        src: PathBuf,
+        /// Directories holding the runs (each searched recursively).
+        #[arg(required = true, num_args = 1..)]
+        srcs: Vec<PathBuf>,
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
-        /// Sweep file: runs it expects that SRC lacks are reported as missing.
+        /// Sweep file: runs it expects that the sources lack are reported as missing, runs it
+        /// does not expect as unexpected.
         #[arg(long)]
         sweep: Option<PathBuf>,
-        /// Write the merged files even when SRC holds no run (they then have no rows); without it
-        /// an empty source is refused and DST is left as it is.
+        /// Write the merged files even when a SRC holds no run (they then have only the other
+        /// sources' rows, or none); without it an empty source is refused and DST is left as it is.
         #[arg(long)]
         allow_empty: bool,
     },
@@ -330,13 +334,13 @@ fn run(command: Command) -> anyhow::Result<()> {
             println!("-> {}", dir.join(analysis::VerdictRow::FILE_NAME).display());
         }
         Command::Merge {
-            src,
+            srcs,
             out,
             sweep,
             allow_empty,
         } => {
             let expected = expected(sweep.as_deref())?;
-            let r = merge(&src, &out, expected.as_deref(), allow_empty)?;
+            let r = merge(&srcs, &out, expected.as_deref(), allow_empty)?;
             let kinds = ["metrics", "curves", "trajectories"];
             for (i, kind) in kinds.iter().enumerate() {
                 println!(
@@ -351,16 +355,21 @@ fn run(command: Command) -> anyhow::Result<()> {
                     "evaluation draws: {rows} rows from {files} file(s) -> {}",
                     out.join(analysis::EvaluationDrawRow::FILE_NAME).display()
                 ),
-                None => println!(
-                    "evaluation draws: none under {} (no evaluation_draws.parquet written)",
-                    src.display()
-                ),
+                None => println!("evaluation draws: none under the sources (no evaluation_draws.parquet written)"),
             }
-            println!("runs: {}", r.runs);
+            let per_source: Vec<String> = r
+                .runs_per_source
+                .iter()
+                .map(|(src, n)| format!("{n} from {}", src.display()))
+                .collect();
+            println!("runs: {} ({})", r.runs, per_source.join(", "));
             println!("{}", counted("diverged runs", &r.diverged));
             match &r.missing {
                 Some(m) => println!("{}", counted("missing runs (expected by the sweep)", m)),
                 None => println!("missing runs: unknown (no --sweep given)"),
+            }
+            if let Some(u) = &r.unexpected {
+                println!("{}", counted("unexpected runs (not in the sweep)", u));
             }
             if !r.without_curves.is_empty() {
                 println!(

@@ -98,7 +98,7 @@ fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
     expected.push("not-run-yet".to_string());
 
     let out = root.join("merged");
-    let report = merge(&root.join("runs"), &out, Some(&expected), false).unwrap();
+    let report = merge(&[root.join("runs")], &out, Some(&expected), false).unwrap();
     assert_eq!(report.files, [24, 24, 0]);
     assert_eq!(report.rows, [48, 24, 0]);
     assert_eq!(report.runs, 24);
@@ -117,7 +117,7 @@ fn merge_then_table_reproduces_bytes_and_counts_missing_and_diverged() {
 
     // Merging again (outputs now under the source tree) gives the same bytes.
     let first = std::fs::read(out.join("metrics.parquet")).unwrap();
-    merge(&root, &out, Some(&expected), false).unwrap();
+    merge(std::slice::from_ref(&root), &out, Some(&expected), false).unwrap();
     assert_eq!(std::fs::read(out.join("metrics.parquet")).unwrap(), first);
 
     // Tables from the merged file and from the per-run files are byte-identical.
@@ -164,7 +164,7 @@ fn a_run_in_two_files_is_an_error() {
     let rows = run_rows(ModelSpec::Bilateral, 0, RunStatus::Done);
     write_parquet(&root.join("runs/a/metrics.parquet"), &rows).unwrap();
     write_parquet(&root.join("runs/b/metrics.parquet"), &rows).unwrap();
-    let err = merge(&root.join("runs"), &root.join("out"), None, false).unwrap_err();
+    let err = merge(&[root.join("runs")], &root.join("out"), None, false).unwrap_err();
     assert!(matches!(err, CommandError::DuplicateRun { .. }), "{err}");
     assert!(matches!(
         load_metrics(&root.join("empty-dir-missing")),
@@ -205,7 +205,7 @@ fn a_failed_merge_leaves_the_previous_merged_set_untouched() {
         );
     }
     let out = root.join("merged");
-    merge(&root.join("runs"), &out, None, false).unwrap();
+    merge(&[root.join("runs")], &out, None, false).unwrap();
     let before = merged_set(&out);
     assert!(before.iter().all(|b| !b.is_empty()));
     // A new run (its metrics would change the merged metrics), and a torn curves file in another
@@ -213,7 +213,7 @@ fn a_failed_merge_leaves_the_previous_merged_set_untouched() {
     write_run(&root, &run_rows(ModelSpec::Monolithic, 7, RunStatus::Done));
     let torn = root.join("runs/bilateral-dNone-seed1/curves.parquet");
     std::fs::write(&torn, b"PAR1 torn").unwrap();
-    let err = merge(&root.join("runs"), &out, None, false).unwrap_err();
+    let err = merge(&[root.join("runs")], &out, None, false).unwrap_err();
     assert!(err.to_string().contains("curves.parquet"), "{err}");
     assert_eq!(
         merged_set(&out),
@@ -229,17 +229,17 @@ fn an_empty_source_is_refused_unless_asked_for_and_table_refuses_zero_runs() {
     let root = tmp("empty");
     write_run(&root, &run_rows(ModelSpec::Bilateral, 0, RunStatus::Done));
     let out = root.join("merged");
-    merge(&root.join("runs"), &out, None, false).unwrap();
+    merge(&[root.join("runs")], &out, None, false).unwrap();
     let before = merged_set(&out);
     std::fs::create_dir_all(root.join("nothing")).unwrap();
-    let err = merge(&root.join("nothing"), &out, None, false).unwrap_err();
+    let err = merge(&[root.join("nothing")], &out, None, false).unwrap_err();
     assert!(matches!(err, CommandError::EmptySource(_)), "{err}");
     assert!(err.to_string().contains("--allow-empty"), "{err}");
     assert_eq!(merged_set(&out), before);
     assert!(leftovers(&out).is_empty());
 
     // Asked for: three files without rows; then `table` refuses them.
-    let report = merge(&root.join("nothing"), &out, None, true).unwrap();
+    let report = merge(&[root.join("nothing")], &out, None, true).unwrap();
     assert_eq!(report.rows, [0, 0, 0]);
     let (_, rows) = load_metrics(&out).unwrap();
     assert!(rows.is_empty());
@@ -292,7 +292,7 @@ fn evaluation_draws_are_merged_when_present() {
     }
     let out = root.join("merged");
     let draws = out.join("evaluation_draws.parquet");
-    let report = merge(&root.join("runs"), &out, None, false).unwrap();
+    let report = merge(&[root.join("runs")], &out, None, false).unwrap();
     assert_eq!(report.evaluation_draws, None);
     assert!(!draws.exists());
 
@@ -317,7 +317,7 @@ fn evaluation_draws_are_merged_when_present() {
         let file = root.join("runs").join(id).join("evaluation_draws.parquet");
         write_parquet(&file, &draw_rows(id)).unwrap();
     }
-    let report = merge(&root.join("runs"), &out, None, false).unwrap();
+    let report = merge(&[root.join("runs")], &out, None, false).unwrap();
     assert_eq!(report.evaluation_draws, Some([2, 8]));
     let merged: Vec<EvaluationDrawRow> = read_parquet(&draws).unwrap();
     let mut want: Vec<EvaluationDrawRow> = [&ids[0], &ids[2]]
@@ -332,7 +332,7 @@ fn evaluation_draws_are_merged_when_present() {
     let before = std::fs::read(&draws).unwrap();
     let copy = root.join("runs/copy/evaluation_draws.parquet");
     write_parquet(&copy, &draw_rows(&ids[0])).unwrap();
-    let err = merge(&root.join("runs"), &out, None, false).unwrap_err();
+    let err = merge(&[root.join("runs")], &out, None, false).unwrap_err();
     assert!(matches!(err, CommandError::DuplicateRun { .. }), "{err}");
     assert_eq!(std::fs::read(&draws).unwrap(), before);
 
@@ -341,8 +341,92 @@ fn evaluation_draws_are_merged_when_present() {
         std::fs::remove_file(root.join("runs").join(id).join("evaluation_draws.parquet")).unwrap();
     }
     std::fs::remove_dir_all(root.join("runs/copy")).unwrap();
-    let report = merge(&root.join("runs"), &out, None, false).unwrap();
+    let report = merge(&[root.join("runs")], &out, None, false).unwrap();
     assert_eq!(report.evaluation_draws, None);
     assert!(!draws.exists());
     std::fs::remove_dir_all(&root).unwrap();
+}
+
+#[test]
+fn several_sources_merge_as_one_tree_and_may_not_overlap_or_share_a_run() {
+    let root = tmp("sources");
+    let (a, b) = (root.join("runs_a"), root.join("runs_b"));
+    let mut ids = Vec::new();
+    for seed in 0..3 {
+        ids.push(write_run(
+            &a,
+            &run_rows(ModelSpec::Bilateral, seed, RunStatus::Done),
+        ));
+        ids.push(write_run(
+            &b,
+            &run_rows(ModelSpec::Monolithic, seed, RunStatus::Done),
+        ));
+    }
+    // Two sources give the bytes one source holding both gives.
+    let (two, one) = (root.join("out_two"), root.join("out_one"));
+    let mut expected = ids.clone();
+    expected.push("not-run-yet".to_string());
+    expected.retain(|id| id != &ids[5]);
+    let report = merge(&[a.clone(), b.clone()], &two, Some(&expected), false).unwrap();
+    assert_eq!(report.runs, 6);
+    assert_eq!(report.runs_per_source, [(a.clone(), 3), (b.clone(), 3)]);
+    assert_eq!(report.missing, Some(vec!["not-run-yet".to_string()]));
+    assert_eq!(report.unexpected, Some(vec![ids[5].clone()]));
+    let whole = tmp("sources-whole");
+    for dir in [&a, &b] {
+        let to = whole.join(dir.file_name().unwrap());
+        std::fs::create_dir_all(&to).unwrap();
+        for run in std::fs::read_dir(dir.join("runs")).unwrap() {
+            let run = run.unwrap().path();
+            let dst = to.join("runs").join(run.file_name().unwrap());
+            std::fs::create_dir_all(&dst).unwrap();
+            for f in std::fs::read_dir(&run).unwrap() {
+                let f = f.unwrap().path();
+                std::fs::copy(&f, dst.join(f.file_name().unwrap())).unwrap();
+            }
+        }
+    }
+    merge(std::slice::from_ref(&whole), &one, None, false).unwrap();
+    assert_eq!(merged_set(&two), merged_set(&one));
+
+    // One source inside another, or one directory twice: refused before anything is written.
+    for srcs in [vec![a.clone(), a.join("runs")], vec![b.clone(), b.clone()]] {
+        let err = merge(&srcs, &root.join("out_overlap"), None, false).unwrap_err();
+        assert!(
+            matches!(err, CommandError::OverlappingSources { .. }),
+            "{err}"
+        );
+        assert!(!root.join("out_overlap").exists());
+    }
+    assert!(matches!(
+        merge(&[], &root.join("out_none"), None, false),
+        Err(CommandError::NoSources)
+    ));
+    // A missing source is an error, not an empty one.
+    let err = merge(
+        &[a.clone(), root.join("typo")],
+        &root.join("x"),
+        None,
+        false,
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("typo"), "{err}");
+
+    // An empty source among others is refused unless asked for; asked for, the others merge.
+    let empty = root.join("runs_empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let err = merge(&[a.clone(), empty.clone()], &two, None, false).unwrap_err();
+    assert!(
+        matches!(&err, CommandError::EmptySource(p) if p == &empty),
+        "{err}"
+    );
+    let report = merge(&[a.clone(), empty.clone()], &two, None, true).unwrap();
+    assert_eq!(report.runs_per_source, [(a.clone(), 3), (empty, 0)]);
+
+    // A run under two sources is the same run twice.
+    write_run(&b, &run_rows(ModelSpec::Bilateral, 0, RunStatus::Done));
+    let err = merge(&[a, b], &two, None, false).unwrap_err();
+    assert!(matches!(err, CommandError::DuplicateRun { .. }), "{err}");
+    std::fs::remove_dir_all(&root).unwrap();
+    std::fs::remove_dir_all(&whole).unwrap();
 }
