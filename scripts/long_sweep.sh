@@ -14,11 +14,12 @@
 #                                         # landed again, other changes it did not write (and a
 #                                         # detached HEAD) are refused
 #   scripts/long_sweep.sh NAME collect    # merge results/NAME/runs into results/NAME: tables,
-#                                         # figures, the reproduction report (REPORT, default
-#                                         # docs/reproduction.md); for `regime` its figures and
-#                                         # docs/regime.md (`analysis report`) instead
+#                                         # verdicts, figures (for `regime` its figures only), then
+#                                         # every generated page from the committed files
+#                                         # (`analysis report`: docs/reproduction.md, docs/regime.md…)
 #   scripts/long_sweep.sh NAME preview [DIR]  # the same from the runs finished so far, into DIR
-#                                         # (default /tmp/NAME-preview), nothing in the checkout
+#                                         # (default /tmp/NAME-preview) with its reproduction page
+#                                         # DIR/report.md, nothing in the checkout
 #   scripts/long_sweep.sh NAME rebuild WHY    # (stopped) train the rest with a new build, below
 #
 # Where things live:
@@ -40,6 +41,11 @@
 # that still has SWEEP_DIR, landed runs it lacks (or holds unfinished) are copied in first.
 # A sweep that has never started takes the current checkout (committed and clean) as its build.
 #
+# A set collected from other sweeps, never trained as one: configs/sweeps/NAME.parts lists its
+# parts (sweep names, one a line) and configs/sweeps/NAME.toml names exactly their runs (a cargo
+# test checks it). Only `status`, `collect` and `preview` apply to it; they read each part's landed
+# runs, results/PART/runs, in place (nothing is copied), and its trained_by.tsv is the parts' ledgers.
+#
 # `rebuild WHY` switches the rest of a stopped sweep to the current checkout (committed and clean):
 # it records the finished runs with their build, deletes the unfinished ones (here and landed; they
 # are trained again from the start) and makes HEAD the build. EXTEND_FROM=DIR with `start` passes
@@ -60,6 +66,20 @@ config=configs/sweeps/$name.toml
 [ -e "$config" ] || { echo "error: no sweep file $config" >&2; exit 2; }
 sweep_dir=${SWEEP_DIR:-/work/sweeps/$name}
 landed=results/$name
+parts=()
+if [ -e "configs/sweeps/$name.parts" ]; then
+    mapfile -t parts < <(sed -e 's/#.*//' -e 's/[[:space:]]//g' "configs/sweeps/$name.parts" | grep -v '^$')
+    for part in "${parts[@]}"; do
+        [ -e "configs/sweeps/$part.toml" ] || { echo "error: configs/sweeps/$name.parts names $part, which has no sweep file" >&2; exit 2; }
+    done
+    case "$command" in
+    status | collect | preview) ;;
+    *)
+        echo "error: $name is collected from the sweeps ${parts[*]} (configs/sweeps/$name.parts), never trained as one; run \`$0 PART $command\` for each part" >&2
+        exit 2
+        ;;
+    esac
+fi
 jobs=${JOBS:-2}
 target=${CARGO_TARGET_DIR:-$root/target}
 source "$root/scripts/lib/optimised_build.sh"
@@ -280,14 +300,26 @@ land() {
     echo "landed: +$finished finished$repairs, $checkpoints checkpoint(s); $done_now of $total runs finished"
 }
 
-# collect_into OUT DOC: merge the landed runs into OUT, the tables, the figures, the report DOC.
+# collect_into OUT [PAGE]: merge the landed runs (a collected set's: its parts') into OUT, then the
+# tables, the verdicts, the figures; then PAGE, OUT's reproduction page, if given (a preview), else
+# every generated page from the committed files (`analysis report`).
 collect_into() {
-    local out=$1 doc=$2 src=$landed/runs
+    local out=$1 page=${2:-} srcs=() part
+    if [ ${#parts[@]} -gt 0 ]; then
+        for part in "${parts[@]}"; do srcs+=("results/$part/runs"); done
+    else
+        srcs=("$landed/runs")
+    fi
     [ "$out" = "$root/$landed" ] || { rm -rf "$out"; mkdir -p "$out"; }
     cargo build --release --quiet -p analysis -p trainer
-    "$target/release/analysis" merge "$src" --out "$out" --sweep "$config"
+    "$target/release/analysis" merge "${srcs[@]}" --out "$out" --sweep "$config"
     "$target/release/trainer" sweep --config "$config" --list > "$out/runs.tsv" 2> /dev/null
-    [ "$out" = "$root/$landed" ] || cp "$landed/trained_by.tsv" "$out/trained_by.tsv"
+    if [ ${#parts[@]} -gt 0 ]; then
+        for part in "${parts[@]}"; do cat "results/$part/trained_by.tsv" 2> /dev/null || true; done > "$out/trained_by.tsv.tmp"
+        mv "$out/trained_by.tsv.tmp" "$out/trained_by.tsv"
+    elif [ "$out" != "$root/$landed" ]; then
+        cp "$landed/trained_by.tsv" "$out/trained_by.tsv"
+    fi
     local python=${PYTHON:-}
     if [ -z "$python" ]; then
         # A fresh clone has no figures venv yet: make it, as the checks do.
@@ -296,24 +328,48 @@ collect_into() {
         python=$VENV/bin/python
     fi
     if [ "$name" = regime ]; then
-        # Its page is docs/regime.md, rendered by `analysis report` from the landed copy (the
-        # merged runs, open_loop.parquet, NOTE.md); it draws no trajectory and judges no claim.
+        # Its page is docs/regime.md, from the landed copy (the merged runs, open_loop.parquet,
+        # NOTE.md); it draws no trajectory and judges no claim.
         rm -f "$out/trajectories.parquet"
         [ "$out" = "$root/$landed" ] || cp "$landed/open_loop.parquet" "$landed/NOTE.md" "$out/"
         "$python" scripts/regime_figures.py --results "$out"
-        [ "$out" != "$root/$landed" ] || "$target/release/analysis" report
+    else
+        "$target/release/analysis" table "$out"
+        "$target/release/analysis" verdicts "$out" --label "${out#"$root"/}"
+        "$python" scripts/trim_trajectories.py --results "$out"
+        "$python" scripts/figures.py --results "$out"
+    fi
+    if [ -z "$page" ]; then
+        "$target/release/analysis" report
         return
     fi
-    "$target/release/analysis" table "$out"
-    "$target/release/analysis" verdicts "$out" --label "${out#"$root"/}"
-    "$python" scripts/trim_trajectories.py --results "$out"
-    "$python" scripts/figures.py --results "$out"
-    # The converged sweep's report also sets each run beside its 2000-update counterpart.
+    [ "$name" != regime ] || return 0
+    # The converged runs' page also sets each run beside its 2000-update counterpart.
     local capped=()
-    [ "$name" = reduced_5000 ] && capped=(--capped results/reduced)
-    "$target/release/analysis" reproduction-report "$out" --out "$doc" \
+    case "$name" in reduced_5000 | reduced_grid) capped=(--capped results/reduced) ;; esac
+    "$target/release/analysis" reproduction-report "$out" --out "$page" \
         --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
         --trained-by "$out/trained_by.tsv" "${capped[@]}"
+}
+
+# composed_status: per part, its landed runs by status; then the set's runs without a finished
+# landed run.
+composed_status() {
+    local part dir n_finished total
+    cargo build --release --quiet -p trainer
+    total=$("$target/release/trainer" sweep --config "$config" --list 2> /dev/null | wc -l)
+    echo "runs in the set: $total, collected from ${parts[*]} (configs/sweeps/$name.parts)"
+    n_finished=0
+    for part in "${parts[@]}"; do
+        local finished=0 unfinished=0
+        for dir in "results/$part"/runs/*/; do
+            [ -d "$dir" ] || continue
+            if is_finished "${dir%/}"; then finished=$((finished + 1)); else unfinished=$((unfinished + 1)); fi
+        done
+        echo "  $part: $finished finished and landed, $unfinished landed unfinished (checkpoints); $0 $part status for its sweep"
+        n_finished=$((n_finished + finished))
+    done
+    echo "  not finished: $((total - n_finished))"
 }
 
 # running_time: the hours the sweep has run, summed over the intervals in sessions.log. An interval
@@ -404,6 +460,10 @@ pause | resume)
     echo "sweep $event"
     ;;
 status)
+    if [ ${#parts[@]} -gt 0 ]; then
+        composed_status
+        exit 0
+    fi
     total=$(wc -l < "$sweep_dir/runs.tsv")
     echo "runs in the sweep: $total"
     for status in done early_stopped diverged running; do
@@ -470,8 +530,8 @@ rebuild)
     echo "recorded $finished finished runs; deleted:${discarded:- none}; now: $0 $name land && $0 $name start"
     ;;
 collect)
-    log_last_alive
-    collect_into "$root/$landed" "${REPORT:-docs/reproduction.md}"
+    [ ${#parts[@]} -gt 0 ] || log_last_alive
+    collect_into "$root/$landed"
     ;;
 preview)
     out=${1:-/tmp/$name-preview}

@@ -81,6 +81,40 @@ fn converged_sweep_is_the_reduced_sweep_at_the_protocols_cap() {
 }
 
 #[test]
+fn the_grid_is_its_two_parts_run_for_run() {
+    let grid = sweep_runs("reduced_grid");
+    let parts = [
+        sweep_runs("reduced_5000"),
+        sweep_runs("reduced_5000_lambda"),
+    ];
+    assert_eq!(grid.len(), 192);
+    // The parts are disjoint and together hold exactly the grid's runs, config for config.
+    let ids = |runs: &[experiment::SweepRun]| -> BTreeSet<String> {
+        runs.iter().map(|r| r.run_id.clone()).collect()
+    };
+    let (a, b) = (ids(&parts[0]), ids(&parts[1]));
+    assert!(a.is_disjoint(&b));
+    assert_eq!(a.union(&b).cloned().collect::<BTreeSet<_>>(), ids(&grid));
+    for run in parts.iter().flatten() {
+        let same = grid.iter().find(|g| g.run_id == run.run_id).unwrap();
+        assert_eq!(same.config, run.config, "{}", run.run_id);
+    }
+    let lambdas: BTreeSet<u64> = grid
+        .iter()
+        .map(|r| r.config.energy_lambda.to_bits())
+        .collect();
+    assert_eq!(lambdas.len(), 4);
+    assert!(grid.iter().all(|r| r.config
+        == RunConfig {
+            model: r.config.model,
+            energy_lambda: r.config.energy_lambda,
+            noise_k: r.config.noise_k,
+            seed: r.config.seed,
+            ..RunConfig::default()
+        }));
+}
+
+#[test]
 fn sensitivity_sweep_changes_one_choice_per_run_from_a_converged_run() {
     let (converged, sensitivity) = (sweep_runs("reduced_5000"), sweep_runs("sensitivity"));
     assert_eq!(sensitivity.len(), 36);
