@@ -516,7 +516,7 @@ def fig_sr_heatmaps(
         flags = values.pivot_table(
             index="energy_lambda", columns="noise_k", values="partial", aggfunc="max"
         ).reindex(index=table.index, columns=table.columns)
-        image = _heatmap(ax, table, column.label, flags=flags.fillna(False).astype(bool))
+        image = _heatmap(ax, table, column.label, flags=flags.eq(True))  # an absent cell: no flag
     fig.colorbar(image, ax=axes, label=f"mean {LABELS['success_rate']}", shrink=0.9)
     footnote = "; † a setting lacks some δ of the average" if any_partial else ""
     fig.suptitle(

@@ -344,12 +344,16 @@ collect_into() {
         return
     fi
     [ "$name" != regime ] || return 0
-    # The converged runs' page also sets each run beside its 2000-update counterpart.
-    local capped=()
-    case "$name" in reduced_5000 | reduced_grid) capped=(--capped results/reduced) ;; esac
+    # The converged runs' page also sets each run beside its 2000-update counterpart, and the
+    # grid's its verdicts beside those of its 2-λ part.
+    local beside=()
+    case "$name" in
+    reduced_5000) beside=(--capped results/reduced) ;;
+    reduced_grid) beside=(--capped results/reduced --subset results/reduced_5000) ;;
+    esac
     "$target/release/analysis" reproduction-report "$out" --out "$page" \
         --runs "$out/runs.tsv" --sweep "$config" --figures "$out/figures" \
-        --trained-by "$out/trained_by.tsv" "${capped[@]}"
+        --trained-by "$out/trained_by.tsv" "${beside[@]}"
 }
 
 # composed_status: per part, its landed runs by status; then the set's runs without a finished

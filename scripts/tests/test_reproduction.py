@@ -528,3 +528,86 @@ def test_capped_errors_a_directory_without_metrics_parquet_exits_two():
     pq.write_table(pa.concat_tables([rows, pa.Table.from_pylist(extra, schema=rows.schema)]), str(dup / "metrics.parquet"))
     code, _, err = run([ANALYSIS, "reproduction-report", B, "--out", TMP / "x.md", "--capped", dup])
     assert code == 1 and "share" in err, err
+
+
+# ---- compute per variant; a part of the runs beside them ("What the grid changed") ---------------
+def test_b_compute_per_variant_core_hours_and_updates_equal_pandas():
+    """B: the compute table's runs, updates and core-hours per variant (and all) equal pandas' sums over the
+    runs with results and curves (largest wall_seconds and last update of each run)"""
+    curves = read(B / "curves.parquet")
+    per_run = curves.groupby("run_id").agg(wall=("wall_seconds", "max"), updates=("update", "max"))
+    runs = metrics_b.drop_duplicates("run_id").set_index("run_id").join(per_run, how="inner")
+    runs["label"] = [variant_of(m, None if pd.isna(d) else int(d)) for m, d in zip(runs["model"], runs["delay_steps"])]
+    assert len(runs) == metrics_b["run_id"].nunique()
+    for label, sel in [*runs.groupby("label"), ("all", runs)]:
+        n, updates, wall = len(sel), sel["updates"].sum(), sel["wall"].sum()
+        row = f"| {label} | {n} | {updates:.0f} | {updates / n:.0f} | {wall / 3600:.2f} | {wall / updates:.3g} |"
+        assert row in text_b, row
+
+
+def part_of(src, out, keep):
+    """``src``'s metrics and curves rows that ``keep`` (a pyarrow mask of a table) selects, into ``out``,
+    with its tables."""
+    out.mkdir()
+    for name in ("metrics", "curves"):
+        rows = pq.read_table(str(src / f"{name}.parquet"), use_threads=False)
+        pq.write_table(rows.filter(keep(rows)), str(out / f"{name}.parquet"))
+    code, _, err = run([ANALYSIS, "table", out])
+    assert code == 0, err
+
+
+def test_subset_what_the_grid_changed_sets_each_verdict_beside_its_part():
+    """--subset: every claim's verdict and parts on the part (B at λ = 0) beside those on B, as `analysis
+    verdicts` judges each set; the changed count; table1's SR and energy per column of both"""
+    part = TMP / "part_lambda0"
+    part_of(B, part, lambda t: pc.equal(t["energy_lambda"], 0.0))
+    text = report(B, DOCS / "grid.md", *OPTIONS_B, "--subset", part)
+    assert "## What the grid changed" in text and "## What the grid changed" not in text_b
+    verdicts = {}
+    for d, label in ((part, "p"), (B, "b")):
+        code, _, err = run([ANALYSIS, "verdicts", d, "--label", label])
+        assert code == 0, err
+        verdicts[label] = read(d / "verdicts.parquet").set_index("number")
+    p, b = verdicts["p"], verdicts["b"]
+    assert sorted(p.index) == sorted(b.index) == sorted(TITLES)
+    changed = 0
+    for number in sorted(TITLES):
+        moved = p.at[number, "verdict"] != b.at[number, "verdict"]
+        changed += moved
+        row = (
+            f"| ({number}) | {TITLES[number]} | {p.at[number, 'verdict']} ({p.at[number, 'parts']}) | "
+            f"**{b.at[number, 'verdict']}** ({b.at[number, 'parts']}) | {'**yes**' if moved else 'no'} |"
+        )
+        assert row in text, row
+    assert f"The verdict changes for {changed} of {len(TITLES)} claims." in text
+    t_part, t_b = read(part / "table1.parquet"), read(B / "table1.parquet")
+
+    def cell(t, metric, column):
+        return t[(t["metric"] == metric) & (t["column"] == column)].iloc[0]
+
+    n_part = cell(t_part, "success_rate", "Bi w/ CC, d>0")["n"]
+    n_b = cell(t_b, "success_rate", "Bi w/ CC, d>0")["n"]
+    assert 0 < n_part < n_b
+    runs_part = read(part / "metrics.parquet")["run_id"].nunique()
+    assert f"{runs_part} of these runs, λ ∈ {{0}} ({n_part} matched settings per column)" in text
+    for column in ("Bi w/ CC, d>0", "Bi w/ CC, d=0", "Bi w/o CC", "Monolithic"):
+        sr = [cell(t, "success_rate", column)["mean"] * 100 for t in (t_part, t_b)]
+        energy = [cell(t, "energy", column)["mean"] for t in (t_part, t_b)]
+        row = f"| {column} | {sr[0]:.2f} % | {sr[1]:.2f} % | {energy[0]:.3g} | {energy[1]:.3g} |"
+        assert row in text, row
+
+
+def test_subset_errors_a_set_that_is_not_a_part_of_the_runs():
+    """--subset: a set with a run the page's results lack (one of B's runs renamed) → exit 1, naming it"""
+    foreign = TMP / "foreign_part"
+    foreign.mkdir()
+    for name in ("metrics", "curves"):
+        rows = pq.read_table(str(B / f"{name}.parquet"), use_threads=False)
+        ids = [("foreign-run" if r == run_ids_b[0] else r) for r in rows["run_id"].to_pylist()]
+        i = rows.schema.get_field_index("run_id")
+        rows = rows.set_column(i, rows.schema.field(i), pa.array(ids, rows["run_id"].type))
+        pq.write_table(rows, str(foreign / f"{name}.parquet"))
+    code, _, err = run([ANALYSIS, "table", foreign])
+    assert code == 0, err
+    code, _, err = run([ANALYSIS, "reproduction-report", B, "--out", TMP / "x.md", "--subset", foreign])
+    assert code == 1 and "not a part of" in err and "foreign-run" in err, err

@@ -17,7 +17,7 @@
 //!                                            # docs/sensitivity.md, docs/channel.md, docs/regime.md) and the
 //!                                            # verdicts.parquet beside the committed tables
 //! analysis reproduction-report RESULTS --out FILE [--runs FILE] [--sweep FILE] [--figures DIR]
-//!     [--trained-by FILE] [--capped DIR] [--study FILE]
+//!     [--trained-by FILE] [--capped DIR] [--subset DIR] [--study FILE]
 //!                                            # the reproduction page of any results directory
 //! analysis verdicts DIR [--label NAME] [--study FILE]
 //!                                            # DIR/verdicts.parquet: the study's claims judged on DIR
@@ -125,6 +125,10 @@ enum Command {
         /// The same runs at a lower update cap (section "What the cap changed").
         #[arg(long)]
         capped: Option<PathBuf>,
+        /// A results directory of part of these runs, judged beside them (section "What the
+        /// grid changed").
+        #[arg(long)]
+        subset: Option<PathBuf>,
         /// The study's numbers.
         #[arg(long, default_value = "docs/study_numbers.toml")]
         study: PathBuf,
@@ -299,6 +303,7 @@ fn run(command: Command) -> anyhow::Result<()> {
             figures,
             trained_by,
             capped,
+            subset,
             study,
         } => {
             let cwd = std::env::current_dir().context("the working directory")?;
@@ -312,6 +317,7 @@ fn run(command: Command) -> anyhow::Result<()> {
                 sweep: sweep.as_deref().map(abs),
                 trained_by: trained_by.as_deref().map(abs),
                 capped: capped.as_deref().map(abs),
+                subset: subset.as_deref().map(abs),
                 study: abs(&study),
                 page: abs(&out),
             };

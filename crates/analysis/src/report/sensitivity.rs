@@ -500,8 +500,8 @@ fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictChange]>) {
             vec![
                 r.number.to_string(),
                 r.title.clone(),
-                r.single_draw.clone(),
-                r.draw_mean.clone(),
+                r.first.clone(),
+                r.second.clone(),
                 if r.changed() { "**yes**" } else { "no" }.to_string(),
             ]
         }),

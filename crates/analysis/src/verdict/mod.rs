@@ -207,54 +207,56 @@ pub fn write_verdicts(
     Ok(rows)
 }
 
-/// One claim's verdict on two results sets (the single evaluation draw and the mean over 1 + E
-/// draws), joined by claim number.
+/// One claim's verdict on two results sets, joined by claim number (e.g. the single evaluation
+/// draw and the mean over 1 + E draws; a part of a grid and the whole grid).
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct VerdictChange {
     /// The claim's number.
     pub number: i64,
     /// The claim.
     pub title: String,
-    /// Its verdict on the protocol's single evaluation draw.
-    pub single_draw: String,
-    /// Its verdict when each run's metrics are the mean over its 1 + E draws.
-    pub draw_mean: String,
+    /// Its verdict on the first set.
+    pub first: String,
+    /// Its parts' counts on the first set.
+    pub first_parts: String,
+    /// Its verdict on the second set.
+    pub second: String,
+    /// Its parts' counts on the second set.
+    pub second_parts: String,
 }
 
 impl VerdictChange {
     /// Whether the two verdicts differ.
     pub fn changed(&self) -> bool {
-        self.single_draw != self.draw_mean
+        self.first != self.second
     }
 }
 
-/// The verdicts of `single_draw` and `draw_mean` side by side, in claim order.
+/// The verdicts of `first` and `second` side by side, in claim order.
 ///
 /// # Errors
 /// A description of the first claim the two sets do not share (by number and title).
 pub fn compare_verdicts(
-    single_draw: &[VerdictRow],
-    draw_mean: &[VerdictRow],
+    first: &[VerdictRow],
+    second: &[VerdictRow],
 ) -> Result<Vec<VerdictChange>, String> {
-    if single_draw.len() != draw_mean.len() {
-        return Err(format!(
-            "{} claims against {}",
-            single_draw.len(),
-            draw_mean.len()
-        ));
+    if first.len() != second.len() {
+        return Err(format!("{} claims against {}", first.len(), second.len()));
     }
-    let mut out: Vec<VerdictChange> = single_draw
+    let mut out: Vec<VerdictChange> = first
         .iter()
         .map(|a| {
-            let b = draw_mean
+            let b = second
                 .iter()
                 .find(|b| b.number == a.number && b.title == a.title)
                 .ok_or_else(|| format!("claim ({}) {:?} is in one set only", a.number, a.title))?;
             Ok(VerdictChange {
                 number: a.number,
                 title: a.title.clone(),
-                single_draw: a.verdict.clone(),
-                draw_mean: b.verdict.clone(),
+                first: a.verdict.clone(),
+                first_parts: a.parts.clone(),
+                second: b.verdict.clone(),
+                second_parts: b.parts.clone(),
             })
         })
         .collect::<Result<_, String>>()?;

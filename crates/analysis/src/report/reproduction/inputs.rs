@@ -86,10 +86,21 @@ pub struct Sources {
     pub trained_by: Option<String>,
     /// The same runs at a lower update cap (a results directory), if given.
     pub capped: Option<String>,
+    /// A results directory of part of these runs (the grid's 2-λ reduction), if given: its
+    /// verdicts are set beside these (section "What the grid changed").
+    pub subset: Option<String>,
     /// The study's numbers.
     pub study: String,
     /// The page, for its relative links.
     pub page: String,
+}
+
+/// A results set of part of the page's runs, judged as the page's are.
+#[derive(Debug, Clone)]
+pub(crate) struct Subset {
+    pub dir: String,
+    pub results: ResultsTables,
+    pub claims: Vec<Claim>,
 }
 
 /// Everything the page shows, read and computed.
@@ -104,6 +115,7 @@ pub(crate) struct Inputs {
     pub sweep_cap: Option<(u64, String)>,
     pub trained_by: Option<Vec<(String, String)>>,
     pub capped: Option<Capped>,
+    pub subset: Option<Subset>,
     pub study: Study,
     pub claims: Vec<Claim>,
     /// One per run with results, by run id.
@@ -351,6 +363,45 @@ impl Inputs {
             }
             None => None,
         };
+        let subset = match s.subset.as_deref() {
+            Some(d) => {
+                let sub = ResultsTables::load(&at(d), study.alpha())?;
+                let here: std::collections::BTreeSet<&str> = results
+                    .metrics
+                    .iter()
+                    .map(|r| r.key.run_id.as_str())
+                    .collect();
+                let foreign: Vec<&str> = sub
+                    .metrics
+                    .iter()
+                    .map(|r| r.key.run_id.as_str())
+                    .filter(|id| !here.contains(id))
+                    .collect();
+                if let Some(first) = foreign.first() {
+                    return Err(input_error(
+                        &at(d),
+                        format!(
+                            "not a part of {}: {} of its metrics rows are of runs not there, first {first}",
+                            s.results,
+                            foreign.len()
+                        ),
+                    ));
+                }
+                files.extend(
+                    std::iter::once("metrics")
+                        .chain(crate::verdict::TABLE_FILES.iter().copied())
+                        .map(|n| format!("{d}/{n}.parquet"))
+                        .filter(|p| at(p).exists()),
+                );
+                let claims = claims(&sub, &study);
+                Some(Subset {
+                    dir: d.to_string(),
+                    results: sub,
+                    claims,
+                })
+            }
+            None => None,
+        };
         files.push(s.study.clone());
         let claims = claims(&results, &study);
         let runs = run_summaries(&results.metrics, curves.as_deref());
@@ -363,6 +414,7 @@ impl Inputs {
             sweep_cap,
             trained_by,
             capped,
+            subset,
             study,
             claims,
             runs,

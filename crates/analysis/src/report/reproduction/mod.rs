@@ -8,8 +8,10 @@
 //!
 //! - `inputs.rs`: the inputs read once, and the per-run numbers computed from the curves;
 //! - `sweep.rs`: the section "The sweep";
+//! - `grid.rs`: the section "What the grid changed";
 //! - `sections.rs`: every other section.
 
+mod grid;
 mod inputs;
 mod sections;
 mod sweep;
@@ -30,6 +32,7 @@ pub(crate) fn committed_sources() -> Sources {
         figures: format!("{results}/figures"),
         trained_by: Some(format!("{results}/trained_by.tsv")),
         capped: Some("results/reduced".to_string()),
+        subset: None,
         study: super::pages::STUDY.to_string(),
         page: "docs/reproduction.md".to_string(),
     }
@@ -39,9 +42,10 @@ pub(crate) fn committed_sources() -> Sources {
 type Section = fn(&Inputs) -> Result<Option<String>, ReportError>;
 
 /// The page's sections, in order.
-const SECTIONS: [Section; 10] = [
+const SECTIONS: [Section; 11] = [
     |i| Ok(Some(header(i))),
     |i| Ok(Some(sections::section_summary(i))),
+    grid::section_grid,
     |i| Ok(Some(sections::section_headline(i))),
     |i| Ok(Some(sections::section_energy(i))),
     sections::section_cap,
