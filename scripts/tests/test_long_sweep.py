@@ -80,10 +80,10 @@ class Sweep:
         (unfinished / "status").write_text("running\n")
         (unfinished / "checkpoint.safetensors").write_bytes(b"half-trained\n")
 
-    def run(self, *args):
+    def run(self, *args, name=NAME):
         env = {**os.environ, "SWEEP_DIR": str(self.sweep_dir)}
         return subprocess.run(
-            ["bash", "scripts/long_sweep.sh", NAME, *args],
+            ["bash", "scripts/long_sweep.sh", name, *args],
             check=False,
             cwd=self.repo,
             env=env,
@@ -207,3 +207,24 @@ def test_status_of_a_stopped_sweep_exits_0_and_prints_the_log(sweep):
     assert "runs in the sweep: 3" in result.stdout, result.stdout
     assert "the sweep has run 1.00 h" in result.stdout, result.stdout
     assert "2026-01-01T01:00:00Z stopped (by hand)" in result.stdout, result.stdout
+
+
+def test_a_set_collected_from_other_sweeps_is_never_trained_or_landed_as_one(sweep):
+    """A name with configs/sweeps/NAME.parts: start, stop, land, rebuild and pause are refused
+    (exit 2, naming the parts) and nothing is committed or started; a parts file that names a sweep
+    without a sweep file is refused for every command."""
+    sets = sweep.repo / "configs/sweeps"
+    (sets / "t_set.toml").write_text("# the union\n")
+    (sets / "t_set.parts").write_text(f"# its parts\n{NAME}\n\n")
+    head = sweep.head()
+    for command in ("start", "stop", "land", "rebuild", "pause"):
+        result = sweep.run(command, name="t_set")
+        assert result.returncode == 2, (command, result.stdout, result.stderr)
+        assert f"collected from the sweeps {NAME}" in result.stderr, result.stderr
+        assert f"PART {command}` for each part" in result.stderr
+    assert sweep.head() == head
+    assert not (sweep.repo / "results/t_set").exists()
+    (sets / "t_set.parts").write_text(f"{NAME}\nno_such_sweep\n")
+    for command in ("status", "collect"):
+        result = sweep.run(command, name="t_set")
+        assert result.returncode == 2 and "no_such_sweep, which has no sweep file" in result.stderr, result.stderr
