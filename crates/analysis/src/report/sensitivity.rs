@@ -32,8 +32,9 @@ pub struct ReportInputs<'a> {
     pub noise: &'a [NoiseRow],
     /// The study's values.
     pub study: &'a Study,
-    /// The verdict comparison, if given.
-    pub verdicts: Option<&'a [VerdictChange]>,
+    /// The verdict comparison, if given: the single-draw results set's name (its directory from
+    /// the repository's root) and each claim's two verdicts.
+    pub verdicts: Option<(&'a str, &'a [VerdictChange])>,
 }
 
 /// A Markdown table: the `header` row, the alignment letters `align` (`l`/`r`), then one row
@@ -468,18 +469,16 @@ fn section_noise(s: &mut String, noise: &[NoiseRow]) {
     );
 }
 
-fn section_verdicts(s: &mut String, verdicts: Option<&[VerdictChange]>) {
-    let _ = writeln!(
-        s,
-        "## The verdicts of docs/reproduction.md under 1 + E draws\n"
-    );
-    let Some(rows) = verdicts else {
+fn section_verdicts(s: &mut String, verdicts: Option<(&str, &[VerdictChange])>) {
+    let Some((set, rows)) = verdicts else {
+        let _ = writeln!(s, "## The verdicts under 1 + E draws\n");
         let _ = writeln!(
             s,
             "Not given: the verdict comparison (the `verdicts.parquet` of the single-draw results and of the draw-mean results, from `analysis verdicts`) was not passed to `analysis sensitivity-report --verdicts`.\n"
         );
         return;
     };
+    let _ = writeln!(s, "## The verdicts of `{set}` under 1 + E draws\n");
     let changed = rows.iter().filter(|r| r.changed()).count();
     let _ = writeln!(
         s,
@@ -554,10 +553,15 @@ pub fn render_sensitivity(
         .map(|(single, mean)| {
             let a: Vec<VerdictRow> = read_parquet(single)?;
             let b: Vec<VerdictRow> = read_parquet(mean)?;
-            compare_verdicts(&a, &b).map_err(|detail| ReportError::Input {
-                path: mean.to_path_buf(),
-                detail,
-            })
+            let set = a
+                .first()
+                .map_or_else(|| single.display().to_string(), |r| r.results.clone());
+            compare_verdicts(&a, &b)
+                .map(|rows| (set, rows))
+                .map_err(|detail| ReportError::Input {
+                    path: mean.to_path_buf(),
+                    detail,
+                })
         })
         .transpose()?;
     Ok(sensitivity_markdown(&ReportInputs {
@@ -565,7 +569,9 @@ pub fn render_sensitivity(
         alternatives: &alternatives,
         noise: &noise,
         study: &study,
-        verdicts: verdicts.as_deref(),
+        verdicts: verdicts
+            .as_ref()
+            .map(|(set, rows)| (set.as_str(), rows.as_slice())),
     }))
 }
 
