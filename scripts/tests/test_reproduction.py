@@ -530,21 +530,7 @@ def test_capped_errors_a_directory_without_metrics_parquet_exits_two():
     assert code == 1 and "share" in err, err
 
 
-# ---- compute per variant; a part of the runs beside them ("What the grid changed") ---------------
-def test_b_compute_per_variant_core_hours_and_updates_equal_pandas():
-    """B: the compute table's runs, updates and core-hours per variant (and all) equal pandas' sums over the
-    runs with results and curves (largest wall_seconds and last update of each run)"""
-    curves = read(B / "curves.parquet")
-    per_run = curves.groupby("run_id").agg(wall=("wall_seconds", "max"), updates=("update", "max"))
-    runs = metrics_b.drop_duplicates("run_id").set_index("run_id").join(per_run, how="inner")
-    runs["label"] = [variant_of(m, None if pd.isna(d) else int(d)) for m, d in zip(runs["model"], runs["delay_steps"])]
-    assert len(runs) == metrics_b["run_id"].nunique()
-    for label, sel in [*runs.groupby("label"), ("all", runs)]:
-        n, updates, wall = len(sel), sel["updates"].sum(), sel["wall"].sum()
-        row = f"| {label} | {n} | {updates:.0f} | {updates / n:.0f} | {wall / 3600:.2f} | {wall / updates:.3g} |"
-        assert row in text_b, row
-
-
+# ---- a part of the runs beside them ("What the grid changed") -----------------------------------
 def part_of(src, out, keep):
     """``src``'s metrics and curves rows that ``keep`` (a pyarrow mask of a table) selects, into ``out``,
     with its tables."""

@@ -31,6 +31,11 @@ fn whole(x: Option<f64>) -> String {
     x.map_or_else(|| "n/a".to_string(), |x| fixed(x, 0))
 }
 
+/// Each variant in the page's order, then `None`: all of them together (a table's last row).
+fn variants_then_all() -> impl Iterator<Item = Option<ModelSpec>> {
+    variant_order().into_iter().map(Some).chain([None])
+}
+
 fn count_by_variant<'a>(
     runs: impl Iterator<Item = &'a RunSummary> + Clone,
 ) -> Vec<(String, usize)> {
@@ -139,12 +144,7 @@ fn status_lines(inputs: &Inputs) -> Vec<String> {
         .chain(["missing".to_string(), "total".to_string()])
         .collect();
     let mut t = MdTable::new(&header);
-    let variants: Vec<Option<ModelSpec>> = variant_order()
-        .into_iter()
-        .map(Some)
-        .chain([None])
-        .collect();
-    for v in variants {
+    for v in variants_then_all() {
         let sel: Vec<&RunSummary> = runs
             .iter()
             .filter(|r| v.is_none_or(|m| r.model == m))
@@ -290,48 +290,6 @@ fn cap_lines(inputs: &Inputs) -> Vec<String> {
     lines
 }
 
-/// Per variant (and all): the timed runs, their updates (the last update in each run's curves)
-/// and core-hours.
-fn per_variant_compute(timed: &[&RunSummary]) -> String {
-    let mut t = MdTable::new(&[
-        "variant",
-        "runs",
-        "updates",
-        "mean updates per run",
-        "core-hours",
-        "s per update",
-    ]);
-    let variants: Vec<Option<ModelSpec>> = variant_order()
-        .into_iter()
-        .map(Some)
-        .chain([None])
-        .collect();
-    for v in variants {
-        let sel: Vec<&&RunSummary> = timed
-            .iter()
-            .filter(|r| v.is_none_or(|m| r.model == m))
-            .collect();
-        if sel.is_empty() {
-            continue;
-        }
-        let wall: f64 = sel.iter().filter_map(|r| r.wall_seconds).sum();
-        let updates: f64 = sel.iter().filter_map(|r| r.last_update).sum();
-        t.row([
-            v.map_or_else(|| "all".to_string(), variant_label),
-            sel.len().to_string(),
-            fixed(updates, 0),
-            fixed(updates / sel.len() as f64, 0),
-            fixed(wall / SECONDS_PER_HOUR, 2),
-            if updates > 0.0 {
-                significant(wall / updates, 3)
-            } else {
-                "n/a".to_string()
-            },
-        ]);
-    }
-    t.render().trim_end().to_string()
-}
-
 fn compute_lines(inputs: &Inputs) -> Vec<String> {
     let runs = &inputs.runs;
     let timed: Vec<&RunSummary> = runs.iter().filter(|r| r.wall_seconds.is_some()).collect();
@@ -346,10 +304,6 @@ fn compute_lines(inputs: &Inputs) -> Vec<String> {
         fixed(updates, 0),
         per_update.map_or_else(|| "n/a".to_string(), |x| significant(x, 3))
     ));
-    if !timed.is_empty() {
-        lines.push(String::new());
-        lines.push(per_variant_compute(&timed));
-    }
     if timed.len() < runs.len() {
         lines.push(String::new());
         lines.push(format!(
@@ -456,12 +410,7 @@ fn updates_table(runs: &[RunSummary]) -> String {
         "mean val SR, last quarter",
         "core-hours",
     ]);
-    let variants: Vec<Option<ModelSpec>> = variant_order()
-        .into_iter()
-        .map(Some)
-        .chain([None])
-        .collect();
-    for v in variants {
+    for v in variants_then_all() {
         let sel: Vec<&RunSummary> = runs
             .iter()
             .filter(|r| v.is_none_or(|m| r.model == m))
