@@ -176,18 +176,24 @@ def test_b_every_noise_level_present_so_no_part_lacks_data_figures_li():
         assert (REPORT_B.parent / link).exists(), f"broken link {link}"
 
 
-def test_b_headline_sr_per_column_equals_an_independent_pandas_comput():
-    """B: headline SR per column equals an independent pandas computation from metrics.parquet"""
-    rows = metrics_b[(metrics_b["condition"] == "id") & (metrics_b["lesion"] == "none")].copy()
-    keys = ["energy_lambda", "noise_k", "seed"]
+def setting_means(metrics, metric):
+    """Independently of the tables: per study column, ``metric`` on the (id, none) rows averaged
+    within each matched setting (λ, k, seed), d>0 over δ ∈ {5, 10, 20}."""
+    rows = metrics[(metrics["condition"] == "id") & (metrics["lesion"] == "none")]
     columns = {
         "Bi w/ CC, d>0": rows[(rows["model"] == "bilateral_cc") & rows["delay_steps"].isin([5, 10, 20])],
         "Bi w/ CC, d=0": rows[(rows["model"] == "bilateral_cc") & (rows["delay_steps"] == 0)],
         "Bi w/o CC": rows[rows["model"] == "bilateral"],
         "Monolithic": rows[rows["model"] == "monolithic"],
     }
-    for label, sel in columns.items():
-        per_setting = sel.groupby(keys)["success_rate"].mean()
+    return {
+        label: sel.groupby(["energy_lambda", "noise_k", "seed"])[metric].mean() for label, sel in columns.items()
+    }
+
+
+def test_b_headline_sr_per_column_equals_an_independent_pandas_comput():
+    """B: headline SR per column equals an independent pandas computation from metrics.parquet"""
+    for label, per_setting in setting_means(metrics_b, "success_rate").items():
         cell = f"{per_setting.mean() * 100:.2f} % ± {per_setting.std(ddof=1) * 100:.2f}"
         study = next(e for e in STUDY["success_rate"] if e["column"] == label)
         typed = f"{study['mean_percent']:.2f} % ± {study['sd_percent']:.2f}"
@@ -566,20 +572,19 @@ def test_subset_what_the_grid_changed_sets_each_verdict_beside_its_part():
         )
         assert row in text, row
     assert f"The verdict changes for {changed} of {len(TITLES)} claims." in text
-    t_part, t_b = read(part / "table1.parquet"), read(B / "table1.parquet")
-
-    def cell(t, metric, column):
-        return t[(t["metric"] == metric) & (t["column"] == column)].iloc[0]
-
-    n_part = cell(t_part, "success_rate", "Bi w/ CC, d>0")["n"]
-    n_b = cell(t_b, "success_rate", "Bi w/ CC, d>0")["n"]
+    # Table 1's SR and energy per column, computed from each set's metrics by pandas.
+    metrics_part = read(part / "metrics.parquet")
+    sr = [setting_means(m, "success_rate") for m in (metrics_part, metrics_b)]
+    energy = [setting_means(m, "energy") for m in (metrics_part, metrics_b)]
+    n_part, n_b = len(sr[0]["Bi w/ CC, d>0"]), len(sr[1]["Bi w/ CC, d>0"])
     assert 0 < n_part < n_b
-    runs_part = read(part / "metrics.parquet")["run_id"].nunique()
+    runs_part = metrics_part["run_id"].nunique()
     assert f"{runs_part} of these runs, λ ∈ {{0}} ({n_part} matched settings per column)" in text
-    for column in ("Bi w/ CC, d>0", "Bi w/ CC, d=0", "Bi w/o CC", "Monolithic"):
-        sr = [cell(t, "success_rate", column)["mean"] * 100 for t in (t_part, t_b)]
-        energy = [cell(t, "energy", column)["mean"] for t in (t_part, t_b)]
-        row = f"| {column} | {sr[0]:.2f} % | {sr[1]:.2f} % | {energy[0]:.3g} | {energy[1]:.3g} |"
+    for column in sr[0]:
+        row = (
+            f"| {column} | {sr[0][column].mean() * 100:.2f} % | {sr[1][column].mean() * 100:.2f} % | "
+            f"{energy[0][column].mean():.3g} | {energy[1][column].mean():.3g} |"
+        )
         assert row in text, row
 
 

@@ -2,7 +2,8 @@
 //! of these runs (the 2-λ reduction of the grid), and Table 1's SR and energy per column on both,
 //! so a reader sees which verdicts the rest of the energy axis moved and by how much.
 
-use super::inputs::{Inputs, Subset};
+use super::inputs::{distinct, Inputs, Subset};
+use super::sweep::settings_per_column;
 use crate::study::STUDY_COLUMNS;
 use crate::text::number::{grid_set, percent, significant};
 use crate::text::MdTable;
@@ -10,14 +11,7 @@ use crate::verdict::{compare_verdicts, verdict_rows, ResultsTables};
 
 /// The distinct λ of a results set's runs, ascending.
 fn lambdas(results: &ResultsTables) -> Vec<f64> {
-    let mut v: Vec<f64> = results
-        .metrics
-        .iter()
-        .map(|r| r.key.energy_lambda)
-        .collect();
-    v.sort_by(f64::total_cmp);
-    v.dedup();
-    v
+    distinct(&results.metrics, |r| r.key.energy_lambda)
 }
 
 /// Distinct runs of a results set.
@@ -60,14 +54,7 @@ pub(crate) fn section_grid(inputs: &Inputs) -> Result<Option<String>, crate::rep
         }
     })?;
     let part_rel = inputs.rel(dir);
-    let settings = |r: &ResultsTables| {
-        cell(
-            r,
-            "success_rate",
-            &crate::table::ColumnKind::CcPositiveDelay.label(),
-        )
-        .0
-    };
+    let settings = settings_per_column;
     let changed = changes.iter().filter(|c| c.changed()).count();
     let mut lines = vec![
         "## What the grid changed".to_string(),

@@ -253,6 +253,14 @@ pub(crate) fn mean(values: impl IntoIterator<Item = Option<f64>>) -> Option<f64>
     crate::verdict::mean_of(values)
 }
 
+/// The distinct values of `get` over `metrics`, ascending (a grid axis of a results set).
+pub(crate) fn distinct(metrics: &[MetricsRow], get: fn(&MetricsRow) -> f64) -> Vec<f64> {
+    let mut v: Vec<f64> = metrics.iter().map(get).collect();
+    v.sort_by(f64::total_cmp);
+    v.dedup();
+    v
+}
+
 /// One summary per run with results (the first metrics row of each run id), by run id.
 fn run_summaries(metrics: &[MetricsRow], curves: Option<&[CurveRow]>) -> Vec<RunSummary> {
     let mut runs: BTreeMap<&str, RunSummary> = BTreeMap::new();

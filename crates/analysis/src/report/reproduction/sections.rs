@@ -8,7 +8,7 @@ use controllers::{Lesion, ModelSpec};
 use experiment::RunStatus;
 use sha2::{Digest, Sha256};
 
-use super::inputs::{mean, variant_label, variant_order, Inputs};
+use super::inputs::{distinct, mean, variant_label, variant_order, Inputs};
 use super::sweep::{settings_per_column, still_learning};
 use crate::schema::{Condition, MetricsRow};
 use crate::study::STUDY_COLUMNS;
@@ -664,13 +664,7 @@ pub(crate) fn section_figures(inputs: &Inputs) -> String {
 /// "What differs from the study".
 pub(crate) fn section_differences(inputs: &Inputs) -> String {
     let metrics = &inputs.results.metrics;
-    let unique = |get: fn(&MetricsRow) -> f64| {
-        let mut v: Vec<f64> = metrics.iter().map(get).collect();
-        v.sort_by(f64::total_cmp);
-        v.dedup();
-        v
-    };
-    let seeds = unique(|r| r.key.seed as f64).len();
+    let seeds = distinct(metrics, |r| r.key.seed as f64).len();
     let design = &inputs.study.design;
     let (cap, _) = inputs.update_cap();
     let cap_text = cap.map_or("unknown".to_string(), |c| format!("{c} updates"));
@@ -679,14 +673,14 @@ pub(crate) fn section_differences(inputs: &Inputs) -> String {
         String::new(),
         format!(
             "- Grid: λ ∈ {} here, {} in the study; k ∈ {} here, {} in the study; {seeds} seed(s) here, {} in the study. {} runs here against {}; {} matched settings per column against {}, so the paired tests have less power and each cell of a heat map is a mean over few seeds.",
-            grid_set(&unique(|r| r.key.energy_lambda)),
+            grid_set(&distinct(metrics, |r| r.key.energy_lambda)),
             grid_set(&design.energy_lambda),
-            grid_set(&unique(|r| r.key.noise_k)),
+            grid_set(&distinct(metrics, |r| r.key.noise_k)),
             grid_set(&design.noise_k),
             design.seeds,
             inputs.runs.len(),
             design.runs,
-            settings_per_column(inputs),
+            settings_per_column(&inputs.results),
             design.matched_settings_per_column
         ),
         format!(

@@ -7,13 +7,13 @@ use std::collections::BTreeSet;
 use controllers::ModelSpec;
 use experiment::RunStatus;
 
-use super::inputs::{mean, variant_label, variant_order, Inputs, RunSummary};
+use super::inputs::{distinct, mean, variant_label, variant_order, Inputs, RunSummary};
 use crate::statistic::median;
 use crate::study::STUDY_COLUMNS;
 use crate::table::ColumnKind;
 use crate::text::number::{fixed, grid_set, percent, significant};
 use crate::text::MdTable;
-use crate::verdict::belongs;
+use crate::verdict::{belongs, ResultsTables};
 
 /// Core-seconds per core-hour.
 const SECONDS_PER_HOUR: f64 = 3600.0;
@@ -59,16 +59,13 @@ pub(crate) fn section_sweep(inputs: &Inputs) -> String {
 
 fn size_lines(inputs: &Inputs) -> Vec<String> {
     let metrics = &inputs.results.metrics;
-    let sorted_unique = |get: fn(&crate::schema::MetricsRow) -> f64| -> Vec<f64> {
-        let mut v: Vec<f64> = metrics.iter().map(get).collect();
-        v.sort_by(f64::total_cmp);
-        v.dedup();
-        v
-    };
     let grid = [
-        ("λ (energy_lambda)", sorted_unique(|r| r.key.energy_lambda)),
-        ("k (noise_k)", sorted_unique(|r| r.key.noise_k)),
-        ("seed", sorted_unique(|r| r.key.seed as f64)),
+        (
+            "λ (energy_lambda)",
+            distinct(metrics, |r| r.key.energy_lambda),
+        ),
+        ("k (noise_k)", distinct(metrics, |r| r.key.noise_k)),
+        ("seed", distinct(metrics, |r| r.key.seed as f64)),
     ];
     let mut lines = vec!["## The sweep".to_string(), String::new()];
     if let Some(text) = builds_text(inputs) {
@@ -463,10 +460,9 @@ pub(crate) fn still_learning(runs: &[RunSummary]) -> String {
     )
 }
 
-/// The matched settings of the d>0 column in table1 (for the differences section).
-pub(crate) fn settings_per_column(inputs: &Inputs) -> i64 {
-    inputs
-        .results
+/// The matched settings of the d>0 column in a results set's table1.
+pub(crate) fn settings_per_column(results: &ResultsTables) -> i64 {
+    results
         .table("table1")
         .row("success_rate", &ColumnKind::CcPositiveDelay.label())
         .map_or(0, |r| r.n)
