@@ -403,14 +403,18 @@ def test_a_and_b_analysis_table_wrote_table_reach16_table_hold2_and_t():
 
 
 def test_b_table_lambda_s_runs_means_and_mean_paired_differences_1e_3():
-    """B: table_lambda's runs, means and mean paired differences (λ = 1e-3 − λ = 0, same k and seed) equal pandas'"""
+    """B: table_lambda's runs, means and mean paired differences (λ = 1e-3 − λ = 0, same variant, k and seed), per variant and pooled, equal pandas'"""
     table = read(B / "table_lambda.parquet")
     rows = headline(metrics_b)
-    assert set(table["comparisons"]) == {6}, set(table["comparisons"])
+    pooled = table["variant"] == "pooled"
+    assert set(table[~pooled]["comparisons"]) == {6}, set(table["comparisons"])
+    assert set(table[pooled]["comparisons"]) == {1}, "one λ tested: the pooled test is not corrected"
+    tested = table[table["p_value"].notna()]
+    assert (tested["p_adjusted"] == (tested["p_value"] * tested["comparisons"]).clip(upper=1.0)).all()
     for metric in ("success_rate", "energy"):
-        for variant, sel in rows.groupby("variant"):
-            lo = sel[sel["energy_lambda"] == 0.0].set_index(["noise_k", "seed"])[metric]
-            hi = sel[sel["energy_lambda"] == 1e-3].set_index(["noise_k", "seed"])[metric]
+        for variant, sel in [*rows.groupby("variant"), ("pooled", rows)]:
+            lo = sel[sel["energy_lambda"] == 0.0].set_index(["variant", "noise_k", "seed"])[metric]
+            hi = sel[sel["energy_lambda"] == 1e-3].set_index(["variant", "noise_k", "seed"])[metric]
             pairs = (hi - lo).dropna()
             t = table[(table["metric"] == metric) & (table["variant"] == variant)].set_index("energy_lambda")
             assert int(t.at[0.0, "n"]) == len(lo) and math.isclose(t.at[0.0, "mean"], lo.mean(), rel_tol=1e-9)
@@ -453,8 +457,16 @@ def test_b_the_energy_range_over_runs_and_across_table1_s_means_the_s():
         cells = rows["Monolithic"].split(" | ")
         assert cells[4] == shown and cells[5] == str(int(t.at[1e-3, "n_paired"])), (cells, shown)
         assert cells[8].startswith(f"{t.at[1e-3, 'p_adjusted']:.3g}"), cells
-    sig = int(table[(table["metric"] == "energy") & table["p_adjusted"].notna()]["significant"].sum())
-    assert f"Significant after Bonferroni ×6: {sig} of 6 energy differences" in text_b
+        assert "pooled" in rows, f"the {metric} table has a pooled row"
+    tested = table[(table["metric"] == "energy") & table["p_adjusted"].notna()]
+    per_variant, pooled = tested[tested["variant"] != "pooled"], tested[tested["variant"] == "pooled"]
+    assert (
+        f"Significant after correction: per variant (×6), {int(per_variant['significant'].sum())} of 6 energy differences"
+        in text_b
+    )
+    assert f"pooled (×1), {int(pooled['significant'].sum())} of 1 energy differences" in text_b
+    n = int(per_variant["n_paired"].max())
+    assert f"With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {2 / 2**n:.3g}" in text_b
 
 
 def variant_of(model, delay):

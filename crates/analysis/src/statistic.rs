@@ -209,6 +209,14 @@ fn erfc(x: f64) -> f64 {
     (-x * x).exp() * inv_sqrt_pi / f
 }
 
+/// The smallest two-sided p that [`wilcoxon_signed_rank`] gives for `n` pairs under its exact
+/// rule (`1 ≤ n ≤` [`WILCOXON_EXACT_MAX_N`]): 2/2ⁿ, reached when every difference has the same
+/// sign and no two |d| tie (1 for `n = 0`). A test of `n` pairs with Bonferroni ×m cannot be
+/// significant when m · 2/2ⁿ ≥ the significance level.
+pub(crate) fn smallest_two_sided_p(n: usize) -> f64 {
+    (2.0 / 2f64.powi(n as i32)).min(1.0)
+}
+
 /// Bonferroni correction: min(1, p · m) for `m` comparisons.
 pub(crate) fn bonferroni(p: f64, m: usize) -> f64 {
     (p * m as f64).min(1.0)
@@ -247,6 +255,26 @@ mod tests {
 
     fn rel(a: f64, b: f64) -> f64 {
         (a - b).abs() / b.abs()
+    }
+
+    /// With every difference of one sign and no ties, the test's p is the smallest there is;
+    /// one difference of the other sign (the smallest |d|) doubles it.
+    #[test]
+    fn the_smallest_two_sided_p_is_that_of_differences_of_one_sign() {
+        for n in [1usize, 4, 8, 10, 48] {
+            let x: Vec<f64> = (1..=n).map(|i| i as f64).collect();
+            let y = vec![0.0; n];
+            let p = wilcoxon_signed_rank(&x, &y).unwrap().p_value;
+            assert_eq!(p, smallest_two_sided_p(n), "n = {n}");
+            if n > 1 {
+                let mut flipped = x.clone();
+                flipped[0] = -1.0;
+                let q = wilcoxon_signed_rank(&flipped, &y).unwrap().p_value;
+                assert!(q > p, "n = {n}: {q} ≤ {p}");
+            }
+        }
+        assert_eq!(smallest_two_sided_p(8), 0.007_812_5);
+        assert_eq!(smallest_two_sided_p(0), 1.0);
     }
 
     #[test]

@@ -10,13 +10,14 @@ use controllers::ModelSpec;
 
 use super::error::ReportError;
 use crate::schema::{read_parquet, ParquetTable};
-use crate::sensitivity::alternatives::{AlternativeRow, SensitivityRunRow, POOLED};
+use crate::sensitivity::alternatives::{AlternativeRow, SensitivityRunRow};
 use crate::sensitivity::choice::Alternative;
 use crate::sensitivity::noise::NoiseRow;
 use crate::sensitivity::orderings::judge_orderings;
 use crate::sensitivity::{variant_label, variant_order, SENSITIVITY_METRICS};
+use crate::statistic::smallest_two_sided_p;
 use crate::study::Study;
-use crate::table::SIGNIFICANCE_LEVEL;
+use crate::table::{POOLED, SIGNIFICANCE_LEVEL};
 use crate::text::number::{mean_sd, number, optional};
 use crate::text::MdTable;
 use crate::verdict::{compare_verdicts, VerdictChange, VerdictRow};
@@ -136,7 +137,7 @@ fn methods(s: &mut String, inputs: &ReportInputs<'_>) {
         match max_variant_pairs {
             Some(n) if n > 0 && n <= 16 => format!(
                 " With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {}, so a per-variant test cannot be significant after correction; those rows are descriptive.",
-                number(2.0 / 2f64.powi(n as i32))
+                number(smallest_two_sided_p(n))
             ),
             _ => String::new(),
         }

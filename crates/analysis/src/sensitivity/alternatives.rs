@@ -21,10 +21,7 @@ use super::run_dir::RunDir;
 use super::{variant_label, variant_order, SENSITIVITY_METRICS, UPDATES_TRAINED};
 use crate::schema::{parquet_row, stored_field};
 use crate::statistic::mean;
-use crate::table::{PairedTest, TestColumns};
-
-/// The `variant` of a pooled row of [`AlternativeRow`].
-pub const POOLED: &str = "pooled";
+use crate::table::{PairedTest, TestColumns, POOLED};
 
 parquet_row! {
     /// One sensitivity run (found, or expected by the sweep and not found) and its counterpart:

@@ -7,7 +7,7 @@ use controllers::{Lesion, ModelSpec};
 use experiment::{LossNormalization, RunConfig, RunStatus};
 use plant::ForceSampling;
 
-use super::alternatives::{alternatives_table, sensitivity_runs, AlternativeRow, POOLED};
+use super::alternatives::{alternatives_table, sensitivity_runs, AlternativeRow};
 use super::choice::{counterpart_config, identify, Alternative, Choice};
 use super::noise::{collect_draws, draw_means, noise_table};
 use super::run_dir::RunDir;
@@ -17,6 +17,7 @@ use crate::schema::{
     read_parquet, write_parquet, Condition, EvaluationDrawRow, MetricsRow, RunKey,
 };
 use crate::study::Study;
+use crate::table::POOLED;
 
 /// The committed study numbers.
 fn study_numbers() -> Study {

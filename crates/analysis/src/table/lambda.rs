@@ -1,20 +1,23 @@
-//! The effect of the energy cost λ: per model variant, each λ of the runs above the
-//! lowest one (the reference, λ = 0 in every sweep of this project) against the reference,
-//! paired by (k, seed) on the (`id`, `none`) rows.
+//! The effect of the energy cost λ: per model variant and pooled over the variants, each λ of
+//! the runs above the lowest one (the reference, λ = 0 in every sweep of this project) against
+//! the reference, paired by (variant, k, seed) on the (`id`, `none`) rows.
 //!
-//! A cell is mean ± sample sd over the runs of one variant at one λ; the test of a λ is the
-//! two-sided paired Wilcoxon signed-rank test of its value against the reference λ's at the same
-//! (k, seed), Bonferroni × (variants × the λ tested) per metric; the mean difference is the mean
+//! A cell is mean ± sample sd over the runs of one variant (or of all of them) at one λ; the test
+//! of a λ is the two-sided paired Wilcoxon signed-rank test of its value against the reference
+//! λ's at the same (variant, k, seed); Bonferroni per metric × (variants × the λ tested) for the
+//! per-variant tests and × (the λ tested) for the pooled ones. The mean difference is the mean
 //! over those pairs of value(λ) − value(reference λ), in the metric's unit (`success_rate` a
-//! fraction, `energy` the §5 energetic cost). A (k, seed) present at only one of the two λ is
-//! left out of that test and named in the notes. Written as `table_lambda.{md,parquet}`.
+//! fraction, `energy` the §5 energetic cost). A (variant, k, seed) present at only one of the two
+//! λ is left out of that test and named in the notes. Pooling matters because a variant has few
+//! pairs (8 in a 4 k × 2 seed grid), and with n pairs no p below 2/2ⁿ exists
+//! ([`crate::statistic::smallest_two_sided_p`]). Written as `table_lambda.{md,parquet}`.
 
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 
 use super::paired::{PairedTest, TestColumns};
 use super::runs::{Cell, MatchedSetting, RunSet};
-use super::spec::{ColumnKind, MetricSpec, SIGNIFICANCE_LEVEL, TABLE_METRICS};
+use super::spec::{ColumnKind, MetricSpec, POOLED, SIGNIFICANCE_LEVEL, TABLE_METRICS};
 use crate::error::TableError;
 use crate::schema::{parquet_row, Condition};
 use crate::statistic::{mean, sample_sd};
@@ -37,37 +40,42 @@ pub(crate) const LAMBDA_VARIANTS: [ColumnKind; 6] = [
     ColumnKind::Monolithic,
 ];
 
-/// What a λ pairs on: the matched setting without λ, ordered by k, then seed.
+/// What a λ pairs on: the variant and the matched setting without λ, ordered by variant, k,
+/// then seed.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct NoiseSeed {
+pub(crate) struct LambdaPair {
+    /// The variant, its index in [`LAMBDA_VARIANTS`].
+    pub variant: usize,
     /// Motor-noise gain k.
     pub noise_k: f64,
     /// Seed.
     pub seed: u64,
 }
 
-impl Eq for NoiseSeed {}
+impl Eq for LambdaPair {}
 
-impl Ord for NoiseSeed {
+impl Ord for LambdaPair {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
-        self.noise_k
-            .total_cmp(&other.noise_k)
+        self.variant
+            .cmp(&other.variant)
+            .then(self.noise_k.total_cmp(&other.noise_k))
             .then(self.seed.cmp(&other.seed))
     }
 }
 
-impl PartialOrd for NoiseSeed {
+impl PartialOrd for LambdaPair {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }
 }
 
-/// One cell: a metric of one variant at one λ.
+/// One cell: a metric of one variant, or of all of them, at one λ.
 #[derive(Debug, Clone, PartialEq)]
 pub(crate) struct LambdaCell {
     /// The metric (a `metrics.parquet` column).
     pub metric: &'static str,
-    /// The variant's label (as the other tables' column labels, e.g. `Bi w/ CC, d=5`).
+    /// The variant's label (as the other tables' column labels, e.g. `Bi w/ CC, d=5`), or
+    /// [`POOLED`] for the runs of every variant.
     pub variant: String,
     /// This cell's λ.
     pub energy_lambda: f64,
@@ -78,7 +86,10 @@ pub(crate) struct LambdaCell {
     /// Sample sd over them.
     pub sd: Option<f64>,
     /// The test against the reference λ (`None` for the reference λ itself).
-    pub test: Option<PairedTest<NoiseSeed>>,
+    pub test: Option<PairedTest<LambdaPair>>,
+    /// Its Bonferroni factor: [`LambdaTable::comparisons`] for a variant,
+    /// [`LambdaTable::pooled_comparisons`] pooled.
+    pub comparisons: usize,
 }
 
 /// The finished λ table.
@@ -90,27 +101,33 @@ pub(crate) struct LambdaTable {
     pub title: String,
     /// The λ of the runs, ascending; the first is the reference (none if there are no runs).
     pub lambdas: Vec<f64>,
-    /// Bonferroni factor per metric: variants × (λ − 1).
+    /// Bonferroni factor of a variant's test, per metric: variants × (λ − 1).
     pub comparisons: usize,
-    /// Cells metric-major, then variant in [`LAMBDA_VARIANTS`] order, then λ ascending.
+    /// Bonferroni factor of a pooled test, per metric: λ − 1.
+    pub pooled_comparisons: usize,
+    /// Cells metric-major, then variant in [`LAMBDA_VARIANTS`] order and [`POOLED`] last, then
+    /// λ ascending.
     pub cells: Vec<LambdaCell>,
     /// Header lines: run census and exclusions.
     pub notes: Vec<String>,
 }
 
-/// Per (k, seed), the `metric` values of `variant`'s runs at λ = `lambda`.
+/// Per (k, seed), the `metric` values of the runs at λ = `lambda` of the variant whose
+/// [`LAMBDA_VARIANTS`] index is `variant` and whose cells are `cells`.
 fn values_at(
+    variant: usize,
     cells: &BTreeMap<MatchedSetting, Cell>,
     metric: usize,
     lambda: f64,
-) -> BTreeMap<NoiseSeed, f64> {
+) -> BTreeMap<LambdaPair, f64> {
     cells
         .iter()
         .filter(|(s, _)| s.energy_lambda.total_cmp(&lambda).is_eq())
         .filter_map(|(s, c)| {
             c.values[metric].map(|v| {
                 (
-                    NoiseSeed {
+                    LambdaPair {
+                        variant,
                         noise_k: s.noise_k,
                         seed: s.seed,
                     },
@@ -121,36 +138,70 @@ fn values_at(
         .collect()
 }
 
+/// One cell from the values at its λ and, above the reference λ, the values at the reference.
+fn cell(
+    metric: &'static str,
+    variant: String,
+    energy_lambda: f64,
+    values: &BTreeMap<LambdaPair, f64>,
+    reference: Option<&BTreeMap<LambdaPair, f64>>,
+    comparisons: usize,
+) -> Result<LambdaCell, TableError> {
+    let v: Vec<f64> = values.values().copied().collect();
+    Ok(LambdaCell {
+        metric,
+        variant,
+        energy_lambda,
+        n: v.len(),
+        mean: mean(&v),
+        sd: sample_sd(&v),
+        test: reference
+            .map(|r| PairedTest::of(values, r, comparisons))
+            .transpose()?,
+        comparisons,
+    })
+}
+
 /// The exclusion note of one test, or `None` when nothing was left out.
 fn exclusion_note(cell: &LambdaCell, reference_lambda: f64) -> Option<String> {
     let test = cell.test.as_ref()?;
     if test.excluded.is_empty() {
         return None;
     }
+    let pooled = cell.variant == POOLED;
     let list: Vec<String> = test
         .excluded
         .iter()
-        .map(|s| format!("k={}, seed={}", s.noise_k, s.seed))
+        .map(|s| {
+            let variant = if pooled {
+                format!("{} ", LAMBDA_VARIANTS[s.variant].label())
+            } else {
+                String::new()
+            };
+            format!("{variant}k={}, seed={}", s.noise_k, s.seed)
+        })
         .collect();
     Some(format!(
-        "excluded from the test of `{}`, {} λ={} vs λ={}: {} (k, seed) pair(s) with a run at only one λ: {}",
+        "excluded from the test of `{}`, {} λ={} vs λ={}: {} {} pair(s) with a run at only one λ: {}",
         cell.metric,
         cell.variant,
         cell.energy_lambda,
         reference_lambda,
         test.excluded.len(),
+        if pooled { "(variant, k, seed)" } else { "(k, seed)" },
         list.join("; ")
     ))
 }
 
-/// The λ table: per variant of [`LAMBDA_VARIANTS`] and metric of [`LAMBDA_METRICS`],
-/// each λ of the runs against the lowest, paired by (k, seed).
+/// The λ table: per variant of [`LAMBDA_VARIANTS`], then pooled over them, and per metric of
+/// [`LAMBDA_METRICS`], each λ of the runs against the lowest, paired by (variant, k, seed).
 ///
 /// # Errors
 /// [`TableError::DuplicateCell`] for two runs of one variant at one setting; a failing test.
 pub(crate) fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
     let lambdas = runs.energy_lambdas();
-    let comparisons = LAMBDA_VARIANTS.len() * lambdas.len().saturating_sub(1);
+    let pooled_comparisons = lambdas.len().saturating_sub(1);
+    let comparisons = LAMBDA_VARIANTS.len() * pooled_comparisons;
     let by_variant: Vec<_> = LAMBDA_VARIANTS
         .iter()
         .map(|&v| runs.column_cells(v, &LAMBDA_METRICS, Condition::Id))
@@ -158,24 +209,38 @@ pub(crate) fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
     let mut cells = Vec::new();
     let mut notes = runs.census_notes(Condition::Id);
     for (mi, metric) in LAMBDA_METRICS.iter().enumerate() {
-        for (variant, column) in LAMBDA_VARIANTS.iter().zip(&by_variant) {
-            let reference = lambdas.first().map(|&l| values_at(column, mi, l));
+        // Per λ, the values of each variant, then of all of them (the pooled group).
+        let values: Vec<Vec<BTreeMap<LambdaPair, f64>>> = lambdas
+            .iter()
+            .map(|&lambda| {
+                let per_variant: Vec<_> = by_variant
+                    .iter()
+                    .enumerate()
+                    .map(|(vi, column)| values_at(vi, column, mi, lambda))
+                    .collect();
+                let pooled = per_variant
+                    .iter()
+                    .flatten()
+                    .map(|(k, v)| (*k, *v))
+                    .collect();
+                per_variant.into_iter().chain([pooled]).collect()
+            })
+            .collect();
+        let groups = LAMBDA_VARIANTS
+            .iter()
+            .map(|v| (v.label(), comparisons))
+            .chain([(POOLED.to_string(), pooled_comparisons)]);
+        for (gi, (label, factor)) in groups.enumerate() {
             for (li, &lambda) in lambdas.iter().enumerate() {
-                let values = values_at(column, mi, lambda);
-                let v: Vec<f64> = values.values().copied().collect();
-                let test = match (&reference, li) {
-                    (Some(r), li) if li > 0 => Some(PairedTest::of(&values, r, comparisons)?),
-                    _ => None,
-                };
-                let cell = LambdaCell {
-                    metric: metric.name,
-                    variant: variant.label(),
-                    energy_lambda: lambda,
-                    n: v.len(),
-                    mean: mean(&v),
-                    sd: sample_sd(&v),
-                    test,
-                };
+                let reference = (li > 0).then(|| &values[0][gi]);
+                let cell = cell(
+                    metric.name,
+                    label.clone(),
+                    lambda,
+                    &values[li][gi],
+                    reference,
+                    factor,
+                )?;
                 notes.extend(exclusion_note(&cell, lambdas[0]));
                 cells.push(cell);
             }
@@ -187,11 +252,12 @@ pub(crate) fn table_lambda(runs: &RunSet) -> Result<LambdaTable, TableError> {
     Ok(LambdaTable {
         name: LAMBDA_TABLE_NAME,
         title: format!(
-            "λ table: per variant, each λ against λ = {reference} paired by (k, seed), (id, none) rows; \
-             paired Wilcoxon, Bonferroni ×{comparisons}"
+            "λ table: per variant and pooled, each λ against λ = {reference} paired by (variant, k, seed), \
+             (id, none) rows; paired Wilcoxon, Bonferroni ×{comparisons} per variant, ×{pooled_comparisons} pooled"
         ),
         lambdas,
         comparisons,
+        pooled_comparisons,
         cells,
         notes,
     })
@@ -212,7 +278,6 @@ impl LambdaTable {
         for note in &self.notes {
             let _ = writeln!(s, "- {note}");
         }
-        let padj = format!("p ×{}", self.comparisons);
         let mut table = MdTable::new(&[
             "metric",
             "variant",
@@ -223,7 +288,7 @@ impl LambdaTable {
             "mean difference ± sd",
             "statistic",
             "p",
-            padj.as_str(),
+            "p adjusted",
         ])
         .align("llrrrrrrrr");
         for c in &self.cells {
@@ -266,9 +331,10 @@ impl LambdaTable {
             s,
             "\nMean ± sample sd (n − 1) over the runs of a variant at one λ. Mean difference: \
              value at λ minus value at the reference λ of the same (k, seed), mean ± sample sd \
-             over those pairs. \\* two-sided paired Wilcoxon signed-rank test of the same pairs, \
-             Bonferroni ×{}, adjusted p < {SIGNIFICANCE_LEVEL}.",
-            self.comparisons
+             over those pairs ({POOLED}: the runs of every variant, paired by variant, k and \
+             seed). \\* two-sided paired Wilcoxon signed-rank test of the same pairs, Bonferroni \
+             ×{} per variant and ×{} {POOLED}, adjusted p < {SIGNIFICANCE_LEVEL}.",
+            self.comparisons, self.pooled_comparisons
         );
         s
     }
@@ -292,7 +358,7 @@ impl LambdaTable {
                     n_paired: t.map(|t| t.n_paired as i64),
                     n_excluded: t.map(|t| t.excluded.len() as i64),
                     test: TestColumns::of(t),
-                    comparisons: self.comparisons as i64,
+                    comparisons: c.comparisons as i64,
                 }
             })
             .collect()
@@ -308,7 +374,7 @@ parquet_row! {
         table: String,
         /// The metric (`success_rate` or `energy`).
         metric: String,
-        /// The variant's label.
+        /// The variant's label, or `pooled` for the runs of every variant.
         variant: String,
         /// This row's λ.
         energy_lambda: f64,
@@ -320,14 +386,14 @@ parquet_row! {
         mean: Option<f64>,
         /// Sample sd over them.
         sd: Option<f64>,
-        /// (k, seed) pairs in the test.
+        /// (k, seed) pairs in the test ((variant, k, seed) pooled).
         n_paired: Option<i64>,
-        /// (k, seed) left out of the test (a run at only one of the two λ).
+        /// Pairs left out of the test (a run at only one of the two λ).
         n_excluded: Option<i64>,
         /// The test against the reference λ: value(λ) − value(reference λ) over the pairs, in the
         /// metric's unit, and the Wilcoxon test with its Bonferroni-adjusted p.
         test: TestColumns,
-        /// Bonferroni factor.
+        /// Bonferroni factor: variants × (λ − 1) for a variant, λ − 1 pooled.
         comparisons: i64,
     }
 }

@@ -35,6 +35,7 @@ pub use paired::{PairedTest, TestColumns};
 pub(crate) use render::TableCellRow;
 pub use runs::MatchedSetting;
 pub(crate) use runs::RunSet;
+pub use spec::POOLED;
 pub(crate) use spec::{
     metric_spec, ColumnKind, MetricSpec, ALL_DELAYS, OOD_CONDITIONS, POSITIVE_DELAYS,
     SIGNIFICANCE_LEVEL,

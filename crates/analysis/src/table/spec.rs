@@ -4,6 +4,8 @@
 
 use crate::schema::{Condition, MetricsRow};
 
+/// The `variant` of a row pooled over the model variants (the λ table, the sensitivity tables).
+pub const POOLED: &str = "pooled";
 /// Significance level on the Bonferroni-adjusted p-value (docs/protocol.md §6).
 pub(crate) const SIGNIFICANCE_LEVEL: f64 = 0.05;
 /// The channel delays averaged into "Bi w/ CC, d>0" (steps) [paper, docs/protocol.md §6].

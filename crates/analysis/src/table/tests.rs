@@ -468,7 +468,9 @@ fn ood_tables_use_their_condition_rows() {
 /// λ = 1e-3 lower by (j + 1)·1e-3, SR differing by (−1)^j (j + 1)·1e-3; one Bi w/o CC run at
 /// λ = 0 only. By hand: energy differences all negative and distinct → exact p = 2/2^10, ×6
 /// (6 variants × 1 λ tested) = 0.01171875, significant, mean difference −5.5e-3; SR: positive
-/// ranks 1, 3, 5, 7, 9 → R+ = 25, R− = 30, statistic 25, mean difference −5e-4.
+/// ranks 1, 3, 5, 7, 9 → R+ = 25, R− = 30, statistic 25, mean difference −5e-4. Pooled over the
+/// variants: the same 10 pairs (the Bi w/o CC run has no partner), p = 2/2^10 ×1 (1 λ tested), and
+/// at λ = 0 the mean of all 11 runs, (0.545 + 0.02)/11.
 #[test]
 fn lambda_table_by_hand() {
     let mut rows = Vec::new();
@@ -508,8 +510,8 @@ fn lambda_table_by_hand() {
     ));
     let t = table_lambda(&RunSet::from_rows(rows, None).unwrap()).unwrap();
     assert_eq!(t.lambdas, [0.0, 1e-3]);
-    assert_eq!(t.comparisons, 6);
-    assert_eq!(t.cells.len(), 2 * 6 * 2);
+    assert_eq!((t.comparisons, t.pooled_comparisons), (6, 1));
+    assert_eq!(t.cells.len(), 2 * (6 + 1) * 2);
     let cell = |metric: &str, variant: &str, lambda: f64| {
         t.cells
             .iter()
@@ -542,13 +544,30 @@ fn lambda_table_by_hand() {
     assert!(t.notes.iter().any(|n| n
         == "excluded from the test of `energy`, Bi w/o CC λ=0.001 vs λ=0: 1 (k, seed) pair(s) with a run at only one λ: k=0.05, seed=0"));
     assert_eq!(cell("energy", "Bi w/ CC, d=5", 0.0).n, 0);
+    let pooled = cell("energy", POOLED, 1e-3).test.as_ref().unwrap();
+    assert_eq!(
+        (pooled.n_paired, pooled.excluded.len()),
+        (10, 1),
+        "the Monolithic pairs; the Bi w/o CC run is left out"
+    );
+    assert_eq!(pooled.p_value, Some(2.0 / 1024.0));
+    assert_eq!(pooled.p_adjusted, Some(2.0 / 1024.0));
+    assert!((pooled.mean_difference.unwrap() + 5.5e-3).abs() < 1e-12);
+    let pooled_reference = cell("energy", POOLED, 0.0);
+    assert_eq!(pooled_reference.n, 11);
+    assert!((pooled_reference.mean.unwrap() - 0.565 / 11.0).abs() < 1e-12);
+    assert!(pooled_reference.test.is_none());
+    assert_eq!(cell("success_rate", POOLED, 1e-3).comparisons, 1);
+    assert!(t.notes.iter().any(|n| n
+        == "excluded from the test of `energy`, pooled λ=0.001 vs λ=0: 1 (variant, k, seed) pair(s) with a run at only one λ: Bi w/o CC k=0.05, seed=0"));
     // Markdown stars and Parquet round trip.
     let md = t.to_markdown();
     assert!(md.contains("| energy | Monolithic | 0.001 | 10 | "));
+    assert!(md.contains("| energy | pooled | 0 | 11 | "));
     assert_eq!(
         md.matches("\\*").count(),
-        2,
-        "one starred row and the legend: {md}"
+        3,
+        "two starred rows (Monolithic, pooled) and the legend: {md}"
     );
     let dir = std::env::temp_dir().join(format!("analysis-lambda-{}", std::process::id()));
     let path = dir.join("table_lambda.parquet");
@@ -557,7 +576,8 @@ fn lambda_table_by_hand() {
     assert_eq!(back, t.to_rows());
     assert!(back
         .iter()
-        .all(|r| r.reference_lambda == 0.0 && r.comparisons == 6));
+        .all(|r| r.reference_lambda == 0.0
+            && r.comparisons == if r.variant == POOLED { 1 } else { 6 }));
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -566,7 +586,7 @@ fn lambda_table_with_one_lambda_tests_nothing() {
     let mono = ModelSpec::Monolithic;
     let rows = vec![bare_row(mono, (0.0, 0.1, 0), Condition::Id, 0.5, 0.01)];
     let t = table_lambda(&RunSet::from_rows(rows, None).unwrap()).unwrap();
-    assert_eq!(t.comparisons, 0);
+    assert_eq!((t.comparisons, t.pooled_comparisons), (0, 0));
     assert!(t.cells.iter().all(|c| c.test.is_none()));
-    assert_eq!(t.cells.len(), 2 * 6);
+    assert_eq!(t.cells.len(), 2 * (6 + 1));
 }

@@ -11,8 +11,9 @@ use sha2::{Digest, Sha256};
 use super::inputs::{distinct, mean, variant_label, variant_order, Inputs};
 use super::sweep::{settings_per_column, still_learning};
 use crate::schema::{Condition, MetricsRow};
+use crate::statistic::smallest_two_sided_p;
 use crate::study::STUDY_COLUMNS;
-use crate::table::{ColumnKind, LambdaCellRow, POSITIVE_DELAYS};
+use crate::table::{ColumnKind, LambdaCellRow, POOLED, POSITIVE_DELAYS, SIGNIFICANCE_LEVEL};
 use crate::text::number::{fixed, grid_set, grid_value, percent, points, signed, significant};
 use crate::text::MdTable;
 use crate::verdict::{at_k, by_k, MonolithicByK, TABLE_FILES};
@@ -339,13 +340,38 @@ pub(crate) fn section_energy(inputs: &Inputs) -> String {
         return lines.join("\n");
     };
     let reference = grid_value(first.reference_lambda);
-    let m = rows.first().map_or(1, |r| r.comparisons);
+    let pooled = |r: &&LambdaCellRow| r.variant == POOLED;
+    let factor = |of_pooled: bool| {
+        rows.iter()
+            .find(|r| pooled(r) == of_pooled)
+            .map_or(1, |r| r.comparisons)
+    };
+    let (m, m_pooled) = (factor(false), factor(true));
+    let pairs = |of_pooled: bool| {
+        tested
+            .iter()
+            .filter(|r| pooled(r) == of_pooled)
+            .filter_map(|r| r.n_paired)
+            .max()
+            .unwrap_or(0)
+    };
+    let (n, n_pooled) = (pairs(false), pairs(true));
+    let smallest = smallest_two_sided_p(n as usize);
+    let reach = if smallest * m as f64 >= SIGNIFICANCE_LEVEL {
+        format!(
+            "so no per-variant test can be significant after correction: those rows are descriptive, and the pooled tests (up to {n_pooled} pairs) are the ones that can detect an effect of λ."
+        )
+    } else {
+        "so a per-variant test can be significant only when its differences are (nearly) all of one sign."
+            .to_string()
+    };
     lines.push(format!(
-        "The effect of λ, from `table_lambda.parquet`: per variant, the runs at each λ against those at λ = {reference} with the same (k, seed); the difference is the value at λ minus the value at λ = {reference}, averaged over the pairs; two-sided paired Wilcoxon, Bonferroni ×{m}."
+        "The effect of λ, from `table_lambda.parquet`: per variant, the runs at each λ against those at λ = {reference} with the same (k, seed), and {POOLED} over the six variants (the same pairs, by variant, k and seed); the difference is the value at λ minus the value at λ = {reference}, averaged over the pairs; two-sided paired Wilcoxon, Bonferroni ×{m} per variant (variants × the λ tested) and ×{m_pooled} {POOLED} (the λ tested). With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {}, ×{m} = {}, {reach}",
+        significant(smallest, 3),
+        significant((smallest * m as f64).min(1.0), 3),
     ));
     lines.push(String::new());
     let at_reference = format!("mean at λ = {reference}");
-    let padj = format!("p×{m}");
     for metric in ["energy", "success_rate"] {
         lines.push(format!("**{metric}**"));
         lines.push(String::new());
@@ -358,32 +384,46 @@ pub(crate) fn section_energy(inputs: &Inputs) -> String {
             "pairs",
             "W",
             "p",
-            padj.as_str(),
+            "p adjusted",
         ])
         .rows(lambda_rows(rows, metric));
         lines.push(table(&t));
         lines.push(String::new());
     }
-    let significant_of = |metric: &str| {
+    let significant_of = |metric: &str, of_pooled: bool| {
         let t: Vec<&&LambdaCellRow> = tested
             .iter()
-            .filter(|r| r.metric == metric && r.test.p_adjusted.is_some())
+            .filter(|r| r.metric == metric && pooled(r) == of_pooled)
+            .filter(|r| r.test.p_adjusted.is_some())
             .collect();
-        (
-            t.iter()
-                .filter(|r| r.test.significant == Some(true))
-                .count(),
+        let count = |f: &dyn Fn(&LambdaCellRow) -> bool| t.iter().filter(|r| f(r)).count();
+        format!(
+            "{} of {} {} differences",
+            count(&|r| r.test.significant == Some(true)),
             t.len(),
+            if metric == "energy" { "energy" } else { "SR" }
         )
     };
-    let (energy_sig, energy_n) = significant_of("energy");
-    let (sr_sig, sr_n) = significant_of("success_rate");
-    let lower = tested
-        .iter()
-        .filter(|r| r.metric == "energy" && r.test.mean_difference.is_some_and(|d| d < 0.0))
-        .count();
+    let lower = |of_pooled: bool| {
+        let t: Vec<&&LambdaCellRow> = tested
+            .iter()
+            .filter(|r| r.metric == "energy" && pooled(r) == of_pooled)
+            .filter(|r| r.test.mean_difference.is_some())
+            .collect();
+        let negative = t
+            .iter()
+            .filter(|r| r.test.mean_difference.is_some_and(|d| d < 0.0))
+            .count();
+        format!("{negative} of {}", t.len())
+    };
     lines.push(format!(
-        "Significant after Bonferroni ×{m}: {energy_sig} of {energy_n} energy differences and {sr_sig} of {sr_n} SR differences. The mean paired energy difference is negative (less energy at the higher λ) in {lower} of {energy_n}."
+        "Significant after correction: per variant (×{m}), {} and {}; {POOLED} (×{m_pooled}), {} and {}. The mean paired energy difference is negative (less energy at the higher λ) in {} per variant and {} {POOLED}.",
+        significant_of("energy", false),
+        significant_of("success_rate", false),
+        significant_of("energy", true),
+        significant_of("success_rate", true),
+        lower(false),
+        lower(true),
     ));
     lines.push(String::new());
     lines.join("\n")
