@@ -18,6 +18,7 @@ ROOT = Path(__file__).resolve().parents[2]
 os.chdir(ROOT)
 sys.path.insert(0, str(ROOT / "scripts"))
 import synthetic_results  # noqa: E402
+from figures import format_number  # noqa: E402  (grid values as the pages and the figures print them)
 
 TMP = Path(tempfile.mkdtemp(prefix="test_reproduction-"))
 ANALYSIS = os.environ.get("ANALYSIS", str(ROOT / "target/release/analysis"))
@@ -467,6 +468,23 @@ def test_b_the_energy_range_over_runs_and_across_table1_s_means_the_s():
     assert f"pooled (×1), {int(pooled['significant'].sum())} of 1 energy differences" in text_b
     n = int(per_variant["n_paired"].max())
     assert f"With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {2 / 2**n:.3g}" in text_b
+
+
+def test_b_the_loss_s_energy_term_per_lambda_is_lambda_e_over_12_and_its_share_of_the_best_val_loss():
+    """B: per λ > 0, λ·E/12 over the (id, none) rows and its ratio to each run's lowest validation loss, min–max, as pandas computes them"""
+    rows = headline(metrics_b)
+    curves = read(B / "curves.parquet")
+    best_loss = curves.dropna(subset=["val_loss"]).groupby("run_id")["val_loss"].min()
+    parts = []
+    for lam in sorted(x for x in rows["energy_lambda"].unique() if x > 0):
+        sel = rows[(rows["energy_lambda"] == lam) & rows["energy"].notna()]
+        term = lam * sel["energy"] / 12
+        share = (term / sel["run_id"].map(best_loss)).dropna()
+        parts.append(
+            f"at λ = {format_number(lam)} {term.min():.3g}–{term.max():.3g} ({share.min():.3g}–{share.max():.3g} of the loss)"
+        )
+    assert parts, "B has runs at a λ above 0"
+    assert f"of that run's lowest validation loss: {'; '.join(parts)}." in text_b
 
 
 def variant_of(model, delay):

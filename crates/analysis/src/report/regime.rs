@@ -40,7 +40,7 @@ pub(crate) const PATTERN_FRACTION: f64 = 0.5;
 
 /// Steps per trial (T) and muscles (M): the other readings of the energy.
 const STEPS: f64 = 100.0;
-const MUSCLES: f64 = 12.0;
+const MUSCLES: f64 = controllers::COMMANDS as f64;
 
 /// The figures the page links, `(file stem, caption)`, drawn by `scripts/regime_figures.py` into
 /// `results/regime/figures/`.
@@ -591,7 +591,7 @@ fn section_lambda(runs: &[RegimeRun]) -> String {
         .collect();
     let _ = writeln!(
         s,
-        "Each run beside the run of the same variant and k at λ = {reference} (one seed: a description, not a test). The higher λ lowered the energy in {lowered} of {} pairs; the median ratio of the energies is {}. Under the default initialisation λ·E is ~10⁻⁶ of the loss and λ changes nothing measurable ([reproduction.md](reproduction.md#energy-and-the-energy-cost-λ)); here the loss's energy term λ·E/M (M = 12 muscles) of the higher-λ runs is {}–{} at their evaluated energies.\n",
+        "Each run beside the run of the same variant and k at λ = {reference} (one seed: a description, not a test). The higher λ lowered the energy in {lowered} of {} pairs; the median ratio of the energies is {}. Here the loss's energy term λ·E/M (M = 12 muscles) of the higher-λ runs is {}–{} at their evaluated energies (the same term under the default initialisation, per λ, and the test of each λ: [reproduction.md](reproduction.md#energy-and-the-energy-cost-λ)).\n",
         pairs.len(),
         g3(median_ratio),
         g3(loss_terms.iter().copied().reduce(f64::min)),

@@ -55,6 +55,8 @@ pub(crate) struct RunSummary {
     pub last_update: Option<f64>,
     pub best_update: Option<f64>,
     pub best_val_sr: Option<f64>,
+    /// The lowest validation loss (the best update's), in the loss's units.
+    pub best_val_loss: Option<f64>,
     pub wall_seconds: Option<f64>,
     /// Mean validation SR over the updates in (½, ¾] of its last update.
     pub val_sr_q3: Option<f64>,
@@ -273,6 +275,7 @@ fn run_summaries(metrics: &[MetricsRow], curves: Option<&[CurveRow]>) -> Vec<Run
                 last_update: None,
                 best_update: None,
                 best_val_sr: None,
+                best_val_loss: None,
                 wall_seconds: None,
                 val_sr_q3: None,
                 val_sr_q4: None,
@@ -301,6 +304,7 @@ fn run_summaries(metrics: &[MetricsRow], curves: Option<&[CurveRow]>) -> Vec<Run
         if let Some(b) = best {
             run.best_update = Some(f64::from(b.update));
             run.best_val_sr = b.val_success_rate;
+            run.best_val_loss = b.val_loss;
         }
         let window = |lo: f64, hi: f64| {
             mean(rows.iter().filter_map(|r| {

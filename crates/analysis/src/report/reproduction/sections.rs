@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use controllers::{Lesion, ModelSpec};
+use controllers::{Lesion, ModelSpec, COMMANDS};
 use experiment::RunStatus;
 use sha2::{Digest, Sha256};
 
@@ -276,6 +276,50 @@ fn lambda_rows(rows: &[LambdaCellRow], metric: &str) -> Vec<[String; 9]> {
         .collect()
 }
 
+/// The loss's energy term λ·E/M at each run's evaluated energy, per λ > 0: its range over the
+/// runs, and its range as a fraction of each run's lowest validation loss; `None` without a λ > 0.
+fn energy_term(inputs: &Inputs) -> Option<String> {
+    let best_loss: BTreeMap<&str, f64> = inputs
+        .runs
+        .iter()
+        .filter_map(|r| r.best_val_loss.map(|l| (r.run_id.as_str(), l)))
+        .collect();
+    let range = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        match (v.first(), v.last()) {
+            (Some(lo), Some(hi)) => format!("{}–{}", significant(*lo, 3), significant(*hi, 3)),
+            _ => "n/a".to_string(),
+        }
+    };
+    let per_lambda: Vec<String> = distinct(&inputs.results.metrics, |r| r.key.energy_lambda)
+        .into_iter()
+        .filter(|&lambda| lambda > 0.0)
+        .map(|lambda| {
+            let (terms, fractions): (Vec<f64>, Vec<Option<f64>>) =
+                headline_rows(&inputs.results.metrics)
+                    .filter(|r| r.key.energy_lambda.total_cmp(&lambda).is_eq())
+                    .filter_map(|r| {
+                        let term = lambda * r.energy? / COMMANDS as f64;
+                        let loss = best_loss.get(r.key.run_id.as_str()).filter(|&&l| l > 0.0);
+                        Some((term, loss.map(|l| term / l)))
+                    })
+                    .unzip();
+            format!(
+                "at λ = {} {} ({} of the loss)",
+                grid_value(lambda),
+                range(terms),
+                range(fractions.into_iter().flatten().collect())
+            )
+        })
+        .collect();
+    (!per_lambda.is_empty()).then(|| {
+        format!(
+            "The loss's energy term λ·E/M (E the energy above, M = {COMMANDS} muscles; docs/protocol.md §3) at each run's evaluated energy, min–max over the runs, and as a fraction of that run's lowest validation loss: {}.",
+            per_lambda.join("; ")
+        )
+    })
+}
+
 /// "Energy and the energy cost λ".
 pub(crate) fn section_energy(inputs: &Inputs) -> String {
     let study = &inputs.study;
@@ -329,6 +373,10 @@ pub(crate) fn section_energy(inputs: &Inputs) -> String {
         ),
         String::new(),
     ];
+    if let Some(term) = energy_term(inputs) {
+        lines.push(term);
+        lines.push(String::new());
+    }
     let rows = &inputs.results.lambda;
     let tested: Vec<&LambdaCellRow> = rows.iter().filter(|r| r.n_paired.is_some()).collect();
     let Some(first) = tested.first() else {
