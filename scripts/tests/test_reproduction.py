@@ -481,7 +481,7 @@ def test_b_the_loss_s_energy_term_per_lambda_is_lambda_e_over_12_and_its_share_o
         term = lam * sel["energy"] / 12
         share = (term / sel["run_id"].map(best_loss)).dropna()
         parts.append(
-            f"at λ = {format_number(lam)} {term.min():.3g}–{term.max():.3g} ({share.min():.3g}–{share.max():.3g} of the loss)"
+            f"at λ = {format_number(lam)}: {term.min():.3g}–{term.max():.3g} ({share.min():.3g}–{share.max():.3g} of the loss)"
         )
     assert parts, "B has runs at a λ above 0"
     assert f"of that run's lowest validation loss: {'; '.join(parts)}." in text_b

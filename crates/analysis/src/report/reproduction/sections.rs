@@ -305,7 +305,7 @@ fn energy_term(inputs: &Inputs) -> Option<String> {
                     })
                     .unzip();
             format!(
-                "at λ = {} {} ({} of the loss)",
+                "at λ = {}: {} ({} of the loss)",
                 grid_value(lambda),
                 range(terms),
                 range(fractions.into_iter().flatten().collect())
