@@ -134,11 +134,16 @@ fn methods(s: &mut String, inputs: &ReportInputs<'_>) {
         "Each sensitivity run changes exactly one protocol choice from its default (identified from the run's resolved `config.toml`; a run that changes none or more than one of `hold_force_sampling`, `loss_normalization`, `patience` is refused). It is **paired** with the default-protocol run whose resolved config is its own with that choice back at the default, so the same model, δ, λ, k and seed and every other key (found by that config's run id among the default runs). Values are both runs' (`id`, `none`) rows of `metrics.parquet`, and the updates each trained: the `update` of the run's last `curves.parquet` row, i.e. its last validation (where an early-stopped run stopped, the cap for one that reached it, the last validation before a divergence). Per alternative and model variant, and pooled over the variants, over the pairs with a value in both runs: the mean default value, the mean alternative value, the mean ± sample SD (n − 1) of alternative − default, and the two-sided paired Wilcoxon signed-rank test of the same pairs (docs/protocol.md §6's method rule). Bonferroni per metric: the pooled tests {} (over the alternatives), the per-variant tests {} (over alternatives × variants); `\\*` marks adjusted p < {SIGNIFICANCE_LEVEL}.{}",
         if pooled_m.is_empty() { "–".to_string() } else { factor(&pooled_m) },
         if variant_m.is_empty() { "–".to_string() } else { factor(&variant_m) },
-        match max_variant_pairs {
-            Some(n) if n > 0 && n <= 16 => format!(
-                " With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {}, so a per-variant test cannot be significant after correction; those rows are descriptive.",
-                number(smallest_two_sided_p(n))
-            ),
+        // Said only when it holds: the smallest p of the most pairs, at the smallest factor.
+        match (max_variant_pairs, variant_m.first()) {
+            (Some(n), Some(&m))
+                if n > 0 && smallest_two_sided_p(n) * m as f64 >= SIGNIFICANCE_LEVEL =>
+            {
+                format!(
+                    " With at most {n} pairs per variant the smallest possible two-sided p is 2/2^{n} = {}, so a per-variant test cannot be significant after correction; those rows are descriptive.",
+                    number(smallest_two_sided_p(n))
+                )
+            }
             _ => String::new(),
         }
     );
