@@ -438,31 +438,26 @@ pub(crate) fn section_energy(inputs: &Inputs) -> String {
         lines.push(table(&t));
         lines.push(String::new());
     }
-    let significant_of = |metric: &str, of_pooled: bool| {
-        let t: Vec<&&LambdaCellRow> = tested
+    // The tested rows of one metric, per variant or pooled, with a test (a p) or a difference.
+    let of = |metric: &'static str, of_pooled: bool| {
+        tested
             .iter()
-            .filter(|r| r.metric == metric && pooled(r) == of_pooled)
-            .filter(|r| r.test.p_adjusted.is_some())
-            .collect();
-        let count = |f: &dyn Fn(&LambdaCellRow) -> bool| t.iter().filter(|r| f(r)).count();
-        format!(
-            "{} of {} {} differences",
-            count(&|r| r.test.significant == Some(true)),
-            t.len(),
-            if metric == "energy" { "energy" } else { "SR" }
-        )
+            .filter(move |r| r.metric == metric && pooled(r) == of_pooled)
+    };
+    let significant_of = |metric: &'static str, of_pooled: bool| {
+        let with_p = of(metric, of_pooled).filter(|r| r.test.p_adjusted.is_some());
+        let (n, sig) = with_p.fold((0, 0), |(n, s), r| {
+            (n + 1, s + usize::from(r.test.significant == Some(true)))
+        });
+        let name = if metric == "energy" { "energy" } else { "SR" };
+        format!("{sig} of {n} {name} differences")
     };
     let lower = |of_pooled: bool| {
-        let t: Vec<&&LambdaCellRow> = tested
-            .iter()
-            .filter(|r| r.metric == "energy" && pooled(r) == of_pooled)
-            .filter(|r| r.test.mean_difference.is_some())
+        let differences: Vec<f64> = of("energy", of_pooled)
+            .filter_map(|r| r.test.mean_difference)
             .collect();
-        let negative = t
-            .iter()
-            .filter(|r| r.test.mean_difference.is_some_and(|d| d < 0.0))
-            .count();
-        format!("{negative} of {}", t.len())
+        let negative = differences.iter().filter(|&&d| d < 0.0).count();
+        format!("{negative} of {}", differences.len())
     };
     lines.push(format!(
         "Significant after correction: per variant (×{m}), {} and {}; {POOLED} (×{m_pooled}), {} and {}. The mean paired energy difference is negative (less energy at the higher λ) in {} per variant and {} {POOLED}.",
