@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use analysis::{merge, sweep_run_ids};
 
 /// The merged sets under results/, by sweep name.
-const MERGED_SETS: [&str; 2] = ["reduced_5000", "regime"];
+const MERGED_SETS: [&str; 3] = ["reduced_5000", "reduced_grid", "regime"];
 
 fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")

@@ -25,9 +25,10 @@ pub const STUDY: &str = "docs/study_numbers.toml";
 
 /// The results sets judged before the pages are rendered (docs/sensitivity.md sets the verdicts
 /// of the second and the third side by side).
-pub const VERDICT_SETS: [&str; 3] = [
+pub const VERDICT_SETS: [&str; 4] = [
     "results/reduced",
     "results/reduced_5000",
+    "results/reduced_grid",
     "results/sensitivity/draw_means",
 ];
 

@@ -22,6 +22,10 @@ use crate::text::number::{mean_sd, number, optional};
 use crate::text::MdTable;
 use crate::verdict::{compare_verdicts, VerdictChange, VerdictRow};
 
+/// The committed page's default-protocol runs: the results set (from the repository's root)
+/// whose runs are the sensitivity runs' counterparts and carry the evaluation draws.
+pub(crate) const DEFAULT_RESULTS: &str = "results/reduced_5000";
+
 /// Everything the report is rendered from.
 #[derive(Debug, Clone, Copy)]
 pub struct ReportInputs<'a> {
@@ -129,6 +133,12 @@ fn methods(s: &mut String, inputs: &ReportInputs<'_>) {
         .map(|r| r.n_pairs)
         .max();
     let _ = writeln!(s, "## What was done\n");
+    if let Some((set, _)) = inputs.verdicts {
+        let _ = writeln!(
+            s,
+            "The default-protocol runs, the counterparts below and the runs of the evaluation-noise section, are those of `{set}`, whose single-draw verdicts are set beside their draw means at the end.\n"
+        );
+    }
     let _ = writeln!(
         s,
         "Each sensitivity run changes exactly one protocol choice from its default (identified from the run's resolved `config.toml`; a run that changes none or more than one of `hold_force_sampling`, `loss_normalization`, `patience` is refused). It is **paired** with the default-protocol run whose resolved config is its own with that choice back at the default, so the same model, δ, λ, k and seed and every other key (found by that config's run id among the default runs). Values are both runs' (`id`, `none`) rows of `metrics.parquet`, and the updates each trained: the `update` of the run's last `curves.parquet` row, i.e. its last validation (where an early-stopped run stopped, the cap for one that reached it, the last validation before a divergence). Per alternative and model variant, and pooled over the variants, over the pairs with a value in both runs: the mean default value, the mean alternative value, the mean ± sample SD (n − 1) of alternative − default, and the two-sided paired Wilcoxon signed-rank test of the same pairs (docs/protocol.md §6's method rule). Bonferroni per metric: the pooled tests {} (over the alternatives), the per-variant tests {} (over alternatives × variants); `\\*` marks adjusted p < {SIGNIFICANCE_LEVEL}.{}",
@@ -588,7 +598,7 @@ pub fn render_sensitivity(
 /// As [`render_sensitivity`].
 pub(crate) fn render_committed(root: &Path) -> Result<String, ReportError> {
     let dir = root.join("results/sensitivity");
-    let single = root.join("results/reduced_5000/verdicts.parquet");
+    let single = root.join(DEFAULT_RESULTS).join(VerdictRow::FILE_NAME);
     let mean = dir.join("draw_means/verdicts.parquet");
     render_sensitivity(
         &dir,

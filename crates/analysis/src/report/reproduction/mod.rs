@@ -24,15 +24,15 @@ pub use inputs::Sources;
 
 /// The committed page's inputs, from the repository's root.
 pub(crate) fn committed_sources() -> Sources {
-    let results = "results/reduced_5000";
+    let results = "results/reduced_grid";
     Sources {
         results: results.to_string(),
         runs: Some(format!("{results}/runs.tsv")),
-        sweep: Some("configs/sweeps/reduced_5000.toml".to_string()),
+        sweep: Some("configs/sweeps/reduced_grid.toml".to_string()),
         figures: format!("{results}/figures"),
         trained_by: Some(format!("{results}/trained_by.tsv")),
         capped: Some("results/reduced".to_string()),
-        subset: None,
+        subset: Some("results/reduced_5000".to_string()),
         study: super::pages::STUDY.to_string(),
         page: "docs/reproduction.md".to_string(),
     }
@@ -79,8 +79,27 @@ fn header(inputs: &Inputs) -> String {
         None => "sensitivity.md".to_string(),
     };
     if inputs.exists(&sensitivity) {
+        // That page measures the runs of one committed set of its repository: these, a part of
+        // these, or others.
+        let measured = Path::new(&sensitivity)
+            .parent()
+            .and_then(Path::parent)
+            .map(|repo| repo.join(super::sensitivity::DEFAULT_RESULTS))
+            .and_then(|p| p.to_str().map(str::to_string));
+        let whose = match measured {
+            Some(set) if set != inputs.sources.results && inputs.exists(&set) => {
+                let rel = inputs.rel(&set);
+                let part = if inputs.sources.subset.as_deref() == Some(set.as_str()) {
+                    " (the part of these runs in \"What the grid changed\")"
+                } else {
+                    ""
+                };
+                format!("the verdicts of [`{rel}`]({rel}){part}")
+            }
+            _ => "these verdicts".to_string(),
+        };
         lines.push(format!(
-            "How far these verdicts depend on the evaluation's single draw and on the choices the study left open: [`sensitivity.md`]({}).",
+            "How far {whose} depend on the evaluation's single draw and on the choices the study left open: [`sensitivity.md`]({}).",
             inputs.rel(&sensitivity)
         ));
         lines.push(String::new());
