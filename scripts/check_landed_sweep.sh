@@ -10,7 +10,9 @@
 # Prints one line per check and "check_landed_sweep: N passed, N failed"; exits non-zero on a
 # failure. Without landed runs it says so and passes.
 # Usage: bash scripts/check_landed_sweep.sh NAME   (from anywhere; the clone builds into this
-# checkout's target directory, or CARGO_TARGET_DIR, so only changed crates rebuild)
+# checkout's target directory, or CARGO_TARGET_DIR, so only changed crates rebuild). Cargo names
+# a workspace crate's artifacts without its path, so the clone's build replaces the checkout's:
+# build or test nothing in this checkout while it runs, or give it its own CARGO_TARGET_DIR.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 root=$(pwd)
