@@ -32,6 +32,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import textwrap
 import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -551,7 +552,8 @@ def fig_metric_bars(
                 capsize=2,
                 label=column.label,
             )
-        ax.set_ylabel(LABELS[name])
+        # Wrapped: a panel is a third of the figure's height, shorter than the energy label.
+        ax.set_ylabel(textwrap.fill(LABELS[name], 30), fontsize=9)
         ax.grid(axis="y", alpha=0.3)
         keep_rate_on_unit_interval(ax, name)
     axes[-1].set_xticks(range(len(levels)), [format_number(v) for v in levels])
