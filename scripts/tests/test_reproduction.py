@@ -632,3 +632,24 @@ def test_subset_errors_a_set_that_is_not_a_part_of_the_runs():
     assert code == 0, err
     code, _, err = run([ANALYSIS, "reproduction-report", B, "--out", TMP / "x.md", "--subset", foreign])
     assert code == 1 and "not a part of" in err and "foreign-run" in err, err
+
+
+def test_the_committed_pages_name_the_runs_the_sensitivity_page_measured():
+    """docs/reproduction.md and docs/sensitivity.md name one set as the sensitivity page's default
+    runs, and it is: every paired counterpart and every run with evaluation draws is a landed run of
+    that set, and the set is a part of the reproduction page's results."""
+    reproduction = Path("docs/reproduction.md").read_text(encoding="utf-8")
+    sensitivity = Path("docs/sensitivity.md").read_text(encoding="utf-8")
+    named = re.search(r"How far the verdicts of \[`\.\./([^`]+)`\]", reproduction)
+    assert named, "the reproduction page does not name the sensitivity page's runs"
+    measured = named.group(1)
+    assert f"are those of `{measured}`" in sensitivity
+    results = re.search(r"from the Parquet files in \[`\.\./([^`]+)`\]", reproduction).group(1)
+    assert results != measured
+    landed = {p.name for p in (Path(measured) / "runs").iterdir() if p.is_dir()}
+    sens = read("results/sensitivity/sensitivity_runs.parquet")
+    counterparts = set(sens.loc[sens["counterpart_found"], "counterpart_run_id"])
+    assert counterparts and counterparts <= landed, sorted(counterparts - landed)[:3]
+    drawn = set(read(f"{measured}/evaluation_draws.parquet")["run_id"])
+    assert drawn <= landed
+    assert set(read(f"{measured}/metrics.parquet")["run_id"]) <= set(read(f"{results}/metrics.parquet")["run_id"])
