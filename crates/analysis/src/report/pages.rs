@@ -23,8 +23,9 @@ pub struct Page {
 /// The study's numbers, from the root.
 pub const STUDY: &str = "docs/study_numbers.toml";
 
-/// The results sets judged before the pages are rendered (docs/sensitivity.md sets the verdicts
-/// of the second and the third side by side).
+/// The results sets judged before the pages are rendered (docs/reproduction.md sets those of
+/// `results/reduced_grid` beside those of its part `results/reduced_5000`, docs/sensitivity.md
+/// those of `results/reduced_5000` beside those of its draw means).
 pub const VERDICT_SETS: [&str; 4] = [
     "results/reduced",
     "results/reduced_5000",
